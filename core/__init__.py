@@ -1,0 +1,33 @@
+"""sephyr: collision avoidance in optimal control with decoupled separating hyperplanes.
+
+>>> import sephyr
+>>> result = sephyr.solve("examples/holonomic.toml")   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from .config import Config, load_config
+from .errors import ConfigError, GeometryError, PluginError, PluginNotFound, SephyrError, SolverError
+from .hookspecs import hookimpl
+from .manager import PluginManager
+from .result import Result
+from .solve import build, solve
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Config",
+    "ConfigError",
+    "GeometryError",
+    "PluginError",
+    "PluginManager",
+    "PluginNotFound",
+    "Result",
+    "SephyrError",
+    "SolverError",
+    "__version__",
+    "build",
+    "hookimpl",
+    "load_config",
+    "solve",
+]

@@ -1,0 +1,112 @@
+"""CasADi plumbing shared by every ``nlpsol``-based solver plugin.
+
+* :class:`LiveValues` — one Python ``Callback`` that returns the current value
+  of every live parameter.  Its Jacobian is declared *structurally zero*
+  (``has_jac_sparsity``/``get_jac_sparsity``, not just ``get_jacobian``):
+  otherwise CasADi assumes a dense Jacobian and the constraint Jacobian and
+  Hessian fill in (measured: 9.2 ms vs 0.96 ms per Ipopt iteration).
+* :class:`IterationCallback` — ``nlpsol``'s ``iteration_callback``: runs the
+  NLP's iteration hooks with the current primal iterate.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .nlp import NLP
+
+
+class LiveValues(ca.Callback):
+    def __init__(self, n_in: int, providers, sizes: list[int]):
+        ca.Callback.__init__(self)
+        self._n_in = n_in
+        self._providers = providers
+        self._sizes = sizes
+        self._n_out = int(sum(sizes))
+        self.evaluations = 0
+        self.construct("sephyr_live_values", {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self._n_in, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self._n_out, 1)
+
+    def eval(self, arg):
+        self.evaluations += 1
+        parts = [np.asarray(p(), dtype=float).reshape(-1) for p in self._providers]
+        return [ca.DM(np.concatenate(parts) if parts else np.zeros(0))]
+
+    def has_jac_sparsity(self, oind, iind):
+        return True
+
+    def get_jac_sparsity(self, oind, iind, symmetric):
+        return ca.Sparsity(self._n_out, self._n_in)
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        x = ca.MX.sym("x", self._n_in)
+        out = ca.MX.sym("out", self._n_out)
+        return ca.Function(name, [x, out], [ca.MX(self._n_out, self._n_in)], inames, onames, opts)
+
+
+class IterationCallback(ca.Callback):
+    def __init__(self, nx: int, ng: int, np_: int, hooks):
+        ca.Callback.__init__(self)
+        self._dims = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1, "p": np_, "lam_p": np_}
+        self._hooks = hooks
+        self.error: BaseException | None = None
+        self.calls = 0
+        self.construct("sephyr_iteration", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = self._dims[ca.nlpsol_out(i)]
+        return ca.Sparsity.dense(n, 1) if n != 1 or ca.nlpsol_out(i) != "f" else ca.Sparsity.scalar()
+
+    def eval(self, arg):
+        self.calls += 1
+        x = np.asarray(arg[0], dtype=float).reshape(-1)
+        try:
+            for hook in self._hooks:
+                hook(x)
+        except Exception as exc:  # surfaced after the solve; stop the solver cleanly
+            self.error = exc
+            return [1]
+        return [0]
+
+
+def casadi_problem(nlp: NLP) -> tuple[dict, list]:
+    """The ``nlpsol`` problem dict, plus objects that must outlive the solver."""
+    x = nlp.x
+    if not nlp.live:
+        return {"x": x, "f": nlp.objective, "g": nlp.g}, []
+    p = ca.vertcat(*[lp.symbol for lp in nlp.live])
+    if ca.depends_on(nlp.objective, p):
+        raise ValueError("live parameters may enter the constraints only, not the objective")
+    # separate functions so that evaluating f never calls back into Python
+    objective = ca.Function("sephyr_f", [x], [nlp.objective])
+    constraints = ca.Function("sephyr_g", [x, p], [nlp.g])
+    xm = ca.MX.sym("x", x.numel())
+    live = LiveValues(x.numel(), [lp.value for lp in nlp.live], [lp.symbol.numel() for lp in nlp.live])
+    return {"x": xm, "f": objective(xm), "g": constraints(xm, live(xm))}, [live, objective, constraints]

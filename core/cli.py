@@ -1,0 +1,113 @@
+"""The ``sephyr`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from .errors import ConfigError, PluginError, SephyrError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="sephyr", description="Collision avoidance in optimal control with decoupled separating hyperplanes.")
+    parser.add_argument("--debug", action="store_true", help="show Python tracebacks for unexpected errors")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p_solve = sub.add_parser("solve", help="solve one planning problem from a TOML config")
+    p_solve.add_argument("config", help="path to the TOML config")
+    p_solve.add_argument("--out", help="write the result JSON here (default: print the summary only)")
+    p_solve.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a config value (TOML syntax), repeatable")
+    p_solve.add_argument("--plot", help="write a PNG figure of the trajectory and obstacles (needs matplotlib)")
+    p_solve.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+    p_plugins = sub.add_parser("plugins", help="list every plugin kind with its registered names and providers")
+    p_plugins.add_argument("--kind", help="only this kind")
+
+    p_check = sub.add_parser("check", help="validate a config and print it fully resolved")
+    p_check.add_argument("config")
+    p_check.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
+
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed its message
+        return EXIT_BAD_INPUT if exc.code else EXIT_OK
+    try:
+        if args.command == "solve":
+            return _solve(args)
+        if args.command == "plugins":
+            return _plugins(args)
+        return _check(args)
+    except ConfigError as exc:
+        print(f"sephyr: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (PluginError, SephyrError) as exc:
+        print(f"sephyr: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT if isinstance(exc, PluginError) else EXIT_FAILED
+    except KeyboardInterrupt:
+        print("sephyr: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # last line of defence: no traceback for users unless asked
+        if args.debug or os.environ.get("SEPHYR_DEBUG"):
+            raise
+        print(f"sephyr: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback, and please report it)", file=sys.stderr)
+        return EXIT_FAILED
+
+
+def _solve(args) -> int:
+    from .config import load_config
+    from .solve import solve
+
+    config = load_config(args.config, args.overrides)
+    result = solve(config)
+    if args.out:
+        result.write(args.out)
+    if args.plot:
+        from .plotting import plot_result
+
+        plot_result(result, Path(args.plot))
+    if not args.quiet:
+        print(result.summary())
+        if args.out:
+            print(f"  result written to {args.out}")
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _plugins(args) -> int:
+    from .interfaces import KINDS
+    from .manager import PluginManager
+
+    manager = PluginManager()
+    kinds = [args.kind] if args.kind else list(KINDS)
+    for kind in kinds:
+        registry = manager.registry(kind)
+        print(f"{kind}:")
+        for name, cls in registry:
+            print(f"  {name:<20} {registry.provider(name):<24} {cls.summary}")
+        if not len(registry):
+            print("  (none)")
+    if "hyperplane" in kinds:
+        from sephyr.plugins.hyperplanes.qp import installed_qp_backends
+
+        print(f"qp solvers (hyperplanes.*.solver for backend 'qp'): {', '.join(installed_qp_backends())}")
+    blocked = manager.blocked
+    if blocked:
+        print(f"blocked: {', '.join(blocked)}")
+    return EXIT_OK
+
+
+def _check(args) -> int:
+    import json
+
+    from .config import load_config
+
+    config = load_config(args.config, args.overrides)
+    print(json.dumps(config.to_dict(), indent=2, default=str))
+    return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,217 @@
+"""TOML configs: parse, apply ``--set`` overrides, validate, fill defaults.
+
+The resolved config names every plugin and every option explicitly; it is
+stored in each result so a run can be reproduced from its JSON alone.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import ConfigError
+from .options import Option, non_negative, resolve_options
+from .manager import PluginManager
+
+# section -> (plugin kind, key that names the plugin, default plugin name)
+PLUGIN_SECTIONS: dict[str, tuple[str, str, str | None]] = {
+    "robot": ("robot", "name", None),
+    "scenario": ("scenario", "name", "explicit"),
+    "transcription": ("transcription", "name", "multiple_shooting"),
+    "formulation": ("formulation", "name", "decoupled"),
+    "broad_phase": ("broad_phase", "backend", "analytic"),
+    "solver": ("nlp_solver", "name", "ipopt"),
+}
+# hyperplanes.<slot> -> default backend
+HYPERPLANE_SLOTS: dict[str, str] = {"in_collision": "lssvm", "collision_free": "qp"}
+
+FILTER_OPTIONS: dict[str, Option] = {
+    "broad_phase_ls": Option(0.15, "float", "d_bp,1: while LS-SVM is active, pairs farther than this keep their hyperplane", non_negative),
+    "broad_phase_qp": Option(0.15, "float", "d_bp,2: while QP-SVM is active, pairs farther than this keep their hyperplane", non_negative),
+    "trust_region_deg": Option(5.0, "float", "θ_tr in degrees: a new normal within this angle of the old one is discarded", non_negative),
+}
+CERTIFY_OPTIONS: dict[str, Option] = {
+    "tolerance": Option(1e-6, "float", "a trajectory is collision-free when min_clearance >= -tolerance (exact distances)", non_negative),
+}
+SECTIONS = (*PLUGIN_SECTIONS, "hyperplanes", "filters", "certify")
+
+
+@dataclass
+class Config:
+    """A validated config with every default filled in."""
+
+    data: dict
+    source: str | None = None
+    text: str | None = field(default=None, repr=False)
+
+    def __getitem__(self, section: str) -> dict:
+        return self.data[section]
+
+    def to_dict(self) -> dict:
+        return copy.deepcopy(self.data)
+
+
+def load_config(source: "str | Path | Mapping | Config", overrides: list[str] | tuple[str, ...] = (), *, plugins: PluginManager | None = None) -> Config:
+    """Read (path) or take (dict) a config, apply ``section.key=value`` overrides, validate it."""
+    if isinstance(source, Config) and not overrides:
+        return source
+    text = None
+    name = None
+    if isinstance(source, Config):
+        raw = copy.deepcopy(source.data)
+        name, text = source.source, source.text
+    elif isinstance(source, Mapping):
+        raw = copy.deepcopy(dict(source))
+    else:
+        path = Path(source)
+        name = str(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ConfigError(name, "file not found", accepted="a path to a TOML config") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(name, f"cannot read: {exc}", accepted="a UTF-8 TOML file") from None
+        raw = parse_toml(text, name)
+    for item in overrides:
+        apply_override(raw, item)
+    manager = plugins or PluginManager()
+    try:
+        data = resolve(raw, manager)
+    except ConfigError as exc:
+        if exc.line is None and text is not None:
+            line = find_line(text, exc.key)
+            if line is not None:
+                raise ConfigError(exc.key, exc.problem, accepted=exc.accepted, line=line) from None
+        raise
+    return Config(data, name, text)
+
+
+def parse_toml(text: str, name: str = "<config>") -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        message = str(exc)
+        match = re.search(r"line (\d+)", message)
+        line = int(match.group(1)) if match else None
+        raise ConfigError(name, f"invalid TOML: {message}", accepted="TOML (https://toml.io)", line=line) from None
+
+
+def apply_override(raw: dict, item: str) -> None:
+    """``--set a.b=value``: value is parsed as a TOML value, else taken as a string."""
+    if not isinstance(item, str) or "=" not in item:
+        raise ConfigError("--set", f"got {item!r}", accepted="section.key=value, e.g. transcription.N=40")
+    key, _, text = item.partition("=")
+    parts = [p.strip() for p in key.strip().split(".")]
+    if len(parts) < 2 or not all(parts):
+        raise ConfigError("--set", f"key {key!r} has no section", accepted="section.key=value, e.g. solver.options.max_iter=100")
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text.strip()
+    node = raw
+    for i, part in enumerate(parts[:-1]):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(".".join(parts[: i + 1]), f"is {child!r}, not a table, so --set cannot go inside it", accepted="a key path through tables")
+        node = child
+    node[parts[-1]] = value
+
+
+def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
+    if not isinstance(raw, Mapping):
+        raise ConfigError("<config>", f"got {type(raw).__name__}", accepted="a table of sections")
+    unknown = sorted(set(raw) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(unknown[0], "unknown section", accepted=", ".join(SECTIONS))
+    _reject_non_finite(raw, "")
+    data: dict[str, Any] = {}
+    for section, (kind, selector, default) in PLUGIN_SECTIONS.items():
+        data[section] = resolve_plugin_section(raw.get(section, {}), section, kind, selector, default, plugins)
+    hyper = raw.get("hyperplanes", {})
+    if not isinstance(hyper, Mapping):
+        raise ConfigError("hyperplanes", f"got {hyper!r}", accepted="a table with in_collision and collision_free")
+    extra = sorted(set(hyper) - set(HYPERPLANE_SLOTS))
+    if extra:
+        raise ConfigError(f"hyperplanes.{extra[0]}", "unknown key", accepted=", ".join(HYPERPLANE_SLOTS))
+    data["hyperplanes"] = {
+        slot: resolve_plugin_section(hyper.get(slot, {}), f"hyperplanes.{slot}", "hyperplane", "backend", default, plugins)
+        for slot, default in HYPERPLANE_SLOTS.items()
+    }
+    in_collision = plugins.get("hyperplane", data["hyperplanes"]["in_collision"]["backend"])
+    if not in_collision.allows_penetration:
+        raise ConfigError(
+            "hyperplanes.in_collision.backend",
+            f"{in_collision.name!r} cannot separate penetrating shapes, so it cannot start from a colliding guess",
+            accepted=", ".join(repr(n) for n, c in plugins.registry("hyperplane") if c.allows_penetration),
+        )
+    data["filters"] = resolve_options(FILTER_OPTIONS, raw.get("filters", {}), "filters")
+    data["certify"] = resolve_options(CERTIFY_OPTIONS, raw.get("certify", {}), "certify")
+    return data
+
+
+def resolve_plugin_section(table, section: str, kind: str, selector: str, default: str | None, plugins: PluginManager) -> dict:
+    if not isinstance(table, Mapping):
+        raise ConfigError(section, f"got {table!r}", accepted=f"a table with '{selector}' naming a {kind} plugin")
+    name = table.get(selector, default)
+    if name is None:
+        names = plugins.registry(kind).names()
+        raise ConfigError(f"{section}.{selector}", "missing required key", accepted=", ".join(repr(n) for n in names))
+    cls = plugins.get(kind, name, key=f"{section}.{selector}")
+    options = resolve_options(cls.options, {k: v for k, v in table.items() if k != selector}, section)
+    return {selector: name, **options}
+
+
+def _reject_non_finite(node: Any, path: str) -> None:
+    """NaN/inf are never meaningful in a config (TOML allows them): reject them early."""
+    if isinstance(node, float) and not math.isfinite(node):
+        # inf is a legitimate "no bound" for a few options; they say so in their schema
+        if not math.isinf(node):
+            raise ConfigError(path or "<config>", f"got {node!r}", accepted="a finite number")
+    elif isinstance(node, Mapping):
+        for key, value in node.items():
+            _reject_non_finite(value, f"{path}.{key}" if path else str(key))
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            _reject_non_finite(value, f"{path}[{i}]")
+
+
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
+_ASSIGN = re.compile(r"^\s*([A-Za-z0-9_\-\"'.]+)\s*=")
+
+
+def find_line(text: str, key: str) -> int | None:
+    """Best-effort line number of a dotted key path (``a.b[2].c``) in TOML text."""
+    wanted = key
+    candidates: dict[str, int] = {}
+    table = ""
+    counts: dict[str, int] = {}
+    for number, line in enumerate(text.splitlines(), start=1):
+        header = _HEADER.match(line)
+        if header:
+            name = header.group(2).replace('"', "")
+            if header.group(1) == "[[":
+                index = counts.get(name, 0)
+                counts[name] = index + 1
+                table = f"{name}[{index}]"
+            else:
+                table = name
+            candidates.setdefault(table, number)
+            continue
+        assign = _ASSIGN.match(line)
+        if assign:
+            k = assign.group(1).replace('"', "").replace("'", "")
+            full = f"{table}.{k}" if table else k
+            candidates.setdefault(full, number)
+            for inner in re.findall(r"([A-Za-z0-9_]+)\s*=", line[assign.end() :]):
+                candidates.setdefault(f"{full}.{inner}", number)
+    while wanted:
+        if wanted in candidates:
+            return candidates[wanted]
+        cut = max(wanted.rfind("."), wanted.rfind("["))
+        wanted = wanted[:cut] if cut > 0 else ""
+    return None

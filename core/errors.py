@@ -1,0 +1,57 @@
+"""The sephyr error hierarchy.
+
+Every error a user can trigger with bad input is a :class:`ConfigError` (or a
+subclass) whose message names the config key, the bad value and what is
+accepted.  Solver failures are *results*, not exceptions; :class:`SolverError`
+is reserved for a solver that cannot even be set up.
+"""
+
+from __future__ import annotations
+
+
+class SephyrError(Exception):
+    """Base class of every error raised on purpose by sephyr."""
+
+
+class ConfigError(SephyrError, ValueError):
+    """Invalid configuration: names the key path, the value and what is accepted."""
+
+    def __init__(self, key: str, problem: str, *, accepted: str | None = None, line: int | None = None):
+        self.key = key
+        self.problem = problem
+        self.accepted = accepted
+        self.line = line
+        where = f"{key}" if line is None else f"{key} (line {line})"
+        message = f"{where}: {problem}"
+        if accepted:
+            message += f"; accepted: {accepted}"
+        super().__init__(message)
+
+
+class GeometryError(ConfigError):
+    """A shape that cannot be used: non-convex, degenerate, NaN, negative radius."""
+
+
+class PluginError(SephyrError):
+    """A plugin is broken: bad hook implementation, duplicate name, wrong base class."""
+
+
+class PluginNotFound(ConfigError):
+    """A plugin name that no installed plugin registers."""
+
+    def __init__(self, kind: str, name: str, available: list[str], *, key: str | None = None, hint: str | None = None):
+        self.kind = kind
+        self.name = name
+        self.available = sorted(available)
+        listed = ", ".join(repr(n) for n in self.available) or "none installed"
+        problem = f"no {kind} plugin named {name!r}"
+        accepted = listed
+        if hint:
+            accepted += f" ({hint})"
+        else:
+            accepted += " (third-party plugins register through the 'sephyr' entry-point group; `sephyr plugins` lists what is installed)"
+        super().__init__(key or kind, problem, accepted=accepted)
+
+
+class SolverError(SephyrError):
+    """A solver could not be set up (missing library, unsupported option)."""

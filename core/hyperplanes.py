@@ -1,0 +1,213 @@
+"""The hyperplane update of Algorithms 1-3, vectorised over all pairs.
+
+State: for every sample ``k``, robot primitive ``j`` and obstacle primitive
+``l`` a unit normal ``w[k, j, l]`` and an offset ``offset[k, j, l]`` shifted to
+the obstacle's support point (Section V), so that the constraint on robot
+vertex ``p`` of primitive ``j`` is ``w·p + offset ≥ D_j``.
+
+One update: exact distances for all pairs (one broad-phase call) → is the
+trajectory in collision? → LS-SVM (in collision) or QP-SVM (collision-free)
+for the pairs within the broad-phase threshold → normalise, shift offsets →
+trust region: a pair whose normal turned by at most ``trust_region_deg``
+keeps its previous hyperplane (the paper's text; its Algorithm 3 box reads the
+other way round, see docs/method.md).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .interfaces import BroadPhaseBackend, HyperplaneBackend
+from .shapes import Primitives
+
+
+@dataclass(frozen=True)
+class Filters:
+    broad_phase_ls: float = 0.15  # d_bp,1: pairs farther than this keep their hyperplane (LS-SVM active)
+    broad_phase_qp: float = 0.15  # d_bp,2: same while QP-SVM is active
+    trust_region_deg: float = 5.0  # θ_tr: smaller turns of a normal are ignored
+
+
+@dataclass
+class HyperplaneStats:
+    n_updates: int = 0
+    n_updates_in_collision: int = 0
+    n_ls: int = 0  # LS-SVM pair solves during updates (fallbacks included)
+    n_qp: int = 0  # QP-SVM pair solves during updates
+    n_qp_fallback: int = 0  # QP answers rejected by verification, replaced by LS-SVM
+    n_ls_init: int = 0  # pair solves for the initial hyperplanes
+    n_qp_init: int = 0
+    n_kept_trust_region: int = 0
+    t_ls_s: float = 0.0
+    t_qp_s: float = 0.0
+    t_update_s: float = 0.0  # whole updates: distances, classifiers, filters
+    t_init_s: float = 0.0
+    ls_calls: list = field(default_factory=list)  # (pairs, seconds) per batched LS call
+    qp_calls: list = field(default_factory=list)  # (pairs, seconds) per QP backend call
+    qp_failures: list = field(default_factory=list)  # reasons, first few
+
+    def summary(self) -> dict:
+        keys = ("n_updates", "n_updates_in_collision", "n_ls", "n_qp", "n_qp_fallback", "n_ls_init", "n_qp_init", "n_kept_trust_region", "t_ls_s", "t_qp_s", "t_update_s", "t_init_s")
+        out = {k: getattr(self, k) for k in keys}
+        out["qp_failures"] = self.qp_failures[:5]
+        return out
+
+
+class HyperplaneEngine:
+    def __init__(
+        self,
+        robot: Primitives,
+        obstacles: Primitives,
+        n_samples: int,
+        in_collision: HyperplaneBackend,
+        collision_free: HyperplaneBackend,
+        broad_phase: BroadPhaseBackend,
+        filters: Filters,
+    ):
+        self.robot = robot
+        self.obstacles = obstacles
+        self.K = n_samples
+        self.in_collision = in_collision
+        self.collision_free = collision_free
+        self.broad_phase = broad_phase
+        self.filters = filters
+        d = robot.dim
+        self.shape = (n_samples, robot.n, obstacles.n)
+        self.w = np.zeros(self.shape + (d,))
+        self.offset = np.zeros(self.shape)
+        self.stats = HyperplaneStats()
+        self._last_vertices: np.ndarray | None = None
+        self._values: np.ndarray | None = None  # cache: read at every constraint evaluation
+        self._obstacle_centroid = _centroids(obstacles)
+
+    @property
+    def n_pairs(self) -> int:
+        return int(np.prod(self.shape))
+
+    def values(self) -> np.ndarray:
+        """Live-parameter vector: all normals (row-major) then all offsets."""
+        if self._values is None:
+            self._values = np.concatenate([self.w.reshape(-1), self.offset.reshape(-1)])
+        return self._values
+
+    def distances(self, robot_vertices: np.ndarray) -> np.ndarray:
+        return self.broad_phase.distances(self.robot.with_vertices(robot_vertices), self.obstacles)
+
+    # -- Algorithm 1, line 1 --------------------------------------------------------
+    def initialise(self, robot_vertices: np.ndarray, backend: HyperplaneBackend | None = None) -> None:
+        """Hyperplanes for every pair along the initial guess (no filter: nothing to keep)."""
+        t0 = time.perf_counter()
+        backend = backend or self.in_collision
+        every = np.ones(self.shape, dtype=bool)
+        w, ok = self._classify(backend, every, robot_vertices, initial=True)
+        w = np.where(ok[:, None], w, self._fallback_direction(every, robot_vertices))
+        self._store(every, w)
+        self._last_vertices = robot_vertices.copy()
+        self.stats.t_init_s += time.perf_counter() - t0
+
+    # -- Algorithms 2 and 3 -----------------------------------------------------------
+    def update(self, robot_vertices: np.ndarray) -> bool:
+        """One inter-iteration update; returns whether the trajectory was in collision."""
+        if self._last_vertices is not None and np.array_equal(robot_vertices, self._last_vertices):
+            return False  # same iterate (e.g. the callback at iteration 0): nothing can change
+        t0 = time.perf_counter()
+        dist = self.distances(robot_vertices)
+        in_collision = bool((dist < 0).any())
+        backend = self.in_collision if in_collision else self.collision_free
+        threshold = self.filters.broad_phase_ls if in_collision else self.filters.broad_phase_qp
+        near = dist <= threshold
+        if near.any():
+            w_new, ok = self._classify(backend, near, robot_vertices)
+            w_old = self.w[near]
+            turned = np.degrees(np.arccos(np.clip(np.einsum("pd,pd->p", w_new, w_old), -1.0, 1.0)))
+            accept = ok & (turned > self.filters.trust_region_deg)
+            self.stats.n_kept_trust_region += int((ok & ~accept).sum())
+            idx = tuple(a[accept] for a in np.nonzero(near))
+            mask = np.zeros(self.shape, dtype=bool)
+            mask[idx] = True
+            self._store(mask, w_new[accept])
+        self._last_vertices = robot_vertices.copy()
+        self.stats.n_updates += 1
+        self.stats.n_updates_in_collision += int(in_collision)
+        self.stats.t_update_s += time.perf_counter() - t0
+        return in_collision
+
+    # -- pieces -------------------------------------------------------------------------
+    def _pair_data(self, mask: np.ndarray, robot_vertices: np.ndarray):
+        k, j, l = np.nonzero(mask)
+        return robot_vertices[k, j], self.robot.mask[j], self.obstacles.vertices[l], self.obstacles.mask[l], (k, j, l)
+
+    def _classify(self, backend: HyperplaneBackend, mask: np.ndarray, robot_vertices: np.ndarray, *, initial: bool = False):
+        """Unit normals for the masked pairs; ok=False where none could be found."""
+        rv, rm, ov, om, _ = self._pair_data(mask, robot_vertices)
+        n = len(rv)
+        t0 = time.perf_counter()
+        batch = backend.solve(rv, rm, ov, om)
+        elapsed = time.perf_counter() - t0
+        penetration = backend.allows_penetration
+        self._count(penetration, n, elapsed, initial)
+        ok = batch.ok.copy()
+        if not ok.all() and not penetration:
+            self.stats.n_qp_fallback += int((~ok).sum())
+            self.stats.qp_failures.extend(batch.reasons[: max(0, 5 - len(self.stats.qp_failures))])
+            bad = ~ok
+            t1 = time.perf_counter()
+            fallback = self.in_collision.solve(rv[bad], rm[bad], ov[bad], om[bad])
+            self._count(True, int(bad.sum()), time.perf_counter() - t1, initial)
+            batch.w[bad] = fallback.w
+            ok[bad] = fallback.ok
+        norm = np.linalg.norm(batch.w, axis=1)
+        ok &= np.isfinite(norm) & (norm > 1e-12)
+        w = batch.w / np.where(ok, norm, 1.0)[:, None]
+        return w, ok
+
+    def _count(self, ls: bool, n: int, seconds: float, initial: bool) -> None:
+        s = self.stats
+        if ls:
+            if initial:
+                s.n_ls_init += n
+            else:
+                s.n_ls += n
+                s.t_ls_s += seconds
+                s.ls_calls.append((n, seconds))
+        else:
+            if initial:
+                s.n_qp_init += n
+            else:
+                s.n_qp += n
+                s.t_qp_s += seconds
+                s.qp_calls.append((n, seconds))
+
+    def _store(self, mask: np.ndarray, w: np.ndarray) -> None:
+        l_idx = np.nonzero(mask)[2]
+        support = np.einsum("pd,pvd->pv", w, self.obstacles.vertices[l_idx]).max(axis=1)
+        self.w[mask] = w
+        self.offset[mask] = -(support + self.obstacles.inflation[l_idx])
+        self._values = None
+
+    def _fallback_direction(self, mask: np.ndarray, robot_vertices: np.ndarray) -> np.ndarray:
+        """Obstacle-to-robot centroid direction: used only where a classifier gave no normal."""
+        rv, rm, _, _, (_, _, l) = self._pair_data(mask, robot_vertices)
+        rc = np.einsum("pv,pvd->pd", rm.astype(float), rv) / rm.sum(axis=1)[:, None]
+        direction = rc - self._obstacle_centroid[l]
+        norm = np.linalg.norm(direction, axis=1)
+        unit = np.zeros_like(direction)
+        unit[:, 0] = 1.0
+        return np.where((norm > 1e-12)[:, None], direction / np.where(norm > 1e-12, norm, 1.0)[:, None], unit)
+
+    # -- diagnostics ------------------------------------------------------------------
+    def constraint_values(self, robot_vertices: np.ndarray) -> np.ndarray:
+        """``w·p + offset − D`` for every (k, j, vertex, l), NaN on padding vertices."""
+        vals = np.einsum("kjld,kjvd->kjvl", self.w, robot_vertices) + self.offset[:, :, None, :]
+        vals = vals - self.robot.inflation[None, :, None, None]
+        return np.where(self.robot.mask[None, :, :, None], vals, np.nan)
+
+
+def _centroids(p: Primitives) -> np.ndarray:
+    if p.n == 0:
+        return np.zeros((0, p.dim))
+    m = p.mask.astype(float)
+    return np.einsum("nv,nvd->nd", m, p.vertices) / m.sum(axis=1)[:, None]

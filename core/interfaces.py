@@ -1,0 +1,173 @@
+"""Base classes of the plugin kinds.
+
+A plugin class sets a stable ``name`` (its id in TOML configs), a one-line
+``summary``, and an ``options`` schema; it is constructed with the resolved
+options as keyword arguments.  ``requires`` lists importable modules it needs;
+``install_hint`` says how to get them.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from .options import Option
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    import casadi as ca
+
+    from .geometry import Primitives
+    from .hyperplanes import HyperplaneEngine
+    from .nlp import NLP, SolverOutput
+    from .ocp import OCP
+    from .scene import Scene
+
+
+class Plugin(ABC):
+    name: ClassVar[str]
+    summary: ClassVar[str] = ""
+    options: ClassVar[dict[str, Option]] = {}
+    requires: ClassVar[tuple[str, ...]] = ()
+    install_hint: ClassVar[str] = ""
+
+    def __init__(self, **options: Any):
+        self.config = options
+
+
+class HyperplaneBackend(Plugin):
+    """Computes separating hyperplanes for a batch of (robot, obstacle) vertex sets.
+
+    Labels: robot vertices are class +1, obstacle vertices class -1, so that
+    ``w·p + b > 0`` on the robot side.
+    """
+
+    #: True when the classifier still returns a hyperplane for overlapping sets (LS-SVM).
+    allows_penetration: ClassVar[bool] = False
+
+    @abstractmethod
+    def solve(
+        self,
+        robot_vertices: np.ndarray,  # (P, nr, d)
+        robot_mask: np.ndarray,  # (P, nr) bool, False marks padding
+        obstacle_vertices: np.ndarray,  # (P, no, d)
+        obstacle_mask: np.ndarray,  # (P, no)
+    ) -> "HyperplaneBatch":
+        """Return one (unnormalised) hyperplane per pair and whether it is trustworthy."""
+
+
+class HyperplaneBatch:
+    """Result of a backend call: ``w`` (P, d), ``b`` (P,), ``ok`` (P,) and diagnostics."""
+
+    __slots__ = ("w", "b", "ok", "reasons")
+
+    def __init__(self, w: np.ndarray, b: np.ndarray, ok: np.ndarray | None = None, reasons: list[str] | None = None):
+        self.w = w
+        self.b = b
+        self.ok = np.ones(len(b), dtype=bool) if ok is None else ok
+        self.reasons = reasons or []
+
+
+class BroadPhaseBackend(Plugin):
+    """Exact signed distance between posed robot primitives and obstacle primitives.
+
+    Sign convention: positive = separated (Euclidean distance between the
+    shapes), zero = touching, negative = penetrating (minus the penetration depth).
+    """
+
+    @abstractmethod
+    def distances(self, robot: "Primitives", obstacles: "Primitives") -> np.ndarray:
+        """``robot.vertices`` is (K, Nr, v, d); return (K, Nr, No) signed distances."""
+
+
+class Robot(Plugin):
+    """Dynamics, cost, bounds and collision primitives of one robot."""
+
+    dim: int  # workspace dimension (2 or 3)
+    nx: int
+    nu: int
+
+    @abstractmethod
+    def dynamics(self, x: "ca.SX", u: "ca.SX") -> "ca.SX":
+        """Continuous-time state derivative."""
+
+    @abstractmethod
+    def stage_cost(self, x: "ca.SX", u: "ca.SX") -> "ca.SX":
+        """Cost of one control interval (summed over the grid)."""
+
+    @abstractmethod
+    def primitive_layout(self) -> "Primitives":
+        """Masks, inflations and kinds of the robot primitives (vertices unused)."""
+
+    @abstractmethod
+    def vertices(self, x: "ca.SX") -> "ca.SX":
+        """World positions of every robot primitive vertex, (Nr * v, d), padding included."""
+
+    @abstractmethod
+    def initial_state(self, scene: "Scene") -> np.ndarray: ...
+
+    @abstractmethod
+    def terminal_constraint(self, x: "ca.SX", scene: "Scene") -> "ca.SX":
+        """Expression that must equal zero at the final state."""
+
+    @abstractmethod
+    def initial_guess(self, scene: "Scene", fractions: np.ndarray) -> np.ndarray:
+        """States (nx, K) at the given fractions of the horizon (straight line)."""
+
+    def initial_controls(self, states: np.ndarray, dt: float) -> np.ndarray:
+        """Controls (nu, K - 1) consistent with the state guess; zero by default."""
+        return np.zeros((self.nu, states.shape[1] - 1))
+
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.full(self.nx, -np.inf), np.full(self.nx, np.inf)
+
+    def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.full(self.nu, -np.inf), np.full(self.nu, np.inf)
+
+    def clearance_radius(self) -> float:
+        """Radius of a ball around the start/goal reference point that holds the robot."""
+        return 0.0
+
+    def check_scene(self, scene: "Scene") -> None:
+        """Raise ConfigError when the scene does not fit this robot (wrong dimension...)."""
+
+
+class Scenario(Plugin):
+    """Start, goal and obstacles."""
+
+    @abstractmethod
+    def build(self, robot: Robot) -> "Scene": ...
+
+
+class Transcription(Plugin):
+    """Turns the continuous OCP into an NLP over sample states."""
+
+    @abstractmethod
+    def transcribe(self, robot: Robot, scene: "Scene") -> "OCP": ...
+
+
+class Formulation(Plugin):
+    """Adds the collision-avoidance constraints (and variables) to the NLP."""
+
+    @abstractmethod
+    def apply(self, ocp: "OCP", engine: "HyperplaneEngine") -> None: ...
+
+
+class NLPSolver(Plugin):
+    """Solves an :class:`~sephyr.nlp.NLP`; failures come back as results."""
+
+    @abstractmethod
+    def solve(self, nlp: "NLP") -> "SolverOutput": ...
+
+
+KINDS: dict[str, tuple[str, type[Plugin]]] = {
+    # kind id: (hook name, base class)
+    "hyperplane": ("sephyr_register_hyperplane_backends", HyperplaneBackend),
+    "broad_phase": ("sephyr_register_broad_phase_backends", BroadPhaseBackend),
+    "transcription": ("sephyr_register_transcriptions", Transcription),
+    "formulation": ("sephyr_register_formulations", Formulation),
+    "nlp_solver": ("sephyr_register_nlp_solvers", NLPSolver),
+    "robot": ("sephyr_register_robots", Robot),
+    "scenario": ("sephyr_register_scenarios", Scenario),
+}

@@ -1,0 +1,144 @@
+"""A solver-agnostic NLP container built with CasADi SX.
+
+Transcriptions add variables and constraints; formulations add constraints,
+*live parameters* (values that change between solver iterations, read through
+one zero-derivative callback) and iteration hooks.  NLP solver plugins turn it
+into a CasADi ``nlpsol`` with :func:`sephyr.casadi_bridge.casadi_problem`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+
+@dataclass
+class Block:
+    name: str
+    start: int
+    size: int
+
+
+@dataclass
+class LiveParameter:
+    name: str
+    symbol: ca.SX
+    value: Callable[[], np.ndarray]
+
+
+class NLP:
+    def __init__(self) -> None:
+        self._vars: list[ca.SX] = []
+        self._lbx: list[np.ndarray] = []
+        self._ubx: list[np.ndarray] = []
+        self._x0: list[np.ndarray] = []
+        self._cons: list[ca.SX] = []
+        self._lbg: list[np.ndarray] = []
+        self._ubg: list[np.ndarray] = []
+        self.variable_blocks: dict[str, Block] = {}
+        self.constraint_blocks: dict[str, Block] = {}
+        self.objective: ca.SX = ca.SX(0)
+        self.live: list[LiveParameter] = []
+        self.iteration_hooks: list[Callable[[np.ndarray], None]] = []
+        self._nx = 0
+        self._ng = 0
+
+    # -- building ----------------------------------------------------------------
+    def variable(self, name: str, rows: int, cols: int = 1, *, lb=-np.inf, ub=np.inf, init=0.0) -> ca.SX:
+        """A (rows, cols) matrix of decision variables, stored column-major."""
+        if name in self.variable_blocks:
+            raise ValueError(f"variable block {name!r} exists")
+        sym = ca.SX.sym(name, rows, cols)
+        n = rows * cols
+        self._vars.append(ca.vec(sym))
+        self._lbx.append(_fill(lb, rows, cols))
+        self._ubx.append(_fill(ub, rows, cols))
+        self._x0.append(_fill(init, rows, cols))
+        self.variable_blocks[name] = Block(name, self._nx, n)
+        self._nx += n
+        return sym
+
+    def set_initial(self, name: str, value) -> None:
+        i = list(self.variable_blocks).index(name)
+        block = self.variable_blocks[name]
+        self._x0[i] = np.asarray(value, dtype=float).reshape(-1, order="F") * np.ones(block.size)
+
+    def constraint(self, name: str, expr, lb=0.0, ub=0.0) -> None:
+        """``lb <= expr <= ub`` (expr flattened column-major)."""
+        expr = ca.vec(ca.SX(expr) if not isinstance(expr, ca.SX) else expr)
+        n = expr.numel()
+        if name in self.constraint_blocks:
+            raise ValueError(f"constraint block {name!r} exists")
+        self._cons.append(expr)
+        self._lbg.append(np.broadcast_to(np.asarray(lb, float).reshape(-1), (n,)).copy())
+        self._ubg.append(np.broadcast_to(np.asarray(ub, float).reshape(-1), (n,)).copy())
+        self.constraint_blocks[name] = Block(name, self._ng, n)
+        self._ng += n
+
+    def live_parameter(self, name: str, size: int, value: Callable[[], np.ndarray]) -> ca.SX:
+        """A parameter vector whose current value is ``value()`` at every evaluation.
+
+        Its derivative is zero (the zero-order Taylor approximation of Eq. 7).
+        """
+        sym = ca.SX.sym(name, size)
+        self.live.append(LiveParameter(name, sym, value))
+        return sym
+
+    def on_iteration(self, hook: Callable[[np.ndarray], None]) -> None:
+        """Call ``hook(x)`` with the primal iterate after every solver iteration."""
+        self.iteration_hooks.append(hook)
+
+    # -- assembled views -----------------------------------------------------------
+    @property
+    def x(self) -> ca.SX:
+        return ca.vertcat(*self._vars)
+
+    @property
+    def g(self) -> ca.SX:
+        return ca.vertcat(*self._cons) if self._cons else ca.SX(0, 1)
+
+    @property
+    def n_variables(self) -> int:
+        return self._nx
+
+    @property
+    def n_constraints(self) -> int:
+        return self._ng
+
+    def bounds(self) -> dict[str, np.ndarray]:
+        cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
+        return {"x0": cat(self._x0), "lbx": cat(self._lbx), "ubx": cat(self._ubx), "lbg": cat(self._lbg), "ubg": cat(self._ubg)}
+
+    def value(self, z: np.ndarray, name: str) -> np.ndarray:
+        """The named variable block of a primal vector (flat, column-major)."""
+        block = self.variable_blocks[name]
+        return np.asarray(z, dtype=float)[block.start : block.start + block.size]
+
+    def constraint_values(self, g: np.ndarray, name: str) -> np.ndarray:
+        block = self.constraint_blocks[name]
+        return np.asarray(g, dtype=float)[block.start : block.start + block.size]
+
+
+def _fill(value, rows: int, cols: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 1 and arr.shape[0] == rows and cols > 1:
+        arr = np.repeat(arr[:, None], cols, axis=1)
+    return np.broadcast_to(arr, (rows, cols)).reshape(-1, order="F").copy()
+
+
+@dataclass
+class SolverOutput:
+    """What an NLP solver plugin returns; failures are values, not exceptions."""
+
+    x: np.ndarray
+    objective: float
+    g: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    wall_time_s: float
+    reason: str = ""
+    stats: dict = field(default_factory=dict)

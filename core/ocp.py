@@ -1,0 +1,66 @@
+"""A transcribed optimal control problem: the NLP plus the handles formulations need."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from .nlp import NLP
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .interfaces import Robot
+    from .scene import Scene
+
+
+@dataclass
+class OCP:
+    nlp: NLP
+    robot: "Robot"
+    scene: "Scene"
+    N: int
+    states: ca.SX  # (nx, N + 1) decision variables, one column per sample
+    controls: ca.SX  # (nu, N)
+    horizon: float
+    state_block: str = "X"
+    control_block: str = "U"
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_samples(self) -> int:
+        return self.N + 1
+
+    def state_values(self, z: np.ndarray) -> np.ndarray:
+        return self.nlp.value(z, self.state_block).reshape(self.robot.nx, self.n_samples, order="F")
+
+    def control_values(self, z: np.ndarray) -> np.ndarray:
+        return self.nlp.value(z, self.control_block).reshape(self.robot.nu, self.N, order="F")
+
+    @cached_property
+    def vertex_function(self) -> ca.Function:
+        """x -> robot vertex positions, flattened row-major from (n_vertices, d)."""
+        x = ca.SX.sym("x", self.robot.nx)
+        v = self.robot.vertices(x)
+        return ca.Function("robot_vertices", [x], [ca.vec(v.T)])
+
+    def _vertex_map(self, n: int) -> ca.Function:
+        maps = self.__dict__.setdefault("_vertex_maps", {})
+        if n not in maps:
+            maps[n] = self.vertex_function.map(n)
+        return maps[n]
+
+    def symbolic_vertices(self, k: int) -> ca.SX:
+        """(n_vertices, d) SX positions of the robot vertices at sample ``k``."""
+        flat = self.vertex_function(self.states[:, k])
+        layout = self.robot.primitive_layout()
+        n_vert = layout.n * layout.vertices.shape[-2]
+        return ca.reshape(flat, layout.dim, n_vert).T
+
+    def sample_vertices(self, states: np.ndarray) -> np.ndarray:
+        """Numeric robot vertices at every sample: (K, Nr, v, d) from states (nx, K)."""
+        layout = self.robot.primitive_layout()
+        flat = np.asarray(self._vertex_map(states.shape[1])(states)).T  # (K, n_vertices * d)
+        return flat.reshape(states.shape[1], layout.n, layout.vertices.shape[-2], layout.dim)

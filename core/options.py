@@ -1,0 +1,175 @@
+"""Typed option schemas for plugins and config sections.
+
+A plugin declares ``options = {"tau": Option(1000.0, "float", "...", positive)}``;
+:func:`resolve_options` fills defaults, rejects unknown keys and checks types and
+ranges, raising :class:`~sephyr.errors.ConfigError` with the key path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+from .errors import ConfigError
+
+REQUIRED = object()
+"""Marker default: the option has no default and must be given."""
+
+_TYPE_NAMES = {
+    "float": "a number",
+    "int": "an integer",
+    "bool": "true or false",
+    "str": "a string",
+    "vector": "a list of numbers",
+    "table": "a table (dict)",
+    "list": "a list",
+    "any": "any value",
+}
+
+
+@dataclass(frozen=True)
+class Option:
+    """One documented option of a plugin or config section."""
+
+    default: Any = REQUIRED
+    type: str = "float"
+    doc: str = ""
+    check: Callable[[Any], str | None] | None = None
+    choices: tuple | None = None
+    length: int | None = None  # for vectors
+    allow_inf: bool = False  # for floats where inf means "no bound"
+
+    @property
+    def required(self) -> bool:
+        return self.default is REQUIRED
+
+    def describe_type(self) -> str:
+        text = _TYPE_NAMES.get(self.type, self.type)
+        if self.type == "vector" and self.length:
+            text = f"a list of {self.length} numbers"
+        if self.choices:
+            text = "one of " + ", ".join(repr(c) for c in self.choices)
+        return text
+
+
+# A check returns None when the value is fine, else the accepted range in words.
+def positive(value: float) -> str | None:
+    return None if value > 0 else "a number > 0"
+
+
+def non_negative(value: float) -> str | None:
+    return None if value >= 0 else "a number >= 0"
+
+
+def at_least(bound: float) -> Callable[[Any], str | None]:
+    def check(value: float) -> str | None:
+        return None if value >= bound else f"a number >= {bound}"
+
+    return check
+
+
+def in_range(lo: float, hi: float) -> Callable[[Any], str | None]:
+    def check(value: float) -> str | None:
+        return None if lo <= value <= hi else f"a number in [{lo}, {hi}]"
+
+    return check
+
+
+def _finite(value: float) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def coerce(option: Option, value: Any, key: str) -> Any:
+    """Check ``value`` against ``option``; return the normalised value."""
+    kind = option.type
+    bad = ConfigError(key, f"got {value!r} ({type(value).__name__})", accepted=option.describe_type())
+    if kind == "float":
+        if option.allow_inf and (value == "inf" or (isinstance(value, float) and value == math.inf)):
+            return math.inf  # "inf" is how results write it back (JSON has no infinity)
+        if not _finite(value):
+            if isinstance(value, float):
+                raise ConfigError(key, f"got {value!r}, which is not finite", accepted="a finite number")
+            raise bad
+        value = float(value)
+    elif kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            else:
+                raise bad
+    elif kind == "bool":
+        if not isinstance(value, bool):
+            raise bad
+    elif kind == "str":
+        if not isinstance(value, str):
+            raise bad
+    elif kind == "vector":
+        if not isinstance(value, (list, tuple)) or not all(_finite(v) for v in value):
+            if isinstance(value, (list, tuple)) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                raise ConfigError(key, f"got {list(value)!r}, which has a non-finite entry", accepted="finite numbers")
+            raise bad
+        if option.length is not None and len(value) != option.length:
+            raise ConfigError(key, f"got {len(value)} numbers", accepted=option.describe_type())
+        value = [float(v) for v in value]
+    elif kind == "table":
+        if not isinstance(value, Mapping):
+            raise bad
+        value = dict(value)
+    elif kind == "list":
+        if not isinstance(value, (list, tuple)):
+            raise bad
+        value = list(value)
+    if option.choices is not None and value not in option.choices:
+        raise ConfigError(key, f"got {value!r}", accepted=option.describe_type())
+    if option.check is not None:
+        accepted = option.check(value)
+        if accepted:
+            raise ConfigError(key, f"got {value!r}, which is out of range", accepted=accepted)
+    return value
+
+
+def resolve_options(schema: Mapping[str, Option], given: Mapping[str, Any], path: str) -> dict[str, Any]:
+    """Validate ``given`` against ``schema``; return a dict with every key filled."""
+    if not isinstance(given, Mapping):
+        raise ConfigError(path, f"got {given!r}", accepted="a table")
+    unknown = sorted(set(given) - set(schema))
+    if unknown:
+        accepted = ", ".join(sorted(schema)) or "no options"
+        raise ConfigError(f"{path}.{unknown[0]}", "unknown key", accepted=accepted)
+    resolved: dict[str, Any] = {}
+    for name, option in schema.items():
+        key = f"{path}.{name}"
+        if name in given:
+            resolved[name] = coerce(option, given[name], key)
+        elif option.required:
+            raise ConfigError(key, "missing required key", accepted=option.describe_type())
+        else:
+            resolved[name] = _copy_default(option.default)
+    return resolved
+
+
+def _copy_default(value: Any) -> Any:
+    if isinstance(value, list):
+        return list(value)
+    if isinstance(value, dict):
+        return dict(value)
+    return value
+
+
+@dataclass
+class OptionDoc:
+    """Documentation row for one option (used by ``docs`` and the docs test)."""
+
+    key: str
+    type: str
+    default: Any
+    doc: str
+    extra: dict = field(default_factory=dict)
+
+
+def document(schema: Mapping[str, Option], prefix: str) -> list[OptionDoc]:
+    return [
+        OptionDoc(f"{prefix}.{name}", opt.describe_type(), "required" if opt.required else opt.default, opt.doc)
+        for name, opt in schema.items()
+    ]

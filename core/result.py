@@ -1,0 +1,82 @@
+"""The result of one solve: everything a study row or a user needs, JSON-ready."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class Result:
+    success: bool  # solver converged AND the trajectory is collision-free by exact geometry
+    status: str  # the NLP solver's own status
+    reason: str  # short explanation when not successful
+    iterations: int
+    wall_time_s: float  # the solve call only (updates included), not the construction
+    wall_per_iter_s: float
+    build_time_s: float  # NLP construction, reported separately
+    objective: float
+    n_ls: int
+    n_qp: int
+    t_ls_s: float
+    t_qp_s: float
+    min_clearance: float  # smallest exact signed distance robot/obstacle over all samples
+    collision_free: bool
+    n_qp_fallback: int
+    trajectory: list  # states, one row per sample
+    controls: list  # one row per interval
+    times: list  # sample times
+    scene: dict
+    config: dict
+    hyperplanes: dict = field(default_factory=dict)  # engine statistics
+    solver_stats: dict = field(default_factory=dict)
+    worst_pair: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return _json_safe(asdict(self))
+
+    def to_json(self, **kwargs) -> str:
+        return json.dumps(self.to_dict(), **kwargs)
+
+    def write(self, path: str | Path) -> None:
+        """Write atomically (temp file, then rename) so a crash never leaves half a file."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(self.to_json(indent=2))
+        os.replace(tmp, path)
+
+    def summary(self) -> str:
+        verdict = "success" if self.success else "FAILED"
+        lines = [
+            f"{verdict}: status {self.status}" + (f" ({self.reason})" if self.reason else ""),
+            f"  iterations {self.iterations}, wall {self.wall_time_s * 1e3:.2f} ms ({self.wall_per_iter_s * 1e3:.3f} ms/iter), build {self.build_time_s * 1e3:.0f} ms",
+            f"  objective {self.objective:.6g}",
+            f"  hyperplanes: {self.n_ls} LS-SVM ({self.t_ls_s * 1e3:.3f} ms), {self.n_qp} QP-SVM ({self.t_qp_s * 1e3:.3f} ms), {self.n_qp_fallback} QP fallbacks",
+            f"  min clearance {self.min_clearance:.4g} m (exact geometry) -> {'collision-free' if self.collision_free else 'IN COLLISION'}",
+        ]
+        return "\n".join(lines)
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_safe(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        return value if math.isfinite(value) else ("inf" if value > 0 else "-inf" if value < 0 else "nan")
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value

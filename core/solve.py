@@ -1,0 +1,164 @@
+"""From a config to a certified result: build the plugins, transcribe, solve, check."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from .config import Config, load_config
+from .errors import ConfigError, SephyrError
+from .hyperplanes import Filters, HyperplaneEngine
+from .interfaces import BroadPhaseBackend, Formulation, HyperplaneBackend, NLPSolver, Plugin, Robot, Scenario, Transcription
+from .manager import PluginManager
+from .result import Result
+from .scene import Scene
+
+
+@dataclass
+class Pipeline:
+    """Every configured plugin, instantiated."""
+
+    config: Config
+    robot: Robot
+    scenario: Scenario
+    transcription: Transcription
+    formulation: Formulation
+    in_collision: HyperplaneBackend
+    collision_free: HyperplaneBackend
+    broad_phase: BroadPhaseBackend
+    solver: NLPSolver
+    filters: Filters
+
+
+def instantiate(plugins: PluginManager, kind: str, section: str, table: Mapping[str, Any], selector: str) -> Plugin:
+    cls = plugins.get(kind, table[selector], key=f"{section}.{selector}")
+    options = {k: v for k, v in table.items() if k != selector}
+    try:
+        return cls(**options)
+    except ConfigError as exc:
+        if exc.key == section or exc.key.startswith(section.split(".")[0] + ".") or exc.key.startswith(section.split(".")[0] + "["):
+            raise
+        # plugins name their own option; the full key path is added here
+        raise ConfigError(f"{section}.{exc.key}", exc.problem, accepted=exc.accepted) from None
+
+
+def build(config: Config | Mapping | str, plugins: PluginManager | None = None) -> Pipeline:
+    plugins = plugins or PluginManager()
+    cfg = load_config(config, plugins=plugins)
+    d = cfg.data
+    make = lambda kind, section, selector="name": instantiate(plugins, kind, section, _section(d, section), selector)  # noqa: E731
+    return Pipeline(
+        config=cfg,
+        robot=make("robot", "robot"),
+        scenario=make("scenario", "scenario"),
+        transcription=make("transcription", "transcription"),
+        formulation=make("formulation", "formulation"),
+        in_collision=make("hyperplane", "hyperplanes.in_collision", "backend"),
+        collision_free=make("hyperplane", "hyperplanes.collision_free", "backend"),
+        broad_phase=make("broad_phase", "broad_phase", "backend"),
+        solver=make("nlp_solver", "solver"),
+        filters=Filters(**d["filters"]),
+    )
+
+
+def _section(data: dict, dotted: str) -> dict:
+    node = data
+    for part in dotted.split("."):
+        node = node[part]
+    return node
+
+
+def certify(ocp, states: np.ndarray, broad_phase: BroadPhaseBackend) -> tuple[np.ndarray, dict]:
+    """Exact signed distances (K, Nr, No) of the robot's shapes along the trajectory.
+
+    Independent of the hyperplanes: only the states and the geometry enter.
+    """
+    scene = ocp.scene
+    layout = ocp.robot.primitive_layout()
+    if scene.obstacle_primitives.n == 0:
+        return np.full((states.shape[1], layout.n, 0), np.inf), {}
+    dist = broad_phase.distances(layout.with_vertices(ocp.sample_vertices(states)), scene.obstacle_primitives)
+    k, j, l = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    worst = {"sample": int(k), "robot_primitive": int(j), "obstacle": int(l), "distance": float(dist[k, j, l])}
+    return dist, worst
+
+
+def check_endpoints(ocp, broad_phase: BroadPhaseBackend, tolerance: float) -> None:
+    """Start or goal inside an obstacle is bad input, not a solver failure."""
+    z0 = ocp.nlp.bounds()["x0"]
+    states = ocp.state_values(z0)
+    dist, _ = certify(ocp, states[:, [0, -1]], broad_phase)
+    for key, row in (("scenario.start", dist[0]), ("scenario.goal", dist[-1])):
+        if row.size and row.min() < -tolerance:
+            j, l = np.unravel_index(int(np.argmin(row)), row.shape)
+            raise ConfigError(
+                key,
+                f"the robot there overlaps obstacle {l} (signed distance {row[j, l]:.4g} m)",
+                accepted="a start and goal where the robot is collision-free",
+            )
+
+
+def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = None) -> Result:
+    """Solve one planning problem; invalid input raises ConfigError, solver trouble is a result."""
+    t_build = time.perf_counter()
+    pipe = build(config, plugins)
+    robot = pipe.robot
+    scene: Scene = pipe.scenario.build(robot)
+    robot.check_scene(scene)
+    ocp = pipe.transcription.transcribe(robot, scene)
+    tolerance = pipe.config["certify"]["tolerance"]
+    check_endpoints(ocp, pipe.broad_phase, tolerance)
+    engine = HyperplaneEngine(
+        robot.primitive_layout(),
+        scene.obstacle_primitives,
+        ocp.n_samples,
+        pipe.in_collision,
+        pipe.collision_free,
+        pipe.broad_phase,
+        pipe.filters,
+    )
+    pipe.formulation.apply(ocp, engine)
+    build_time = time.perf_counter() - t_build
+    out = pipe.solver.solve(ocp.nlp)
+    states = ocp.state_values(out.x)
+    controls = ocp.control_values(out.x)
+    dist, worst = certify(ocp, states, pipe.broad_phase)
+    min_clearance = float(dist.min()) if dist.size else float("inf")
+    collision_free = bool(min_clearance >= -tolerance)
+    success = out.success and collision_free
+    reason = out.reason
+    status = out.status
+    if out.success and not collision_free:
+        reason = f"solver converged but the trajectory collides (min clearance {min_clearance:.3g} m at sample {worst['sample']})"
+    s = engine.stats
+    return Result(
+        success=bool(success),
+        status=status,
+        reason=reason,
+        iterations=out.iterations,
+        wall_time_s=out.wall_time_s,
+        wall_per_iter_s=out.wall_time_s / max(out.iterations, 1),
+        build_time_s=build_time,
+        objective=out.objective,
+        n_ls=s.n_ls,
+        n_qp=s.n_qp,
+        t_ls_s=s.t_ls_s,
+        t_qp_s=s.t_qp_s,
+        min_clearance=min_clearance,
+        collision_free=collision_free,
+        n_qp_fallback=s.n_qp_fallback,
+        trajectory=states.T.tolist(),
+        controls=controls.T.tolist(),
+        times=np.linspace(0.0, ocp.horizon, ocp.n_samples).tolist(),
+        scene=scene.to_dict(),
+        config=pipe.config.to_dict(),
+        hyperplanes=s.summary(),
+        solver_stats=out.stats,
+        worst_pair=worst,
+    )
+
+
+__all__ = ["Pipeline", "SephyrError", "build", "certify", "solve"]

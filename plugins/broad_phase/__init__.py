@@ -1,0 +1,1 @@
+"""Broad-phase backends: exact distances between primitives."""

@@ -1,0 +1,1 @@
+"""Formulations: how collision avoidance enters the NLP."""

@@ -1,0 +1,1 @@
+"""Hyperplane backends: classifiers that separate robot and obstacle vertices."""

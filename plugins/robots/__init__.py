@@ -1,0 +1,1 @@
+"""Robots: dynamics, cost and collision primitives."""

@@ -1,0 +1,1 @@
+"""Scenarios: start, goal and obstacles."""

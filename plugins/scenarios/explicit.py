@@ -1,0 +1,40 @@
+"""Start, goal and obstacles written out in the config."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sephyr.errors import ConfigError
+from sephyr.hookspecs import hookimpl
+from sephyr.interfaces import Robot, Scenario
+from sephyr.options import Option
+from sephyr.scene import Scene
+from sephyr.shapes import shape_from_config
+
+
+class ExplicitScenario(Scenario):
+    name = "explicit"
+    summary = "start, goal and a list of obstacle shapes given in the TOML"
+    options = {
+        "start": Option(type="vector", doc="start of the robot (for holonomic2d: [x, y])"),
+        "goal": Option(type="vector", doc="goal of the robot (for holonomic2d: [x, y])"),
+        "obstacles": Option([], "list", "obstacle tables: {shape = 'box'|'circle'|'polygon'|'capsule'|'sphere'|'polytope', ...}"),
+    }
+
+    def __init__(self, start, goal, obstacles=()):
+        super().__init__(start=start, goal=goal, obstacles=list(obstacles))
+        self.start = np.asarray(start, dtype=float)
+        self.goal = np.asarray(goal, dtype=float)
+        self.shapes = [shape_from_config(t, f"scenario.obstacles[{i}]") for i, t in enumerate(obstacles)]
+        dims = {s.dim for s in self.shapes}
+        if len(dims) > 1:
+            raise ConfigError("scenario.obstacles", f"mixes {sorted(dims)}-dimensional shapes", accepted="shapes of one dimension")
+
+    def build(self, robot: Robot) -> Scene:
+        dim = self.shapes[0].dim if self.shapes else robot.dim
+        return Scene(self.start, self.goal, list(self.shapes), dim)
+
+
+@hookimpl
+def sephyr_register_scenarios(register):
+    register.add(ExplicitScenario)

@@ -1,0 +1,82 @@
+"""The paper's 2D benchmark environments (Section VI-A).
+
+``obstacles`` axis-aligned rectangles with side lengths uniform in
+[size_min, size_max], fully inside the square workspace, seeded.  Ten
+start/goal pairs per environment: start at fraction ``pair/9`` along the path
+(0,0)→(0,W)→(W,W), goal = (W,W) − start, so the pairs cross the map in every
+direction.  The environment depends on (seed, obstacles) only and keeps all
+twenty start/goal points clear of the robot, so every pair is solvable at
+its end points.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sephyr.errors import ConfigError
+from sephyr.hookspecs import hookimpl
+from sephyr.interfaces import Robot, Scenario
+from sephyr.options import Option, at_least, in_range, non_negative, positive
+from sephyr.scene import Scene
+from sephyr.shapes import Box, Circle, Primitives
+from sephyr.shapes.distance import pairwise
+
+N_PAIRS = 10
+
+
+def start_goal(pair: int, size: float) -> tuple[np.ndarray, np.ndarray]:
+    s = 2.0 * size * pair / (N_PAIRS - 1)
+    start = np.array([0.0, s]) if s <= size else np.array([s - size, size])
+    return start, np.array([size, size]) - start
+
+
+class RandomRectangles(Scenario):
+    name = "random_rectangles"
+    summary = "the paper's random 2D environments: m rectangles, 10 start/goal pairs, seeded"
+    options = {
+        "obstacles": Option(4, "int", "number of rectangles m", non_negative),
+        "seed": Option(0, "int", "environment seed (same seed and m: same rectangles)", non_negative),
+        "pair": Option(0, "int", "start/goal pair 0..9", in_range(0, N_PAIRS - 1)),
+        "size_min": Option(0.3, "float", "smallest side length", positive),
+        "size_max": Option(0.8, "float", "largest side length", positive),
+        "workspace": Option(10.0, "float", "side of the square workspace [0, W]²", positive),
+        "margin": Option(0.05, "float", "extra clearance kept around every start/goal point", non_negative),
+        "max_tries": Option(100000, "int", "rejection-sampling budget", at_least(1)),
+    }
+
+    def __init__(self, obstacles=4, seed=0, pair=0, size_min=0.3, size_max=0.8, workspace=10.0, margin=0.05, max_tries=100000):
+        super().__init__(obstacles=obstacles, seed=seed, pair=pair, size_min=size_min, size_max=size_max, workspace=workspace, margin=margin, max_tries=max_tries)
+        if size_max < size_min:
+            raise ConfigError("size_max", f"got {size_max} < size_min = {size_min}", accepted="size_max >= size_min")
+        if size_max >= workspace:
+            raise ConfigError("size_max", f"got {size_max} >= workspace = {workspace}", accepted="sides smaller than the workspace")
+        self.m, self.seed, self.pair = obstacles, seed, pair
+        self.size_min, self.size_max, self.size = size_min, size_max, workspace
+        self.margin, self.max_tries = margin, max_tries
+
+    def rectangles(self, clearance: float) -> list[Box]:
+        rng = np.random.default_rng(self.seed)
+        points = np.array([p for i in range(N_PAIRS) for p in start_goal(i, self.size)])
+        keep_out = Primitives.from_shapes([Circle(p, clearance + self.margin) for p in points])
+        boxes: list[Box] = []
+        tries = 0
+        while len(boxes) < self.m:
+            tries += 1
+            if tries > self.max_tries:
+                raise ConfigError("scenario.obstacles", f"could not place {self.m} rectangles clear of the start/goal points in {self.max_tries} tries", accepted="fewer or smaller obstacles")
+            side = rng.uniform(self.size_min, self.size_max, size=2)
+            centre = rng.uniform(side / 2, self.size - side / 2)
+            box = Box(centre, side)
+            if pairwise(keep_out, Primitives.from_shapes([box])).min() > 0:
+                boxes.append(box)
+        return boxes
+
+    def build(self, robot: Robot) -> Scene:
+        start, goal = start_goal(self.pair, self.size)
+        info = {"seed": self.seed, "pair": self.pair, "n_obstacles": self.m}
+        return Scene(start, goal, self.rectangles(robot.clearance_radius()), 2, info)
+
+
+@hookimpl
+def sephyr_register_scenarios(register):
+    register.add(RandomRectangles)

@@ -1,0 +1,115 @@
+"""Ipopt through CasADi's ``nlpsol`` (MUMPS by default)."""
+
+from __future__ import annotations
+
+import ctypes.util
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from sephyr.casadi_bridge import IterationCallback, casadi_problem
+from sephyr.errors import ConfigError
+from sephyr.hookspecs import hookimpl
+from sephyr.interfaces import NLPSolver
+from sephyr.nlp import NLP, SolverOutput
+from sephyr.options import Option
+
+HSL_SOLVERS = {"ma27", "ma57", "ma77", "ma86", "ma97"}
+HSL_LIBRARIES = ("hsl", "coinhsl")
+
+
+def hsl_available() -> bool:
+    return any(ctypes.util.find_library(name) for name in HSL_LIBRARIES)
+
+
+class Ipopt(NLPSolver):
+    name = "ipopt"
+    summary = "Ipopt interior point (CasADi nlpsol); MUMPS linear solver unless told otherwise"
+    options = {
+        "options": Option({}, "table", "Ipopt options passed through (e.g. max_iter, tol, linear_solver)"),
+        "print_level": Option(0, "int", "Ipopt print_level (0 silent .. 12)"),
+    }
+
+    def __init__(self, options: dict | None = None, print_level: int = 0):
+        options = dict(options or {})
+        super().__init__(options=options, print_level=print_level)
+        linear = options.get("linear_solver", "mumps")
+        if isinstance(linear, str) and linear.lower() in HSL_SOLVERS and not hsl_available():
+            raise ConfigError(
+                "options.linear_solver",
+                f"{linear!r} needs the HSL library (libhsl.so / libcoinhsl.so), which is not installed",
+                accepted="'mumps' (the default, bundled with CasADi), or install HSL and put it on LD_LIBRARY_PATH",
+            )
+        for key, value in options.items():
+            if not isinstance(value, (int, float, str)) or isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"options.{key}", f"got {value!r}", accepted="a finite number or a string (an Ipopt option value)")
+        self.ipopt_options = {"print_level": print_level, "sb": "yes", **options}
+
+    def solve(self, nlp: NLP) -> SolverOutput:
+        problem, keep_alive = casadi_problem(nlp)
+        bounds = nlp.bounds()
+        opts: dict = {"ipopt": self.ipopt_options, "print_time": False, "error_on_fail": False}
+        iteration = None
+        if nlp.iteration_hooks:
+            iteration = IterationCallback(nlp.n_variables, nlp.n_constraints, 0, nlp.iteration_hooks)
+            opts["iteration_callback"] = iteration
+        try:
+            solver = ca.nlpsol("sephyr_ipopt", "ipopt", problem, opts)
+        except RuntimeError as exc:
+            raise ConfigError("solver.options", f"Ipopt rejected the set-up: {_first_line(exc)}", accepted="valid Ipopt options") from None
+        t0 = time.perf_counter()
+        try:
+            res = solver(x0=bounds["x0"], lbx=bounds["lbx"], ubx=bounds["ubx"], lbg=bounds["lbg"], ubg=bounds["ubg"])
+        except RuntimeError as exc:  # evaluation errors: a result, not a crash
+            elapsed = time.perf_counter() - t0
+            return SolverOutput(bounds["x0"], math.nan, np.full(nlp.n_constraints, np.nan), False, "exception", 0, elapsed, _first_line(exc))
+        elapsed = time.perf_counter() - t0
+        del keep_alive
+        stats = solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        reason = ""
+        if iteration is not None and iteration.error is not None:
+            status = "iteration_hook_failed"
+            reason = f"{type(iteration.error).__name__}: {iteration.error}"
+        elif not stats.get("success", False):
+            reason = _REASONS.get(status, status.replace("_", " ").lower())
+        return SolverOutput(
+            x=np.asarray(res["x"], dtype=float).reshape(-1),
+            objective=float(res["f"]),
+            g=np.asarray(res["g"], dtype=float).reshape(-1),
+            success=bool(stats.get("success", False)) and (iteration is None or iteration.error is None),
+            status=status,
+            iterations=int(stats.get("iter_count", 0)),
+            wall_time_s=elapsed,
+            reason=reason,
+            stats={"t_wall_nlp_f": _t(stats, "nlp_f"), "t_wall_nlp_g": _t(stats, "nlp_g"), "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"), "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"), "t_wall_callback": _t(stats, "callback_fun")},
+        )
+
+
+_REASONS = {
+    "Infeasible_Problem_Detected": "Ipopt converged to a point of local infeasibility",
+    "Restoration_Failed": "the restoration phase failed (often: constraints changed under the solver)",
+    "Maximum_Iterations_Exceeded": "hit max_iter before convergence",
+    "Error_In_Step_Computation": "the step computation failed (singular or ill-conditioned KKT system)",
+    "Invalid_Number_Detected": "NaN or Inf in a function evaluation",
+    "User_Requested_Stop": "stopped by an iteration hook",
+    "Maximum_CpuTime_Exceeded": "hit max_cpu_time",
+    "Maximum_WallTime_Exceeded": "hit max_wall_time",
+    "Solved_To_Acceptable_Level": "converged to the acceptable tolerance only",
+}
+
+
+def _t(stats: dict, name: str) -> float:
+    return float(stats.get(f"t_wall_{name}", 0.0) or 0.0)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[-1] if text else type(exc).__name__
+
+
+@hookimpl
+def sephyr_register_nlp_solvers(register):
+    register.add(Ipopt)

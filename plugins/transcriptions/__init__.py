@@ -1,0 +1,1 @@
+"""Transcriptions: from the continuous OCP to an NLP."""

@@ -1,0 +1,69 @@
+"""Multiple shooting with a fixed horizon and an explicit Runge-Kutta integrator."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from sephyr.hookspecs import hookimpl
+from sephyr.interfaces import Robot, Transcription
+from sephyr.nlp import NLP
+from sephyr.ocp import OCP
+from sephyr.options import Option, at_least, positive
+from sephyr.scene import Scene
+
+
+def integrator_step(robot: Robot, method: str, steps: int) -> ca.Function:
+    """F(x, u, dt) -> x after ``dt`` with ``steps`` sub-steps of ``method``."""
+    x = ca.SX.sym("x", robot.nx)
+    u = ca.SX.sym("u", robot.nu)
+    dt = ca.SX.sym("dt")
+    h = dt / steps
+    xk = x
+    for _ in range(steps):
+        if method == "rk4":
+            k1 = robot.dynamics(xk, u)
+            k2 = robot.dynamics(xk + h / 2 * k1, u)
+            k3 = robot.dynamics(xk + h / 2 * k2, u)
+            k4 = robot.dynamics(xk + h * k3, u)
+            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        else:  # euler
+            xk = xk + h * robot.dynamics(xk, u)
+    return ca.Function("F", [x, u, dt], [xk])
+
+
+class MultipleShooting(Transcription):
+    name = "multiple_shooting"
+    summary = "multiple shooting: states and controls at N intervals, RK4 (or Euler) continuity constraints"
+    options = {
+        "N": Option(30, "int", "number of control intervals (N + 1 samples)", at_least(1)),
+        "integrator": Option("rk4", "str", "integration scheme on each interval", choices=("rk4", "euler")),
+        "steps": Option(1, "int", "integrator sub-steps per interval", at_least(1)),
+        "horizon": Option(10.0, "float", "fixed horizon T in seconds", positive),
+    }
+
+    def __init__(self, N: int = 30, integrator: str = "rk4", steps: int = 1, horizon: float = 10.0):
+        super().__init__(N=N, integrator=integrator, steps=steps, horizon=horizon)
+        self.N, self.integrator, self.steps, self.horizon = N, integrator, steps, horizon
+
+    def transcribe(self, robot: Robot, scene: Scene) -> OCP:
+        N, T = self.N, self.horizon
+        nlp = NLP()
+        fractions = np.linspace(0.0, 1.0, N + 1)
+        x_guess = robot.initial_guess(scene, fractions)
+        u_guess = robot.initial_controls(x_guess, T / N)
+        xlb, xub = robot.state_bounds()
+        ulb, uub = robot.control_bounds()
+        X = nlp.variable("X", robot.nx, N + 1, lb=xlb, ub=xub, init=x_guess)
+        U = nlp.variable("U", robot.nu, N, lb=ulb, ub=uub, init=u_guess)
+        F = integrator_step(robot, self.integrator, self.steps).map(N)
+        nlp.constraint("dynamics", X[:, 1:] - F(X[:, :-1], U, T / N))
+        nlp.constraint("start", X[:, 0] - robot.initial_state(scene))
+        nlp.constraint("goal", robot.terminal_constraint(X[:, N], scene))
+        nlp.objective = sum(robot.stage_cost(X[:, k], U[:, k]) for k in range(N))
+        return OCP(nlp, robot, scene, N, X, U, T, info={"integrator": self.integrator})
+
+
+@hookimpl
+def sephyr_register_transcriptions(register):
+    register.add(MultipleShooting)

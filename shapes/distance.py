@@ -1,0 +1,252 @@
+"""Exact signed distances between sphere-swept convex primitives, vectorised.
+
+``signed_distance(a, b)`` works on broadcast batches of pairs.  Sign
+convention: > 0 separated (Euclidean distance), 0 touching, < 0 penetrating
+(minus the penetration depth, i.e. the shortest translation that separates).
+
+2D: any convex cores (point, segment, polygon, box).  Separation is decided by
+the separating-axis theorem over edge normals and edge directions of both
+cores (a superset of the candidate axes, so the minimum overlap is still the
+penetration depth); the distance of separated cores is the smallest
+vertex-to-edge distance.
+3D: point and segment cores against point, segment and box cores (exact; the
+segment-box distance minimises the convex piecewise-quadratic squared distance
+over its breakpoints).  General 3D polytopes need the ``coal`` backend.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sephyr.errors import GeometryError
+
+from .primitives import Primitives
+from .shapes import box_frame
+
+_TINY = 1e-300
+
+
+# numpy reductions over a short last axis (2-8 vertices) cost ~65 ns per row,
+# ten times the elementwise ufunc; these loop over that short axis instead.
+def _amax(x: np.ndarray) -> np.ndarray:
+    out = x[..., 0]
+    for i in range(1, x.shape[-1]):
+        out = np.maximum(out, x[..., i])
+    return out
+
+
+def _amin(x: np.ndarray) -> np.ndarray:
+    out = x[..., 0]
+    for i in range(1, x.shape[-1]):
+        out = np.minimum(out, x[..., i])
+    return out
+
+
+def _any(x: np.ndarray) -> np.ndarray:
+    out = x[..., 0]
+    for i in range(1, x.shape[-1]):
+        out = out | x[..., i]
+    return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = a[..., 0] * b[..., 0]
+    for i in range(1, a.shape[-1]):
+        out = out + a[..., i] * b[..., i]
+    return out
+
+
+def pairwise(robot: Primitives, obstacles: Primitives) -> np.ndarray:
+    """Signed distances ``(..., Nr, No)`` between posed robot primitives ``(..., Nr, v, d)`` and obstacles."""
+    if obstacles.n == 0 or robot.n == 0:
+        return np.zeros(robot.vertices.shape[:-2] + (obstacles.n,))
+    a = robot.vertices[..., :, None, :, :]  # (..., Nr, 1, va, d)
+    b = obstacles.vertices  # (No, vb, d) broadcasts as (..., 1, No, vb, d)
+    d = robot.dim
+    if d == 2 and a.shape[-2] == 1:  # every robot primitive is a circle: the common, fast case
+        polygon = np.array([c in ("polygon", "box") for c in obstacles.cores])
+        core = point_distance_2d(a[..., 0, :], b, polygon)
+    elif d == 2:
+        core = core_distance_2d(a, b)
+    else:
+        core = _pairwise_3d(robot, obstacles, a, b)
+    return core - robot.inflation[:, None] - obstacles.inflation[None, :]
+
+
+def point_distance_2d(p: np.ndarray, b: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Signed distance from points ``(..., 2)`` to convex hulls ``(..., v, 2)`` (CCW, padded).
+
+    Outside: the nearest edge distance.  Inside a polygon (``polygon`` True):
+    minus the distance to the nearest edge line, the exact penetration depth.
+    """
+    eb = np.roll(b, -1, axis=-2) - b
+    rel = p[..., None, :] - b
+    ex, ey = eb[..., 0], eb[..., 1]
+    rx, ry = rel[..., 0], rel[..., 1]
+    ee = ex * ex + ey * ey
+    t = np.clip((rx * ex + ry * ey) / np.maximum(ee, _TINY), 0.0, 1.0)
+    dx, dy = rx - t * ex, ry - t * ey
+    dist = np.sqrt(_amin(dx * dx + dy * dy))
+    length = np.sqrt(ee)
+    valid = length > 1e-12
+    # outward normal of a CCW edge is (ey, -ex)
+    side = np.where(valid, (rx * ey - ry * ex) / np.where(valid, length, 1.0), -np.inf)
+    inside_depth = _amax(side)
+    inside = polygon & (inside_depth <= 0)
+    return np.where(inside, inside_depth, dist)
+
+
+def core_distance_2d(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Signed distance between the convex hulls of 2D vertex sets (counter-clockwise, padded).
+
+    Written with explicit x/y components: for the small per-pair arrays here,
+    elementwise arithmetic is several times faster than broadcast einsum.
+    """
+    a, b = _broadcast_sets(a, b)
+    ea = np.roll(a, -1, axis=-2) - a
+    eb = np.roll(b, -1, axis=-2) - b
+    edges = np.concatenate([ea, eb], axis=-2)
+    ex, ey = edges[..., 0], edges[..., 1]
+    ux = np.concatenate([ey, ex], axis=-1)  # edge normals, then edge directions
+    uy = np.concatenate([-ex, ey], axis=-1)
+    length = np.hypot(ux, uy)
+    valid = length > 1e-12 * (1.0 + np.maximum(np.abs(ux), np.abs(uy)))
+    safe = np.where(valid, length, 1.0)
+    ux, uy = ux / safe, uy / safe
+    pa = a[..., None, :, 0] * ux[..., :, None] + a[..., None, :, 1] * uy[..., :, None]
+    pb = b[..., None, :, 0] * ux[..., :, None] + b[..., None, :, 1] * uy[..., :, None]
+    overlap = np.minimum(_amax(pa) - _amin(pb), _amax(pb) - _amin(pa))
+    overlap = np.where(valid, overlap, np.inf)
+    depth = _amin(overlap)
+    gap_axis = _any(overlap < 0)
+    dist = np.minimum(_vertex_edge(a, b, eb), _vertex_edge(b, a, ea))
+    no_axis = ~_any(valid)  # two points
+    separated = gap_axis | (no_axis & (dist > 0))
+    depth = np.where(no_axis, 0.0, depth)
+    return np.where(separated, dist, -depth)
+
+
+def _broadcast_sets(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lead = np.broadcast_shapes(a.shape[:-2], b.shape[:-2])
+    return np.broadcast_to(a, lead + a.shape[-2:]), np.broadcast_to(b, lead + b.shape[-2:])
+
+
+def _vertex_edge(points: np.ndarray, starts: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """min over points and edges of the point-segment distance (2D or 3D)."""
+    rel = points[..., :, None, :] - starts[..., None, :, :]
+    e = edges[..., None, :, :]
+    t = np.clip(_dot(rel, e) / np.maximum(_dot(e, e), _TINY), 0.0, 1.0)
+    diff = rel - t[..., None] * e
+    sq = _dot(diff, diff)
+    return np.sqrt(_amin(sq.reshape(sq.shape[:-2] + (-1,))))
+
+
+# -- 3D -------------------------------------------------------------------------
+_SWEPT = ("point", "segment")
+
+
+def _pairwise_3d(robot: Primitives, obstacles: Primitives, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    bad = [c for c in robot.cores if c not in _SWEPT]
+    if bad:
+        raise GeometryError("broad_phase.backend", f"the analytic backend handles 3D robot primitives as spheres and capsules, got {bad[0]!r}", accepted="spheres/capsules on the robot, or backend 'coal'")
+    lead = a.shape[:-3] + (obstacles.n,)
+    out = np.empty(lead)
+    # robot cores as segments (a point is a segment of length 0)
+    seg0 = a[..., 0, :]
+    seg1 = _segment_end(a, robot)
+    for core in set(obstacles.cores):
+        idx = np.array([i for i, c in enumerate(obstacles.cores) if c == core])
+        ob = b[idx]
+        if core in _SWEPT:
+            q0 = ob[:, 0, :]
+            q1 = ob[:, 1, :] if ob.shape[1] > 1 else q0
+            out[..., idx] = segment_segment_distance(seg0, seg1, q0, q1)
+        elif core == "box":
+            center, axes, half = box_frame(ob[:, :8, :])
+            out[..., idx] = segment_box_distance(seg0, seg1, center, axes, half)
+        else:
+            raise GeometryError("broad_phase.backend", f"the analytic backend has no exact 3D distance for {core!r} obstacles", accepted="spheres, capsules and boxes, or backend 'coal' for polytopes")
+    return out
+
+
+def _segment_end(a: np.ndarray, robot: Primitives) -> np.ndarray:
+    if a.shape[-2] == 1:
+        return a[..., 0, :]
+    seg = np.array([c == "segment" for c in robot.cores])[:, None, None]
+    return np.where(seg, a[..., 1, :], a[..., 0, :])
+
+
+def segment_segment_distance(p0, p1, q0, q1) -> np.ndarray:
+    """Distance between segments [p0, p1] and [q0, q1] (broadcast), exact (Ericson 5.1.9)."""
+    p0, p1, q0, q1 = np.broadcast_arrays(p0, p1, q0, q1)
+    d1 = p1 - p0
+    d2 = q1 - q0
+    r = p0 - q0
+    a = np.einsum("...d,...d->...", d1, d1)
+    e = np.einsum("...d,...d->...", d2, d2)
+    f = np.einsum("...d,...d->...", d2, r)
+    c = np.einsum("...d,...d->...", d1, r)
+    b = np.einsum("...d,...d->...", d1, d2)
+    denom = a * e - b * b
+    eps = 1e-14
+    s = np.where(denom > eps * np.maximum(a * e, _TINY), np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0, 1), 0.0)
+    t = np.where(e > eps, (b * s + f) / np.where(e > eps, e, 1.0), 0.0)
+    # t outside [0, 1]: clamp and recompute s
+    s = np.where(t < 0, np.clip(-c / np.where(a > eps, a, 1.0), 0, 1), s)
+    s = np.where(t > 1, np.clip((b - c) / np.where(a > eps, a, 1.0), 0, 1), s)
+    s = np.where(a > eps, s, 0.0)
+    t = np.clip(t, 0, 1)
+    diff = (p0 + s[..., None] * d1) - (q0 + t[..., None] * d2)
+    return np.sqrt(np.einsum("...d,...d->...", diff, diff))
+
+
+def segment_box_distance(p0, p1, center, axes, half) -> np.ndarray:
+    """Signed distance from segment [p0, p1] to boxes (center, axes rows, half extents)."""
+    q0 = np.einsum("...kd,...d->...k", axes, p0 - center)
+    q1 = np.einsum("...kd,...d->...k", axes, p1 - center)
+    q0, q1, h = np.broadcast_arrays(q0, q1, half)
+    d = q1 - q0
+    dist = _segment_box_local(q0, d, h)
+    depth = _segment_box_depth(q0, q1, h)
+    return np.where(dist > 0, dist, -depth)
+
+
+def _excess(p: np.ndarray, h: np.ndarray) -> np.ndarray:
+    ex = np.maximum(np.abs(p) - h, 0.0)
+    return np.sqrt(np.einsum("...d,...d->...", ex, ex))
+
+
+def _segment_box_local(q0: np.ndarray, d: np.ndarray, h: np.ndarray) -> np.ndarray:
+    moving = np.abs(d) > 1e-15
+    safe = np.where(moving, d, 1.0)
+    bps = np.concatenate([(h - q0) / safe, (-h - q0) / safe], axis=-1)
+    bps = np.where(np.concatenate([moving, moving], axis=-1), bps, 0.0)
+    ts = np.sort(np.clip(np.concatenate([np.zeros(q0.shape[:-1] + (1,)), np.ones(q0.shape[:-1] + (1,)), bps], axis=-1), 0, 1), axis=-1)
+    lo, hi = ts[..., :-1], ts[..., 1:]
+    mid = 0.5 * (lo + hi)
+    pm = q0[..., None, :] + mid[..., None] * d[..., None, :]
+    active = np.abs(pm) > h[..., None, :]
+    sgn = np.sign(pm)
+    off = q0[..., None, :] - sgn * h[..., None, :]
+    dd = np.where(active, d[..., None, :], 0.0)
+    num = -np.einsum("...kd,...kd->...k", dd, off)
+    den = np.einsum("...kd,...kd->...k", dd, dd)
+    tstar = np.clip(np.where(den > 0, num / np.where(den > 0, den, 1.0), mid), lo, hi)
+    cand = np.concatenate([ts, tstar], axis=-1)
+    pts = q0[..., None, :] + cand[..., None] * d[..., None, :]
+    return _excess(pts, h[..., None, :]).min(-1)
+
+
+def _segment_box_depth(q0: np.ndarray, q1: np.ndarray, h: np.ndarray) -> np.ndarray:
+    d = q1 - q0
+    eye = np.broadcast_to(np.eye(3), q0.shape[:-1] + (3, 3))
+    crosses = np.cross(d[..., None, :], eye)
+    axes = np.concatenate([eye, crosses], axis=-2)
+    length = np.linalg.norm(axes, axis=-1)
+    valid = length > 1e-12
+    axes = axes / np.where(valid, length, 1.0)[..., None]
+    r = np.einsum("...kd,...d->...k", np.abs(axes), h)
+    s0 = np.einsum("...kd,...d->...k", axes, q0)
+    s1 = np.einsum("...kd,...d->...k", axes, q1)
+    overlap = np.minimum(np.maximum(s0, s1) + r, r - np.minimum(s0, s1))
+    return np.where(valid, overlap, np.inf).min(-1)

@@ -1,0 +1,64 @@
+"""Padded arrays of primitives: the batched form every kernel works on."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .shapes import Shape
+
+
+@dataclass(frozen=True)
+class Primitives:
+    """``n`` primitives with at most ``v`` vertices each, in ``d`` dimensions.
+
+    ``vertices`` is ``(..., n, v, d)`` (leading axes for samples); rows past a
+    primitive's own vertex count repeat its last vertex, so max/min reductions
+    and edge loops need no mask, while ``mask`` (n, v) marks the real ones for
+    the classifiers.
+    """
+
+    vertices: np.ndarray
+    mask: np.ndarray
+    inflation: np.ndarray
+    cores: tuple[str, ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.cores)
+
+    @property
+    def dim(self) -> int:
+        return int(self.vertices.shape[-1])
+
+    @staticmethod
+    def from_shapes(shapes: Sequence[Shape]) -> "Primitives":
+        if not shapes:
+            return Primitives(np.zeros((0, 1, 2)), np.zeros((0, 1), bool), np.zeros(0), ())
+        dims = {s.dim for s in shapes}
+        if len(dims) != 1:
+            raise ValueError(f"primitives of mixed dimensions {sorted(dims)}")
+        vmax = max(len(s.vertices) for s in shapes)
+        d = dims.pop()
+        vertices = np.empty((len(shapes), vmax, d))
+        mask = np.zeros((len(shapes), vmax), dtype=bool)
+        for i, s in enumerate(shapes):
+            k = len(s.vertices)
+            vertices[i, :k] = s.vertices
+            vertices[i, k:] = s.vertices[-1]
+            mask[i, :k] = True
+        return Primitives(vertices, mask, np.array([s.inflation for s in shapes], dtype=float), tuple(s.core for s in shapes))
+
+    def with_vertices(self, vertices: np.ndarray) -> "Primitives":
+        """Same layout, new (posed) vertices, e.g. ``(K, n, v, d)`` along a trajectory."""
+        return Primitives(vertices, self.mask, self.inflation, self.cores)
+
+    def pad_to(self, vmax: int) -> "Primitives":
+        v = self.vertices.shape[-2]
+        if v >= vmax:
+            return self
+        extra = np.repeat(self.vertices[..., -1:, :], vmax - v, axis=-2)
+        mask = np.concatenate([self.mask, np.zeros(self.mask.shape[:-1] + (vmax - v,), bool)], axis=-1)
+        return Primitives(np.concatenate([self.vertices, extra], axis=-2), mask, self.inflation, self.cores)
