@@ -86,7 +86,7 @@ def load_config(source: "str | Path | Mapping | Config", overrides: list[str] | 
         if exc.line is None and text is not None:
             line = find_line(text, exc.key)
             if line is not None:
-                raise ConfigError(exc.key, exc.problem, accepted=exc.accepted, line=line) from None
+                raise exc.with_line(line) from None
         raise
     return Config(data, name, text)
 

@@ -21,11 +21,27 @@ class ConfigError(SephyrError, ValueError):
         self.problem = problem
         self.accepted = accepted
         self.line = line
-        where = f"{key}" if line is None else f"{key} (line {line})"
-        message = f"{where}: {problem}"
-        if accepted:
-            message += f"; accepted: {accepted}"
-        super().__init__(message)
+        super().__init__(self._format())
+
+    def _format(self) -> str:
+        where = f"{self.key}" if self.line is None else f"{self.key} (line {self.line})"
+        message = f"{where}: {self.problem}"
+        if self.accepted:
+            message += f"; accepted: {self.accepted}"
+        return message
+
+    def _replace(self, **changes) -> "ConfigError":
+        new = type(self).__new__(type(self))
+        new.__dict__.update(self.__dict__, **changes)
+        Exception.__init__(new, new._format())
+        return new
+
+    def with_line(self, line: int | None) -> "ConfigError":
+        """The same error (same class) pointing at a line of the config file."""
+        return self._replace(line=line)
+
+    def with_key(self, key: str) -> "ConfigError":
+        return self._replace(key=key)
 
 
 class GeometryError(ConfigError):

@@ -42,7 +42,7 @@ def instantiate(plugins: PluginManager, kind: str, section: str, table: Mapping[
         if exc.key == section or exc.key.startswith(section.split(".")[0] + ".") or exc.key.startswith(section.split(".")[0] + "["):
             raise
         # plugins name their own option; the full key path is added here
-        raise ConfigError(f"{section}.{exc.key}", exc.problem, accepted=exc.accepted) from None
+        raise exc.with_key(f"{section}.{exc.key}") from None
 
 
 def build(config: Config | Mapping | str, plugins: PluginManager | None = None) -> Pipeline:

@@ -189,13 +189,19 @@ def segment_segment_distance(p0, p1, q0, q1) -> np.ndarray:
     b = np.einsum("...d,...d->...", d1, d2)
     denom = a * e - b * b
     eps = 1e-14
+    p_point, q_point = a <= eps, e <= eps
+    safe_a, safe_e = np.where(p_point, 1.0, a), np.where(q_point, 1.0, e)
+    # general case (Ericson): closest points of the lines, clamped, then re-clamped
     s = np.where(denom > eps * np.maximum(a * e, _TINY), np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0, 1), 0.0)
-    t = np.where(e > eps, (b * s + f) / np.where(e > eps, e, 1.0), 0.0)
-    # t outside [0, 1]: clamp and recompute s
-    s = np.where(t < 0, np.clip(-c / np.where(a > eps, a, 1.0), 0, 1), s)
-    s = np.where(t > 1, np.clip((b - c) / np.where(a > eps, a, 1.0), 0, 1), s)
-    s = np.where(a > eps, s, 0.0)
+    t = (b * s + f) / safe_e
+    s = np.where(t < 0, np.clip(-c / safe_a, 0, 1), np.where(t > 1, np.clip((b - c) / safe_a, 0, 1), s))
     t = np.clip(t, 0, 1)
+    # degenerate segments (points)
+    s = np.where(q_point, np.clip(-c / safe_a, 0, 1), s)
+    t = np.where(q_point, 0.0, t)
+    t = np.where(p_point, np.clip(f / safe_e, 0, 1), t)
+    s = np.where(p_point, 0.0, s)
+    t = np.where(p_point & q_point, 0.0, t)
     diff = (p0 + s[..., None] * d1) - (q0 + t[..., None] * d2)
     return np.sqrt(np.einsum("...d,...d->...", diff, diff))
 

@@ -211,7 +211,11 @@ class Polygon(Shape):
         if len(hull) < 3 or area <= 1e-12 * scale * scale:
             raise GeometryError(f"{key}.vertices", "the vertices are collinear or coincide (zero area)", accepted="vertices spanning a polygon of positive area")
         on_hull = {tuple(p) for p in hull}
+        seen: dict[tuple, int] = {}
         for i, p in enumerate(pts):
+            if tuple(p) in seen:
+                raise GeometryError(f"{key}.vertices[{i}]", f"{p.tolist()} repeats vertex {seen[tuple(p)]}", accepted="the corners of a convex polygon, each once")
+            seen[tuple(p)] = i
             if tuple(p) not in on_hull:
                 raise GeometryError(
                     f"{key}.vertices[{i}]",

@@ -31,8 +31,12 @@ class QPBackendInfo:
 
 QP_BACKENDS: dict[str, QPBackendInfo] = {
     # Measured on 2D point/box pairs: proxqp at its default tolerances returned
-    # normals 15 degrees off; osqp violated margins by 2e-3.
-    "proxqp": QPBackendInfo({"eps_abs": 1e-10, "eps_rel": 0.0}, angle_tolerance_deg=1e-2),
+    # normals 15 degrees off, and without its duality-gap test its multipliers
+    # leave complementarity gaps of 1e-5; osqp violated margins by 2e-3.
+    "proxqp": QPBackendInfo(
+        {"eps_abs": 1e-9, "eps_rel": 0.0, "check_duality_gap": True, "eps_duality_gap_abs": 1e-10, "eps_duality_gap_rel": 0.0},
+        angle_tolerance_deg=1e-2,
+    ),
     "osqp": QPBackendInfo({"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 200000}),
     "quadprog": QPBackendInfo(offset_weight=1e-6, angle_tolerance_deg=1e-2),
     "daqp": QPBackendInfo(),

@@ -1,0 +1,112 @@
+"""The hyperplane update (Algorithms 2-3): backend choice, filters, fallbacks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sephyr.hyperplanes import Filters, HyperplaneEngine
+from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
+from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
+from sephyr.plugins.hyperplanes.lssvm import LSSVM
+from sephyr.plugins.hyperplanes.qp import QPSVM, installed_qp_backends
+from sephyr.shapes import Box, Circle, Primitives
+
+QP = installed_qp_backends()[0]
+
+
+class FailingQP(HyperplaneBackend):
+    """A backend whose every answer is flagged untrustworthy (as a failed QP would be)."""
+
+    name = "failing-qp"
+    allows_penetration = False
+
+    def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask):
+        n, _, d = robot_vertices.shape
+        return HyperplaneBatch(np.full((n, d), np.nan), np.zeros(n), np.zeros(n, bool), ["injected failure"] * n)
+
+
+def make_engine(filters=Filters(), collision_free=None, samples=3):
+    robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
+    obstacles = Primitives.from_shapes([Box([0, 0], [1, 1]), Box([5, 5], [1, 1])])
+    return HyperplaneEngine(robot, obstacles, samples, LSSVM(tau=1000.0), collision_free or QPSVM(solver=QP), AnalyticBroadPhase(), filters)
+
+
+def positions(*points):
+    return np.array(points, float).reshape(len(points), 1, 1, 2)
+
+
+def test_initialisation_solves_every_pair_with_lssvm():
+    engine = make_engine()
+    engine.initialise(positions([1.0, 0], [0, 1.0], [0.3, 0]))
+    assert engine.stats.n_ls_init == 6 and engine.stats.n_ls == 0
+    np.testing.assert_allclose(np.linalg.norm(engine.w, axis=-1), 1.0)
+
+
+def test_collision_selects_lssvm_and_free_selects_qp():
+    engine = make_engine(Filters(1.0, 1.0, 0.0))
+    engine.initialise(positions([1.0, 0], [0, 1.0], [0.3, 0]))
+    assert engine.update(positions([0.9, 0.1], [0.1, 0.9], [0.3, 0.1]))  # sample 2 penetrates
+    assert engine.stats.n_ls == 3 and engine.stats.n_qp == 0  # 3 samples near obstacle 0
+    assert not engine.update(positions([0.9, 0.2], [0.2, 0.9], [1.0, 1.0]))
+    assert engine.stats.n_qp == 3 and engine.stats.n_ls == 3
+
+
+def test_broad_phase_keeps_far_pairs():
+    engine = make_engine(Filters(0.15, 0.15, 0.0))
+    engine.initialise(positions([1.0, 0], [0, 1.0], [0.8, 0.2]))
+    before = engine.w.copy()
+    engine.update(positions([0.9, 0.3], [0.3, 0.9], [0.8, 0.25]))
+    # only sample 2 is within 0.15 of obstacle 0 (distance 0.3 - 0.2 = 0.1)
+    assert engine.stats.n_qp == 1
+    np.testing.assert_array_equal(engine.w[:2], before[:2])
+    np.testing.assert_array_equal(engine.w[:, :, 1], before[:, :, 1])  # obstacle 1 is far from all
+
+
+def test_trust_region_keeps_a_normal_that_barely_turned():
+    engine = make_engine(Filters(1.0, 1.0, 10.0), samples=1)
+    engine.initialise(positions([1.0, 0.0]))
+    before = engine.w.copy()
+    engine.update(positions([1.0, 0.05]))  # normal turns by a few degrees at most
+    np.testing.assert_array_equal(engine.w, before)
+    assert engine.stats.n_kept_trust_region >= 1
+    engine.update(positions([0.0, 1.0]))  # a 90 degree turn is accepted
+    assert np.degrees(np.arccos(engine.w[0, 0, 0] @ before[0, 0, 0])) > 45
+
+
+def test_failed_qp_falls_back_to_lssvm_and_is_counted():
+    engine = make_engine(Filters(1.0, 1.0, 0.0), collision_free=FailingQP(), samples=2)
+    engine.initialise(positions([1.0, 0], [0, 1.0]))
+    engine.update(positions([1.0, 0.1], [0.1, 1.0]))
+    assert engine.stats.n_qp == 2 and engine.stats.n_qp_fallback == 2 and engine.stats.n_ls == 2
+    assert np.all(np.isfinite(engine.w)) and np.allclose(np.linalg.norm(engine.w, axis=-1), 1.0)
+    assert engine.stats.qp_failures == ["injected failure", "injected failure"]
+
+
+def test_same_iterate_twice_is_not_recomputed():
+    engine = make_engine(Filters(1.0, 1.0, 0.0))
+    x = positions([1.0, 0], [0, 1.0], [0.3, 0])
+    engine.initialise(x)
+    engine.update(x)
+    assert engine.stats.n_updates == 0
+
+
+def test_constraints_hold_exactly_where_the_robot_clears_the_plane():
+    """w·p + offset − D >= 0 for the robot implies exact clearance >= 0 (a supporting plane)."""
+    engine = make_engine(Filters(1.0, 1.0, 0.0))
+    x = positions([1.5, 0.2], [0.1, 1.2], [-0.9, -0.6])
+    engine.initialise(x)
+    engine.update(x + 1e-3)
+    g = engine.constraint_values(x + 1e-3)[:, :, 0, :]
+    dist = engine.distances(x + 1e-3)
+    assert np.all(dist[g >= 0] >= -1e-12)
+
+
+@pytest.mark.parametrize("pairs", [1, 10, 200])
+def test_values_layout_matches_arrays(pairs):
+    engine = make_engine(samples=pairs)
+    engine.initialise(np.random.default_rng(0).uniform(2, 4, size=(pairs, 1, 1, 2)))
+    v = engine.values()
+    n = engine.w.size
+    np.testing.assert_array_equal(v[:n], engine.w.reshape(-1))
+    np.testing.assert_array_equal(v[n:], engine.offset.reshape(-1))

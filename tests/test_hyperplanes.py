@@ -1,0 +1,176 @@
+"""Hyperplane backends against independent references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sephyr.manager import PluginManager
+from sephyr.plugins.hyperplanes.lssvm import LSSVM, cholesky_solve, lssvm_dense_reference, lssvm_hyperplanes
+from sephyr.plugins.hyperplanes.qp import QP_BACKENDS, QPSVM, installed_qp_backends, verify_svm_solution
+from sephyr.shapes import Box, Circle, Polygon, Primitives
+from sephyr.shapes.distance import pairwise
+
+
+def _pad(sets: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    vmax = max(len(s) for s in sets)
+    out = np.zeros((len(sets), vmax, sets[0].shape[1]))
+    mask = np.zeros((len(sets), vmax), bool)
+    for i, s in enumerate(sets):
+        out[i, : len(s)] = s
+        out[i, len(s) :] = s[-1]
+        mask[i, : len(s)] = True
+    return out, mask
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([2, 3]), st.floats(1e-2, 1e5))
+def test_batched_lssvm_equals_dense_eq6(seed, dim, tau):
+    """One batched Schur-complement solve == Eq. 6 solved pair by pair with numpy.linalg.solve."""
+    rng = np.random.default_rng(seed)
+    pairs = 25
+    robots = [rng.normal(size=(rng.integers(1, 3), dim)) for _ in range(pairs)]
+    obstacles = [rng.normal(size=(rng.integers(1, 9), dim)) + 2.0 for _ in range(pairs)]
+    rv, rm = _pad(robots)
+    ov, om = _pad(obstacles)
+    w, b = lssvm_hyperplanes(rv, rm, ov, om, tau)
+    for i in range(pairs):
+        w_ref, b_ref = lssvm_dense_reference(robots[i], obstacles[i], tau)
+        scale = max(1.0, np.abs(w_ref).max(), abs(b_ref))
+        np.testing.assert_allclose(w[i], w_ref, atol=1e-7 * scale, rtol=1e-6)
+        assert b[i] == pytest.approx(b_ref, abs=1e-7 * scale, rel=1e-6)
+
+
+def test_cholesky_solve_matches_numpy():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(50, 4, 4))
+    M = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(4)
+    r = rng.normal(size=(50, 4))
+    np.testing.assert_allclose(cholesky_solve(M, r), np.linalg.solve(M, r[..., None])[..., 0], rtol=1e-10, atol=1e-12)
+
+
+def test_lssvm_separates_penetrating_sets():
+    """Overlapping sets still give a finite hyperplane (the point of Eq. 6)."""
+    box = Box([0, 0], [1, 1]).vertices
+    w, b = lssvm_hyperplanes(np.array([[[0.2, 0.1]]]), np.ones((1, 1), bool), box[None], np.ones((1, 4), bool), 1000.0)
+    assert np.all(np.isfinite(w)) and np.linalg.norm(w) > 0
+
+
+# -- QP-SVM: every installed qpsolvers backend against the closed form ---------------------
+def closest_point_normal(p: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Max-margin normal of a point vs a convex polygon: from the closest polygon point to p."""
+    best, best_d = None, np.inf
+    for i in range(len(polygon)):
+        a, c = polygon[i], polygon[(i + 1) % len(polygon)]
+        e = c - a
+        t = np.clip((p - a) @ e / (e @ e), 0, 1)
+        q = a + t * e
+        if np.linalg.norm(p - q) < best_d:
+            best, best_d = q, np.linalg.norm(p - q)
+    n = p - best
+    return n / np.linalg.norm(n)
+
+
+QP_SOLVERS = installed_qp_backends()
+
+
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_qp_backend_matches_exact_max_margin(solver):
+    rng = np.random.default_rng(42)
+    backend = QPSVM(solver=solver)
+    tol = QP_BACKENDS.get(solver).angle_tolerance_deg if solver in QP_BACKENDS else 1e-2
+    polygons = [Box([0, 0], [0.6, 0.5]).vertices, Polygon([[0, 0], [1, 0.2], [0.6, 0.9], [-0.2, 0.6]]).vertices]
+    cases = []
+    for poly in polygons:
+        for _ in range(15):
+            ang = rng.uniform(0, 2 * np.pi)
+            p = poly.mean(0) + rng.uniform(0.8, 2.5) * np.array([np.cos(ang), np.sin(ang)])
+            cases.append((p, poly))
+    rv = np.array([[c[0]] for c in cases])
+    ov, om = _pad([c[1] for c in cases])
+    batch = backend.solve(rv, np.ones((len(cases), 1), bool), ov, om)
+    assert batch.ok.all(), batch.reasons
+    for i, (p, poly) in enumerate(cases):
+        w = batch.w[i]
+        # hard margins hold: robot side >= 1, obstacle side <= -1
+        assert w @ p + batch.b[i] >= 1 - 1e-6
+        assert (poly @ w + batch.b[i]).max() <= -1 + 1e-6
+        ref = closest_point_normal(p, poly)
+        angle = np.degrees(np.arccos(np.clip(w @ ref / np.linalg.norm(w), -1, 1)))
+        assert angle <= tol, f"{solver}: normal {angle:.2e} deg off the exact max-margin normal"
+
+
+def test_qp_backends_agree_with_each_other():
+    rng = np.random.default_rng(7)
+    robot = rng.uniform(-3, 3, size=(40, 2, 2)) + np.array([3.0, 0])
+    obstacle = np.broadcast_to(Polygon([[0, 0], [1, 0], [0.5, 1]]).vertices, (40, 3, 2))
+    normals = {}
+    for solver in QP_SOLVERS:
+        batch = QPSVM(solver=solver).solve(robot, np.ones((40, 2), bool), obstacle, np.ones((40, 3), bool))
+        keep = batch.ok
+        w = np.where(keep[:, None], batch.w, 1.0)
+        normals[solver] = (w / np.linalg.norm(w, axis=1, keepdims=True), keep)
+    ref_name = QP_SOLVERS[0]
+    ref, ref_ok = normals[ref_name]
+    for solver, (w, ok) in normals.items():
+        both = ok & ref_ok
+        assert both.sum() >= 30
+        cos = np.einsum("pd,pd->p", w[both], ref[both])
+        assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 0.05, solver
+
+
+def test_verification_rejects_a_wrong_answer():
+    y = np.array([[2.0, 0.0], [0, 0], [0.5, 0.5], [0, 0.5]])
+    labels = np.array([1, -1, -1, -1.0])
+    G = -labels[:, None] * np.hstack([y, np.ones((4, 1))])
+    h = -np.ones(4)
+    P = np.diag([1.0, 1.0, 0.0])
+    import warnings
+
+    import qpsolvers
+
+    warnings.simplefilter("ignore")
+    sol = qpsolvers.solve_problem(qpsolvers.Problem(P, np.zeros(3), G, h), solver=QP_SOLVERS[0], **QP_BACKENDS.get(QP_SOLVERS[0]).settings)
+    assert verify_svm_solution(P, G, h, sol.x, sol.z, 1e-6).ok
+    assert not verify_svm_solution(P, G, h, sol.x * 0.5, sol.z, 1e-6).ok  # infeasible margins
+    assert not verify_svm_solution(P, G, h, sol.x * 1.5, sol.z, 1e-6).ok  # feasible, not optimal
+    assert not verify_svm_solution(P, G, h, None, None, 1e-6).ok
+
+
+def test_qp_on_overlapping_sets_is_flagged_not_trusted():
+    batch = QPSVM(solver=QP_SOLVERS[0]).solve(np.array([[[0.2, 0.2]]]), np.ones((1, 1), bool), Box([0, 0], [1, 1]).vertices[None], np.ones((1, 4), bool))
+    assert not batch.ok[0]
+
+
+def test_unknown_qp_solver_is_a_config_error():
+    from sephyr.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="proxqp"):
+        QPSVM(solver="cplex-that-is-not-here")
+
+
+def test_registry_has_both_backends():
+    registry = PluginManager().registry("hyperplane")
+    assert registry.get("lssvm") is LSSVM and registry.get("qp") is QPSVM
+    assert LSSVM.allows_penetration and not QPSVM.allows_penetration
+
+
+def test_offsets_touch_the_obstacle_support():
+    """After normalisation the offset puts the plane on the obstacle's closest vertex."""
+    from sephyr.hyperplanes import Filters, HyperplaneEngine
+    from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
+
+    robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
+    obstacles = Primitives.from_shapes([Box([2, 0], [1, 1]), Circle([0, 3], 0.5)])
+    engine = HyperplaneEngine(robot, obstacles, 1, LSSVM(), QPSVM(solver=QP_SOLVERS[0]), AnalyticBroadPhase(), Filters())
+    engine.initialise(np.zeros((1, 1, 1, 2)))
+    w, off = engine.w[0, 0], engine.offset[0, 0]
+    np.testing.assert_allclose(np.linalg.norm(w, axis=1), 1.0)
+    assert (obstacles.vertices[0] @ w[0] + off[0]).max() == pytest.approx(0.0, abs=1e-12)
+    # a circle obstacle: the plane is tangent to it
+    assert obstacles.vertices[1, 0] @ w[1] + off[1] == pytest.approx(-0.5, abs=1e-12)
+    # the robot at the origin satisfies its constraint w·p + offset >= D
+    assert np.all(off - 0.2 >= 0)
+    assert pairwise(robot.with_vertices(np.zeros((1, 1, 1, 2))), obstacles).min() > 0

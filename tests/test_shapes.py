@@ -1,0 +1,208 @@
+"""Shapes: construction, validation errors, and exact distances against Coal."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from sephyr.errors import GeometryError
+from sephyr.shapes import Box, Capsule, Circle, Polygon, Polytope, Primitives, Sphere, shape_from_config
+from sephyr.shapes.distance import pairwise
+
+coal_reference = pytest.importorskip("coal_reference")
+
+coord = st.floats(-3.0, 3.0, allow_nan=False)
+size = st.floats(0.1, 2.0)
+radius = st.floats(0.0, 1.0)
+angle = st.floats(-180.0, 180.0)
+
+
+def sd(a, b) -> float:
+    return float(pairwise(Primitives.from_shapes([a]), Primitives.from_shapes([b]))[0, 0])
+
+
+def assert_matches_coal(a, b):
+    """Equal to Coal, except where Coal's sphere/capsule routines are not exact.
+
+    For two sphere-swept shapes whose cores (points, segments) intersect,
+    Coal reports -(r_a + r_b); the true penetration depth (shortest separating
+    translation) is deeper by the depth of the cores, which is what sephyr
+    reports.  There sephyr must be at least that deep.
+    """
+    expected = coal_reference.shape_distance(a, b)
+    got = sd(a, b)
+    swept = a.core in ("point", "segment") and b.core in ("point", "segment")
+    cores_touch = sd(_core(a), _core(b)) <= 1e-12
+    if swept and cores_touch:
+        assert got <= expected + 1e-9, (a.to_config(), b.to_config())
+    else:
+        assert got == pytest.approx(expected, abs=1e-6), (a.to_config(), b.to_config())
+
+
+def _core(shape):
+    if shape.core == "point":
+        return type(shape)(shape.vertices[0], 0.0)
+    return Capsule(shape.vertices[0], shape.vertices[1], 0.0)
+
+
+# -- construction and validation -------------------------------------------------
+def test_box_vertices_counter_clockwise_and_round_trip():
+    box = Box([1.0, 2.0], [2.0, 1.0], 30.0)
+    v = box.vertices
+    area = 0.5 * sum(v[i, 0] * v[(i + 1) % 4, 1] - v[(i + 1) % 4, 0] * v[i, 1] for i in range(4))
+    assert area == pytest.approx(2.0)
+    again = shape_from_config(box.to_config(), "b")
+    np.testing.assert_allclose(again.vertices, v, atol=1e-12)
+
+
+def test_polygon_reorders_clockwise_input():
+    square = Polygon([[0, 0], [0, 1], [1, 1], [1, 0]])
+    assert len(square.vertices) == 4
+    v = square.vertices
+    area = 0.5 * sum(v[i, 0] * v[(i + 1) % 4, 1] - v[(i + 1) % 4, 0] * v[i, 1] for i in range(4))
+    assert area == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "vertices, fragment",
+    [
+        ([[0, 0], [2, 0], [1, 0.2], [2, 2], [0, 2]], "vertices[2]"),  # reflex vertex: non-convex
+        ([[0, 0], [1, 0], [2, 0], [1, 1]], "vertices[1]"),  # collinear
+        ([[0, 0], [1, 0], [1, 0], [0, 1]], "vertices[2]"),  # duplicate
+        ([[0, 0], [1, 1], [2, 2]], "collinear"),  # zero area
+        ([[0, 0], [1, 0]], "at least 3"),
+        ([[0, 0], [1, float("nan")], [0, 1]], "NaN"),
+    ],
+)
+def test_polygon_rejects_bad_input(vertices, fragment):
+    with pytest.raises(GeometryError) as info:
+        Polygon(vertices, key="scenario.obstacles[0]")
+    assert fragment in str(info.value)
+    assert "scenario.obstacles[0]" in str(info.value)
+
+
+def test_polytope_rejects_interior_and_flat_points():
+    cube = [[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)]
+    Polytope(cube)
+    with pytest.raises(GeometryError, match="not a vertex"):
+        Polytope(cube + [[0.5, 0.5, 0.5]])
+    with pytest.raises(GeometryError, match="coplanar"):
+        Polytope([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
+
+
+@pytest.mark.parametrize(
+    "table, fragment",
+    [
+        ({"shape": "circle", "center": [0, 0], "radius": -1.0}, "negative radius"),
+        ({"shape": "box", "center": [0, 0], "size": [0.0, 1.0]}, "every side > 0"),
+        ({"shape": "box", "center": [0, 0]}, "size"),
+        ({"shape": "triangle", "vertices": []}, "accepted: 'circle'"),
+        ({"shape": "circle", "center": [0, 0], "radius": 1.0, "colour": "red"}, "unknown key"),
+        ({"shape": "circle", "center": [0, "a"], "radius": 1.0}, "center"),
+    ],
+)
+def test_shape_config_errors_name_the_key(table, fragment):
+    with pytest.raises(GeometryError) as info:
+        shape_from_config(table, "scenario.obstacles[3]")
+    assert fragment in str(info.value)
+    assert "scenario.obstacles[3]" in str(info.value)
+
+
+def test_transform_moves_vertices():
+    c = Capsule([0, 0, 0], [1, 0, 0], 0.1)
+    R = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+    moved = c.transformed(R, [0, 0, 1])
+    np.testing.assert_allclose(moved.vertices, [[0, 0, 1], [0, 1, 1]], atol=1e-12)
+    assert moved.inflation == 0.1 and isinstance(moved, Capsule)
+
+
+# -- exact distances: hand-checked cases -----------------------------------------------
+def test_known_distances():
+    box = Box([0, 0], [2, 2])
+    assert sd(Circle([3, 0], 0.5), box) == pytest.approx(1.5)
+    assert sd(Circle([2, 2], 0.0), box) == pytest.approx(math.sqrt(2))
+    assert sd(Circle([0.5, 0], 0.25), box) == pytest.approx(-0.75)  # depth 0.5 + radius
+    assert sd(Circle([1.0, 0], 0.0), box) == pytest.approx(0.0)  # touching
+    assert sd(Capsule([-3, 2], [3, 2], 0.5), box) == pytest.approx(0.5)
+    assert sd(Sphere([0, 0, 3], 1.0), Box([0, 0, 0], [2, 2, 2])) == pytest.approx(1.0)
+    # crossing capsule cores: depth of the crossing (SAT) plus both radii
+    assert sd(Capsule([-1, 0], [1, 0], 0.1), Capsule([0, -1], [0, 1], 0.1)) == pytest.approx(-1.2)
+
+
+# -- property tests against Coal ------------------------------------------------------------
+points2 = st.tuples(coord, coord)
+
+
+@st.composite
+def polygons(draw):
+    n = draw(st.integers(3, 7))
+    centre = np.array(draw(points2))
+    angles = np.sort(draw(st.lists(st.floats(0, 2 * math.pi), min_size=n, max_size=n, unique=True)))
+    r = draw(st.floats(0.2, 1.5))
+    pts = centre + r * np.column_stack([np.cos(angles), np.sin(angles)])
+    try:
+        return Polygon(pts)
+    except GeometryError:
+        assume(False)
+
+
+@st.composite
+def shapes_2d(draw):
+    kind = draw(st.sampled_from(["circle", "capsule", "box", "polygon"]))
+    if kind == "circle":
+        return Circle(draw(points2), draw(radius))
+    if kind == "capsule":
+        a, b = np.array(draw(points2)), np.array(draw(points2))
+        assume(np.linalg.norm(a - b) > 1e-3)
+        return Capsule(a, b, draw(st.floats(0.01, 1.0)))
+    if kind == "box":
+        return Box(draw(points2), [draw(size), draw(size)], draw(angle))
+    return draw(polygons())
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(shapes_2d(), shapes_2d())
+def test_2d_distance_matches_coal(a, b):
+    assert_matches_coal(a, b)
+
+
+points3 = st.tuples(coord, coord, coord)
+
+
+@st.composite
+def swept_3d(draw):
+    if draw(st.booleans()):
+        return Sphere(draw(points3), draw(st.floats(0.01, 1.0)))
+    a, b = np.array(draw(points3)), np.array(draw(points3))
+    assume(np.linalg.norm(a - b) > 1e-3)
+    return Capsule(a, b, draw(st.floats(0.01, 1.0)))
+
+
+@st.composite
+def obstacles_3d(draw):
+    if draw(st.integers(0, 2)) == 0:
+        return draw(swept_3d())
+    rpy = [draw(angle), draw(st.floats(-89, 89)), draw(angle)]
+    return Box(draw(points3), [draw(size), draw(size), draw(size)], rpy)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(swept_3d(), obstacles_3d())
+def test_3d_distance_matches_coal(a, b):
+    assert_matches_coal(a, b)
+
+
+def test_batched_distances_equal_single_pairs():
+    rng = np.random.default_rng(1)
+    obstacles = [Box(rng.uniform(-2, 2, 2), rng.uniform(0.2, 1, 2), float(rng.uniform(-90, 90))) for _ in range(5)]
+    obstacles += [Polygon([[0, 0], [1, 0], [0.5, 0.8]]), Circle([1, 1], 0.3)]
+    robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
+    positions = rng.uniform(-3, 3, size=(20, 1, 1, 2))
+    batched = pairwise(robot.with_vertices(positions), Primitives.from_shapes(obstacles))
+    for k in range(20):
+        for l, ob in enumerate(obstacles):
+            assert batched[k, 0, l] == pytest.approx(sd(Circle(positions[k, 0, 0], 0.2), ob), abs=1e-12)

@@ -1,0 +1,237 @@
+"""End to end: configs in, certified trajectories out."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import ROOT, scene_config
+
+import sephyr
+from sephyr.solve import build
+from sephyr.shapes import Primitives, shape_from_config
+
+coal_reference = pytest.importorskip("coal_reference")
+EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
+
+
+def exact_min_clearance(result: sephyr.Result) -> float:
+    """Clearance of the holonomic robot's circle along the trajectory, from Coal."""
+    radius = result.config["robot"]["radius"]
+    best = np.inf
+    for state in result.trajectory:
+        for table in result.scene["obstacles"]:
+            ob = shape_from_config(table, "obstacle")
+            best = min(best, coal_reference.signed_distance(np.array([state[:2]]), radius, "point", ob.vertices, ob.inflation, ob.core))
+    return best
+
+
+@pytest.mark.parametrize("example", EXAMPLES, ids=lambda p: p.name)
+def test_examples_solve_and_are_collision_free_by_coal(example):
+    result = sephyr.solve(example)
+    assert result.success, result.summary()
+    assert result.min_clearance >= -1e-6
+    assert exact_min_clearance(result) == pytest.approx(result.min_clearance, abs=1e-6)
+    start, goal = np.array(result.scene["start"]), np.array(result.scene["goal"])
+    np.testing.assert_allclose(result.trajectory[0], start, atol=1e-8)
+    np.testing.assert_allclose(result.trajectory[-1], goal, atol=1e-6)
+
+
+def test_holonomic_example_starts_in_collision_and_ends_free():
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml")
+    pipe = build(config)
+    scene = pipe.scenario.build(pipe.robot)
+    ocp = pipe.transcription.transcribe(pipe.robot, scene)
+    from sephyr.solve import certify
+
+    initial, _ = certify(ocp, ocp.state_values(ocp.nlp.bounds()["x0"]), pipe.broad_phase)
+    assert initial.min() < -0.1  # the straight line runs through an obstacle
+    result = sephyr.solve(config)
+    assert result.success and result.n_ls + result.hyperplanes["n_ls_init"] > 0
+
+
+def test_result_has_the_contract_fields():
+    result = sephyr.solve(ROOT / "examples" / "holonomic.toml").to_dict()
+    for key in ("success", "status", "iterations", "wall_time_s", "wall_per_iter_s", "objective", "n_ls", "n_qp", "t_ls_s", "t_qp_s", "min_clearance", "trajectory", "controls", "config"):
+        assert key in result, key
+    assert len(result["trajectory"]) == 31 and len(result["controls"]) == 30
+    cfg = result["config"]
+    assert cfg["filters"] == {"broad_phase_ls": 0.15, "broad_phase_qp": 0.15, "trust_region_deg": 5.0}
+    assert cfg["hyperplanes"]["collision_free"]["solver"] == "proxqp"
+    assert cfg["certify"]["tolerance"] == 1e-6
+    json.dumps(result, allow_nan=False)  # strict JSON
+    # the resolved config alone reproduces the scene
+    from sephyr.result import json_safe
+
+    again = sephyr.load_config(cfg)
+    assert json_safe(again.to_dict()) == cfg
+
+
+def test_decoupled_nlp_is_sparse():
+    """The live-parameter callback must not densify the Jacobian or the Hessian (pitfalls.md)."""
+    from sephyr.casadi_bridge import casadi_problem
+    from sephyr.hyperplanes import HyperplaneEngine
+
+    pipe = build(sephyr.load_config(ROOT / "examples" / "holonomic.toml"))
+    scene = pipe.scenario.build(pipe.robot)
+    ocp = pipe.transcription.transcribe(pipe.robot, scene)
+    engine = HyperplaneEngine(pipe.robot.primitive_layout(), scene.obstacle_primitives, ocp.n_samples, pipe.in_collision, pipe.collision_free, pipe.broad_phase, pipe.filters)
+    pipe.formulation.apply(ocp, engine)
+    problem, _ = casadi_problem(ocp.nlp)
+    x, g = problem["x"], problem["g"]
+    jac = ca.Function("j", [x], [ca.jacobian(g, x)]).sparsity_out(0)
+    n_collision = ocp.nlp.constraint_blocks["collision"].size
+    # each collision row depends on the 2 position variables of one sample only
+    block = ocp.nlp.constraint_blocks["collision"]
+    rows = np.array(jac.get_triplet()[0])
+    assert np.count_nonzero((rows >= block.start) & (rows < block.start + block.size)) == 2 * n_collision
+    lam = ca.MX.sym("lam", g.numel())
+    hess = ca.Function("h", [x, lam], [ca.hessian(problem["f"] + ca.dot(lam, g), x)[0]]).sparsity_out(0)
+    assert hess.nnz() <= 2 * 30  # only the control cost Σ‖v‖² is curved
+    assert jac.nnz() < 0.05 * jac.numel()
+
+
+def test_polygon_and_circle_obstacles():
+    obstacles = [
+        {"shape": "polygon", "vertices": [[3, 3], [5, 3.5], [4.5, 5.5], [2.8, 4.6]]},
+        {"shape": "circle", "center": [7.0, 6.8], "radius": 0.7},
+        {"shape": "box", "center": [6.0, 2.0], "size": [1.0, 0.6], "rotation": 30.0},
+    ]
+    result = sephyr.solve(scene_config(obstacles))
+    assert result.success, result.summary()
+    assert exact_min_clearance(result) >= -1e-6
+
+
+def test_no_obstacles_gives_the_straight_line():
+    result = sephyr.solve(scene_config([]))
+    assert result.success
+    traj = np.array(result.trajectory)
+    np.testing.assert_allclose(traj, np.linspace([0.5, 0.5], [9.5, 9.5], 31), atol=1e-6)
+    assert result.objective == pytest.approx(30 * 2 * (0.9**2), rel=1e-6)
+
+
+def test_random_rectangles_are_deterministic_and_clear_of_endpoints():
+    from sephyr.plugins.scenarios.random_rectangles import RandomRectangles, start_goal
+
+    a = RandomRectangles(obstacles=10, seed=3).rectangles(0.2)
+    b = RandomRectangles(obstacles=10, seed=3, pair=7).rectangles(0.2)
+    assert [x.to_config() for x in a] == [x.to_config() for x in b]
+    assert [x.to_config() for x in a] != [x.to_config() for x in RandomRectangles(obstacles=10, seed=4).rectangles(0.2)]
+    for box in a:
+        sides = np.ptp(box.vertices, axis=0)
+        assert np.all((sides >= 0.3 - 1e-12) & (sides <= 0.8 + 1e-12))
+        assert box.vertices.min() >= 0 and box.vertices.max() <= 10
+    np.testing.assert_allclose(start_goal(0, 10.0)[0], [0, 0])
+    np.testing.assert_allclose(start_goal(9, 10.0)[0], [10, 10])
+    np.testing.assert_allclose(start_goal(3, 10.0), [[0, 20 / 3], [10, 10 - 20 / 3]])
+
+
+def test_solve_is_deterministic():
+    a = sephyr.solve(ROOT / "examples" / "holonomic.toml")
+    b = sephyr.solve(ROOT / "examples" / "holonomic.toml")
+    assert a.iterations == b.iterations and a.objective == pytest.approx(b.objective, abs=1e-9)
+
+
+def test_every_qp_backend_solves_the_example():
+    from sephyr.plugins.hyperplanes.qp import installed_qp_backends
+
+    objectives = {}
+    for solver in installed_qp_backends():
+        r = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", [f'hyperplanes.collision_free.solver="{solver}"']))
+        assert r.success, (solver, r.summary())
+        objectives[solver] = r.objective
+    values = np.array(list(objectives.values()))
+    assert values.max() - values.min() < 1e-3 * values.min(), objectives
+
+
+# -- bad input ---------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "override, fragment",
+    [
+        ("transcription.N=0", "transcription.N"),
+        ("transcription.horizon=-1.0", "transcription.horizon"),
+        ("robot.radius=-0.1", "robot.radius"),
+        ('robot.name="unicycle"', "'holonomic2d'"),
+        ("filters.trust_region_deg=-5.0", "filters.trust_region_deg"),
+        ("filters.broad_phase_ls=nan", "filters.broad_phase_ls"),
+        ("scenario.pair=10", "scenario.pair"),
+        ("scenario.colour=1", "scenario.colour"),
+        ("robots.radius=1.0", "robots"),
+        ('hyperplanes.collision_free.solver="gurobi"', "hyperplanes.collision_free.solver"),
+        ('solver.options.linear_solver="ma27"', "HSL"),
+    ],
+)
+def test_bad_values_name_the_key(override, fragment):
+    with pytest.raises(sephyr.ConfigError) as info:
+        sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", [override]))
+    assert fragment in str(info.value)
+
+
+def test_start_inside_an_obstacle_is_bad_input():
+    config = scene_config([{"shape": "box", "center": [0.5, 0.5], "size": [1, 1]}])
+    with pytest.raises(sephyr.ConfigError, match="scenario.start"):
+        sephyr.solve(config)
+
+
+def run_cli(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "sephyr.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_cli_solve_writes_json_and_exits_0(tmp_path):
+    out = tmp_path / "result.json"
+    proc = run_cli("solve", "examples/holonomic.toml", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "collision-free" in proc.stdout
+    data = json.loads(out.read_text())
+    assert data["success"] and data["min_clearance"] >= -1e-6
+
+
+def test_cli_failure_exits_1_and_still_writes_json(tmp_path):
+    out = tmp_path / "result.json"
+    proc = run_cli("solve", "examples/holonomic.toml", "--out", str(out), "--set", "solver.options.max_iter=2")
+    assert proc.returncode == 1
+    data = json.loads(out.read_text())
+    assert not data["success"] and data["status"] == "Maximum_Iterations_Exceeded" and data["reason"]
+
+
+def test_cli_bad_input_exits_2_with_key_and_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT / "examples" / "holonomic.toml").read_text().replace("radius = 0.2", "radius = -0.2"))
+    proc = run_cli("solve", str(bad))
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "robot.radius (line 5)" in proc.stderr and "> 0" in proc.stderr
+
+
+@pytest.mark.parametrize("text", ["[robot\nname = 1", "robot = 3", "\x00\x01garbage", ""])
+def test_cli_garbage_exits_2(tmp_path, text):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    proc = run_cli("solve", str(bad))
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "sephyr: error" in proc.stderr
+
+
+def test_cli_missing_file_and_bad_set():
+    assert run_cli("solve", "no/such/file.toml").returncode == 2
+    proc = run_cli("solve", "examples/holonomic.toml", "--set", "nodot")
+    assert proc.returncode == 2 and "--set" in proc.stderr
+
+
+def test_cli_check_prints_resolved_config():
+    proc = run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=12")
+    assert proc.returncode == 0
+    assert json.loads(proc.stdout)["transcription"]["N"] == 12
+
+
+def test_cli_plugins_lists_every_kind():
+    proc = run_cli("plugins")
+    assert proc.returncode == 0
+    for kind in ("hyperplane:", "broad_phase:", "transcription:", "formulation:", "nlp_solver:", "robot:", "scenario:"):
+        assert kind in proc.stdout
+    assert "proxqp" in proc.stdout
