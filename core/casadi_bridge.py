@@ -25,6 +25,8 @@ class LiveValues(ca.Callback):
         self._sizes = sizes
         self._n_out = int(sum(sizes))
         self.evaluations = 0
+        self._last: tuple = ()
+        self._dm = None
         self.construct("sephyr_live_values", {"enable_fd": False})
 
     def get_n_in(self):
@@ -41,8 +43,14 @@ class LiveValues(ca.Callback):
 
     def eval(self, arg):
         self.evaluations += 1
-        parts = [np.asarray(p(), dtype=float).reshape(-1) for p in self._providers]
-        return [ca.DM(np.concatenate(parts) if parts else np.zeros(0))]
+        parts = tuple(p() for p in self._providers)
+        # numpy -> DM costs ~60 µs for a few hundred values: reuse it while the
+        # providers hand back the very same arrays (they do until they change)
+        if self._dm is None or len(parts) != len(self._last) or any(a is not b for a, b in zip(parts, self._last)):
+            flat = [np.asarray(p, dtype=float).reshape(-1) for p in parts]
+            self._dm = ca.DM(np.concatenate(flat) if flat else np.zeros(0))
+            self._last = parts
+        return [self._dm]
 
     def has_jac_sparsity(self, oind, iind):
         return True

@@ -82,6 +82,8 @@ class NLP:
         """A parameter vector whose current value is ``value()`` at every evaluation.
 
         Its derivative is zero (the zero-order Taylor approximation of Eq. 7).
+        ``value()`` must return a *new* array object whenever the values change:
+        the bridge reuses its CasADi copy while it gets the same object back.
         """
         sym = ca.SX.sym(name, size)
         self.live.append(LiveParameter(name, sym, value))

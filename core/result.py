@@ -37,6 +37,7 @@ class Result:
     hyperplanes: dict = field(default_factory=dict)  # engine statistics
     solver_stats: dict = field(default_factory=dict)
     worst_pair: dict = field(default_factory=dict)
+    active_hyperplanes: list = field(default_factory=list)  # final planes of pairs within the broad-phase threshold
 
     def to_dict(self) -> dict:
         return json_safe(asdict(self))

@@ -158,7 +158,18 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
         hyperplanes=s.summary(),
         solver_stats=out.stats,
         worst_pair=worst,
+        active_hyperplanes=active_hyperplanes(engine, dist, max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)),
     )
+
+
+def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: float) -> list[dict]:
+    """The final hyperplanes of the pairs that matter (within the broad-phase threshold)."""
+    if dist.size == 0:
+        return []
+    rows = []
+    for k, j, l in zip(*np.nonzero(dist <= threshold)):
+        rows.append({"sample": int(k), "robot_primitive": int(j), "obstacle": int(l), "normal": engine.w[k, j, l].tolist(), "offset": float(engine.offset[k, j, l])})
+    return rows
 
 
 __all__ = ["Pipeline", "SephyrError", "build", "certify", "solve"]

@@ -133,10 +133,11 @@ def test_verification_rejects_a_wrong_answer():
 
     warnings.simplefilter("ignore")
     sol = qpsolvers.solve_problem(qpsolvers.Problem(P, np.zeros(3), G, h), solver=QP_SOLVERS[0], **QP_BACKENDS.get(QP_SOLVERS[0]).settings)
-    assert verify_svm_solution(P, G, h, sol.x, sol.z, 1e-6).ok
-    assert not verify_svm_solution(P, G, h, sol.x * 0.5, sol.z, 1e-6).ok  # infeasible margins
-    assert not verify_svm_solution(P, G, h, sol.x * 1.5, sol.z, 1e-6).ok  # feasible, not optimal
-    assert not verify_svm_solution(P, G, h, None, None, 1e-6).ok
+    assert verify_svm_solution(P, G, h, sol.x, sol.z, 1e-6) == ""
+    assert "margin" in verify_svm_solution(P, G, h, sol.x * 0.5, sol.z, 1e-6)  # infeasible margins
+    assert verify_svm_solution(P, G, h, sol.x * 1.5, sol.z, 1e-6)  # feasible, not optimal
+    assert "dual" in verify_svm_solution(P, G, h, sol.x, None, 1e-6)
+    assert verify_svm_solution(P, G, h, None, None, 1e-6)
 
 
 def test_qp_on_overlapping_sets_is_flagged_not_trusted():
@@ -174,3 +175,17 @@ def test_offsets_touch_the_obstacle_support():
     # the robot at the origin satisfies its constraint w·p + offset >= D
     assert np.all(off - 0.2 >= 0)
     assert pairwise(robot.with_vertices(np.zeros((1, 1, 1, 2))), obstacles).min() > 0
+
+
+def test_chunked_batches_equal_one_block(monkeypatch):
+    from sephyr.plugins.hyperplanes import lssvm
+
+    rng = np.random.default_rng(3)
+    rv = rng.normal(size=(5000, 2, 3))
+    ov = rng.normal(size=(5000, 8, 3)) + 3
+    rm, om = np.ones((5000, 2), bool), np.ones((5000, 8), bool)
+    w, b = lssvm.lssvm_hyperplanes(rv, rm, ov, om, 100.0)
+    monkeypatch.setattr(lssvm, "CHUNK", 10**9)
+    w1, b1 = lssvm.lssvm_hyperplanes(rv, rm, ov, om, 100.0)
+    np.testing.assert_allclose(w, w1, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(b, b1, rtol=1e-12, atol=1e-12)

@@ -21,6 +21,8 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
 from sephyr.options import Option, positive
 
+CHUNK = 2048  # pairs per vectorised block (measured: larger blocks fall out of cache)
+
 
 def lssvm_hyperplanes(
     robot_vertices: np.ndarray,
@@ -29,38 +31,72 @@ def lssvm_hyperplanes(
     obstacle_mask: np.ndarray,
     tau: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Batched LS-SVM: returns ``w`` (P, d) and ``b`` (P,) with ``w·y + b > 0`` on the robot side."""
+    """Batched LS-SVM: returns ``w`` (P, d) and ``b`` (P,) with ``w·y + b > 0`` on the robot side.
+
+    With ``A_k = Γ_k [y_k, 1]`` and ``Γ_k² = 1`` the blocks of ``Λ + τAᵀA`` are
+    ``I + τΣ y yᵀ``, ``τΣ y`` and ``τΣ 1``, and ``τAᵀ1 = [τΣ Γ y, τΣ Γ]``: all
+    weighted sums.  (After centring ``Σ y`` vanishes up to rounding; it is kept
+    so the solve stays exact.)  The pair axis is put last so every operation
+    is a long contiguous vector operation: numpy's per-matrix loops for small
+    stacked matrices (``linalg.cholesky``, ``matmul``) cost more than the
+    arithmetic.
+    """
+    if len(robot_vertices) > CHUNK:  # stay in cache: a loop over chunks, not pairs
+        parts = [
+            lssvm_hyperplanes(robot_vertices[i : i + CHUNK], robot_mask[i : i + CHUNK], obstacle_vertices[i : i + CHUNK], obstacle_mask[i : i + CHUNK], tau)
+            for i in range(0, len(robot_vertices), CHUNK)
+        ]
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
     y = np.concatenate([robot_vertices, obstacle_vertices], axis=1)  # (P, n, d)
-    weight = np.concatenate([robot_mask, obstacle_mask], axis=1).astype(float)  # (P, n)
-    labels = np.concatenate([np.ones(robot_mask.shape), -np.ones(obstacle_mask.shape)], axis=1)
-    count = weight.sum(axis=1)
-    centre = np.einsum("pn,pnd->pd", weight, y) / count[:, None]
-    yc = y - centre[:, None, :]
-    d = y.shape[2]
-    a = np.concatenate([labels[..., None] * yc, labels[..., None]], axis=2)  # (P, n, d+1)
-    normal = tau * np.einsum("pn,pni,pnj->pij", weight, a, a)
-    normal[:, np.arange(d), np.arange(d)] += 1.0
-    rhs = tau * np.einsum("pn,pni->pi", weight, a)
-    theta = cholesky_solve(normal, rhs)
-    w = theta[:, :d]
-    b = theta[:, d] - np.einsum("pd,pd->p", w, centre)
-    return w, b
+    Y = np.ascontiguousarray(y.transpose(2, 1, 0))  # (d, n, P)
+    W = np.concatenate([robot_mask, obstacle_mask], axis=1).T.astype(float)  # (n, P)
+    G = np.concatenate([robot_mask.astype(float), -obstacle_mask.astype(float)], axis=1).T  # weight * Γ
+    d = Y.shape[0]
+    count = W.sum(axis=0)
+    centre = (Y * W).sum(axis=1) / count  # (d, P)
+    Yc = Y - centre[:, None, :]
+    WYc = Yc * W
+    m = d + 1
+    M = np.empty((m, m, Y.shape[2]))
+    for i in range(d):
+        for j in range(i, d):
+            M[i, j] = M[j, i] = tau * (WYc[i] * Yc[j]).sum(axis=0) + (1.0 if i == j else 0.0)
+        M[i, d] = M[d, i] = tau * WYc[i].sum(axis=0)
+    M[d, d] = tau * count
+    r = np.empty((m, Y.shape[2]))
+    for i in range(d):
+        r[i] = tau * (G * Yc[i]).sum(axis=0)
+    r[d] = tau * G.sum(axis=0)
+    theta = _cholesky_solve_last(M, r)
+    w = theta[:d].T
+    b = theta[d] - (theta[:d] * centre).sum(axis=0)
+    return np.ascontiguousarray(w), b
 
 
-def cholesky_solve(matrices: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve stacked SPD systems by one batched Cholesky and row-wise substitution.
+def _cholesky_solve_last(M: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Solve SPD systems ``M[:, :, p] x = r[:, p]`` for all p: Cholesky, then two substitutions.
 
     The loops run over the (at most 4) rows, never over the pairs.
     """
-    chol = np.linalg.cholesky(matrices)
-    m = rhs.shape[1]
-    z = np.empty_like(rhs)
+    m = r.shape[0]
+    L = np.zeros_like(M)
+    for j in range(m):
+        diag = M[j, j] - sum(L[j, k] * L[j, k] for k in range(j))
+        L[j, j] = np.sqrt(diag)
+        for i in range(j + 1, m):
+            L[i, j] = (M[i, j] - sum(L[i, k] * L[j, k] for k in range(j))) / L[j, j]
+    z = np.empty_like(r)
     for i in range(m):
-        z[:, i] = (rhs[:, i] - np.einsum("pj,pj->p", chol[:, i, :i], z[:, :i])) / chol[:, i, i]
-    x = np.empty_like(rhs)
+        z[i] = (r[i] - sum(L[i, j] * z[j] for j in range(i))) / L[i, i]
+    x = np.empty_like(r)
     for i in reversed(range(m)):
-        x[:, i] = (z[:, i] - np.einsum("pj,pj->p", chol[:, i + 1 :, i], x[:, i + 1 :])) / chol[:, i, i]
+        x[i] = (z[i] - sum(L[j, i] * x[j] for j in range(i + 1, m))) / L[i, i]
     return x
+
+
+def cholesky_solve(matrices: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Stacked SPD systems ``(P, m, m) x = (P, m)`` by the batched Cholesky above."""
+    return _cholesky_solve_last(np.ascontiguousarray(matrices.transpose(1, 2, 0)), np.ascontiguousarray(rhs.T)).T
 
 
 def lssvm_dense_reference(robot_vertices: np.ndarray, obstacle_vertices: np.ndarray, tau: float) -> tuple[np.ndarray, float]:

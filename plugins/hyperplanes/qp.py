@@ -51,31 +51,46 @@ def installed_qp_backends() -> list[str]:
     return sorted(qpsolvers.available_solvers)
 
 
-@dataclass
-class QPCheck:
-    ok: bool
-    reason: str = ""
+def verify_svm_batch(P: np.ndarray, G: np.ndarray, mask: np.ndarray, x: np.ndarray, z: np.ndarray, tol: float) -> list[str]:
+    """KKT check of ``min ½xᵀPx`` s.t. ``G x ≤ -1`` for a batch of answers, all at once.
+
+    ``G`` (n, m, k) with ``mask`` (n, m) marking real rows, primal ``x`` (n, k),
+    dual ``z`` (n, m; NaN where the solver gave none).  Returns one reason per
+    answer, ``""`` where it is accepted.
+    """
+    reasons = [""] * len(x)
+    slack = np.where(mask, np.einsum("nmk,nk->nm", G, x) + 1.0, -np.inf)  # G x - h, h = -1
+    z = np.where(mask, z, 0.0)
+    scale = np.maximum(1.0, np.abs(x).max(axis=1))
+    stationarity = np.abs(x @ P.T + np.einsum("nmk,nm->nk", G, z)).max(axis=1)
+    curvature = np.einsum("nk,kl,nl->n", x, P, x)
+    gap = np.abs(np.where(mask, z * slack, 0.0).sum(axis=1))
+    finite_x = np.all(np.isfinite(x), axis=1)
+    finite_z = np.all(np.isfinite(z), axis=1)
+    for i in range(len(x)):
+        if not finite_x[i]:
+            reasons[i] = "no finite primal solution"
+        elif slack[i].max() > tol:
+            reasons[i] = f"margin constraint violated by {slack[i].max():.2e}"
+        elif not finite_z[i]:
+            reasons[i] = "no dual solution to verify optimality"
+        elif z[i].min() < -tol * scale[i]:
+            reasons[i] = f"negative multiplier {z[i].min():.2e}"
+        elif stationarity[i] > tol * scale[i]:
+            reasons[i] = f"stationarity residual {stationarity[i]:.2e}"
+        elif gap[i] > tol * max(1.0, curvature[i]):
+            reasons[i] = f"complementarity gap {gap[i]:.2e}"
+    return reasons
 
 
-def verify_svm_solution(P, G, h, x, z, tol: float) -> QPCheck:
-    """KKT check of ``min ½xᵀPx`` s.t. ``Gx ≤ h`` at primal ``x``, dual ``z``."""
-    if x is None or not np.all(np.isfinite(x)):
-        return QPCheck(False, "no finite primal solution")
-    slack = G @ x - h
-    if slack.max() > tol:
-        return QPCheck(False, f"margin constraint violated by {slack.max():.2e}")
-    if z is None or not np.all(np.isfinite(z)):
-        return QPCheck(False, "no dual solution to verify optimality")
-    scale = max(1.0, float(np.abs(x).max()))
-    if z.min() < -tol * scale:
-        return QPCheck(False, f"negative multiplier {z.min():.2e}")
-    stationarity = np.abs(P @ x + G.T @ z).max()
-    if stationarity > tol * scale:
-        return QPCheck(False, f"stationarity residual {stationarity:.2e}")
-    gap = abs(float(z @ slack))
-    if gap > tol * max(1.0, float(x @ P @ x)):
-        return QPCheck(False, f"complementarity gap {gap:.2e}")
-    return QPCheck(True)
+def verify_svm_solution(P, G, h, x, z, tol: float) -> str:
+    """One answer of ``min ½xᵀPx`` s.t. ``Gx ≤ h`` (h = -1); ``""`` when accepted."""
+    if x is None:
+        return "no finite primal solution"
+    G = np.asarray(G, float)
+    assert np.allclose(h, -1.0), "SVM margins are Gx <= -1"
+    zz = np.full(len(G), np.nan) if z is None else np.asarray(z, float)
+    return verify_svm_batch(P, G[None], np.ones((1, len(G)), bool), np.asarray(x, float)[None], zz[None], tol)[0]
 
 
 class QPSVM(HyperplaneBackend):
@@ -111,29 +126,44 @@ class QPSVM(HyperplaneBackend):
         b = np.zeros(n_pairs)
         ok = np.zeros(n_pairs, dtype=bool)
         reasons: list[str] = []
+        if n_pairs == 0:
+            return HyperplaneBatch(w, b, ok, reasons)
+        # all margin matrices at once; padding rows (masked) are dropped per pair
+        y = np.concatenate([robot_vertices, obstacle_vertices], axis=1)
+        mask = np.concatenate([robot_mask, obstacle_mask], axis=1)
+        labels = np.concatenate([np.ones(robot_mask.shape), -np.ones(obstacle_mask.shape)], axis=1)
+        centre = (y * mask[..., None]).sum(axis=1) / mask.sum(axis=1)[:, None]
+        G_all = -labels[..., None] * np.concatenate([y - centre[:, None, :], np.ones(mask.shape + (1,))], axis=2)
         P = np.eye(d + 1)
         P[d, d] = self.offset_weight
         q = np.zeros(d + 1)
-        for i in range(n_pairs):
-            y = np.vstack([robot_vertices[i][robot_mask[i]], obstacle_vertices[i][obstacle_mask[i]]])
-            labels = np.concatenate([np.ones(robot_mask[i].sum()), -np.ones(obstacle_mask[i].sum())])
-            centre = y.mean(axis=0)
-            G = -labels[:, None] * np.hstack([y - centre, np.ones((len(y), 1))])
-            h = -np.ones(len(y))
+        x = np.full((n_pairs, d + 1), np.nan)
+        z = np.full(mask.shape, np.nan)
+        failed: dict[int, str] = {}
+        for i in range(n_pairs):  # qpsolvers solves one problem per call
+            G = G_all[i][mask[i]]
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    sol = qpsolvers.solve_problem(qpsolvers.Problem(P, q, G, h), solver=self.solver, **self.settings)
+                    sol = qpsolvers.solve_problem(qpsolvers.Problem(P, q, G, -np.ones(len(G))), solver=self.solver, **self.settings)
             except Exception as exc:  # backends raise assorted errors on infeasible input
-                reasons.append(f"{self.solver}: {type(exc).__name__}: {exc}")
+                failed[i] = f"{type(exc).__name__}: {exc}"
                 continue
-            check = verify_svm_solution(P, G, h, sol.x, sol.z, self.tolerance) if sol.found else QPCheck(False, "solver reported no solution")
-            if not check.ok:
-                reasons.append(f"{self.solver}: {check.reason}")
+            if not sol.found or sol.x is None:
+                failed[i] = "solver reported no solution"
                 continue
-            w[i] = sol.x[:d]
-            b[i] = sol.x[d] - sol.x[:d] @ centre
-            ok[i] = True
+            x[i] = sol.x
+            if sol.z is not None:
+                z[i, mask[i]] = sol.z
+        checks = verify_svm_batch(P, G_all, mask, x, z, self.tolerance)
+        for i, reason in enumerate(checks):
+            reason = failed.get(i, reason)
+            if reason:
+                reasons.append(f"{self.solver}: {reason}")
+            else:
+                ok[i] = True
+        w[ok] = x[ok, :d]
+        b[ok] = x[ok, d] - (x[ok, :d] * centre[ok]).sum(axis=1)
         return HyperplaneBatch(w, b, ok, reasons)
 
 
