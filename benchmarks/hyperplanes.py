@@ -101,24 +101,33 @@ def bench_qp(n: int = 300) -> list[str]:
 
 
 def bench_iterations(repeat: int = 15) -> list[str]:
+    """Per-iteration wall time, its breakdown, and a baseline without updates."""
     example = ROOT / "examples" / "holonomic.toml"
     config = sephyr.load_config(example)
-    free = sephyr.load_config(example, ["scenario.obstacles=0"])
+    frozen = sephyr.load_config(example, ["formulation.update=false"])
     sephyr.solve(config)
-    rows = {"with 4 obstacles": [], "no obstacles (same OCP, baseline)": []}
-    updates, iters = [], []
+    runs, baseline = [], []
     for _ in range(repeat):
-        r = sephyr.solve(config)
-        rows["with 4 obstacles"].append(r.wall_per_iter_s)
-        updates.append(r.hyperplanes["t_update_s"] / r.wall_time_s)
-        iters.append(r.iterations)
-        rows["no obstacles (same OCP, baseline)"].append(sephyr.solve(free).wall_per_iter_s)
-    lines = ["Ipopt wall time per iteration, examples/holonomic.toml (median of %d solves)" % repeat]
-    for name, values in rows.items():
-        lines.append(f"  {name:<36}{statistics.median(values) * 1e3:8.3f} ms/iter")
-    ratio = statistics.median(rows["with 4 obstacles"]) / statistics.median(rows["no obstacles (same OCP, baseline)"])
-    lines.append(f"  ratio with/without obstacles       {ratio:8.2f}")
-    lines.append(f"  iterations {statistics.median(iters):.0f}; share of the solve spent in hyperplane updates: {statistics.median(updates) * 100:.1f} %")
+        runs.append(sephyr.solve(config))
+        baseline.append(sephyr.solve(frozen))
+    med = statistics.median
+    per_iter = med(r.wall_per_iter_s for r in runs)
+    per_iter_frozen = med(r.wall_per_iter_s for r in baseline)
+    iters = med(r.iterations for r in runs)
+
+    def share(fn) -> float:
+        return med(fn(r) / r.wall_time_s for r in runs) * 100
+
+    lines = [f"Ipopt wall time per iteration, examples/holonomic.toml (median of {repeat} solves)"]
+    lines.append(f"  decoupled, hyperplanes updated        {per_iter * 1e3:8.3f} ms/iter  ({iters:.0f} iterations)")
+    lines.append(f"  same NLP, hyperplanes frozen (base)   {per_iter_frozen * 1e3:8.3f} ms/iter  ({med(r.iterations for r in baseline):.0f} iterations)")
+    lines.append(f"  ratio updated / frozen                {per_iter / per_iter_frozen:8.2f}")
+    lines.append("  where the time of an updated solve goes:")
+    lines.append(f"    hyperplane updates (distances, classifiers, filters)  {share(lambda r: r.hyperplanes['t_update_s']):5.1f} %")
+    lines.append(f"      of which QP-SVM solves                                {share(lambda r: r.t_qp_s):5.1f} %")
+    lines.append(f"      of which LS-SVM solves                                {share(lambda r: r.t_ls_s):5.1f} %")
+    lines.append(f"    iteration callback overhead (CasADi -> Python)        {share(lambda r: r.solver_stats['t_wall_callback'] - r.hyperplanes['t_update_s']):5.1f} %")
+    lines.append(f"    NLP function evaluations (g, jac_g, hess_l, f)        {share(lambda r: sum(v for k, v in r.solver_stats.items() if k.startswith('t_wall_nlp'))):5.1f} %")
     lines.append("  paper: 0.69 ms per iteration ([0.15, 0.15, 5°], ma27, i7-10810U)")
     return lines
 

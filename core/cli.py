@@ -26,6 +26,7 @@ def main(argv: list[str] | None = None) -> int:
 
     p_plugins = sub.add_parser("plugins", help="list every plugin kind with its registered names and providers")
     p_plugins.add_argument("--kind", help="only this kind")
+    p_plugins.add_argument("--options", action="store_true", help="print every config key of every plugin (Markdown)")
 
     p_check = sub.add_parser("check", help="validate a config and print it fully resolved")
     p_check.add_argument("config")
@@ -81,6 +82,13 @@ def _plugins(args) -> int:
     from .manager import PluginManager
 
     manager = PluginManager()
+    if args.options:
+        from .reference import config_reference
+
+        print(config_reference(manager), end="")
+        return EXIT_OK
+    if args.kind and args.kind not in KINDS:
+        raise ConfigError("--kind", f"got {args.kind!r}", accepted=", ".join(KINDS))
     kinds = [args.kind] if args.kind else list(KINDS)
     for kind in kinds:
         registry = manager.registry(kind)
@@ -89,10 +97,10 @@ def _plugins(args) -> int:
             print(f"  {name:<20} {registry.provider(name):<24} {cls.summary}")
         if not len(registry):
             print("  (none)")
-    if "hyperplane" in kinds:
-        from sephyr.plugins.hyperplanes.qp import installed_qp_backends
+    if "hyperplane" in kinds and "qp" in manager.registry("hyperplane"):
+        import qpsolvers
 
-        print(f"qp solvers (hyperplanes.*.solver for backend 'qp'): {', '.join(installed_qp_backends())}")
+        print(f"qp solvers (hyperplanes.*.solver for backend 'qp'): {', '.join(sorted(qpsolvers.available_solvers))}")
     blocked = manager.blocked
     if blocked:
         print(f"blocked: {', '.join(blocked)}")

@@ -77,12 +77,13 @@ def load_config(source: "str | Path | Mapping | Config", overrides: list[str] | 
         except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(name, f"cannot read: {exc}", accepted="a UTF-8 TOML file") from None
         raw = parse_toml(text, name)
-    for item in overrides:
-        apply_override(raw, item)
+    overridden = [apply_override(raw, item) for item in overrides]
     manager = plugins or PluginManager()
     try:
         data = resolve(raw, manager)
     except ConfigError as exc:
+        if any(exc.key == k or exc.key.startswith(k + ".") or exc.key.startswith(k + "[") for k in overridden):
+            raise exc.with_key(f"{exc.key} (from --set)") from None
         if exc.line is None and text is not None:
             line = find_line(text, exc.key)
             if line is not None:
@@ -101,8 +102,8 @@ def parse_toml(text: str, name: str = "<config>") -> dict:
         raise ConfigError(name, f"invalid TOML: {message}", accepted="TOML (https://toml.io)", line=line) from None
 
 
-def apply_override(raw: dict, item: str) -> None:
-    """``--set a.b=value``: value is parsed as a TOML value, else taken as a string."""
+def apply_override(raw: dict, item: str) -> str:
+    """``--set a.b=value``: value is parsed as a TOML value, else taken as a string; returns the key."""
     if not isinstance(item, str) or "=" not in item:
         raise ConfigError("--set", f"got {item!r}", accepted="section.key=value, e.g. transcription.N=40")
     key, _, text = item.partition("=")
@@ -120,6 +121,7 @@ def apply_override(raw: dict, item: str) -> None:
             raise ConfigError(".".join(parts[: i + 1]), f"is {child!r}, not a table, so --set cannot go inside it", accepted="a key path through tables")
         node = child
     node[parts[-1]] = value
+    return ".".join(parts)
 
 
 def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:

@@ -50,28 +50,43 @@ class Option:
             text = f"a list of {self.length} numbers"
         if self.choices:
             text = "one of " + ", ".join(repr(c) for c in self.choices)
+        accepted = getattr(self.check, "accepted", None)
+        if accepted:
+            text = accepted
         return text
 
 
 # A check returns None when the value is fine, else the accepted range in words.
+def _accepts(text: str):
+    def mark(fn):
+        fn.accepted = text
+        return fn
+
+    return mark
+
+
+@_accepts("a number > 0")
 def positive(value: float) -> str | None:
-    return None if value > 0 else "a number > 0"
+    return None if value > 0 else positive.accepted
 
 
+@_accepts("a number >= 0")
 def non_negative(value: float) -> str | None:
-    return None if value >= 0 else "a number >= 0"
+    return None if value >= 0 else non_negative.accepted
 
 
 def at_least(bound: float) -> Callable[[Any], str | None]:
+    @_accepts(f"a number >= {bound}")
     def check(value: float) -> str | None:
-        return None if value >= bound else f"a number >= {bound}"
+        return None if value >= bound else check.accepted
 
     return check
 
 
 def in_range(lo: float, hi: float) -> Callable[[Any], str | None]:
+    @_accepts(f"a number in [{lo}, {hi}]")
     def check(value: float) -> str | None:
-        return None if lo <= value <= hi else f"a number in [{lo}, {hi}]"
+        return None if lo <= value <= hi else check.accepted
 
     return check
 

@@ -23,11 +23,13 @@ class Decoupled(Formulation):
     summary = "hyperplanes as NLP parameters, updated between iterations (LS-SVM / QP-SVM, filters)"
     options = {
         "initial_backend": Option("in_collision", "str", "classifier for the initial hyperplanes along the initial guess", choices=("in_collision", "collision_free", "auto")),
+        "update": Option(True, "bool", "update the hyperplanes between iterations (false: keep the initial ones, an ablation baseline)"),
     }
 
-    def __init__(self, initial_backend: str = "in_collision"):
-        super().__init__(initial_backend=initial_backend)
+    def __init__(self, initial_backend: str = "in_collision", update: bool = True):
+        super().__init__(initial_backend=initial_backend, update=update)
         self.initial_backend = initial_backend
+        self.update = update
 
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         nlp = ocp.nlp
@@ -52,7 +54,8 @@ class Decoupled(Formulation):
                         pair = (k * Nr + j) * No + l
                         rows.append(ca.dot(pv.T, W[pair * d : (pair + 1) * d]) + B[pair] - float(layout.inflation[j]))
         nlp.constraint("collision", ca.vertcat(*rows), 0.0, np.inf)
-        nlp.on_iteration(lambda z: engine.update(ocp.sample_vertices(ocp.state_values(z))))
+        if self.update:
+            nlp.on_iteration(lambda z: engine.update(ocp.sample_vertices(ocp.state_values(z))))
 
     def _initial(self, engine: HyperplaneEngine, vertices0: np.ndarray):
         if self.initial_backend == "in_collision":

@@ -59,12 +59,13 @@ def verify_svm_batch(P: np.ndarray, G: np.ndarray, mask: np.ndarray, x: np.ndarr
     answer, ``""`` where it is accepted.
     """
     reasons = [""] * len(x)
-    slack = np.where(mask, np.einsum("nmk,nk->nm", G, x) + 1.0, -np.inf)  # G x - h, h = -1
+    residual = np.einsum("nmk,nk->nm", G, x) + 1.0  # G x - h, h = -1 (padding rows are finite copies)
+    slack = np.where(mask, residual, -np.inf)
     z = np.where(mask, z, 0.0)
     scale = np.maximum(1.0, np.abs(x).max(axis=1))
     stationarity = np.abs(x @ P.T + np.einsum("nmk,nm->nk", G, z)).max(axis=1)
     curvature = np.einsum("nk,kl,nl->n", x, P, x)
-    gap = np.abs(np.where(mask, z * slack, 0.0).sum(axis=1))
+    gap = np.abs(np.where(mask, z * residual, 0.0).sum(axis=1))
     finite_x = np.all(np.isfinite(x), axis=1)
     finite_z = np.all(np.isfinite(z), axis=1)
     for i in range(len(x)):

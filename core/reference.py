@@ -1,0 +1,86 @@
+"""The option reference, generated from the schemas (docs and ``sephyr plugins --options``)."""
+
+from __future__ import annotations
+
+import math
+
+from .config import CERTIFY_OPTIONS, FILTER_OPTIONS, HYPERPLANE_SLOTS, PLUGIN_SECTIONS
+from .interfaces import KINDS
+from .manager import PluginManager
+from .options import Option
+
+BEGIN = "<!-- BEGIN GENERATED REFERENCE (sephyr plugins --options) -->"
+END = "<!-- END GENERATED REFERENCE -->"
+
+
+def _default(option: Option) -> str:
+    if option.required:
+        return "**required**"
+    value = option.default
+    if isinstance(value, float) and math.isinf(value):
+        return "`inf`"
+    if isinstance(value, str):
+        return f'`"{value}"`'
+    if isinstance(value, bool):
+        return f"`{str(value).lower()}`"
+    if value == {}:
+        return "`{}`"
+    if value == []:
+        return "`[]`"
+    return f"`{value}`"
+
+
+def _table(rows: list[tuple[str, Option]]) -> list[str]:
+    if not rows:
+        return ["(no options)", ""]
+    out = ["| key | type | default | meaning |", "|---|---|---|---|"]
+    for key, opt in rows:
+        cells = [f"`{key}`", opt.describe_type(), _default(opt), opt.doc]
+        out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    out.append("")
+    return out
+
+
+def config_reference(plugins: PluginManager | None = None, distribution: str | None = None) -> str:
+    """Markdown tables of every config key: core sections and every registered plugin.
+
+    ``distribution`` restricts the plugins to one providing distribution (the
+    docs show sephyr's own).
+    """
+    plugins = plugins or PluginManager(blocked=[])
+    lines = [BEGIN, ""]
+    slots = {"hyperplanes." + slot: ("hyperplane", "backend", default) for slot, default in HYPERPLANE_SLOTS.items()}
+    sections = {**PLUGIN_SECTIONS, **slots}
+    for section, (kind, selector, default) in sections.items():
+        if section == "hyperplanes.collision_free":
+            continue  # documented together with in_collision
+        title = "hyperplanes.in_collision / hyperplanes.collision_free" if section.startswith("hyperplanes") else section
+        lines.append(f"### `[{title}]`")
+        lines.append("")
+        if section.startswith("hyperplanes"):
+            lines.append(f"`backend` picks the {kind} plugin (defaults: in_collision `\"lssvm\"`, collision_free `\"qp\"`; in_collision must accept penetrating shapes).")
+        else:
+            dflt = f'`"{default}"`' if default else "required"
+            lines.append(f"`{selector}` picks the {kind.replace('_', ' ')} plugin (default {dflt}).")
+        lines.append("")
+        registry = plugins.registry(kind)
+        for name, cls in registry:
+            if distribution and registry.provider(name).split(" ")[0] != distribution:
+                continue
+            prefix = "hyperplanes.*" if section.startswith("hyperplanes") else section
+            lines.append(f"#### {selector} = \"{name}\"")
+            lines.append("")
+            lines.append(cls.summary or "")
+            lines.append("")
+            lines.extend(_table([(f"{prefix}.{k}", o) for k, o in cls.options.items()]))
+    lines.append("### `[filters]`")
+    lines.append("")
+    lines.extend(_table([(f"filters.{k}", o) for k, o in FILTER_OPTIONS.items()]))
+    lines.append("### `[certify]`")
+    lines.append("")
+    lines.extend(_table([(f"certify.{k}", o) for k, o in CERTIFY_OPTIONS.items()]))
+    lines.append(END)
+    return "\n".join(lines) + "\n"
+
+
+assert set(KINDS) >= {k for k, _, _ in PLUGIN_SECTIONS.values()}

@@ -1,0 +1,41 @@
+"""Docs are part of the feature: the reference is current and every page exists."""
+
+from __future__ import annotations
+
+import re
+
+from conftest import ROOT
+
+from sephyr.manager import PluginManager
+from sephyr.reference import BEGIN, END, config_reference
+
+
+def test_configuration_reference_is_current():
+    text = (ROOT / "docs" / "configuration.md").read_text()
+    block = text[text.index(BEGIN) : text.index(END) + len(END)] + "\n"
+    assert block == config_reference(PluginManager(blocked=[]), distribution="sephyr"), "run: python docs/generate_reference.py"
+
+
+def test_every_option_of_every_builtin_is_documented():
+    text = (ROOT / "docs" / "configuration.md").read_text()
+    manager = PluginManager(blocked=[])
+    for kind in ("robot", "scenario", "transcription", "formulation", "broad_phase", "nlp_solver", "hyperplane"):
+        for name, cls in manager.registry(kind):
+            assert f'= "{name}"' in text, name
+            for option in cls.options:
+                assert re.search(rf"`[a-z_.*]+\.{option}`", text), f"{name}.{option}"
+
+
+def test_mkdocs_nav_pages_exist():
+    nav = re.findall(r":\s*([\w\-/]+\.md)", (ROOT / "mkdocs.yml").read_text())
+    assert nav
+    for page in nav:
+        assert (ROOT / "docs" / page).exists(), page
+
+
+def test_readme_commands_are_the_ci_commands():
+    readme = (ROOT / "README.md").read_text()
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert 'pip install -e ".[all]"' in readme and 'pip install -e ".[all]"' in ci
+    assert "sephyr solve examples/holonomic.toml" in readme and "sephyr solve examples/holonomic.toml" in ci
+    assert "python -m pytest" in readme and "python -m pytest" in ci
