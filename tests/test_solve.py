@@ -235,3 +235,18 @@ def test_cli_plugins_lists_every_kind():
     for kind in ("hyperplane:", "broad_phase:", "transcription:", "formulation:", "nlp_solver:", "robot:", "scenario:"):
         assert kind in proc.stdout
     assert "proxqp" in proc.stdout
+
+
+def test_velocity_bound_is_respected():
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["robot.max_speed=1.2"])
+    result = sephyr.solve(config)
+    assert result.success
+    assert np.abs(np.array(result.controls)).max() <= 1.2 + 1e-7
+    assert result.config["robot"]["max_speed"] == 1.2
+
+
+def test_solver_failure_is_a_result_not_an_exception():
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["solver.options.max_iter=1"])
+    result = sephyr.solve(config)
+    assert not result.success and result.status == "Maximum_Iterations_Exceeded"
+    assert result.reason and result.iterations == 1
