@@ -166,20 +166,13 @@ class HyperplaneEngine:
 
     def _count(self, ls: bool, n: int, seconds: float, initial: bool) -> None:
         s = self.stats
-        if ls:
-            if initial:
-                s.n_ls_init += n
-            else:
-                s.n_ls += n
-                s.t_ls_s += seconds
-                s.ls_calls.append((n, seconds))
-        else:
-            if initial:
-                s.n_qp_init += n
-            else:
-                s.n_qp += n
-                s.t_qp_s += seconds
-                s.qp_calls.append((n, seconds))
+        kind = "ls" if ls else "qp"
+        if initial:
+            setattr(s, f"n_{kind}_init", getattr(s, f"n_{kind}_init") + n)
+            return
+        setattr(s, f"n_{kind}", getattr(s, f"n_{kind}") + n)
+        setattr(s, f"t_{kind}_s", getattr(s, f"t_{kind}_s") + seconds)
+        getattr(s, f"{kind}_calls").append((n, seconds))
 
     def _store(self, mask: np.ndarray, w: np.ndarray) -> None:
         l_idx = np.nonzero(mask)[2]
