@@ -10,5 +10,7 @@ nav:
   - Configuration reference: configuration.md
   - The method: method.md
   - Plugins and hooks: plugins.md
+  - Studies: studies.md
+  - Reproduction of the paper: reproduction.md
   - Python API and CLI: api.md
   - Benchmarks: benchmarks.md

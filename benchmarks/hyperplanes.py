@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from machine import describe
+
 
 import sephyr
+from sephyr.environment import describe_line
 from sephyr.plugins.hyperplanes.lssvm import lssvm_dense_reference, lssvm_hyperplanes
 from sephyr.plugins.hyperplanes.qp import QPSVM, installed_qp_backends
 from sephyr.shapes import Box, Capsule
@@ -136,7 +137,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", choices=("lssvm", "qp", "iterations"))
     args = parser.parse_args(argv)
-    print(f"machine: {describe()}\n")
+    print(f"machine: {describe_line()}\n")
     parts = {"lssvm": bench_lssvm, "qp": bench_qp, "iterations": bench_iterations}
     for name, fn in parts.items():
         if args.only in (None, name):

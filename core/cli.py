@@ -28,6 +28,18 @@ def main(argv: list[str] | None = None) -> int:
     p_plugins.add_argument("--kind", help="only this kind")
     p_plugins.add_argument("--options", action="store_true", help="print every config key of every plugin (Markdown)")
 
+    p_study = sub.add_parser("study", help="run every case of a study file, resumable")
+    p_study.add_argument("study", help="path to the study TOML")
+    p_study.add_argument("--out", required=True, help="results folder (results.parquet, study.toml, environment.json)")
+    p_study.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p_study.add_argument("--resume", action="store_true", help="skip the cases already in the results table")
+    p_study.add_argument("--no-progress", action="store_true", help="no progress line")
+    p_study.add_argument("--flush-every", type=int, default=20, metavar="N", help="rewrite the results table every N finished cases (default 20)")
+
+    p_report = sub.add_parser("report", help="write report.md and figures for a study's results")
+    p_report.add_argument("out", help="the study's results folder")
+    p_report.add_argument("--baseline", default="coupled", help="formulation the others are compared with (default: coupled)")
+
     p_check = sub.add_parser("check", help="validate a config and print it fully resolved")
     p_check.add_argument("config")
     p_check.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
@@ -41,6 +53,10 @@ def main(argv: list[str] | None = None) -> int:
             return _solve(args)
         if args.command == "plugins":
             return _plugins(args)
+        if args.command == "study":
+            return _study(args)
+        if args.command == "report":
+            return _report(args)
         return _check(args)
     except ConfigError as exc:
         print(f"sephyr: error: {exc}", file=sys.stderr)
@@ -104,6 +120,24 @@ def _plugins(args) -> int:
     blocked = manager.blocked
     if blocked:
         print(f"blocked: {', '.join(blocked)}")
+    return EXIT_OK
+
+
+def _study(args) -> int:
+    from .study import load_study, run_study
+
+    study = load_study(args.study)
+    table = run_study(study, args.out, workers=args.workers, resume=args.resume, progress=not args.no_progress, flush_every=args.flush_every)
+    ok = sum(bool(r.get("success")) for r in table.rows)
+    print(f"{len(table)} cases in {args.out}/results.parquet, {ok} successful; `sephyr report {args.out}` writes the report")
+    return EXIT_OK
+
+
+def _report(args) -> int:
+    from .report import make_report
+
+    path = make_report(args.out, args.baseline)
+    print(f"report written to {path}")
     return EXIT_OK
 
 

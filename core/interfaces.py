@@ -150,6 +150,10 @@ class Transcription(Plugin):
 class Formulation(Plugin):
     """Adds the collision-avoidance constraints (and variables) to the NLP."""
 
+    #: True when the hyperplane solves of the initialisation are all there is
+    #: (reported as n_ls/n_qp), as for a formulation that never updates them.
+    counts_initialisation: ClassVar[bool] = False
+
     @abstractmethod
     def apply(self, ocp: "OCP", engine: "HyperplaneEngine") -> None: ...
 

@@ -134,6 +134,9 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
     if out.success and not collision_free:
         reason = f"solver converged but the trajectory collides (min clearance {min_clearance:.3g} m at sample {worst['sample']})"
     s = engine.stats
+    n_ls, n_qp = s.n_ls, s.n_qp
+    if pipe.formulation.counts_initialisation:
+        n_ls, n_qp = n_ls + s.n_ls_init, n_qp + s.n_qp_init
     return Result(
         success=bool(success),
         status=status,
@@ -143,8 +146,8 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
         wall_per_iter_s=out.wall_time_s / max(out.iterations, 1),
         build_time_s=build_time,
         objective=out.objective,
-        n_ls=s.n_ls,
-        n_qp=s.n_qp,
+        n_ls=n_ls,
+        n_qp=n_qp,
         t_ls_s=s.t_ls_s,
         t_qp_s=s.t_qp_s,
         min_clearance=min_clearance,

@@ -1,0 +1,191 @@
+"""Study reports: the paper's Table I layout, success rates, and the wall-time figure."""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+from collections import Counter, defaultdict
+from pathlib import Path
+
+from .errors import SephyrError
+from .results import ResultsTable
+from .study import read_study_file
+
+OBSTACLES_KEY = "scenario.obstacles"
+
+
+def _median(values) -> float:
+    values = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    return statistics.median(values) if values else math.nan
+
+
+def _mean(values) -> float:
+    values = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    return statistics.fmean(values) if values else math.nan
+
+
+def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "coupled") -> dict:
+    """Every number of the report, computed from the table rows alone."""
+    pair_keys = [k for k in grid_keys if k != "formulation.name"]
+    pair = lambda r: tuple(r.get(k) for k in pair_keys)  # noqa: E731  (paired on everything but formulation/variant)
+    base_objective: dict[tuple, float] = {}
+    for r in rows:
+        if baseline and r["formulation"] == baseline and r.get("success") and pair(r) not in base_objective:
+            base_objective[pair(r)] = r["objective"]
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for r in rows:
+        groups[(r["formulation"], r.get("variant") or "default")].append(r)
+    summary = []
+    for (formulation, variant), rs in groups.items():
+        ok = [r for r in rs if r.get("success")]
+        opt = [100.0 * (r["objective"] / base_objective[pair(r)] - 1.0) for r in ok if pair(r) in base_objective and base_objective[pair(r)]]
+        summary.append({
+            "formulation": formulation,
+            "variant": variant,
+            "cases": len(rs),
+            "success_rate": len(ok) / len(rs),
+            "mean_n_ls": _mean(r.get("n_ls") for r in rs),
+            "mean_n_qp": _mean(r.get("n_qp") for r in rs),
+            "median_iterations": _median(r.get("iterations") for r in rs),
+            "median_wall_per_iter_ms": 1e3 * _median(r.get("wall_per_iter_s") for r in rs),
+            "median_wall_ms": 1e3 * _median(r.get("wall_time_s") for r in rs),
+            "mean_opt_pct": _mean(opt) if formulation != baseline else (0.0 if opt else math.nan),
+            "paired": len(opt),
+            "statuses": dict(Counter(r.get("status") for r in rs)),
+        })  # fmt: skip
+    out: dict = {"baseline": baseline, "groups": summary}
+    if OBSTACLES_KEY in grid_keys:
+        by_m: dict = defaultdict(lambda: defaultdict(list))
+        for r in rows:
+            by_m[r[OBSTACLES_KEY]][r["formulation"]].append(r)
+        table = []
+        for m in sorted(by_m):
+            entry = {"obstacles": m}
+            for formulation, rs in by_m[m].items():
+                entry[formulation] = {
+                    "median_wall_ms": 1e3 * _median(r.get("wall_time_s") for r in rs),
+                    "median_wall_per_iter_ms": 1e3 * _median(r.get("wall_per_iter_s") for r in rs),
+                    "success_rate": sum(bool(r.get("success")) for r in rs) / len(rs),
+                    "cases": len(rs),
+                }
+            if baseline in entry:
+                for formulation in by_m[m]:
+                    if formulation != baseline:
+                        entry[formulation]["wall_ratio_to_baseline"] = entry[formulation]["median_wall_ms"] / entry[baseline]["median_wall_ms"]
+            table.append(entry)
+        out["by_obstacles"] = table
+    return out
+
+
+def make_report(out: str | Path, baseline: str | None = "coupled") -> Path:
+    out = Path(out)
+    if not (out / "results.parquet").exists():
+        raise SephyrError(f"{out} holds no results.parquet: run `sephyr study STUDY.toml --out {out}` first")
+    rows = ResultsTable.read(out)
+    study = read_study_file(out)
+    env = json.loads((out / "environment.json").read_text()) if (out / "environment.json").exists() else {}
+    grid_keys = list(study.get("grid", {}))
+    formulations = {r["formulation"] for r in rows}
+    if baseline and baseline not in formulations:
+        baseline = None
+    numbers = summarise(rows, grid_keys, baseline)
+    figures = _figures(rows, out, numbers, baseline)
+    (out / "report.json").write_text(json.dumps(numbers, indent=2, default=str))
+    report = out / "report.md"
+    report.write_text(_markdown(study, env, numbers, figures, len(rows)), encoding="utf-8")
+    return report
+
+
+def _fmt(value, digits=2) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    return f"{value:.{digits}f}"
+
+
+def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows: int) -> str:
+    name = study.get("study", {}).get("name", "study")
+    versions = ", ".join(f"{k} {v}" for k, v in env.get("versions", {}).items())
+    lines = [f"# Study report: {name}", ""]
+    lines.append(f"{n_rows} cases. Machine: {env.get('cpu', '?')}, {env.get('cores', '?')} cores, {env.get('memory_gib', '?')} GiB, Python {env.get('python', '?')}.")
+    lines.append(f"Versions: {versions}.")
+    lines.append("")
+    base = numbers["baseline"]
+    lines.append("## Summary (the paper's Table I layout)")
+    lines.append("")
+    lines.append(f"Opt. = objective / objective of the paired `{base}` case − 1 (paired on every grid key but the formulation; both successful). "
+                 "#LS and #QP are pair solves per trajectory during the iterations (for a formulation without updates, its initialisation). "
+                 "Success = converged and collision-free at the samples by exact distances.")  # fmt: skip
+    lines.append("")
+    lines.append("| formulation | variant | cases | success | mean #LS | mean #QP | median #I | median Wall/I (ms) | median wall (ms) | mean Opt. (%) |")
+    lines.append("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for g in numbers["groups"]:
+        lines.append(
+            f"| {g['formulation']} | {g['variant']} | {g['cases']} | {100 * g['success_rate']:.1f} % | {_fmt(g['mean_n_ls'], 1)} | {_fmt(g['mean_n_qp'], 1)} "
+            f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | {_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} |"
+        )
+    lines.append("")
+    if "by_obstacles" in numbers:
+        forms = sorted({f for e in numbers["by_obstacles"] for f in e if f != "obstacles"})
+        lines.append("## Wall time against the number of obstacles")
+        lines.append("")
+        header = "| obstacles | " + " | ".join(f"{f}: median wall (ms) | {f}: median Wall/I (ms) | {f}: success" for f in forms)
+        if base:
+            header += " | " + " | ".join(f"{f}/{base} median wall" for f in forms if f != base)
+        lines.append(header + " |")
+        lines.append("|---:|" + "---:|" * (3 * len(forms) + (len(forms) - 1 if base else 0)))
+        for e in numbers["by_obstacles"]:
+            cells = [str(e["obstacles"])]
+            for f in forms:
+                v = e.get(f, {})
+                cells += [_fmt(v.get("median_wall_ms"), 1), _fmt(v.get("median_wall_per_iter_ms")), f"{100 * v['success_rate']:.1f} %" if v else "–"]
+            if base:
+                cells += [_fmt(e.get(f, {}).get("wall_ratio_to_baseline"), 3) for f in forms if f != base]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    for fig in figures:
+        lines.append(f"![{fig}]({fig})")
+        lines.append("")
+    lines.append("## Statuses")
+    lines.append("")
+    for g in numbers["groups"]:
+        lines.append(f"- {g['formulation']} / {g['variant']}: " + ", ".join(f"{k} {v}" for k, v in sorted(g["statuses"].items(), key=lambda kv: -kv[1])))
+    lines.append("")
+    return "\n".join(lines)
+
+
+def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -> list[str]:
+    if "by_obstacles" not in numbers:
+        return []
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return []
+    ms = [e["obstacles"] for e in numbers["by_obstacles"]]
+    forms = sorted({r["formulation"] for r in rows})
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    width = 0.8 / max(len(forms), 1)
+    colours = ["tab:red", "tab:blue", "tab:green", "tab:orange"]
+    for ax, key, label in ((axes[0], "wall_time_s", "total wall time (ms)"), (axes[1], "wall_per_iter_s", "wall time per iteration (ms)")):
+        for i, f in enumerate(forms):
+            data = [[1e3 * r[key] for r in rows if r[OBSTACLES_KEY] == m and r["formulation"] == f and r.get(key) is not None] for m in ms]
+            positions = [j + (i - (len(forms) - 1) / 2) * width for j in range(len(ms))]
+            bp = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True, showfliers=False)
+            for patch in bp["boxes"]:
+                patch.set_facecolor(colours[i % len(colours)])
+                patch.set_alpha(0.6)
+            ax.plot([], [], color=colours[i % len(colours)], linewidth=8, alpha=0.6, label=f)
+        ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend()
+    axes[1].set_xticks(range(len(ms)), [str(m) for m in ms])
+    axes[1].set_xlabel("number of obstacles")
+    fig.tight_layout()
+    name = "wall_time_vs_obstacles.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return [name]

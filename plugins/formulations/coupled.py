@@ -1,0 +1,71 @@
+"""The coupled formulation (Mercy et al. 2017; paper Eq. 2): hyperplanes are NLP variables.
+
+For every sample k and robot/obstacle primitive pair s: variables ``w_s``,
+``b_s`` with ``w_s·p_r + b_s ≥ D_r`` for every robot vertex,
+``w_s·v + b_s ≤ −D_o`` for every obstacle vertex and ``‖w_s‖² = 1``
+(``norm = "equality"``) or ``≤ 1`` (``norm = "ball"``, a convex relaxation
+that stays safe: a shorter normal only enlarges the implied clearance).
+The hyperplanes start from the LS-SVM (normalised, offset at the obstacle's
+support) along the initial guess; nothing is updated during the solve.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from sephyr.hookspecs import hookimpl
+from sephyr.hyperplanes import HyperplaneEngine
+from sephyr.interfaces import Formulation
+from sephyr.ocp import OCP
+from sephyr.options import Option
+
+
+class Coupled(Formulation):
+    name = "coupled"
+    summary = "hyperplanes as NLP decision variables with bilinear separation constraints (the paper's baseline)"
+    counts_initialisation = True  # n_ls/n_qp of a coupled solve are its initialisation
+    options = {
+        "norm": Option("equality", "str", "normalisation of every normal: ‖w‖² = 1 or the convex ‖w‖² ≤ 1", choices=("equality", "ball")),
+        "initial_backend": Option("in_collision", "str", "classifier for the initial hyperplanes along the initial guess", choices=("in_collision", "collision_free")),
+    }
+
+    def __init__(self, norm: str = "equality", initial_backend: str = "in_collision"):
+        super().__init__(norm=norm, initial_backend=initial_backend)
+        self.norm = norm
+        self.initial_backend = initial_backend
+
+    def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None:
+        nlp = ocp.nlp
+        K, Nr, No = engine.shape
+        if No == 0:
+            return
+        d = engine.robot.dim
+        layout, obstacles = engine.robot, engine.obstacles
+        z0 = nlp.bounds()["x0"]
+        vertices0 = ocp.sample_vertices(ocp.state_values(z0))
+        engine.initialise(vertices0, engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free)
+        n_pairs = K * Nr * No
+        W = nlp.variable("W", d, n_pairs, init=engine.w.reshape(n_pairs, d).T)
+        B = nlp.variable("B", 1, n_pairs, init=engine.offset.reshape(1, n_pairs))
+        robot_rows, obstacle_rows = [], []
+        v_per = layout.vertices.shape[-2]
+        for k in range(K):
+            V = ocp.symbolic_vertices(k)
+            for j in range(Nr):
+                for l in range(No):
+                    pair = (k * Nr + j) * No + l
+                    w, b = W[:, pair], B[0, pair]
+                    for v in np.nonzero(layout.mask[j])[0]:
+                        robot_rows.append(ca.dot(V[j * v_per + v, :].T, w) + b - float(layout.inflation[j]))
+                    for v in np.nonzero(obstacles.mask[l])[0]:
+                        obstacle_rows.append(ca.dot(ca.DM(obstacles.vertices[l, v]), w) + b + float(obstacles.inflation[l]))
+        nlp.constraint("collision_robot", ca.vertcat(*robot_rows), 0.0, np.inf)
+        nlp.constraint("collision_obstacle", ca.vertcat(*obstacle_rows), -np.inf, 0.0)
+        norms = ca.sum1(W * W).T
+        nlp.constraint("hyperplane_norm", norms, -np.inf if self.norm == "ball" else 1.0, 1.0)
+
+
+@hookimpl
+def sephyr_register_formulations(register):
+    register.add(Coupled)

@@ -1,0 +1,185 @@
+"""Studies: expansion, stable ids, resumable tables, the coupled baseline, reports."""
+
+from __future__ import annotations
+
+import math
+import signal
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import ROOT, scene_config
+
+import sephyr
+from sephyr.errors import ConfigError
+from sephyr.report import make_report, summarise
+from sephyr.results import ResultsTable
+from sephyr.study import case_id, load_study, run_study
+
+SMOKE = ROOT / "studies" / "smoke.toml"
+
+
+def tiny_study(**grid) -> dict:
+    import tomllib
+
+    base = tomllib.loads((ROOT / "examples" / "holonomic.toml").read_text())
+    base["transcription"]["N"] = 12
+    return {"base": base, "grid": grid or {"scenario.obstacles": [1, 2], "scenario.pair": {"range": [0, 3]}, "formulation.name": ["coupled", "decoupled"]}}
+
+
+def test_grid_expansion_and_ids_are_stable():
+    study = load_study(SMOKE)
+    cases = list(study.cases())
+    assert len(cases) == 2 * 1 * 2 * 2
+    again = list(load_study(SMOKE).cases())
+    assert [c.case_id for c in cases] == [c.case_id for c in again]
+    assert len({c.case_id for c in cases}) == len(cases)
+    assert cases[0].grid == {"scenario.obstacles": 1, "scenario.seed": 1, "scenario.pair": 1, "formulation.name": "coupled"}
+    assert cases[0].config["scenario"]["obstacles"] == 1 and cases[0].config["formulation"]["name"] == "coupled"
+    # the id is the hash of the resolved config, not of its position
+    assert cases[0].case_id == case_id(cases[0].config)
+
+
+def test_variants_cross_the_grid_and_reject_clashes():
+    study = load_study(ROOT / "studies" / "paper_table1.toml")
+    assert [n for n, _ in study.variants][-1] == "coupled" and len(study.variants) == 8
+    first = next(study.cases())
+    assert first.variant == "[0, 0.15, 5]" and first.config["filters"]["broad_phase_ls"] == 0.0
+    raw = tiny_study()
+    raw["variants"] = [{"name": "x", "formulation": {"name": "coupled"}}]
+    with pytest.raises(ConfigError, match="also a grid key"):
+        load_study(raw)
+
+
+@pytest.mark.parametrize(
+    "grid, fragment",
+    [
+        ({"scenario.pair": {"range": [3, 1]}}, "empty"),
+        ({"scenario.pair": []}, "empty list"),
+        ({"scenario.pair": [42]}, "scenario.pair"),
+        ({"robot.radius": [-1.0]}, "robot.radius"),
+    ],
+)
+def test_bad_grids_name_the_key(grid, fragment):
+    with pytest.raises(ConfigError, match=fragment.replace(".", r"\.")):
+        list(load_study(tiny_study(**grid)).cases())
+
+
+def test_study_runs_writes_table_and_resumes(tmp_path):
+    study = load_study(tiny_study())
+    table = run_study(study, tmp_path, progress=False)
+    assert len(table) == 12
+    rows = ResultsTable.read(tmp_path)
+    assert {r["case_id"] for r in rows} == {c.case_id for c in study.cases()}
+    columns = set(rows[0])
+    for col in ("case_id", "formulation", "scenario.obstacles", "scenario.pair", "formulation.name", "variant", "success", "status", "iterations",
+                "wall_time_s", "wall_per_iter_s", "objective", "n_ls", "n_qp", "t_ls_s", "t_qp_s", "min_clearance", "error"):  # fmt: skip
+        assert col in columns, col
+    assert (tmp_path / "study.toml").exists() and (tmp_path / "environment.json").exists()
+    with pytest.raises(ConfigError, match="--resume"):
+        run_study(study, tmp_path, progress=False)
+    again = run_study(study, tmp_path, resume=True, progress=False)  # nothing left to do
+    assert len(again) == 12
+
+
+def test_killed_study_resumes_with_one_row_per_case(tmp_path):
+    import tomli_w
+
+    spec = tiny_study(**{"scenario.obstacles": [1, 2, 3], "scenario.pair": {"range": [0, 6]}})
+    path = tmp_path / "study.toml"
+    path.write_text(tomli_w.dumps(spec))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "sephyr.cli", "study", str(path), "--out", str(out), "--flush-every", "1", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        table = out / "results.parquet"
+        if table.exists() and len(ResultsTable.read(table)) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    partial = ResultsTable.read(out)
+    assert 3 <= len(partial) < 18
+    done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    rows = ResultsTable.read(out)
+    ids = [r["case_id"] for r in rows]
+    assert len(ids) == len(set(ids)) == 18
+    assert {r["case_id"] for r in partial} <= set(ids)
+
+
+def test_parallel_workers_give_the_same_table(tmp_path):
+    study = load_study(tiny_study())
+    serial = {r["case_id"]: r for r in run_study(study, tmp_path / "a", progress=False).rows}
+    parallel = {r["case_id"]: r for r in run_study(study, tmp_path / "b", workers=2, progress=False).rows}
+    assert serial.keys() == parallel.keys()
+    for key, row in serial.items():
+        assert row["iterations"] == parallel[key]["iterations"]
+        assert row["objective"] == pytest.approx(parallel[key]["objective"], abs=1e-9)
+
+
+def test_coupled_and_decoupled_reach_the_same_optimum_on_one_obstacle():
+    """With filters that let every nearby plane move, the decoupled fixed point is the coupled optimum.
+
+    (With the paper's 0.15 m broad phase, planes of samples that never come
+    within 0.15 m stay where the initial guess put them; on this scene that
+    costs 1.5 % — the conservativeness the paper's Table I measures.)
+    """
+    obstacle = [{"shape": "box", "center": [5.0, 5.2], "size": [1.0, 1.0]}]
+    coupled = sephyr.solve(scene_config(obstacle, formulation={"name": "coupled"}))
+    filters = {"broad_phase_ls": 1.0, "broad_phase_qp": 1.0, "trust_region_deg": 0.0}
+    decoupled = sephyr.solve(scene_config(obstacle, formulation={"name": "decoupled"}, filters=filters))
+    assert coupled.success and decoupled.success
+    assert decoupled.objective == pytest.approx(coupled.objective, rel=1e-7)
+    np.testing.assert_allclose(decoupled.trajectory, coupled.trajectory, atol=1e-4)
+    paper = sephyr.solve(scene_config(obstacle, formulation={"name": "decoupled"}))
+    assert coupled.objective <= paper.objective <= 1.05 * coupled.objective
+    assert coupled.n_ls == coupled.hyperplanes["n_ls_init"] > 0 and coupled.n_qp == 0
+
+
+def test_coupled_ball_norm_is_safe():
+    obstacle = [{"shape": "circle", "center": [5.0, 5.2], "radius": 0.6}]
+    result = sephyr.solve(scene_config(obstacle, formulation={"name": "coupled", "norm": "ball"}))
+    assert result.success and result.min_clearance >= -1e-6
+
+
+def test_report_numbers_are_recomputed_from_the_table(tmp_path):
+    study = load_study(tiny_study())
+    run_study(study, tmp_path, progress=False)
+    report = make_report(tmp_path)
+    text = report.read_text()
+    assert "Table I" in text and "decoupled/coupled median wall" in text
+    assert (tmp_path / "wall_time_vs_obstacles.png").exists()
+    rows = ResultsTable.read(tmp_path)
+    numbers = summarise(rows, list(study.grid), "coupled")
+    dec = next(g for g in numbers["groups"] if g["formulation"] == "decoupled")
+    mine = [r for r in rows if r["formulation"] == "decoupled"]
+    assert dec["cases"] == 6
+    assert dec["mean_n_ls"] == pytest.approx(statistics.fmean(r["n_ls"] for r in mine))
+    assert dec["median_iterations"] == pytest.approx(statistics.median(r["iterations"] for r in mine))
+    assert dec["median_wall_per_iter_ms"] == pytest.approx(1e3 * statistics.median(r["wall_per_iter_s"] for r in mine))
+    base = {(r["scenario.obstacles"], r["scenario.pair"]): r["objective"] for r in rows if r["formulation"] == "coupled" and r["success"]}
+    opt = [100 * (r["objective"] / base[(r["scenario.obstacles"], r["scenario.pair"])] - 1) for r in mine if r["success"] and (r["scenario.obstacles"], r["scenario.pair"]) in base]
+    assert dec["mean_opt_pct"] == pytest.approx(statistics.fmean(opt))
+    for entry in numbers["by_obstacles"]:
+        m = entry["obstacles"]
+        walls = [r["wall_time_s"] for r in mine if r["scenario.obstacles"] == m]
+        assert entry["decoupled"]["median_wall_ms"] == pytest.approx(1e3 * statistics.median(walls))
+        assert math.isfinite(entry["decoupled"]["wall_ratio_to_baseline"])
+    # the markdown shows the same numbers
+    assert f"{dec['median_wall_per_iter_ms']:.2f}" in text
+
+
+def test_cli_study_and_report(tmp_path):
+    out = tmp_path / "smoke"
+    proc = subprocess.run([sys.executable, "-m", "sephyr.cli", "study", str(SMOKE), "--out", str(out), "--workers", "2"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "8 cases" in proc.stdout and "[8/8]" in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "sephyr.cli", "report", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 0 and (out / "report.md").exists()
+    missing = subprocess.run([sys.executable, "-m", "sephyr.cli", "report", str(tmp_path / "nothing")], capture_output=True, text=True)
+    assert missing.returncode == 1 and "no results.parquet" in missing.stderr
