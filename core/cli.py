@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     p_study.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p_study.add_argument("--resume", action="store_true", help="skip the cases already in the results table")
     p_study.add_argument("--no-progress", action="store_true", help="no progress line")
-    p_study.add_argument("--flush-every", type=int, default=20, metavar="N", help="rewrite the results table every N finished cases (default 20)")
+    p_study.add_argument("--flush-every", type=int, default=20, metavar="N", help="rewrite results.parquet every N finished cases (default 20; every case is journaled at once)")
 
     p_report = sub.add_parser("report", help="write report.md and figures for a study's results")
     p_report.add_argument("out", help="the study's results folder")

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import ConfigError
-from .options import Option, non_negative, resolve_options
+from .options import Option, at_least, non_negative, resolve_options
 from .manager import PluginManager
 
 # section -> (plugin kind, key that names the plugin, default plugin name)
@@ -36,7 +36,10 @@ FILTER_OPTIONS: dict[str, Option] = {
     "trust_region_deg": Option(5.0, "float", "θ_tr in degrees: a new normal within this angle of the old one is discarded", non_negative),
 }
 CERTIFY_OPTIONS: dict[str, Option] = {
-    "tolerance": Option(1e-6, "float", "a trajectory is collision-free when min_clearance >= -tolerance (exact distances)", non_negative),
+    "tolerance": Option(1e-6, "float", "slack on the clearance test: collision-free when min_clearance >= margin - tolerance", non_negative),
+    "margin": Option(0.0, "float", "required clearance in metres", non_negative),
+    "refine": Option(10, "int", "sub-steps per interval for the check between samples (1: samples only)", at_least(1)),
+    "backend": Option("auto", "str", "exact-geometry backend of the check: 'auto' (coal where installed, else analytic) or a broad-phase plugin name"),
 }
 SECTIONS = (*PLUGIN_SECTIONS, "hyperplanes", "filters", "certify")
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Callable
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -28,6 +29,19 @@ class OCP:
     state_block: str = "X"
     control_block: str = "U"
     info: dict = field(default_factory=dict)
+    #: (z, refine) -> (states (nx, N*refine + 1), times): the trajectory between
+    #: samples as the transcription defines it; set by the transcription.
+    interpolator: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]] | None = None
+
+    def sample_times(self, z: np.ndarray) -> np.ndarray:
+        return np.linspace(0.0, self.horizon, self.n_samples)
+
+    def interpolate(self, z: np.ndarray, refine: int) -> tuple[np.ndarray, np.ndarray]:
+        if self.interpolator is None:  # a transcription that does not say: piecewise linear
+            states, times = self.state_values(z), self.sample_times(z)
+            fine_t = np.linspace(times[0], times[-1], (len(times) - 1) * refine + 1)
+            return np.vstack([np.interp(fine_t, times, row) for row in states]), fine_t
+        return self.interpolator(z, refine)
 
     @property
     def n_samples(self) -> int:

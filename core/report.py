@@ -52,6 +52,7 @@ def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "co
             "median_wall_ms": 1e3 * _median(r.get("wall_time_s") for r in rs),
             "mean_opt_pct": _mean(opt) if formulation != baseline else (0.0 if opt else math.nan),
             "paired": len(opt),
+            "inter_sample_collisions": sum(bool(r.get("inter_sample_collision")) for r in ok),
             "statuses": dict(Counter(r.get("status") for r in rs)),
         })  # fmt: skip
     out: dict = {"baseline": baseline, "groups": summary}
@@ -80,7 +81,7 @@ def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "co
 
 def make_report(out: str | Path, baseline: str | None = "coupled") -> Path:
     out = Path(out)
-    if not (out / "results.parquet").exists():
+    if not (out / "results.parquet").exists() and not (out / "results.parquet.journal").exists():
         raise SephyrError(f"{out} holds no results.parquet: run `sephyr study STUDY.toml --out {out}` first")
     rows = ResultsTable.read(out)
     study = read_study_file(out)
@@ -115,14 +116,15 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     lines.append("")
     lines.append(f"Opt. = objective / objective of the paired `{base}` case − 1 (paired on every grid key but the formulation; both successful). "
                  "#LS and #QP are pair solves per trajectory during the iterations (for a formulation without updates, its initialisation). "
-                 "Success = converged and collision-free at the samples by exact distances.")  # fmt: skip
+                 "Success = converged and collision-free at the samples by exact distances; inter-sample collisions counts successful cases "
+                 "that penetrate an obstacle between samples (refined check, `certify.refine`).")  # fmt: skip
     lines.append("")
-    lines.append("| formulation | variant | cases | success | mean #LS | mean #QP | median #I | median Wall/I (ms) | median wall (ms) | mean Opt. (%) |")
-    lines.append("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    lines.append("| formulation | variant | cases | success | mean #LS | mean #QP | median #I | median Wall/I (ms) | median wall (ms) | mean Opt. (%) | inter-sample collisions |")
+    lines.append("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for g in numbers["groups"]:
         lines.append(
             f"| {g['formulation']} | {g['variant']} | {g['cases']} | {100 * g['success_rate']:.1f} % | {_fmt(g['mean_n_ls'], 1)} | {_fmt(g['mean_n_qp'], 1)} "
-            f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | {_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} |"
+            f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | {_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} | {g['inter_sample_collisions']} |"
         )
     lines.append("")
     if "by_obstacles" in numbers:

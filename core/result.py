@@ -15,7 +15,7 @@ import numpy as np
 @dataclass
 class Result:
     success: bool  # solver converged AND the trajectory is collision-free by exact geometry
-    status: str  # the NLP solver's own status
+    status: str  # the NLP solver's status, or "collision" when it converged onto a colliding trajectory
     reason: str  # short explanation when not successful
     iterations: int
     wall_time_s: float  # the solve call only (updates included), not the construction
@@ -27,7 +27,9 @@ class Result:
     t_ls_s: float
     t_qp_s: float
     min_clearance: float  # smallest exact signed distance robot/obstacle over all samples
-    collision_free: bool
+    min_clearance_continuous: float  # the same on the refined grid between samples
+    collision_free: bool  # at the samples, with certify.margin
+    inter_sample_collision: bool  # clear at the samples but not between them
     n_qp_fallback: int
     trajectory: list  # states, one row per sample
     controls: list  # one row per interval
@@ -36,7 +38,9 @@ class Result:
     config: dict
     hyperplanes: dict = field(default_factory=dict)  # engine statistics
     solver_stats: dict = field(default_factory=dict)
+    solver_status: str = ""  # the NLP solver's own status, always
     worst_pair: dict = field(default_factory=dict)
+    certificate: dict = field(default_factory=dict)
     active_hyperplanes: list = field(default_factory=list)  # final planes of pairs within the broad-phase threshold
 
     def to_dict(self) -> dict:
@@ -61,7 +65,8 @@ class Result:
             f"  iterations {self.iterations}, wall {self.wall_time_s * 1e3:.2f} ms ({self.wall_per_iter_s * 1e3:.3f} ms/iter), build {self.build_time_s * 1e3:.0f} ms",
             f"  objective {self.objective:.6g}",
             f"  hyperplanes: {self.n_ls} LS-SVM ({self.t_ls_s * 1e3:.3f} ms), {self.n_qp} QP-SVM ({self.t_qp_s * 1e3:.3f} ms), {self.n_qp_fallback} QP fallbacks",
-            f"  min clearance {self.min_clearance:.4g} m (exact geometry) -> {'collision-free' if self.collision_free else 'IN COLLISION'}",
+            f"  min clearance {self.min_clearance:.4g} m at the samples, {self.min_clearance_continuous:.4g} m between them (exact geometry) -> "
+            + ("IN COLLISION" if not self.collision_free else "collision-free" + (", but not between samples" if self.inter_sample_collision else "")),
         ]
         return "\n".join(lines)
 

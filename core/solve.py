@@ -8,6 +8,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .certify import certification_backend, certify, distances
 from .config import Config, load_config
 from .errors import ConfigError, SephyrError
 from .hyperplanes import Filters, HyperplaneEngine
@@ -31,6 +32,7 @@ class Pipeline:
     broad_phase: BroadPhaseBackend
     solver: NLPSolver
     filters: Filters
+    certifier: BroadPhaseBackend
 
 
 def instantiate(plugins: PluginManager, kind: str, section: str, table: Mapping[str, Any], selector: str) -> Plugin:
@@ -61,6 +63,7 @@ def build(config: Config | Mapping | str, plugins: PluginManager | None = None) 
         broad_phase=make("broad_phase", "broad_phase", "backend"),
         solver=make("nlp_solver", "solver"),
         filters=Filters(**d["filters"]),
+        certifier=certification_backend(d["certify"]["backend"], plugins),
     )
 
 
@@ -71,26 +74,10 @@ def _section(data: dict, dotted: str) -> dict:
     return node
 
 
-def certify(ocp, states: np.ndarray, broad_phase: BroadPhaseBackend) -> tuple[np.ndarray, dict]:
-    """Exact signed distances (K, Nr, No) of the robot's shapes along the trajectory.
-
-    Independent of the hyperplanes: only the states and the geometry enter.
-    """
-    scene = ocp.scene
-    layout = ocp.robot.primitive_layout()
-    if scene.obstacle_primitives.n == 0:
-        return np.full((states.shape[1], layout.n, 0), np.inf), {}
-    dist = broad_phase.distances(layout.with_vertices(ocp.sample_vertices(states)), scene.obstacle_primitives)
-    k, j, l = np.unravel_index(int(np.argmin(dist)), dist.shape)
-    worst = {"sample": int(k), "robot_primitive": int(j), "obstacle": int(l), "distance": float(dist[k, j, l])}
-    return dist, worst
-
-
-def check_endpoints(ocp, broad_phase: BroadPhaseBackend, tolerance: float) -> None:
+def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float) -> None:
     """Start or goal inside an obstacle is bad input, not a solver failure."""
-    z0 = ocp.nlp.bounds()["x0"]
-    states = ocp.state_values(z0)
-    dist, _ = certify(ocp, states[:, [0, -1]], broad_phase)
+    states = ocp.state_values(ocp.nlp.bounds()["x0"])
+    dist = distances(ocp, states[:, [0, -1]], backend)
     for key, row in (("scenario.start", dist[0]), ("scenario.goal", dist[-1])):
         if row.size and row.min() < -tolerance:
             j, l = np.unravel_index(int(np.argmin(row)), row.shape)
@@ -109,8 +96,9 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
     scene: Scene = pipe.scenario.build(robot)
     robot.check_scene(scene)
     ocp = pipe.transcription.transcribe(robot, scene)
-    tolerance = pipe.config["certify"]["tolerance"]
-    check_endpoints(ocp, pipe.broad_phase, tolerance)
+    cert_options = pipe.config["certify"]
+    tolerance = cert_options["tolerance"]
+    check_endpoints(ocp, pipe.certifier, tolerance)
     engine = HyperplaneEngine(
         robot.primitive_layout(),
         scene.obstacle_primitives,
@@ -125,14 +113,13 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
     out = pipe.solver.solve(ocp.nlp)
     states = ocp.state_values(out.x)
     controls = ocp.control_values(out.x)
-    dist, worst = certify(ocp, states, pipe.broad_phase)
-    min_clearance = float(dist.min()) if dist.size else float("inf")
-    collision_free = bool(min_clearance >= -tolerance)
-    success = out.success and collision_free
-    reason = out.reason
-    status = out.status
-    if out.success and not collision_free:
-        reason = f"solver converged but the trajectory collides (min clearance {min_clearance:.3g} m at sample {worst['sample']})"
+    cert = certify(ocp, out.x, pipe.certifier, refine=cert_options["refine"], margin=cert_options["margin"], tolerance=tolerance)
+    success = out.success and cert.collision_free
+    status, reason = out.status, out.reason
+    if out.success and not cert.collision_free:
+        status = "collision"
+        w = cert.worst_pair
+        reason = f"the solver converged ({out.status}) but the trajectory collides: clearance {cert.min_clearance:.3g} m at sample {w['sample']} (obstacle {w['obstacle']})"
     s = engine.stats
     n_ls, n_qp = s.n_ls, s.n_qp
     if pipe.formulation.counts_initialisation:
@@ -150,8 +137,11 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
         n_qp=n_qp,
         t_ls_s=s.t_ls_s,
         t_qp_s=s.t_qp_s,
-        min_clearance=min_clearance,
-        collision_free=collision_free,
+        min_clearance=cert.min_clearance,
+        min_clearance_continuous=cert.min_clearance_continuous,
+        collision_free=cert.collision_free,
+        inter_sample_collision=cert.inter_sample_collision,
+        solver_status=out.status,
         n_qp_fallback=s.n_qp_fallback,
         trajectory=states.T.tolist(),
         controls=controls.T.tolist(),
@@ -160,8 +150,9 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
         config=pipe.config.to_dict(),
         hyperplanes=s.summary(),
         solver_stats=out.stats,
-        worst_pair=worst,
-        active_hyperplanes=active_hyperplanes(engine, dist, max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)),
+        worst_pair=cert.worst_pair,
+        certificate=cert.to_dict(),
+        active_hyperplanes=active_hyperplanes(engine, distances(ocp, states, pipe.certifier), max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)),
     )
 
 
@@ -175,4 +166,4 @@ def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: fl
     return rows
 
 
-__all__ = ["Pipeline", "SephyrError", "build", "certify", "solve"]
+__all__ = ["Pipeline", "SephyrError", "build", "solve"]

@@ -31,7 +31,8 @@ from .results import ResultsTable
 
 ROW_FIELDS = (
     "success", "status", "iterations", "wall_time_s", "wall_per_iter_s", "build_time_s", "objective",
-    "n_ls", "n_qp", "t_ls_s", "t_qp_s", "n_qp_fallback", "min_clearance",
+    "n_ls", "n_qp", "t_ls_s", "t_qp_s", "n_qp_fallback", "min_clearance", "min_clearance_continuous",
+    "inter_sample_collision", "solver_status",
 )  # fmt: skip
 
 
@@ -225,7 +226,7 @@ def run_study(study: Study, out: str | Path, *, workers: int = 1, resume: bool =
     """Run every case not yet in ``out/results.parquet``; return the table."""
     out = Path(out)
     table_path = out / "results.parquet"
-    if table_path.exists() and not resume:
+    if (table_path.exists() or table_path.with_name("results.parquet.journal").exists()) and not resume:
         raise ConfigError("--out", f"{out} already holds results", accepted="--resume to continue it, or a new --out folder")
     if workers < 1:
         raise ConfigError("--workers", f"got {workers}", accepted="an integer >= 1")

@@ -47,9 +47,9 @@ def test_holonomic_example_starts_in_collision_and_ends_free():
     pipe = build(config)
     scene = pipe.scenario.build(pipe.robot)
     ocp = pipe.transcription.transcribe(pipe.robot, scene)
-    from sephyr.solve import certify
+    from sephyr.certify import distances
 
-    initial, _ = certify(ocp, ocp.state_values(ocp.nlp.bounds()["x0"]), pipe.broad_phase)
+    initial = distances(ocp, ocp.state_values(ocp.nlp.bounds()["x0"]), pipe.certifier)
     assert initial.min() < -0.1  # the straight line runs through an obstacle
     result = sephyr.solve(config)
     assert result.success and result.n_ls + result.hyperplanes["n_ls_init"] > 0

@@ -92,18 +92,18 @@ def test_killed_study_resumes_with_one_row_per_case(tmp_path):
     path = tmp_path / "study.toml"
     path.write_text(tomli_w.dumps(spec))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "sephyr.cli", "study", str(path), "--out", str(out), "--flush-every", "1", "--no-progress"]
+    cmd = [sys.executable, "-m", "sephyr.cli", "study", str(path), "--out", str(out), "--flush-every", "4", "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.time() + 120
     while time.time() < deadline:
-        table = out / "results.parquet"
-        if table.exists() and len(ResultsTable.read(table)) >= 3:
-            break
-        time.sleep(0.05)
+        journal = out / "results.parquet.journal"
+        if (out / "results.parquet").exists() and journal.exists() and journal.read_text().count("\n") >= 2:
+            break  # killed with rows both in the parquet file and only in the journal
+        time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     partial = ResultsTable.read(out)
-    assert 3 <= len(partial) < 18
+    assert 6 <= len(partial) < 18
     done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     rows = ResultsTable.read(out)
@@ -183,3 +183,18 @@ def test_cli_study_and_report(tmp_path):
     assert proc.returncode == 0 and (out / "report.md").exists()
     missing = subprocess.run([sys.executable, "-m", "sephyr.cli", "report", str(tmp_path / "nothing")], capture_output=True, text=True)
     assert missing.returncode == 1 and "no results.parquet" in missing.stderr
+
+
+def test_table_survives_a_torn_journal_line_and_duplicates(tmp_path):
+    table = ResultsTable(tmp_path / "results.parquet")
+    table.append({"case_id": "a", "objective": 1.0})
+    table.flush()
+    table.append({"case_id": "b", "objective": 2.0})
+    journal = tmp_path / "results.parquet.journal"
+    with open(journal, "a") as fh:
+        fh.write('{"case_id": "a", "objective": 1.0}\n{"case_id": "c", "obj')  # duplicate, then torn
+    rows = ResultsTable.read(tmp_path)
+    assert [r["case_id"] for r in rows] == ["a", "b"]
+    again = ResultsTable(tmp_path / "results.parquet")
+    again.flush()
+    assert again.case_ids() == {"a", "b"}

@@ -61,7 +61,33 @@ class MultipleShooting(Transcription):
         nlp.constraint("start", X[:, 0] - robot.initial_state(scene))
         nlp.constraint("goal", robot.terminal_constraint(X[:, N], scene))
         nlp.objective = sum(robot.stage_cost(X[:, k], U[:, k]) for k in range(N))
-        return OCP(nlp, robot, scene, N, X, U, T, info={"integrator": self.integrator})
+        ocp = OCP(nlp, robot, scene, N, X, U, T, info={"integrator": self.integrator})
+        ocp.interpolator = self._interpolator(ocp, robot)
+        return ocp
+
+    def _interpolator(self, ocp: OCP, robot: Robot):
+        """Between samples: the same integrator, run in sub-steps from each sample with its control."""
+        step = integrator_step(robot, self.integrator, self.steps)
+        cache: dict[int, ca.Function] = {}
+
+        def interpolate(z: np.ndarray, refine: int) -> tuple[np.ndarray, np.ndarray]:
+            if refine not in cache:
+                x = ca.SX.sym("x", robot.nx)
+                u = ca.SX.sym("u", robot.nu)
+                dt = ca.SX.sym("dt")
+                points, xj = [], x
+                for _ in range(refine - 1):
+                    xj = step(xj, u, dt / refine)
+                    points.append(xj)
+                cache[refine] = ca.Function("substeps", [x, u, dt], [ca.horzcat(*points)]).map(self.N)
+            X, U = ocp.state_values(z), ocp.control_values(z)
+            inner = np.asarray(cache[refine](X[:, :-1], U, self.horizon / self.N))  # (nx, N * (refine - 1)), interval-major
+            inner = inner.reshape(robot.nx, self.N, refine - 1)
+            fine = np.concatenate([X[:, :-1, None], inner], axis=2).reshape(robot.nx, self.N * refine)
+            fine = np.concatenate([fine, X[:, -1:]], axis=1)
+            return fine, np.linspace(0.0, self.horizon, self.N * refine + 1)
+
+        return interpolate
 
 
 @hookimpl

@@ -1,0 +1,71 @@
+"""Certification of a trajectory by exact geometry, independent of the hyperplanes.
+
+The states alone enter: the signed distance between every robot primitive and
+every obstacle at every sample, and on a refined grid between samples with
+the states interpolated as the transcription defines them (for multiple
+shooting: the integrator run in sub-steps from each sample with its control).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .interfaces import BroadPhaseBackend
+
+
+@dataclass
+class Certificate:
+    min_clearance: float  # over the samples
+    min_clearance_continuous: float  # over the refined grid (samples included)
+    collision_free: bool  # samples clear by at least margin - tolerance
+    inter_sample_collision: bool  # clear at the samples, not between them
+    backend: str
+    worst_pair: dict = field(default_factory=dict)
+    worst_pair_continuous: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def certification_backend(name: str, plugins) -> BroadPhaseBackend:
+    """``auto``: Coal where installed (exact GJK/EPA), else the analytic kernels."""
+    if name == "auto":
+        name = "coal" if "coal" in plugins.registry("broad_phase") and importlib.util.find_spec("coal") else "analytic"
+    return plugins.get("broad_phase", name, key="certify.backend")()
+
+
+def _worst(dist: np.ndarray, times: np.ndarray) -> dict:
+    k, j, l = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    return {"index": int(k), "time": float(times[k]), "robot_primitive": int(j), "obstacle": int(l), "distance": float(dist[k, j, l])}
+
+
+def distances(ocp, states: np.ndarray, backend: BroadPhaseBackend) -> np.ndarray:
+    layout = ocp.robot.primitive_layout()
+    if ocp.scene.obstacle_primitives.n == 0:
+        return np.full((states.shape[1], layout.n, 0), np.inf)
+    return backend.distances(layout.with_vertices(ocp.sample_vertices(states)), ocp.scene.obstacle_primitives)
+
+
+def certify(ocp, z: np.ndarray, backend: BroadPhaseBackend, *, refine: int, margin: float, tolerance: float) -> Certificate:
+    states = ocp.state_values(z)
+    times = ocp.sample_times(z)
+    dist = distances(ocp, states, backend)
+    if dist.size == 0:
+        return Certificate(float("inf"), float("inf"), True, False, backend.name)
+    fine_states, fine_times = ocp.interpolate(z, refine) if refine > 1 else (states, times)
+    fine = distances(ocp, fine_states, backend)
+    at_samples = float(dist.min())
+    continuous = min(float(fine.min()), at_samples)
+    free = at_samples >= margin - tolerance
+    return Certificate(
+        min_clearance=at_samples,
+        min_clearance_continuous=continuous,
+        collision_free=bool(free),
+        inter_sample_collision=bool(free and continuous < margin - tolerance),
+        backend=backend.name,
+        worst_pair={**_worst(dist, times), "sample": int(np.argmin(dist.min(axis=(1, 2))))},
+        worst_pair_continuous=_worst(fine, fine_times),
+    )

@@ -1,0 +1,94 @@
+"""Certification: exact geometry decides success, at and between the samples."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import ROOT, scene_config
+
+import sephyr
+from sephyr import hookimpl
+from sephyr.interfaces import Formulation
+from sephyr.manager import PluginManager
+from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
+from sephyr.shapes import Box, Capsule, Circle, Polygon, Primitives, Sphere
+
+pytest.importorskip("coal")
+from sephyr.plugins.broad_phase.coal import CoalBroadPhase  # noqa: E402
+
+
+class Ignore(Formulation):
+    """A formulation that adds no collision constraint: the straight line through everything."""
+
+    name = "ignore-obstacles"
+
+    def apply(self, ocp, engine):
+        pass
+
+
+class IgnorePlugin:
+    @hookimpl
+    def sephyr_register_formulations(self, register):
+        register.add(Ignore)
+
+
+def test_converged_but_colliding_is_not_success():
+    manager = PluginManager(blocked=[])
+    manager.register(IgnorePlugin(), name="ignore")
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['formulation.name="ignore-obstacles"'], plugins=manager)
+    result = sephyr.solve(config, plugins=manager)
+    assert result.solver_status == "Solve_Succeeded"
+    assert result.status == "collision" and not result.success and not result.collision_free
+    assert result.min_clearance < -0.1 and "collides" in result.reason
+    assert result.worst_pair["distance"] == pytest.approx(result.min_clearance)
+
+
+def test_inter_sample_collision_is_flagged_but_keeps_success():
+    result = sephyr.solve(ROOT / "examples" / "holonomic.toml")
+    assert result.success and result.collision_free
+    # the example cuts a corner between two samples by ~1.6 cm: the gap the paper leaves open
+    assert result.inter_sample_collision and result.min_clearance_continuous < -1e-3
+    assert result.certificate["worst_pair_continuous"]["distance"] == pytest.approx(result.min_clearance_continuous)
+
+
+def test_margin_is_required_clearance():
+    obstacle = [{"shape": "box", "center": [5.0, 5.2], "size": [1.0, 1.0]}]
+    filters = {"broad_phase_ls": 1.0, "broad_phase_qp": 1.0, "trust_region_deg": 0.0}
+    touching = sephyr.solve(scene_config(obstacle, filters=filters))
+    assert touching.success and abs(touching.min_clearance) < 1e-6  # the optimum touches the box
+    result = sephyr.solve(scene_config(obstacle, filters=filters, certify={"margin": 0.05}))
+    assert not result.success and result.status == "collision" and result.solver_status == "Solve_Succeeded"
+
+
+def test_refine_one_checks_samples_only():
+    result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["certify.refine=1"]))
+    assert result.min_clearance_continuous == result.min_clearance and not result.inter_sample_collision
+
+
+def test_certification_backend_is_coal_when_installed_and_agrees_with_analytic():
+    result = sephyr.solve(ROOT / "examples" / "holonomic.toml")
+    assert result.certificate["backend"] == "coal"
+    other = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['certify.backend="analytic"']))
+    assert other.min_clearance == pytest.approx(result.min_clearance, abs=1e-7)
+    assert other.min_clearance_continuous == pytest.approx(result.min_clearance_continuous, abs=1e-7)
+
+
+def test_coal_broad_phase_matches_analytic_in_batches():
+    rng = np.random.default_rng(5)
+    obstacles = [Box(rng.uniform(-2, 2, 2), rng.uniform(0.2, 1, 2), float(rng.uniform(-90, 90))) for _ in range(4)]
+    obstacles += [Polygon([[0, 0], [1, 0], [0.5, 0.8]]), Circle([1, 1], 0.3), Capsule([-1, -1], [0, -1.5], 0.1)]
+    obs = Primitives.from_shapes(obstacles)
+    robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
+    positions = rng.uniform(-3, 3, size=(15, 1, 1, 2))
+    a = AnalyticBroadPhase().distances(robot.with_vertices(positions), obs)
+    c = CoalBroadPhase().distances(robot.with_vertices(positions), obs)
+    swept = np.array([o.core in ("point", "segment") for o in obstacles])
+    inside = a < 0
+    # Coal under-reports the depth of crossing sphere-swept cores (see docs/method.md)
+    np.testing.assert_allclose(np.where(inside & swept, 0, a), np.where(inside & swept, 0, c), atol=1e-6)
+    robot3 = Primitives.from_shapes([Capsule([0, 0, 0], [0.5, 0, 0], 0.1), Sphere([0, 0, 0], 0.2)])
+    obs3 = Primitives.from_shapes([Box([1.5, 0, 0], [0.5, 0.5, 0.5], [10, 20, 30]), Box([0, 2, 0], [1, 1, 1])])
+    v3 = np.stack([robot3.vertices + rng.uniform(-1, 1, 3) for _ in range(10)])
+    np.testing.assert_allclose(
+        AnalyticBroadPhase().distances(robot3.with_vertices(v3), obs3), CoalBroadPhase().distances(robot3.with_vertices(v3), obs3), atol=1e-6
+    )
