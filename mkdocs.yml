@@ -12,5 +12,6 @@ nav:
   - Plugins and hooks: plugins.md
   - Studies: studies.md
   - Reproduction of the paper: reproduction.md
+  - Reliability: reliability.md
   - Python API and CLI: api.md
   - Benchmarks: benchmarks.md

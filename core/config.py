@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .errors import ConfigError
-from .options import Option, at_least, non_negative, resolve_options
+from .options import Option, in_range, non_negative, resolve_options
 from .manager import PluginManager
 
 # section -> (plugin kind, key that names the plugin, default plugin name)
@@ -34,11 +34,12 @@ FILTER_OPTIONS: dict[str, Option] = {
     "broad_phase_ls": Option(0.15, "float", "d_bp,1: while LS-SVM is active, pairs farther than this keep their hyperplane", non_negative),
     "broad_phase_qp": Option(0.15, "float", "d_bp,2: while QP-SVM is active, pairs farther than this keep their hyperplane", non_negative),
     "trust_region_deg": Option(5.0, "float", "θ_tr in degrees: a new normal within this angle of the old one is discarded", non_negative),
+    "collision_tolerance": Option(1e-6, "float", "the update treats the trajectory as in collision (LS-SVM) when a distance < -collision_tolerance (the paper: 0; see docs/method.md)", non_negative),
 }
 CERTIFY_OPTIONS: dict[str, Option] = {
     "tolerance": Option(1e-6, "float", "slack on the clearance test: collision-free when min_clearance >= margin - tolerance", non_negative),
     "margin": Option(0.0, "float", "required clearance in metres", non_negative),
-    "refine": Option(10, "int", "sub-steps per interval for the check between samples (1: samples only)", at_least(1)),
+    "refine": Option(10, "int", "sub-steps per interval for the check between samples (1: samples only)", in_range(1, 1000)),
     "backend": Option("auto", "str", "exact-geometry backend of the check: 'auto' (coal where installed, else analytic) or a broad-phase plugin name"),
 }
 SECTIONS = (*PLUGIN_SECTIONS, "hyperplanes", "filters", "certify")

@@ -29,6 +29,7 @@ class Filters:
     broad_phase_ls: float = 0.15  # d_bp,1: pairs farther than this keep their hyperplane (LS-SVM active)
     broad_phase_qp: float = 0.15  # d_bp,2: same while QP-SVM is active
     trust_region_deg: float = 5.0  # θ_tr: smaller turns of a normal are ignored
+    collision_tolerance: float = 1e-6  # the trajectory is "in collision" when a distance < -collision_tolerance
 
 
 @dataclass
@@ -115,7 +116,7 @@ class HyperplaneEngine:
             return False  # same iterate (e.g. the callback at iteration 0): nothing can change
         t0 = time.perf_counter()
         dist = self.distances(robot_vertices)
-        in_collision = bool((dist < 0).any())
+        in_collision = bool((dist < -self.filters.collision_tolerance).any())
         backend = self.in_collision if in_collision else self.collision_free
         threshold = self.filters.broad_phase_ls if in_collision else self.filters.broad_phase_qp
         near = dist <= threshold

@@ -262,15 +262,36 @@ def run_study(study: Study, out: str | Path, *, workers: int = 1, resume: bool =
 
 
 def _run_pool(todo: list[Case], workers: int, record) -> None:
-    # forkserver: workers start from a clean interpreter, not a fork of a process
-    # that may hold Ipopt/OpenMP threads; each builds its own solvers (CasADi
-    # objects holding Python callbacks cannot be pickled).
+    """Run cases in worker processes; a case that kills its worker becomes a 'crashed' row.
+
+    forkserver: workers start from a clean interpreter, not a fork of a process
+    that may hold Ipopt/OpenMP threads; each builds its own solvers (CasADi
+    objects holding Python callbacks cannot be pickled).  When a worker dies
+    (segfault, OOM kill) every case in flight fails with it; those are rerun
+    one per fresh single-worker pool, so only the case that dies again is
+    recorded as crashed, and the study goes on.
+    """
     context = get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
+    queue = list(reversed(todo))
+    while queue:
+        suspects = _run_batch(queue, workers, context, record)
+        for case in suspects:
+            survivors = _run_batch([case], 1, context, record)
+            for crashed in survivors:
+                record(crashed, {"success": False, "status": "crashed", "error": "the worker process died while solving this case (segfault or out of memory)"})
+
+
+def _run_batch(queue: list[Case], workers: int, context, record) -> list[Case]:
+    """Drain ``queue`` (popping from its end) through one pool; return the cases in flight if it broke."""
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        pending = {}
-        queue = iter(todo)
-        for case in itertools.islice(queue, 2 * workers):
-            pending[pool.submit(run_case, case.config)] = case
+        pending: dict = {}
+
+        def submit() -> None:
+            while queue and len(pending) < 2 * workers:
+                case = queue.pop()
+                pending[pool.submit(run_case, case.config)] = case
+
+        submit()
         try:
             while pending:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -279,15 +300,14 @@ def _run_pool(todo: list[Case], workers: int, record) -> None:
                     try:
                         row = future.result()
                     except BrokenProcessPool:
-                        raise SephyrError(f"a worker process died while solving case {case.case_id}; the finished cases are saved, rerun with --resume") from None
+                        return [case] + list(pending.values())
                     record(case, row)
-                    nxt = next(queue, None)
-                    if nxt is not None:
-                        pending[pool.submit(run_case, nxt.config)] = nxt
+                submit()
         except BaseException:
             for future in pending:
                 future.cancel()
             raise
+    return []
 
 
 def _row(case: Case, row: dict) -> dict:

@@ -17,6 +17,11 @@ import numpy as np
 
 from sephyr.errors import GeometryError
 
+MAX_COORDINATE = 1e6
+"""Largest accepted coordinate, size or radius in metres. Beyond it geometry is
+meaningless and the arithmetic of the kernels (and Coal's qhull, which crashed
+on 1e308 in a fuzz test) degrades."""
+
 
 def _vector(value, dim: int | None, key: str, what: str) -> np.ndarray:
     try:
@@ -28,7 +33,13 @@ def _vector(value, dim: int | None, key: str, what: str) -> np.ndarray:
         raise GeometryError(key, f"{what} has shape {arr.shape}, got {value!r}", accepted=want)
     if not np.all(np.isfinite(arr)):
         raise GeometryError(key, f"{what} is not finite: {value!r}", accepted="finite numbers")
+    _bounded(arr, key, what)
     return arr
+
+
+def _bounded(arr: np.ndarray, key: str, what: str) -> None:
+    if np.abs(arr).max(initial=0.0) > MAX_COORDINATE:
+        raise GeometryError(key, f"{what} has a magnitude above {MAX_COORDINATE:g} m: {arr.tolist()}", accepted=f"coordinates and sizes within ±{MAX_COORDINATE:g} m")
 
 
 def _radius(value, key: str) -> float:
@@ -36,6 +47,7 @@ def _radius(value, key: str) -> float:
         raise GeometryError(key, f"got {value!r}", accepted="a finite number >= 0")
     if value < 0:
         raise GeometryError(key, f"negative radius {value!r}", accepted="a finite number >= 0")
+    _bounded(np.array([value], float), key, "radius")
     return float(value)
 
 
@@ -269,6 +281,7 @@ def _points(value, dim: int, key: str) -> np.ndarray:
         raise GeometryError(key, f"got an array of shape {pts.shape}", accepted=f"a list of points with {dim} coordinates")
     if not np.all(np.isfinite(pts)):
         raise GeometryError(key, "contains NaN or infinite coordinates", accepted="finite numbers")
+    _bounded(pts, key, "vertices")
     return pts
 
 
@@ -316,7 +329,7 @@ def shape_from_config(table, key: str) -> Shape:
     if not isinstance(table, dict):
         raise GeometryError(key, f"got {table!r}", accepted="a table with a 'shape' key")
     kind = table.get("shape")
-    if kind not in _SHAPES:
+    if not isinstance(kind, str) or kind not in _SHAPES:
         raise GeometryError(f"{key}.shape", f"got {kind!r}", accepted=", ".join(repr(k) for k in _SHAPES))
     allowed = set(_SHAPES[kind]) | {"shape"}
     unknown = sorted(set(table) - allowed)

@@ -1,9 +1,10 @@
 """Exact distances from Coal: the independent geometry reference of the tests.
 
 2D shapes are embedded in 3D: circles become spheres and capsules stay
-capsules in the plane z = 0, polygons become tall prisms, so every 3D
-distance (and penetration depth, for prisms much taller than the shapes)
-equals the 2D one.
+capsules in the plane z = 0, polygons become prisms, so every 3D distance
+(and penetration depth, for prisms taller than any in-plane depth) equals the
+2D one. Not *much* taller: Coal's GJK misses separations between prisms of
+aspect ratio ~1000 (0 instead of 0.25 for two unit boxes 2 000 m tall).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import numpy as np
 
 coal = __import__("pytest").importorskip("coal")
 
-PRISM_HALF_HEIGHT = 1e3
+PRISM_HALF_HEIGHT = 20.0  # the test shapes lie within ±5 m: deeper than any in-plane penetration
 
 
 def _transform(rotation=None, translation=None):
@@ -57,10 +58,9 @@ def geometry(vertices: np.ndarray, inflation: float, core: str):
         pts = np.vstack([np.hstack([v, np.full((len(v), 1), z)]) for z in (-PRISM_HALF_HEIGHT, PRISM_HALF_HEIGHT)])
     else:
         pts = v
-    vec = coal.StdVec_Vec3s()
-    for p in pts:
-        vec.append(np.asarray(p, float))
-    return coal.Convex.convexHull(vec, False, ""), _transform()
+    from sephyr.plugins.broad_phase.coal import convex  # scipy's qhull: coal's own segfaults on thin prisms
+
+    return convex(coal, pts), _transform()
 
 
 def signed_distance(a_vertices, a_inflation, a_core, b_vertices, b_inflation, b_core) -> float:

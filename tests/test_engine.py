@@ -110,3 +110,14 @@ def test_values_layout_matches_arrays(pairs):
     n = engine.w.size
     np.testing.assert_array_equal(v[:n], engine.w.reshape(-1))
     np.testing.assert_array_equal(v[n:], engine.offset.reshape(-1))
+
+
+def test_collision_tolerance_ignores_solver_tolerance_penetration():
+    """An iterate 1e-9 m inside an obstacle (Ipopt's tolerance) is not 'in collision' by default."""
+    x = positions([0.7 - 1e-9, 0.0])  # circle of radius 0.2 against the unit box: distance -1e-9
+    default = make_engine(Filters(1.0, 1.0, 0.0), samples=1)
+    default.initialise(positions([1.0, 0.0]))
+    assert not default.update(x)
+    strict = make_engine(Filters(1.0, 1.0, 0.0, collision_tolerance=0.0), samples=1)
+    strict.initialise(positions([1.0, 0.0]))
+    assert strict.update(x)

@@ -61,7 +61,7 @@ def test_result_has_the_contract_fields():
         assert key in result, key
     assert len(result["trajectory"]) == 31 and len(result["controls"]) == 30
     cfg = result["config"]
-    assert cfg["filters"] == {"broad_phase_ls": 0.15, "broad_phase_qp": 0.15, "trust_region_deg": 5.0}
+    assert cfg["filters"] == {"broad_phase_ls": 0.15, "broad_phase_qp": 0.15, "trust_region_deg": 5.0, "collision_tolerance": 1e-6}
     assert cfg["hyperplanes"]["collision_free"]["solver"] == "proxqp"
     assert cfg["certify"]["tolerance"] == 1e-6
     json.dumps(result, allow_nan=False)  # strict JSON
@@ -250,3 +250,11 @@ def test_solver_failure_is_a_result_not_an_exception():
     result = sephyr.solve(config)
     assert not result.success and result.status == "Maximum_Iterations_Exceeded"
     assert result.reason and result.iterations == 1
+
+
+def test_strict_collision_test_flip_flop_regression():
+    """With the paper's strict 'distance < 0' test this scene ends in Ipopt's restoration failure
+    (LS-SVM and QP-SVM planes alternate while iterates sit 1e-9 m inside); the default tolerance solves it."""
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["scenario.seed=5", "scenario.pair=0"])
+    result = sephyr.solve(config)
+    assert result.success and result.iterations < 20

@@ -198,3 +198,54 @@ def test_table_survives_a_torn_journal_line_and_duplicates(tmp_path):
     again = ResultsTable(tmp_path / "results.parquet")
     again.flush()
     assert again.case_ids() == {"a", "b"}
+
+
+CRASHING_PLUGIN = """
+import os
+import signal
+
+from sephyr import hookimpl
+from sephyr.plugins.robots.holonomic2d import Holonomic2D
+
+
+class Crashing(Holonomic2D):
+    name = "crashing2d"
+    summary = "a holonomic robot that kills its process when its radius is 0.13 (tests)"
+
+    def vertices(self, x):
+        if abs(self.radius - 0.13) < 1e-12:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super().vertices(x)
+
+
+@hookimpl
+def sephyr_register_robots(register):
+    register.add(Crashing)
+"""
+
+
+def test_a_case_that_kills_its_worker_is_a_crashed_row(tmp_path):
+    import os
+
+    import tomli_w
+
+    pkg = tmp_path / "site" / "sephyr_crash_plugin"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text(CRASHING_PLUGIN)
+    info = tmp_path / "site" / "sephyr_crash_plugin-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: sephyr-crash-plugin\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[sephyr]\ncrashing2d = sephyr_crash_plugin\n")
+    spec = tiny_study(**{"robot.radius": [0.2, 0.13, 0.21, 0.19], "scenario.pair": {"range": [0, 2]}})
+    spec["base"]["robot"]["name"] = "crashing2d"
+    path = tmp_path / "study.toml"
+    path.write_text(tomli_w.dumps(spec))
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path / 'site'}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.run([sys.executable, "-m", "sephyr.cli", "study", str(path), "--out", str(out), "--workers", "2", "--no-progress"], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    rows = ResultsTable.read(out)
+    assert len(rows) == 8 and len({r["case_id"] for r in rows}) == 8
+    crashed = [r for r in rows if r["status"] == "crashed"]
+    assert len(crashed) == 2 and all(r["robot.radius"] == 0.13 for r in crashed)
+    assert all(r["success"] for r in rows if r["robot.radius"] != 0.13)

@@ -1,8 +1,11 @@
 """The ``coal`` broad phase: exact distances from Coal (GJK/EPA), any convex primitive.
 
 2D primitives are embedded in 3D (circles as spheres and capsules in the plane
-z = 0, polygons as prisms far taller than the scene), which leaves distances
-and penetration depths unchanged.  Collision objects are built once per
+z = 0, polygons as prisms), which leaves distances and penetration depths
+unchanged as long as a prism is taller than any in-plane penetration can be
+deep. Not much taller: Coal's GJK returned 0 instead of 0.25 for two
+unit boxes embedded as prisms 2 000 m tall (found by the property tests), so
+the default height is twice the polygon's diameter plus one metre.  Collision objects are built once per
 obstacle and once per robot primitive; only poses change between calls.
 """
 
@@ -12,7 +15,7 @@ import numpy as np
 
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
-from sephyr.options import Option, positive
+from sephyr.options import Option, non_negative
 from sephyr.shapes import Primitives
 
 
@@ -22,10 +25,10 @@ class CoalBroadPhase(BroadPhaseBackend):
     requires = ("coal",)
     install_hint = "pip install coal (or pip install 'sephyr[geometry]')"
     options = {
-        "prism_half_height": Option(1e3, "float", "half height of the prisms that embed 2D polygons in 3D", positive),
+        "prism_half_height": Option(0.0, "float", "half height of the prisms that embed 2D polygons in 3D (0: twice the polygon's diameter + 1 m)", non_negative),
     }
 
-    def __init__(self, prism_half_height: float = 1e3):
+    def __init__(self, prism_half_height: float = 0.0):
         super().__init__(prism_half_height=prism_half_height)
         import coal
 
@@ -60,12 +63,9 @@ class CoalBroadPhase(BroadPhaseBackend):
             return coal.Capsule(max(inflation, 1e-12), length), _rotation_z_to(b - a), (a + b) / 2
         pts = v
         if np.asarray(vertices).shape[-1] == 2:
-            h = self.prism_half_height
+            h = self.prism_half_height or 2.0 * float(np.ptp(v, axis=0).max()) + 1.0
             pts = np.vstack([v + [0, 0, -h], v + [0, 0, h]])
-        vec = coal.StdVec_Vec3s()
-        for p in pts:
-            vec.append(np.asarray(p, float))
-        return coal.Convex.convexHull(vec, False, ""), np.eye(3), np.zeros(3)
+        return convex(coal, pts), np.eye(3), np.zeros(3)
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
         coal = self._coal
@@ -103,6 +103,26 @@ class CoalBroadPhase(BroadPhaseBackend):
                 self._cache[key] = self._coal.Capsule(max(float(robot.inflation[j]), 1e-12), max(length, 1e-12))
             return self._cache[key], _rotation_z_to(b - a) if length > 1e-12 else np.eye(3), (a + b) / 2
         return self._geometry(v, float(robot.inflation[j]), core)
+
+
+def convex(coal, points: np.ndarray):
+    """A Coal ``Convex`` from points, triangulated by scipy's qhull.
+
+    Not ``coal.Convex.convexHull``: its bundled qhull segfaulted (instead of
+    raising) on thin prisms and on coordinates of 1e308 in the property and
+    fuzz tests; scipy raises a clean error instead.
+    """
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(np.asarray(points, float))
+    vertices = coal.StdVec_Vec3s()
+    for p in hull.points[hull.vertices]:
+        vertices.append(np.asarray(p, float))
+    index = {int(v): i for i, v in enumerate(hull.vertices)}
+    triangles = coal.StdVec_Triangle()
+    for a, b, c in hull.simplices:
+        triangles.append(coal.Triangle(index[int(a)], index[int(b)], index[int(c)]))
+    return coal.Convex(vertices, triangles)
 
 
 def _rotation_z_to(direction: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Scenario
-from sephyr.options import Option, at_least, in_range, non_negative, positive
+from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
 from sephyr.shapes import Box, Circle, Primitives
 from sephyr.shapes.distance import pairwise
@@ -34,14 +34,14 @@ class RandomRectangles(Scenario):
     name = "random_rectangles"
     summary = "the paper's random 2D environments: m rectangles, 10 start/goal pairs, seeded"
     options = {
-        "obstacles": Option(4, "int", "number of rectangles m", non_negative),
-        "seed": Option(0, "int", "environment seed (same seed and m: same rectangles)", non_negative),
+        "obstacles": Option(4, "int", "number of rectangles m", in_range(0, 10000)),
+        "seed": Option(0, "int", "environment seed (same seed and m: same rectangles)", in_range(0, 2**63 - 1)),
         "pair": Option(0, "int", "start/goal pair 0..9", in_range(0, N_PAIRS - 1)),
         "size_min": Option(0.3, "float", "smallest side length", positive),
         "size_max": Option(0.8, "float", "largest side length", positive),
         "workspace": Option(10.0, "float", "side of the square workspace [0, W]²", positive),
         "margin": Option(0.05, "float", "extra clearance kept around every start/goal point", non_negative),
-        "max_tries": Option(100000, "int", "rejection-sampling budget", at_least(1)),
+        "max_tries": Option(100000, "int", "rejection-sampling budget", in_range(1, 10**7)),
     }
 
     def __init__(self, obstacles=4, seed=0, pair=0, size_min=0.3, size_max=0.8, workspace=10.0, margin=0.05, max_tries=100000):

@@ -14,7 +14,7 @@ from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import NLPSolver
 from sephyr.nlp import NLP, SolverOutput
-from sephyr.options import Option
+from sephyr.options import Option, in_range
 
 HSL_SOLVERS = {"ma27", "ma57", "ma77", "ma86", "ma97"}
 HSL_LIBRARIES = ("hsl", "coinhsl")
@@ -29,7 +29,7 @@ class Ipopt(NLPSolver):
     summary = "Ipopt interior point (CasADi nlpsol); MUMPS linear solver unless told otherwise"
     options = {
         "options": Option({}, "table", "Ipopt options passed through (e.g. max_iter, tol, linear_solver)"),
-        "print_level": Option(0, "int", "Ipopt print_level (0 silent .. 12)"),
+        "print_level": Option(0, "int", "Ipopt print_level (0 silent .. 12)", in_range(0, 12)),
     }
 
     def __init__(self, options: dict | None = None, print_level: int = 0):

@@ -9,7 +9,7 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Transcription
 from sephyr.nlp import NLP
 from sephyr.ocp import OCP
-from sephyr.options import Option, at_least, positive
+from sephyr.options import Option, in_range, positive
 from sephyr.scene import Scene
 
 
@@ -36,9 +36,9 @@ class MultipleShooting(Transcription):
     name = "multiple_shooting"
     summary = "multiple shooting: states and controls at N intervals, RK4 (or Euler) continuity constraints"
     options = {
-        "N": Option(30, "int", "number of control intervals (N + 1 samples)", at_least(1)),
+        "N": Option(30, "int", "number of control intervals (N + 1 samples)", in_range(1, 10000)),
         "integrator": Option("rk4", "str", "integration scheme on each interval", choices=("rk4", "euler")),
-        "steps": Option(1, "int", "integrator sub-steps per interval", at_least(1)),
+        "steps": Option(1, "int", "integrator sub-steps per interval", in_range(1, 100)),
         "horizon": Option(10.0, "float", "fixed horizon T in seconds", positive),
     }
 

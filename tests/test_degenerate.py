@@ -1,0 +1,124 @@
+"""Degenerate geometry and solver trouble have defined behaviour."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import ROOT, scene_config
+
+import sephyr
+from sephyr import hookimpl
+from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
+from sephyr.manager import PluginManager
+from sephyr.plugins.hyperplanes.lssvm import lssvm_hyperplanes
+from sephyr.plugins.robots.holonomic2d import Holonomic2D
+
+
+def test_robot_penetrating_an_obstacle_at_the_initial_guess():
+    obstacle = [{"shape": "box", "center": [5.0, 5.0], "size": [2.0, 2.0]}]  # the straight line runs through its centre
+    result = sephyr.solve(scene_config(obstacle))
+    assert result.success and result.min_clearance >= -1e-6
+    assert result.hyperplanes["n_ls_init"] > 0
+
+
+def test_zero_size_obstacle_is_a_point():
+    result = sephyr.solve(scene_config([{"shape": "circle", "center": [5.0, 5.05], "radius": 0.0}]))
+    assert result.success and result.min_clearance >= -1e-6
+
+
+def test_start_equals_goal_stays_put():
+    result = sephyr.solve(scene_config([{"shape": "box", "center": [3, 3], "size": [1, 1]}], start=(1.0, 1.0), goal=(1.0, 1.0)))
+    assert result.success
+    np.testing.assert_allclose(result.trajectory, [[1.0, 1.0]] * 31, atol=1e-8)
+    assert result.objective == pytest.approx(0.0, abs=1e-10)
+
+
+def test_overlapping_obstacles():
+    obstacles = [
+        {"shape": "box", "center": [5.0, 5.0], "size": [1.0, 1.0]},
+        {"shape": "box", "center": [5.6, 5.3], "size": [1.0, 0.6], "rotation": 30.0},
+        {"shape": "circle", "center": [4.6, 5.4], "radius": 0.5},
+    ]
+    result = sephyr.solve(scene_config(obstacles))
+    assert result.success and result.min_clearance >= -1e-6
+
+
+def test_robot_starting_exactly_on_a_hyperplane():
+    """Start touching an obstacle (distance exactly 0): allowed, and the plane at the start is tight."""
+    obstacle = [{"shape": "box", "center": [1.0, 0.5], "size": [0.6, 1.0]}]  # left face at x = 0.7 = start + radius
+    result = sephyr.solve(scene_config(obstacle, start=(0.5, 0.5), goal=(0.5, 9.5)))
+    assert result.success and result.min_clearance == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("tau", [1e-9, 1e-3, 1e3, 1e9, 1e14])
+def test_lssvm_extreme_tau_stays_finite_and_separating(tau):
+    robot = np.array([[[2.0, 0.3]], [[0.3, 0.2]]])  # outside, and inside the box
+    box = np.broadcast_to(np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]]), (2, 4, 2))
+    w, b = lssvm_hyperplanes(robot, np.ones((2, 1), bool), box, np.ones((2, 4), bool), tau)
+    assert np.all(np.isfinite(w)) and np.all(np.isfinite(b)) and np.all(np.linalg.norm(w, axis=1) > 0)
+    assert w[0] @ robot[0, 0] + b[0] > (box[0] @ w[0] + b[0]).max()  # the outside point is on the robot side
+
+
+def test_extreme_tau_end_to_end():
+    for tau in (1e-6, 1e9):
+        config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", [f"hyperplanes.in_collision.tau={tau}"])
+        result = sephyr.solve(config)
+        assert result.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level", "collision") or not result.success
+        assert result.min_clearance == result.min_clearance  # defined (not NaN)
+
+
+class Garbage(HyperplaneBackend):
+    """A QP-like backend whose answers always fail verification."""
+
+    name = "garbage-qp"
+    allows_penetration = False
+
+    def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask):
+        n, _, d = robot_vertices.shape
+        return HyperplaneBatch(np.ones((n, d)), np.zeros(n), np.zeros(n, bool), ["garbage"] * n)
+
+
+class GarbagePlugin:
+    @hookimpl
+    def sephyr_register_hyperplane_backends(self, register):
+        register.add(Garbage)
+
+
+def test_failing_qp_backend_from_the_registry_falls_back_to_lssvm():
+    manager = PluginManager(blocked=[])
+    manager.register(GarbagePlugin(), name="garbage")
+    raw = sephyr.load_config(ROOT / "examples" / "holonomic.toml", plugins=manager).to_dict()
+    raw["hyperplanes"]["collision_free"] = {"backend": "garbage-qp"}
+    result = sephyr.solve(raw, plugins=manager)
+    assert result.success and result.n_qp > 0 and result.n_qp_fallback == result.n_qp
+    assert result.hyperplanes["qp_failures"][0] == "garbage"
+
+
+def test_infeasible_problem_is_a_result():
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["robot.max_speed=0.1"])  # cannot reach the goal in time
+    result = sephyr.solve(config)
+    assert not result.success and result.status in ("Infeasible_Problem_Detected", "Restoration_Failed", "Maximum_Iterations_Exceeded")
+    assert result.reason
+
+
+class NaNRobot(Holonomic2D):
+    name = "nan-robot"
+
+    def stage_cost(self, x, u):
+        return ca.sumsqr(u) + ca.log(x[0] - 20.0)  # log of a negative number: NaN everywhere
+
+
+class NaNPlugin:
+    @hookimpl
+    def sephyr_register_robots(self, register):
+        register.add(NaNRobot)
+
+
+def test_nan_in_evaluation_is_a_result():
+    manager = PluginManager(blocked=[])
+    manager.register(NaNPlugin(), name="nan")
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['robot.name="nan-robot"'], plugins=manager)
+    result = sephyr.solve(config, plugins=manager)
+    assert not result.success and result.status in ("Invalid_Number_Detected", "exception")
+    assert result.reason
