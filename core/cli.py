@@ -31,7 +31,9 @@ def main(argv: list[str] | None = None) -> int:
     p_study = sub.add_parser("study", help="run every case of a study file, resumable")
     p_study.add_argument("study", help="path to the study TOML")
     p_study.add_argument("--out", required=True, help="results folder (results.parquet, study.toml, environment.json)")
-    p_study.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p_study.add_argument("--workers", type=int, help="worker processes (default: the study's [executor], else 1)")
+    p_study.add_argument("--executor", help="where cases run: 'local' (default) or 'dask', or a third-party executor")
+    p_study.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (executor 'dask')")
     p_study.add_argument("--resume", action="store_true", help="skip the cases already in the results table")
     p_study.add_argument("--no-progress", action="store_true", help="no progress line")
     p_study.add_argument("--flush-every", type=int, default=20, metavar="N", help="rewrite results.parquet every N finished cases (default 20; every case is journaled at once)")
@@ -137,10 +139,19 @@ def _plugins(args) -> int:
 
 
 def _study(args) -> int:
-    from .study import load_study, run_study
+    from .study import load_study, make_executor, run_study
 
     study = load_study(args.study)
-    table = run_study(study, args.out, workers=args.workers, resume=args.resume, progress=not args.no_progress, flush_every=args.flush_every)
+    settings = dict(study.executor or {})
+    name = args.executor or settings.pop("name", "local")
+    if args.executor and args.executor != (study.executor or {}).get("name", "local"):
+        settings = {}  # another executor than the file's: its options do not apply
+    if args.workers is not None:
+        settings["workers"] = args.workers
+    if args.scheduler is not None:
+        settings["scheduler"] = args.scheduler
+    executor = make_executor(name, settings, key="--executor" if args.executor else "executor")
+    table = run_study(study, args.out, executor=executor, resume=args.resume, progress=not args.no_progress, flush_every=args.flush_every)
     ok = sum(bool(r.get("success")) for r in table.rows)
     print(f"{len(table)} cases in {args.out}/results.parquet, {ok} successful; `sephyr report {args.out}` writes the report")
     return EXIT_OK

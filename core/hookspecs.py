@@ -54,3 +54,8 @@ def sephyr_register_robots(register) -> None:
 @hookspec
 def sephyr_register_scenarios(register) -> None:
     """Add :class:`~sephyr.interfaces.Scenario` classes (start, goal, obstacles)."""
+
+
+@hookspec
+def sephyr_register_executors(register) -> None:
+    """Add :class:`~sephyr.interfaces.Executor` classes (where study cases run: local processes, Dask, ...)."""

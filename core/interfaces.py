@@ -9,7 +9,7 @@ options as keyword arguments.  ``requires`` lists importable modules it needs;
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, Callable, ClassVar
 
 import numpy as np
 
@@ -165,6 +165,20 @@ class NLPSolver(Plugin):
     def solve(self, nlp: "NLP") -> "SolverOutput": ...
 
 
+class Executor(Plugin):
+    """Runs study cases somewhere and streams their rows back to the driver.
+
+    ``fn(config) -> row`` is picklable (``sephyr.study.run_case``); payloads
+    are ``(key, config)`` with plain-dict configs.  ``record(key, row)`` must be
+    called in the driver's process, once per payload, as each case finishes —
+    the driver alone writes the results table.  A case that kills its worker
+    gets ``record(key, sephyr.study.crashed_row(reason))``.
+    """
+
+    @abstractmethod
+    def run(self, fn: Callable[[dict], dict], payloads: list[tuple[str, dict]], record: Callable[[str, dict], None]) -> None: ...
+
+
 KINDS: dict[str, tuple[str, type[Plugin]]] = {
     # kind id: (hook name, base class)
     "hyperplane": ("sephyr_register_hyperplane_backends", HyperplaneBackend),
@@ -174,4 +188,5 @@ KINDS: dict[str, tuple[str, type[Plugin]]] = {
     "nlp_solver": ("sephyr_register_nlp_solvers", NLPSolver),
     "robot": ("sephyr_register_robots", Robot),
     "scenario": ("sephyr_register_scenarios", Scenario),
+    "executor": ("sephyr_register_executors", Executor),
 }

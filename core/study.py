@@ -15,11 +15,8 @@ import os
 import sys
 import time
 import tomllib
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from functools import lru_cache
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
@@ -52,6 +49,7 @@ class Study:
     variants: list[tuple[str, dict]]  # (name, {dotted key: value})
     source: str | None = None
     settings: dict = field(default_factory=dict)
+    executor: dict | None = None  # the [executor] table: name and options
 
     def cases(self, plugins: PluginManager | None = None) -> Iterator[Case]:
         """Every combination of grid values × variants, validated, in a stable order."""
@@ -74,6 +72,8 @@ class Study:
         out: dict[str, Any] = {"study": {"name": self.name, **self.settings}, "base": self.base, "grid": self.grid}
         if self.variants:
             out["variants"] = [{"name": n, **o} for n, o in self.variants]
+        if self.executor:
+            out["executor"] = self.executor
         return out
 
 
@@ -133,9 +133,12 @@ def load_study(source: str | Path | Mapping) -> Study:
         except OSError as exc:
             raise ConfigError(str(path), f"cannot read: {exc.strerror or exc}", accepted="a study TOML file") from None
         raw, where, folder = parse_toml(text, str(path)), str(path), path.parent
-    unknown = sorted(set(raw) - {"base", "grid", "variants", "study"})
+    unknown = sorted(set(raw) - {"base", "grid", "variants", "study", "executor"})
     if unknown:
-        raise ConfigError(unknown[0], "unknown study key", accepted="base, grid, variants, study")
+        raise ConfigError(unknown[0], "unknown study key", accepted="base, grid, variants, study, executor")
+    executor = raw.get("executor")
+    if executor is not None and not isinstance(executor, dict):
+        raise ConfigError("executor", f"got {executor!r}", accepted="a table: name = 'local' | 'dask' | ..., and its options")
     base = raw.get("base")
     if isinstance(base, str):
         base_path = (folder / base).resolve()
@@ -163,7 +166,7 @@ def load_study(source: str | Path | Mapping) -> Study:
         raise ConfigError("variants", f"duplicate names in {names}", accepted="unique variant names")
     settings = dict(raw.get("study", {}))
     name = settings.pop("name", Path(where).stem if where else "study")
-    return Study(str(name), base, grid, variants, where, settings)
+    return Study(str(name), base, grid, variants, where, settings, dict(executor) if executor else None)
 
 
 # -- running -----------------------------------------------------------------------
@@ -222,28 +225,58 @@ class Progress:
         self.stream.flush()
 
 
-def run_study(study: Study, out: str | Path, *, workers: int = 1, resume: bool = False, progress: bool = True, flush_every: int = 20) -> ResultsTable:
-    """Run every case not yet in ``out/results.parquet``; return the table."""
+def crashed_row(reason: str = "the worker process died while solving this case (segfault or out of memory)") -> dict:
+    return {"success": False, "status": "crashed", "error": reason}
+
+
+def make_executor(name: str = "local", options: Mapping | None = None, plugins: PluginManager | None = None, key: str = "executor"):
+    """An executor plugin by name, its options validated like any config section."""
+    from .options import resolve_options
+
+    plugins = plugins or PluginManager()
+    cls = plugins.get("executor", name, key=f"{key}.name")
+    return cls(**resolve_options(cls.options, dict(options or {}), key))
+
+
+def run_study(
+    study: Study,
+    out: str | Path,
+    *,
+    executor=None,
+    workers: int = 1,
+    resume: bool = False,
+    progress: bool = True,
+    flush_every: int = 20,
+) -> ResultsTable:
+    """Run every case not yet in ``out/results.parquet``; return the table.
+
+    ``executor`` (an :class:`~sephyr.interfaces.Executor`) defaults to the
+    study file's ``[executor]`` section, else ``local`` with ``workers``.
+    """
     out = Path(out)
     table_path = out / "results.parquet"
     if (table_path.exists() or table_path.with_name("results.parquet.journal").exists()) and not resume:
         raise ConfigError("--out", f"{out} already holds results", accepted="--resume to continue it, or a new --out folder")
-    if workers < 1:
-        raise ConfigError("--workers", f"got {workers}", accepted="an integer >= 1")
     if flush_every < 1:
         raise ConfigError("--flush-every", f"got {flush_every}", accepted="an integer >= 1")
+    if executor is None:
+        settings = dict(study.executor or {"name": "local", "workers": workers})
+        executor = make_executor(settings.pop("name", "local"), settings)
     out.mkdir(parents=True, exist_ok=True)
     _write_study_files(study, out)
-    cases = list(study.cases())
+    cases = {c.case_id: c for c in study.cases()}
     table = ResultsTable(table_path, grid_keys=list(study.grid))
     done = table.case_ids()
-    todo = [c for c in cases if c.case_id not in done]
+    todo = [c for c in cases.values() if c.case_id not in done]
     bar = Progress(len(cases), len(cases) - len(todo), enabled=progress)
     rows_since_flush = 0
 
-    def record(case: Case, row: dict) -> None:
+    def record(key: str, row: dict) -> None:
         nonlocal rows_since_flush
-        table.append(_row(case, row))
+        if key in done:  # an executor that re-ran a case (lost worker) must not add a second row
+            return
+        done.add(key)
+        table.append(_row(cases[key], row))
         rows_since_flush += 1
         if rows_since_flush >= flush_every:
             table.flush()
@@ -251,63 +284,10 @@ def run_study(study: Study, out: str | Path, *, workers: int = 1, resume: bool =
         bar.update()
 
     try:
-        if workers == 1:
-            for case in todo:
-                record(case, run_case(case.config))
-        else:
-            _run_pool(todo, workers, record)
+        executor.run(run_case, [(c.case_id, c.config) for c in todo], record)
     finally:
         table.flush()
     return table
-
-
-def _run_pool(todo: list[Case], workers: int, record) -> None:
-    """Run cases in worker processes; a case that kills its worker becomes a 'crashed' row.
-
-    forkserver: workers start from a clean interpreter, not a fork of a process
-    that may hold Ipopt/OpenMP threads; each builds its own solvers (CasADi
-    objects holding Python callbacks cannot be pickled).  When a worker dies
-    (segfault, OOM kill) every case in flight fails with it; those are rerun
-    one per fresh single-worker pool, so only the case that dies again is
-    recorded as crashed, and the study goes on.
-    """
-    context = get_context("forkserver" if sys.platform.startswith("linux") else "spawn")
-    queue = list(reversed(todo))
-    while queue:
-        suspects = _run_batch(queue, workers, context, record)
-        for case in suspects:
-            survivors = _run_batch([case], 1, context, record)
-            for crashed in survivors:
-                record(crashed, {"success": False, "status": "crashed", "error": "the worker process died while solving this case (segfault or out of memory)"})
-
-
-def _run_batch(queue: list[Case], workers: int, context, record) -> list[Case]:
-    """Drain ``queue`` (popping from its end) through one pool; return the cases in flight if it broke."""
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        pending: dict = {}
-
-        def submit() -> None:
-            while queue and len(pending) < 2 * workers:
-                case = queue.pop()
-                pending[pool.submit(run_case, case.config)] = case
-
-        submit()
-        try:
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    case = pending.pop(future)
-                    try:
-                        row = future.result()
-                    except BrokenProcessPool:
-                        return [case] + list(pending.values())
-                    record(case, row)
-                submit()
-        except BaseException:
-            for future in pending:
-                future.cancel()
-            raise
-    return []
 
 
 def _row(case: Case, row: dict) -> dict:
