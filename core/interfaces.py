@@ -76,6 +76,9 @@ class BroadPhaseBackend(Plugin):
     shapes), zero = touching, negative = penetrating (minus the penetration depth).
     """
 
+    #: how closely its distances agree with the exact ones (metres): backend metadata for tests
+    tolerance: ClassVar[float] = 1e-6
+
     @abstractmethod
     def distances(self, robot: "Primitives", obstacles: "Primitives") -> np.ndarray:
         """``robot.vertices`` is (K, Nr, v, d); return (K, Nr, No) signed distances."""

@@ -28,13 +28,17 @@ class OCP:
     horizon: float
     state_block: str = "X"
     control_block: str = "U"
+    time_block: str | None = None  # the variable holding T when the final time is free
     info: dict = field(default_factory=dict)
     #: (z, refine) -> (states (nx, N*refine + 1), times): the trajectory between
     #: samples as the transcription defines it; set by the transcription.
     interpolator: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]] | None = None
 
+    def final_time(self, z: np.ndarray) -> float:
+        return float(self.nlp.value(z, self.time_block)[0]) if self.time_block else float(self.horizon)
+
     def sample_times(self, z: np.ndarray) -> np.ndarray:
-        return np.linspace(0.0, self.horizon, self.n_samples)
+        return np.linspace(0.0, self.final_time(z), self.n_samples)
 
     def interpolate(self, z: np.ndarray, refine: int) -> tuple[np.ndarray, np.ndarray]:
         if self.interpolator is None:  # a transcription that does not say: piecewise linear

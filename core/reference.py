@@ -73,6 +73,19 @@ def config_reference(plugins: PluginManager | None = None, distribution: str | N
             lines.append(cls.summary or "")
             lines.append("")
             lines.extend(_table([(f"{prefix}.{k}", o) for k, o in cls.options.items()]))
+    lines.append("### `[executor]` (study files)")
+    lines.append("")
+    lines.append("`name` picks where a study's cases run (default `\"local\"`); `sephyr study --executor/--workers/--scheduler` override it.")
+    lines.append("")
+    registry = plugins.registry("executor")
+    for name, cls in registry:
+        if distribution and registry.provider(name).split(" ")[0] != distribution:
+            continue
+        lines.append(f"#### name = \"{name}\"")
+        lines.append("")
+        lines.append(cls.summary or "")
+        lines.append("")
+        lines.extend(_table([(f"executor.{k}", o) for k, o in cls.options.items()]))
     lines.append("### `[filters]`")
     lines.append("")
     lines.extend(_table([(f"filters.{k}", o) for k, o in FILTER_OPTIONS.items()]))

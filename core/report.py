@@ -28,11 +28,17 @@ def _mean(values) -> float:
 def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "coupled") -> dict:
     """Every number of the report, computed from the table rows alone."""
     pair_keys = [k for k in grid_keys if k != "formulation.name"]
-    pair = lambda r: tuple(r.get(k) for k in pair_keys)  # noqa: E731  (paired on everything but formulation/variant)
+
+    def pair(r: dict) -> tuple:  # paired on everything but formulation/variant
+        return tuple(json.dumps(r.get(k), sort_keys=True, default=str) for k in pair_keys)
+
     base_objective: dict[tuple, float] = {}
+    base_time: dict[tuple, float] = {}
     for r in rows:
         if baseline and r["formulation"] == baseline and r.get("success") and pair(r) not in base_objective:
             base_objective[pair(r)] = r["objective"]
+            if r.get("final_time_s") is not None:
+                base_time[pair(r)] = r["final_time_s"]
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in rows:
         groups[(r["formulation"], r.get("variant") or "default")].append(r)
@@ -40,6 +46,12 @@ def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "co
     for (formulation, variant), rs in groups.items():
         ok = [r for r in rs if r.get("success")]
         opt = [100.0 * (r["objective"] / base_objective[pair(r)] - 1.0) for r in ok if pair(r) in base_objective and base_objective[pair(r)]]
+        opt_t = [100.0 * (r["final_time_s"] / base_time[pair(r)] - 1.0) for r in ok if pair(r) in base_time and r.get("final_time_s")]
+        wall = [r.get("wall_time_s") or 0.0 for r in rs]
+        ls_share = [100.0 * (r.get("t_ls_s") or 0.0) / w for r, w in zip(rs, wall) if w > 0]
+        qp_share = [100.0 * (r.get("t_qp_s") or 0.0) / w for r, w in zip(rs, wall) if w > 0]
+        ls_per = [r["t_ls_s"] / r["n_ls"] for r in rs if r.get("n_ls") and r.get("t_ls_s")]
+        qp_per = [r["t_qp_s"] / r["n_qp"] for r in rs if r.get("n_qp") and r.get("t_qp_s")]
         summary.append({
             "formulation": formulation,
             "variant": variant,
@@ -53,6 +65,13 @@ def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "co
             "mean_opt_pct": _mean(opt) if formulation != baseline else (0.0 if opt else math.nan),
             "paired": len(opt),
             "inter_sample_collisions": sum(bool(r.get("inter_sample_collision")) for r in ok),
+            "mean_opt_final_time_pct": _mean(opt_t) if opt_t and formulation != baseline else math.nan,
+            "mean_t_ls_ms": 1e3 * _mean(r.get("t_ls_s") for r in rs),
+            "mean_t_qp_ms": 1e3 * _mean(r.get("t_qp_s") for r in rs),
+            "ls_share_pct": [min(ls_share), max(ls_share)] if ls_share else [math.nan, math.nan],
+            "qp_share_pct": [min(qp_share), max(qp_share)] if qp_share else [math.nan, math.nan],
+            "ls_per_solve_us": {"mean": 1e6 * _mean(ls_per), "max": 1e6 * max(ls_per) if ls_per else math.nan, "min": 1e6 * min(ls_per) if ls_per else math.nan},
+            "qp_per_solve_us": {"mean": 1e6 * _mean(qp_per), "max": 1e6 * max(qp_per) if qp_per else math.nan, "min": 1e6 * min(qp_per) if qp_per else math.nan},
             "statuses": dict(Counter(r.get("status") for r in rs)),
         })  # fmt: skip
     out: dict = {"baseline": baseline, "groups": summary}
@@ -125,6 +144,20 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
         lines.append(
             f"| {g['formulation']} | {g['variant']} | {g['cases']} | {100 * g['success_rate']:.1f} % | {_fmt(g['mean_n_ls'], 1)} | {_fmt(g['mean_n_qp'], 1)} "
             f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | {_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} | {g['inter_sample_collisions']} |"
+        )
+    lines.append("")
+    lines.append("## Hyperplane solves (the paper's Tables II-III layout)")
+    lines.append("")
+    lines.append("Per case: total LS-SVM / QP-SVM time and its share of the wall time (min–max over cases); per solve: the case's total over its pair solves (mean, max, min over cases).")
+    lines.append("")
+    lines.append("| formulation | variant | mean LS total (ms) | LS share (%) | LS per solve mean / max / min (µs) | mean QP total (ms) | QP share (%) | QP per solve mean / max / min (µs) | mean Opt. in T (%) |")
+    lines.append("|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    for g in numbers["groups"]:
+        ls, qp = g["ls_per_solve_us"], g["qp_per_solve_us"]
+        lines.append(
+            f"| {g['formulation']} | {g['variant']} | {_fmt(g['mean_t_ls_ms'], 3)} | {_fmt(g['ls_share_pct'][0])}–{_fmt(g['ls_share_pct'][1])} "
+            f"| {_fmt(ls['mean'], 1)} / {_fmt(ls['max'], 1)} / {_fmt(ls['min'], 1)} | {_fmt(g['mean_t_qp_ms'], 3)} | {_fmt(g['qp_share_pct'][0])}–{_fmt(g['qp_share_pct'][1])} "
+            f"| {_fmt(qp['mean'], 1)} / {_fmt(qp['max'], 1)} / {_fmt(qp['min'], 1)} | {_fmt(g['mean_opt_final_time_pct'])} |"
         )
     lines.append("")
     if "by_obstacles" in numbers:

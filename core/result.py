@@ -39,6 +39,7 @@ class Result:
     hyperplanes: dict = field(default_factory=dict)  # engine statistics
     solver_stats: dict = field(default_factory=dict)
     solver_status: str = ""  # the NLP solver's own status, always
+    final_time_s: float | None = None  # T, for free-time problems
     worst_pair: dict = field(default_factory=dict)
     certificate: dict = field(default_factory=dict)
     active_hyperplanes: list = field(default_factory=list)  # final planes of pairs within the broad-phase threshold

@@ -110,6 +110,9 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
     )
     pipe.formulation.apply(ocp, engine)
     build_time = time.perf_counter() - t_build
+    resolved = pipe.config.to_dict()
+    if getattr(robot, "urdf_path", None) is not None:  # the file actually used, so the result reproduces the run
+        resolved["robot"]["urdf"] = str(robot.urdf_path)
     out = pipe.solver.solve(ocp.nlp)
     states = ocp.state_values(out.x)
     controls = ocp.control_values(out.x)
@@ -145,9 +148,10 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
         n_qp_fallback=s.n_qp_fallback,
         trajectory=states.T.tolist(),
         controls=controls.T.tolist(),
-        times=np.linspace(0.0, ocp.horizon, ocp.n_samples).tolist(),
+        times=ocp.sample_times(out.x).tolist(),
+        final_time_s=ocp.final_time(out.x) if ocp.time_block else None,
         scene=scene.to_dict(),
-        config=pipe.config.to_dict(),
+        config=resolved,
         hyperplanes=s.summary(),
         solver_stats=out.stats,
         worst_pair=cert.worst_pair,

@@ -29,7 +29,7 @@ from .results import ResultsTable
 ROW_FIELDS = (
     "success", "status", "iterations", "wall_time_s", "wall_per_iter_s", "build_time_s", "objective",
     "n_ls", "n_qp", "t_ls_s", "t_qp_s", "n_qp_fallback", "min_clearance", "min_clearance_continuous",
-    "inter_sample_collision", "solver_status",
+    "inter_sample_collision", "solver_status", "final_time_s",
 )  # fmt: skip
 
 

@@ -13,6 +13,7 @@ from sephyr.shapes.distance import pairwise
 class AnalyticBroadPhase(BroadPhaseBackend):
     name = "analytic"
     summary = "exact vectorised distances: any convex 2D primitives; 3D spheres/capsules vs spheres/capsules/boxes"
+    tolerance = 1e-9  # agreement with the exact distance (metres), for tests and comparisons
     options = {}
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:

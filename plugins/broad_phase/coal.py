@@ -24,6 +24,7 @@ class CoalBroadPhase(BroadPhaseBackend):
     summary = "exact distances from Coal (GJK/EPA): spheres, capsules, boxes, convex polytopes, 2D and 3D"
     requires = ("coal",)
     install_hint = "pip install coal (or pip install 'sephyr[geometry]')"
+    tolerance = 1e-8  # agreement with the exact distance (metres), for tests and comparisons
     options = {
         "prism_half_height": Option(0.0, "float", "half height of the prisms that embed 2D polygons in 3D (0: twice the polygon's diameter + 1 m)", non_negative),
     }

@@ -9,7 +9,8 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Transcription
 from sephyr.nlp import NLP
 from sephyr.ocp import OCP
-from sephyr.options import Option, in_range, positive
+from sephyr.errors import ConfigError
+from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
 
 
@@ -39,12 +40,20 @@ class MultipleShooting(Transcription):
         "N": Option(30, "int", "number of control intervals (N + 1 samples)", in_range(1, 10000)),
         "integrator": Option("rk4", "str", "integration scheme on each interval", choices=("rk4", "euler")),
         "steps": Option(1, "int", "integrator sub-steps per interval", in_range(1, 100)),
-        "horizon": Option(10.0, "float", "fixed horizon T in seconds", positive),
+        "horizon": Option(10.0, "float", "horizon T in seconds (with free_time: the initial guess of T)", positive),
+        "free_time": Option(False, "bool", "make T a decision variable and add time_weight * T to the objective"),
+        "time_weight": Option(1.0, "float", "weight of T in the objective when free_time", non_negative),
+        "min_horizon": Option(0.01, "float", "lower bound on T when free_time", positive),
+        "max_horizon": Option(1000.0, "float", "upper bound on T when free_time", positive),
     }
 
-    def __init__(self, N: int = 30, integrator: str = "rk4", steps: int = 1, horizon: float = 10.0):
-        super().__init__(N=N, integrator=integrator, steps=steps, horizon=horizon)
+    def __init__(self, N: int = 30, integrator: str = "rk4", steps: int = 1, horizon: float = 10.0, free_time: bool = False,
+                 time_weight: float = 1.0, min_horizon: float = 0.01, max_horizon: float = 1000.0):  # fmt: skip
+        super().__init__(N=N, integrator=integrator, steps=steps, horizon=horizon, free_time=free_time, time_weight=time_weight, min_horizon=min_horizon, max_horizon=max_horizon)
+        if free_time and not min_horizon <= horizon <= max_horizon:
+            raise ConfigError("horizon", f"got {horizon}, outside [min_horizon, max_horizon] = [{min_horizon}, {max_horizon}]", accepted="an initial guess within the bounds")
         self.N, self.integrator, self.steps, self.horizon = N, integrator, steps, horizon
+        self.free_time, self.time_weight, self.min_horizon, self.max_horizon = free_time, time_weight, min_horizon, max_horizon
 
     def transcribe(self, robot: Robot, scene: Scene) -> OCP:
         N, T = self.N, self.horizon
@@ -56,12 +65,16 @@ class MultipleShooting(Transcription):
         ulb, uub = robot.control_bounds()
         X = nlp.variable("X", robot.nx, N + 1, lb=xlb, ub=xub, init=x_guess)
         U = nlp.variable("U", robot.nu, N, lb=ulb, ub=uub, init=u_guess)
+        if self.free_time:
+            T = nlp.variable("T", 1, 1, lb=self.min_horizon, ub=self.max_horizon, init=self.horizon)
         F = integrator_step(robot, self.integrator, self.steps).map(N)
         nlp.constraint("dynamics", X[:, 1:] - F(X[:, :-1], U, T / N))
         nlp.constraint("start", X[:, 0] - robot.initial_state(scene))
         nlp.constraint("goal", robot.terminal_constraint(X[:, N], scene))
         nlp.objective = sum(robot.stage_cost(X[:, k], U[:, k]) for k in range(N))
-        ocp = OCP(nlp, robot, scene, N, X, U, T, info={"integrator": self.integrator})
+        if self.free_time:
+            nlp.objective = nlp.objective + self.time_weight * T
+        ocp = OCP(nlp, robot, scene, N, X, U, self.horizon, time_block="T" if self.free_time else None, info={"integrator": self.integrator})
         ocp.interpolator = self._interpolator(ocp, robot)
         return ocp
 
@@ -81,11 +94,12 @@ class MultipleShooting(Transcription):
                     points.append(xj)
                 cache[refine] = ca.Function("substeps", [x, u, dt], [ca.horzcat(*points)]).map(self.N)
             X, U = ocp.state_values(z), ocp.control_values(z)
-            inner = np.asarray(cache[refine](X[:, :-1], U, self.horizon / self.N))  # (nx, N * (refine - 1)), interval-major
+            T = ocp.final_time(z)
+            inner = np.asarray(cache[refine](X[:, :-1], U, T / self.N))  # (nx, N * (refine - 1)), interval-major
             inner = inner.reshape(robot.nx, self.N, refine - 1)
             fine = np.concatenate([X[:, :-1, None], inner], axis=2).reshape(robot.nx, self.N * refine)
             fine = np.concatenate([fine, X[:, -1:]], axis=1)
-            return fine, np.linspace(0.0, self.horizon, self.N * refine + 1)
+            return fine, np.linspace(0.0, T, self.N * refine + 1)
 
         return interpolate
 

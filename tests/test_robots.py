@@ -1,0 +1,193 @@
+"""Arms from URDF: symbolic FK against Pinocchio, IK, broad-phase backends, the UR5 problem."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import ROOT
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import sephyr
+from sephyr.errors import ConfigError
+from sephyr.manager import PluginManager
+from sephyr.shapes import Box, Capsule, Primitives, Sphere
+
+pin = pytest.importorskip("pinocchio")
+from sephyr.plugins.robots.kinematics import forward_kinematics  # noqa: E402
+from sephyr.plugins.robots.ur5 import UR5  # noqa: E402
+from sephyr.plugins.robots.urdf import UrdfRobot  # noqa: E402
+
+coal_reference = pytest.importorskip("coal_reference")
+TEST_ARM = ROOT / "tests" / "data" / "test_arm.urdf"
+
+
+@pytest.fixture(scope="module", params=["ur5", "test_arm"])
+def robot(request):
+    return UR5() if request.param == "ur5" else UrdfRobot(urdf=str(TEST_ARM), end_effector="tool")
+
+
+def test_symbolic_fk_matches_pinocchio(robot):
+    """Every joint frame, every frame of the model and the collision vertices, on random configurations."""
+    q = ca.SX.sym("q", robot.nv)
+    poses = forward_kinematics(robot.model, robot.specs, q)
+    fk = ca.Function("fk", [q], [ca.horzcat(*[ca.vertcat(ca.vec(R), p) for R, p in poses])])
+    vertices = ca.Function("v", [q], [robot.vertices(ca.vertcat(q, ca.SX.zeros(robot.nv)))])
+    data = robot.model.createData()
+    rng = np.random.default_rng(0)
+    lo = np.where(np.isfinite(robot.qmin), robot.qmin, -np.pi)
+    hi = np.where(np.isfinite(robot.qmax), robot.qmax, np.pi)
+    for _ in range(25):
+        qq = rng.uniform(lo, hi)
+        pin.forwardKinematics(robot.model, data, robot.pinocchio_q(qq))
+        pin.updateFramePlacements(robot.model, data)
+        ours = np.asarray(fk(qq))
+        for i in range(robot.model.njoints):
+            np.testing.assert_allclose(ours[:9, i].reshape(3, 3, order="F"), data.oMi[i].rotation, atol=1e-9)
+            np.testing.assert_allclose(ours[9:, i], data.oMi[i].translation, atol=1e-9)
+        np.testing.assert_allclose(robot.end_effector(qq), data.oMf[robot.ee_frame].translation, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(ca.Function("e", [q], [robot.end_effector_position(q)])(qq)).ravel(), data.oMf[robot.ee_frame].translation, atol=1e-9)
+        v = np.asarray(vertices(qq))
+        for n, (joint, _, shape) in enumerate(robot.primitives):
+            M = data.oMi[joint]
+            expected = shape.vertices @ np.asarray(M.rotation).T + M.translation
+            np.testing.assert_allclose(v[2 * n : 2 * n + len(expected)], expected, atol=1e-9)
+
+
+def test_urdf_collision_geometry_becomes_capsules_and_spheres():
+    arm = UrdfRobot(urdf=str(TEST_ARM), end_effector="tool")
+    kinds = {(link, shape.kind) for _, link, shape in arm.primitives}
+    assert kinds == {("link1", "capsule"), ("link3", "sphere")}
+    cap = next(s for _, l, s in arm.primitives if l == "link1")
+    np.testing.assert_allclose(cap.vertices, [[0, 0, 0], [0, 0, 0.3]], atol=1e-12)  # cylinder axis, in the joint frame
+    assert cap.inflation == 0.04
+    np.testing.assert_allclose(arm.qmin[[0, 2, 3]], [-3, 0, -2]) and np.isinf(arm.qmin[1])  # the continuous joint
+
+
+def test_skeleton_capsules_and_link_selection():
+    ur5 = UR5()
+    assert [l for _, l, _ in ur5.primitives] == ["shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link"]
+    only = UR5(collision_links=["wrist_3_link"])
+    assert [l for _, l, _ in only.primitives] == ["wrist_3_link"]
+    custom = UR5(capsules=[{"link": "forearm_link", "a": [0, 0, 0], "b": [0, 0, 0.39], "radius": 0.06}, {"link": "tool0", "center": [0, 0, 0.05], "radius": 0.04}])
+    assert [s.kind for _, _, s in custom.primitives] == ["capsule", "sphere"]
+    with pytest.raises(ConfigError, match="no link 'elbow'"):
+        UR5(collision_links=["elbow"])
+    with pytest.raises(ConfigError, match="end_effector"):
+        UrdfRobot(urdf=str(TEST_ARM), end_effector="hand")
+    with pytest.raises(ConfigError, match="no file"):
+        UrdfRobot(urdf="missing.urdf", end_effector="tool")
+
+
+def test_inverse_kinematics(robot):
+    rng = np.random.default_rng(3)
+    lo = np.where(np.isfinite(robot.qmin), robot.qmin, -np.pi)
+    hi = np.where(np.isfinite(robot.qmax), robot.qmax, np.pi)
+    for _ in range(5):
+        goal = robot.end_effector(rng.uniform(lo, hi))
+        q = robot.inverse_kinematics(goal, np.zeros(robot.nv))
+        assert np.linalg.norm(robot.end_effector(q) - goal) < 1e-8
+        assert np.all(q >= lo - 1e-12) and np.all(q <= hi + 1e-12)
+    with pytest.raises(ConfigError, match="out of reach"):
+        robot.inverse_kinematics([5.0, 5.0, 5.0], np.zeros(robot.nv), restarts=2)
+
+
+# -- broad-phase backends agree ---------------------------------------------------------
+coord = st.floats(-1.0, 1.0)
+point = st.tuples(coord, coord, coord)
+
+
+@st.composite
+def robot_primitive(draw):
+    if draw(st.booleans()):
+        return Sphere(draw(point), draw(st.floats(0.02, 0.3)))
+    a, b = np.array(draw(point)), np.array(draw(point))
+    if np.linalg.norm(a - b) < 1e-3:
+        b = a + [0.1, 0, 0]
+    return Capsule(a, b, draw(st.floats(0.02, 0.3)))
+
+
+@st.composite
+def obstacle(draw):
+    if draw(st.integers(0, 3)) == 0:
+        return draw(robot_primitive())
+    rpy = [draw(st.floats(-180, 180)), draw(st.floats(-89, 89)), draw(st.floats(-180, 180))]
+    return Box(draw(point), [draw(st.floats(0.05, 1.0)) for _ in range(3)], rpy)
+
+
+@settings(max_examples=120, deadline=None)
+@given(robot_primitive(), obstacle())
+def test_coal_fcl_and_analytic_agree(a, b):
+    registry = PluginManager(blocked=[]).registry("broad_phase")
+    robot = Primitives.from_shapes([a]).pad_to(2)
+    obstacles = Primitives.from_shapes([b])
+    values = {}
+    for name in ("analytic", "coal", "fcl"):
+        cls = registry.get(name)
+        values[name] = (float(cls().distances(robot.with_vertices(robot.vertices[None]), obstacles)[0, 0, 0]), cls.tolerance)
+    exact, _ = values["analytic"]
+    crossing = b.core in ("point", "segment") and exact < 0  # Coal/FCL under-report crossing swept cores (docs/method.md)
+    for name, (value, tol) in values.items():
+        if crossing:
+            assert value >= exact - 1e-9, name
+        else:
+            assert value == pytest.approx(exact, abs=max(tol, 1e-9) * 10), (name, a.to_config(), b.to_config())
+
+
+# -- the configuration-to-point OCP --------------------------------------------------------------
+@pytest.fixture(scope="module")
+def ur5_result():
+    return sephyr.solve(ROOT / "examples" / "ur5.toml")
+
+
+def test_ur5_example_reaches_the_goal_collision_free(ur5_result):
+    r = ur5_result
+    assert r.success, r.summary()
+    ur5 = UR5()
+    q_final = np.array(r.trajectory[-1][:6])
+    assert np.linalg.norm(ur5.end_effector(q_final) - np.array(r.scene["goal"])) <= 1e-4
+    np.testing.assert_allclose(r.trajectory[-1][6:], 0.0, atol=1e-6)
+    assert r.final_time_s > 0 and r.times[-1] == pytest.approx(r.final_time_s)
+    # exact Coal distances over every collision link and every sample
+    from sephyr.shapes import shape_from_config
+
+    boxes = [shape_from_config(t, "o") for t in r.scene["obstacles"]]
+    data = ur5.model.createData()
+    worst = np.inf
+    for row in r.trajectory:
+        pin.forwardKinematics(ur5.model, data, ur5.pinocchio_q(np.array(row[:6])))
+        for joint, _, shape in ur5.primitives:
+            posed = shape.transformed(data.oMi[joint].rotation, data.oMi[joint].translation)
+            for box in boxes:
+                worst = min(worst, coal_reference.shape_distance(posed, box))
+    assert worst >= -1e-6
+    assert worst == pytest.approx(r.min_clearance, abs=1e-6)
+    assert r.config["robot"]["urdf"].endswith("ur5_robot.urdf")
+
+
+def test_ur5_limits_are_respected(ur5_result):
+    traj = np.array(ur5_result.trajectory)
+    ur5 = UR5()
+    assert np.all(np.abs(traj[:, 6:]) <= ur5.vmax + 1e-7)
+    assert np.all(np.abs(np.array(ur5_result.controls)) <= ur5.amax + 1e-7)
+
+
+def test_ur5_coupled_formulation_works_unchanged():
+    r = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=1", 'formulation.name="coupled"']))
+    d = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=1"]))
+    assert r.success and d.success
+    assert d.final_time_s == pytest.approx(r.final_time_s, rel=0.05)
+
+
+def test_random_cuboids_are_seeded_and_starts_are_free():
+    from sephyr.plugins.scenarios.random_cuboids import RandomCuboids
+
+    ur5 = UR5()
+    a = RandomCuboids(seed=4, pair=3).build(ur5)
+    b = RandomCuboids(seed=4, pair=3).build(ur5)
+    assert a.to_dict() == b.to_dict()
+    c = RandomCuboids(seed=4, pair=5).build(ur5)
+    assert a.to_dict()["obstacles"] == c.to_dict()["obstacles"] and a.to_dict()["start"] != c.to_dict()["start"]
+    with pytest.raises(ConfigError, match="pair"):
+        RandomCuboids(pair=20)
