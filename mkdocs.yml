@@ -10,7 +10,9 @@ nav:
   - Configuration reference: configuration.md
   - The method: method.md
   - Plugins and hooks: plugins.md
+  - Robots and arms: robots.md
   - Studies: studies.md
+  - Scaling studies: scaling.md
   - Reproduction of the paper: reproduction.md
   - Reliability: reliability.md
   - Python API and CLI: api.md

@@ -64,7 +64,7 @@ def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "co
             "median_wall_ms": 1e3 * _median(r.get("wall_time_s") for r in rs),
             "mean_opt_pct": _mean(opt) if formulation != baseline else (0.0 if opt else math.nan),
             "paired": len(opt),
-            "inter_sample_collisions": sum(bool(r.get("inter_sample_collision")) for r in ok),
+            "inter_sample_collisions": sum(bool(r.get("inter_sample_collision")) for r in ok) if any("inter_sample_collision" in r for r in rs) else None,
             "mean_opt_final_time_pct": _mean(opt_t) if opt_t and formulation != baseline else math.nan,
             "mean_t_ls_ms": 1e3 * _mean(r.get("t_ls_s") for r in rs),
             "mean_t_qp_ms": 1e3 * _mean(r.get("t_qp_s") for r in rs),
@@ -143,7 +143,7 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     for g in numbers["groups"]:
         lines.append(
             f"| {g['formulation']} | {g['variant']} | {g['cases']} | {100 * g['success_rate']:.1f} % | {_fmt(g['mean_n_ls'], 1)} | {_fmt(g['mean_n_qp'], 1)} "
-            f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | {_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} | {g['inter_sample_collisions']} |"
+            f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | {_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} | {'–' if g['inter_sample_collisions'] is None else g['inter_sample_collisions']} |"
         )
     lines.append("")
     lines.append("## Hyperplane solves (the paper's Tables II-III layout)")

@@ -1,0 +1,61 @@
+"""Where the wall time of a solve goes, coupled vs decoupled (run: python benchmarks/where_time_goes.py).
+
+For the paper's 2D scenes with 1 and 10 obstacles (20 scenes each, the
+median of every share), splits a solve into: hyperplane updates (QP-SVM,
+LS-SVM, the rest: exact distances, robot vertices, filters), the CasADi ->
+Python iteration callback itself, NLP function evaluations (which call the
+live-parameter callback), and Ipopt's own work plus the fixed set-up.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+from pathlib import Path
+
+import sephyr
+from sephyr.environment import describe_line
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def parts(r: sephyr.Result) -> dict[str, float]:
+    s = r.solver_stats
+    evals = sum(v for k, v in s.items() if k.startswith("t_wall_nlp"))
+    update = r.hyperplanes["t_update_s"]
+    callback = s.get("t_wall_callback", 0.0) - update
+    return {
+        "wall (ms)": 1e3 * r.wall_time_s,
+        "iterations": r.iterations,
+        "updates: QP-SVM %": 100 * r.t_qp_s / r.wall_time_s,
+        "updates: LS-SVM %": 100 * r.t_ls_s / r.wall_time_s,
+        "updates: rest %": 100 * (update - r.t_qp_s - r.t_ls_s) / r.wall_time_s,
+        "iteration callback overhead %": 100 * max(callback, 0.0) / r.wall_time_s,
+        "function evaluations %": 100 * evals / r.wall_time_s,
+        "Ipopt + set-up %": 100 * (r.wall_time_s - update - max(callback, 0.0) - evals) / r.wall_time_s,
+    }
+
+
+def main() -> int:
+    print(f"machine: {describe_line()}\n")
+    base = ROOT / "examples" / "holonomic.toml"
+    sephyr.solve(base)
+    for m in (1, 10):
+        print(f"m = {m} obstacles (median over 20 scenes)")
+        table = {}
+        for formulation in ("coupled", "decoupled"):
+            rows = []
+            for seed in range(2):
+                for pair in range(10):
+                    config = sephyr.load_config(base, [f"scenario.obstacles={m}", f"scenario.seed={seed}", f"scenario.pair={pair}", f'formulation.name="{formulation}"'])
+                    rows.append(parts(sephyr.solve(config)))
+            table[formulation] = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+        print(f"  {'':34}{'coupled':>10}{'decoupled':>11}")
+        for key in table["coupled"]:
+            print(f"  {key:34}{table['coupled'][key]:>10.2f}{table['decoupled'][key]:>11.2f}")
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
