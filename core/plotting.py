@@ -21,8 +21,9 @@ def plot_result(result: Result, path: Path) -> None:
     from sephyr.shapes import shape_from_config
 
     obstacles = [shape_from_config(t, f"scene.obstacles[{i}]") for i, t in enumerate(result.scene["obstacles"])]
-    if obstacles and obstacles[0].dim == 3:
-        raise SephyrError("3D figures arrive with the manipulator robots; this result is 3D")
+    if (obstacles and obstacles[0].dim == 3) or len(result.scene["goal"]) == 3 and result.config["robot"]["name"] != "holonomic2d":
+        _plot_3d(result, obstacles, path, plt)
+        return
     traj = np.asarray(result.trajectory)[:, :2]
     radius = float(result.config["robot"].get("radius", 0.0))
     fig, ax = plt.subplots(figsize=(6, 6))
@@ -51,4 +52,50 @@ def plot_result(result: Result, path: Path) -> None:
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_3d(result: Result, obstacles, path: Path, plt) -> None:
+    """The arm's collision capsules along the trajectory, the boxes and the end-effector path."""
+    import casadi as ca
+
+    from .solve import build
+
+    robot = build(result.config).robot
+    x = ca.SX.sym("x", robot.nx)
+    vertex_fn = ca.Function("v", [x], [ca.vec(robot.vertices(x).T)])
+    layout = robot.primitive_layout()
+    traj = np.asarray(result.trajectory)
+    fig = plt.figure(figsize=(7, 7))
+    ax = fig.add_subplot(projection="3d")
+    for shape in obstacles:
+        v = shape.vertices
+        if len(v) == 8:  # box corners: edges join corners that differ in one coordinate bit
+            for i in range(8):
+                for bit in (1, 2, 4):
+                    if i & bit == 0:
+                        ax.plot(*np.stack([v[i], v[i | bit]]).T, color="0.3", linewidth=1)
+        else:
+            ax.scatter(*v.T, color="0.3", s=20)
+    colours = plt.cm.viridis(np.linspace(0, 1, len(traj)))
+    for k, state in enumerate(traj):
+        v = np.asarray(vertex_fn(state)).reshape(layout.n, layout.vertices.shape[-2], 3)
+        for j in range(layout.n):
+            ax.plot(*v[j, :2].T, color=colours[k], linewidth=2 + 60 * float(layout.inflation[j]), alpha=0.35, solid_capstyle="round")
+    ee = np.array([robot.end_effector(state[: robot.nv]) for state in traj])
+    ax.plot(*ee.T, "-o", color="tab:red", markersize=2, label="end effector")
+    ax.scatter(*np.asarray(result.scene["goal"]), marker="*", s=150, color="tab:orange", label="goal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    span = np.ptp(np.vstack([ee] + [o.vertices for o in obstacles]), axis=0).max() if obstacles else 1.0
+    centre = np.vstack([ee] + [o.vertices for o in obstacles]).mean(axis=0) if obstacles else ee.mean(axis=0)
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+        setter(c - span / 1.6, c + span / 1.6)
+    title = f"{'success' if result.success else 'failed'}: T = {result.final_time_s:.3g} s, clearance {result.min_clearance:.3g} m" if result.final_time_s else f"clearance {result.min_clearance:.3g} m"
+    ax.set_title(title)
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -259,3 +259,12 @@ def test_strict_collision_test_flip_flop_regression():
     config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["scenario.seed=5", "scenario.pair=0"])
     result = sephyr.solve(config)
     assert result.success and result.iterations < 20
+
+
+@pytest.mark.parametrize("example", ["holonomic.toml", "ur5.toml"])
+def test_cli_plot_writes_a_png(tmp_path, example):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "figure.png"
+    proc = run_cli("solve", f"examples/{example}", "--plot", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
