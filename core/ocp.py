@@ -77,6 +77,10 @@ class OCP:
         n_vert = layout.n * layout.vertices.shape[-2]
         return ca.reshape(flat, layout.dim, n_vert).T
 
+    def initial_vertices(self) -> np.ndarray:
+        """Robot vertices (K, Nr, v, d) along the initial guess: what the initial hyperplanes separate."""
+        return self.sample_vertices(self.state_values(self.nlp.bounds()["x0"]))
+
     def sample_vertices(self, states: np.ndarray) -> np.ndarray:
         """Numeric robot vertices at every sample: (K, Nr, v, d) from states (nx, K)."""
         layout = self.robot.primitive_layout()

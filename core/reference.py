@@ -41,6 +41,18 @@ def _table(rows: list[tuple[str, Option]]) -> list[str]:
     return out
 
 
+def _plugin_tables(plugins: PluginManager, kind: str, selector: str, prefix: str, distribution: str | None) -> list[str]:
+    """One heading, summary and option table per registered plugin of ``kind``."""
+    lines: list[str] = []
+    registry = plugins.registry(kind)
+    for name, cls in registry:
+        if distribution and registry.provider(name).split(" ")[0] != distribution:
+            continue
+        lines += [f'#### {selector} = "{name}"', "", cls.summary or "", ""]
+        lines.extend(_table([(f"{prefix}.{k}", o) for k, o in cls.options.items()]))
+    return lines
+
+
 def config_reference(plugins: PluginManager | None = None, distribution: str | None = None) -> str:
     """Markdown tables of every config key: core sections and every registered plugin.
 
@@ -63,29 +75,13 @@ def config_reference(plugins: PluginManager | None = None, distribution: str | N
             dflt = f'`"{default}"`' if default else "required"
             lines.append(f"`{selector}` picks the {kind.replace('_', ' ')} plugin (default {dflt}).")
         lines.append("")
-        registry = plugins.registry(kind)
-        for name, cls in registry:
-            if distribution and registry.provider(name).split(" ")[0] != distribution:
-                continue
-            prefix = "hyperplanes.*" if section.startswith("hyperplanes") else section
-            lines.append(f"#### {selector} = \"{name}\"")
-            lines.append("")
-            lines.append(cls.summary or "")
-            lines.append("")
-            lines.extend(_table([(f"{prefix}.{k}", o) for k, o in cls.options.items()]))
+        prefix = "hyperplanes.*" if section.startswith("hyperplanes") else section
+        lines.extend(_plugin_tables(plugins, kind, selector, prefix, distribution))
     lines.append("### `[executor]` (study files)")
     lines.append("")
     lines.append("`name` picks where a study's cases run (default `\"local\"`); `sephyr study --executor/--workers/--scheduler` override it.")
     lines.append("")
-    registry = plugins.registry("executor")
-    for name, cls in registry:
-        if distribution and registry.provider(name).split(" ")[0] != distribution:
-            continue
-        lines.append(f"#### name = \"{name}\"")
-        lines.append("")
-        lines.append(cls.summary or "")
-        lines.append("")
-        lines.extend(_table([(f"executor.{k}", o) for k, o in cls.options.items()]))
+    lines.extend(_plugin_tables(plugins, "executor", "name", "executor", distribution))
     lines.append("### `[filters]`")
     lines.append("")
     lines.extend(_table([(f"filters.{k}", o) for k, o in FILTER_OPTIONS.items()]))

@@ -42,8 +42,7 @@ class Coupled(Formulation):
             return
         d = engine.robot.dim
         layout, obstacles = engine.robot, engine.obstacles
-        z0 = nlp.bounds()["x0"]
-        vertices0 = ocp.sample_vertices(ocp.state_values(z0))
+        vertices0 = ocp.initial_vertices()
         engine.initialise(vertices0, engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free)
         n_pairs = K * Nr * No
         W = nlp.variable("W", d, n_pairs, init=engine.w.reshape(n_pairs, d).T)

@@ -36,8 +36,7 @@ class Decoupled(Formulation):
         K, Nr, No = engine.shape
         d = engine.robot.dim
         layout = engine.robot
-        z0 = nlp.bounds()["x0"]
-        vertices0 = ocp.sample_vertices(ocp.state_values(z0))
+        vertices0 = ocp.initial_vertices()
         engine.initialise(vertices0, self._initial(engine, vertices0))
         if No == 0:
             return
