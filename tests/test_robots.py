@@ -62,7 +62,8 @@ def test_urdf_collision_geometry_becomes_capsules_and_spheres():
     cap = next(s for _, l, s in arm.primitives if l == "link1")
     np.testing.assert_allclose(cap.vertices, [[0, 0, 0], [0, 0, 0.3]], atol=1e-12)  # cylinder axis, in the joint frame
     assert cap.inflation == 0.04
-    np.testing.assert_allclose(arm.qmin[[0, 2, 3]], [-3, 0, -2]) and np.isinf(arm.qmin[1])  # the continuous joint
+    np.testing.assert_allclose(arm.qmin[[0, 2, 3]], [-3, 0, -2])
+    assert np.isinf(arm.qmin[1])  # the continuous joint
 
 
 def test_skeleton_capsules_and_link_selection():
@@ -191,3 +192,17 @@ def test_random_cuboids_are_seeded_and_starts_are_free():
     assert a.to_dict()["obstacles"] == c.to_dict()["obstacles"] and a.to_dict()["start"] != c.to_dict()["start"]
     with pytest.raises(ConfigError, match="pair"):
         RandomCuboids(pair=20)
+
+
+def test_limits_from_the_urdf_are_overridable():
+    ur5 = UR5(position_lower=[-1] * 6, position_upper=[1] * 6, velocity_limit=0.5, acceleration_limit=[2, 2, 2, 3, 3, 3])
+    np.testing.assert_array_equal(ur5.qmin, -np.ones(6))
+    np.testing.assert_array_equal(ur5.vmax, 0.5 * np.ones(6))
+    np.testing.assert_array_equal(ur5.amax, [2, 2, 2, 3, 3, 3])
+    lo, hi = ur5.state_bounds()
+    np.testing.assert_array_equal(hi, np.r_[np.ones(6), 0.5 * np.ones(6)])
+    np.testing.assert_allclose(UR5().qmax, [2 * np.pi] * 2 + [np.pi] + [2 * np.pi] * 3)  # the URDF's
+    with pytest.raises(ConfigError, match="position_lower"):
+        UR5(position_lower=[0] * 5)
+    with pytest.raises(ConfigError, match="exceeds"):
+        UR5(position_lower=[2] * 6, position_upper=[1] * 6)

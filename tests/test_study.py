@@ -94,6 +94,9 @@ def test_killed_study_resumes_with_one_row_per_case(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "sephyr.cli", "study", str(path), "--out", str(out), "--flush-every", "4", "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    import random
+
+    time.sleep(random.Random(7).uniform(0.0, 1.0))  # at some moment, then once rows are both flushed and journaled
     deadline = time.time() + 120
     while time.time() < deadline:
         journal = out / "results.parquet.journal"

@@ -47,21 +47,23 @@ class UrdfRobot(Robot):
         "capsules": Option([], "list", "collision primitives: {link, a = [x,y,z], b = [x,y,z], radius} (capsule) or {link, center, radius} (sphere), link frame"),
         "collision_links": Option("all", "any", "'all' or a list of link names that get collision primitives"),
         "skeleton_radius": Option(0.05, "float", "radius of the skeleton capsules used when neither TOML nor URDF give primitives", positive),
+        "position_lower": Option([], "list", "lower joint limits overriding the URDF's (one value per joint)"),
+        "position_upper": Option([], "list", "upper joint limits overriding the URDF's (one value per joint)"),
         "velocity_limit": Option([], "any", "|q̇| bound per joint (number or list); default: the URDF's"),
         "acceleration_limit": Option(10.0, "any", "|q̈| bound per joint (number or list)"),
         "acceleration_weight": Option(0.01, "float", "τ₁ of the objective T + τ₁ Σ‖q̈_k‖²", non_negative),
         "ik_tolerance": Option(1e-9, "float", "end-effector position error accepted by the IK", positive),
     }
 
-    def __init__(self, urdf: str, end_effector: str, capsules=(), collision_links="all", skeleton_radius=0.05,
-                 velocity_limit=(), acceleration_limit=10.0, acceleration_weight=0.01, ik_tolerance=1e-9):  # fmt: skip
+    def __init__(self, urdf: str, end_effector: str, capsules=(), collision_links="all", skeleton_radius=0.05, position_lower=(),
+                 position_upper=(), velocity_limit=(), acceleration_limit=10.0, acceleration_weight=0.01, ik_tolerance=1e-9):  # fmt: skip
         import pinocchio as pin
 
         path = Path(urdf).expanduser()
         if not path.is_file():
             raise ConfigError("urdf", f"no file {str(path)!r}", accepted="the path of a URDF file")
         super().__init__(urdf=str(path.resolve()), end_effector=end_effector, capsules=list(capsules), collision_links=collision_links,
-                         skeleton_radius=skeleton_radius, velocity_limit=velocity_limit, acceleration_limit=acceleration_limit,
+                         skeleton_radius=skeleton_radius, position_lower=list(position_lower), position_upper=list(position_upper), velocity_limit=velocity_limit, acceleration_limit=acceleration_limit,
                          acceleration_weight=acceleration_weight, ik_tolerance=ik_tolerance)  # fmt: skip
         self.pin = pin
         try:
@@ -78,6 +80,14 @@ class UrdfRobot(Robot):
         self.acceleration_weight = acceleration_weight
         self.ik_tolerance = ik_tolerance
         self.qmin, self.qmax = self._position_limits()
+        for name, value, target in (("position_lower", position_lower, "qmin"), ("position_upper", position_upper, "qmax")):
+            if len(value):
+                arr = np.asarray(value, dtype=float) if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value) else None
+                if arr is None or arr.shape != (self.nv,) or not np.all(np.isfinite(arr)):
+                    raise ConfigError(name, f"got {list(value)!r}", accepted=f"{self.nv} finite numbers (radians or metres)")
+                setattr(self, target, arr)
+        if np.any(self.qmin > self.qmax):
+            raise ConfigError("position_lower", f"{self.qmin.tolist()} exceeds position_upper {self.qmax.tolist()}", accepted="lower <= upper for every joint")
         self.vmax = _limit(velocity_limit, self.nv, "velocity_limit")
         if self.vmax is None:
             self.vmax = np.where(np.array(self.model.velocityLimit) > 0, np.array(self.model.velocityLimit), np.inf)
