@@ -45,7 +45,10 @@ class DaskExecutor(Executor):
             except (OSError, TimeoutError) as exc:
                 raise ConfigError("executor.scheduler", f"cannot reach the Dask scheduler {self.scheduler!r}: {exc}", accepted="the address a `dask scheduler` prints, e.g. tcp://host:8786") from None
         else:
-            cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True, memory_limit=self.memory_limit, dashboard_address=None)
+            # loopback only: the scheduler, the workers and the dashboard
+            cluster = LocalCluster(
+                n_workers=self.workers, threads_per_worker=1, processes=True, memory_limit=self.memory_limit, host="127.0.0.1", dashboard_address="127.0.0.1:0"
+            )
             client = Client(cluster)
         try:
             futures = {client.submit(fn, config, key=f"sephyr-case-{key}", pure=False): key for key, config in payloads}
