@@ -49,18 +49,19 @@ def distances(ocp, states: np.ndarray, backend: BroadPhaseBackend) -> np.ndarray
     return backend.distances(layout.with_vertices(ocp.sample_vertices(states)), ocp.scene.obstacle_primitives)
 
 
-def certify(ocp, z: np.ndarray, backend: BroadPhaseBackend, *, refine: int, margin: float, tolerance: float) -> Certificate:
+def certify(ocp, z: np.ndarray, backend: BroadPhaseBackend, *, refine: int, margin: float, tolerance: float) -> tuple[Certificate, np.ndarray]:
+    """The certificate, and the exact distances (K, Nr, No) at the samples it was computed from."""
     states = ocp.state_values(z)
     times = ocp.sample_times(z)
     dist = distances(ocp, states, backend)
     if dist.size == 0:
-        return Certificate(float("inf"), float("inf"), True, False, backend.name)
+        return Certificate(float("inf"), float("inf"), True, False, backend.name), dist
     fine_states, fine_times = ocp.interpolate(z, refine) if refine > 1 else (states, times)
     fine = distances(ocp, fine_states, backend)
     at_samples = float(dist.min())
     continuous = min(float(fine.min()), at_samples)
     free = at_samples >= margin - tolerance
-    return Certificate(
+    certificate = Certificate(
         min_clearance=at_samples,
         min_clearance_continuous=continuous,
         collision_free=bool(free),
@@ -69,3 +70,4 @@ def certify(ocp, z: np.ndarray, backend: BroadPhaseBackend, *, refine: int, marg
         worst_pair={**_worst(dist, times), "sample": int(np.argmin(dist.min(axis=(1, 2))))},
         worst_pair_continuous=_worst(fine, fine_times),
     )
+    return certificate, dist

@@ -10,7 +10,7 @@ import numpy as np
 
 from .certify import certification_backend, certify, distances
 from .config import Config, load_config
-from .errors import ConfigError, SephyrError
+from .errors import ConfigError
 from .hyperplanes import Filters, HyperplaneEngine
 from .interfaces import BroadPhaseBackend, Formulation, HyperplaneBackend, NLPSolver, Plugin, Robot, Scenario, Transcription
 from .manager import PluginManager
@@ -116,7 +116,7 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
     out = pipe.solver.solve(ocp.nlp)
     states = ocp.state_values(out.x)
     controls = ocp.control_values(out.x)
-    cert = certify(ocp, out.x, pipe.certifier, refine=cert_options["refine"], margin=cert_options["margin"], tolerance=tolerance)
+    cert, sample_distances = certify(ocp, out.x, pipe.certifier, refine=cert_options["refine"], margin=cert_options["margin"], tolerance=tolerance)
     success = out.success and cert.collision_free
     status, reason = out.status, out.reason
     if out.success and not cert.collision_free:
@@ -156,7 +156,7 @@ def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = Non
         solver_stats=out.stats,
         worst_pair=cert.worst_pair,
         certificate=cert.to_dict(),
-        active_hyperplanes=active_hyperplanes(engine, distances(ocp, states, pipe.certifier), max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)),
+        active_hyperplanes=active_hyperplanes(engine, sample_distances, max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)),
     )
 
 
@@ -170,4 +170,4 @@ def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: fl
     return rows
 
 
-__all__ = ["Pipeline", "SephyrError", "build", "solve"]
+__all__ = ["Pipeline", "build", "solve"]
