@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -14,7 +13,7 @@ from conftest import ROOT, scene_config
 
 import sephyr
 from sephyr.solve import build
-from sephyr.shapes import Primitives, shape_from_config
+from sephyr.shapes import shape_from_config
 
 coal_reference = pytest.importorskip("coal_reference")
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
