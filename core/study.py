@@ -295,7 +295,6 @@ def _row(case: Case, row: dict) -> dict:
     out.update({key: case.grid[key] for key in case.grid})
     out["variant"] = case.variant
     for key in ROW_FIELDS:
-        out.setdefault(key, None)
         out[key] = row.get(key)
     out["error"] = row.get("error")
     return out
