@@ -92,3 +92,19 @@ def test_coal_broad_phase_matches_analytic_in_batches():
     np.testing.assert_allclose(
         AnalyticBroadPhase().distances(robot3.with_vertices(v3), obs3), CoalBroadPhase().distances(robot3.with_vertices(v3), obs3), atol=1e-6
     )
+
+
+def test_fcl_backend_keeps_robot_and_obstacle_objects_apart():
+    """Same radius on the robot and an obstacle, mixed robot cores, and repeated calls with moved vertices."""
+    from sephyr.plugins.broad_phase.fcl import FclBroadPhase
+
+    pytest.importorskip("fcl")
+    robot = Primitives.from_shapes([Sphere([0, 0, 0], 0.2), Box([0, 0, 0], [0.2, 0.2, 0.2])])
+    obstacles = Primitives.from_shapes([Sphere([1, 0, 0], 0.2), Box([0, 2, 0], [1, 1, 1])])
+    backend = FclBroadPhase()
+    for shift in (0.0, 0.3, -0.2):
+        v = robot.vertices + shift
+        got = backend.distances(robot.with_vertices(v[None]), obstacles)[0]
+        assert got[0, 0] == pytest.approx(np.linalg.norm([1 - shift, -shift, -shift]) - 0.4, abs=1e-4)
+        ref = CoalBroadPhase().distances(robot.with_vertices(v[None]), obstacles)[0]
+        np.testing.assert_allclose(got, ref, atol=1e-4)

@@ -41,17 +41,19 @@ class FclBroadPhase(BroadPhaseBackend):
         """A collision object for a primitive, posed at ``vertices`` (cached by shape, re-posed each call)."""
         fcl = self._fcl
         v = self._lift(np.asarray(vertices, float))
+        # one object per primitive (``key``): two primitives never share an object, whose pose is set per query
         if core == "point":
-            geometry_key, R, t = ("sphere", inflation), np.eye(3), v[0]
+            geometry_key, R, t = ("sphere", inflation, key), np.eye(3), v[0]
         elif core == "segment":
             length = float(np.linalg.norm(v[1] - v[0]))
             if length < 1e-12:
-                geometry_key, R, t = ("sphere", inflation), np.eye(3), v[0]
+                geometry_key, R, t = ("sphere", inflation, key), np.eye(3), v[0]
             else:
-                geometry_key, R, t = ("capsule", inflation, round(length, 12)), _rotation_z_to(v[1] - v[0]), (v[0] + v[1]) / 2
+                geometry_key, R, t = ("capsule", inflation, round(length, 12), key), _rotation_z_to(v[1] - v[0]), (v[0] + v[1]) / 2
         else:
             geometry_key, R, t = ("convex", key), np.eye(3), np.zeros(3)
-        if geometry_key not in self._objects:
+        moving_hull = geometry_key[0] == "convex" and key[0] == "robot"  # built in world coordinates: never reused
+        if moving_hull or geometry_key not in self._objects:
             self._objects[geometry_key] = fcl.CollisionObject(self._geometry(geometry_key, v, np.asarray(vertices).shape[-1]), fcl.Transform())
         obj = self._objects[geometry_key]
         obj.setTransform(fcl.Transform(R, t))
@@ -98,7 +100,7 @@ class FclBroadPhase(BroadPhaseBackend):
             ob = self._object(obstacles.vertices[l][obstacles.mask[l]], float(obstacles.inflation[l]), obstacles.cores[l], ("obstacle", id(obstacles), l))
             for j in range(robot.n):
                 for k in range(flat.shape[0]):
-                    ro = self._object(flat[k, j][robot.mask[j]], float(robot.inflation[j]), robot.cores[j], ("robot", j, k))
+                    ro = self._object(flat[k, j][robot.mask[j]], float(robot.inflation[j]), robot.cores[j], ("robot", j) if robot.cores[j] in swept else ("robot", j, k))
                     out[k, j, l] = fcl.distance(ro, ob, self._request, fcl.DistanceResult())
         return out.reshape(lead + (robot.n, obstacles.n))
 
