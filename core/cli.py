@@ -83,8 +83,8 @@ def _solve(args) -> int:
     config = load_config(args.config, args.overrides)
     try:
         result = solve(config)
-    except ConfigError as exc:  # raised while building plugins: point at the file line too
-        raise with_file_line(exc, config) from None
+    except ConfigError as exc:  # raised while building plugins: point at its origin too
+        raise config.locate(exc) from None
     if args.out:
         result.write(args.out)
     if args.plot:
@@ -96,16 +96,6 @@ def _solve(args) -> int:
         if args.out:
             print(f"  result written to {args.out}")
     return EXIT_OK if result.success else EXIT_FAILED
-
-
-def with_file_line(exc: ConfigError, config) -> ConfigError:
-    from .config import find_line
-
-    if exc.line is None and getattr(config, "text", None):
-        line = find_line(config.text, exc.key)
-        if line is not None:
-            return exc.with_line(line)
-    return exc
 
 
 def _plugins(args) -> int:

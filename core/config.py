@@ -52,9 +52,14 @@ class Config:
     data: dict
     source: str | None = None
     text: str | None = field(default=None, repr=False)
+    overridden: tuple[str, ...] = ()  # keys set with --set
 
     def __getitem__(self, section: str) -> dict:
         return self.data[section]
+
+    def locate(self, exc: ConfigError) -> ConfigError:
+        """``exc`` pointing at where its key came from: ``(from --set)`` or the file's line."""
+        return locate(exc, self.text, self.overridden)
 
     def to_dict(self) -> dict:
         return copy.deepcopy(self.data)
@@ -81,19 +86,26 @@ def load_config(source: "str | Path | Mapping | Config", overrides: list[str] | 
         except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(name, f"cannot read: {exc}", accepted="a UTF-8 TOML file") from None
         raw = parse_toml(text, name)
-    overridden = [apply_override(raw, item) for item in overrides]
+    overridden = tuple(apply_override(raw, item) for item in overrides)
+    if isinstance(source, Config):
+        overridden = source.overridden + overridden
     manager = plugins or PluginManager()
     try:
         data = resolve(raw, manager)
     except ConfigError as exc:
-        if any(exc.key == k or exc.key.startswith(k + ".") or exc.key.startswith(k + "[") for k in overridden):
-            raise exc.with_key(f"{exc.key} (from --set)") from None
-        if exc.line is None and text is not None:
-            line = find_line(text, exc.key)
-            if line is not None:
-                raise exc.with_line(line) from None
-        raise
-    return Config(data, name, text)
+        raise locate(exc, text, overridden) from None
+    return Config(data, name, text, overridden)
+
+
+def locate(exc: ConfigError, text: str | None, overridden: tuple[str, ...] = ()) -> ConfigError:
+    """Mark an error whose key was set with --set, else attach the key's line in the TOML text."""
+    if any(exc.key == k or exc.key.startswith(k + ".") or exc.key.startswith(k + "[") for k in overridden):
+        return exc.with_key(f"{exc.key} (from --set)")
+    if exc.line is None and text is not None:
+        line = find_line(text, exc.key)
+        if line is not None:
+            return exc.with_line(line)
+    return exc
 
 
 def parse_toml(text: str, name: str = "<config>") -> dict:

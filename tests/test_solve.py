@@ -267,3 +267,10 @@ def test_cli_plot_writes_a_png(tmp_path, example):
     proc = run_cli("solve", f"examples/{example}", "--plot", str(out), "--quiet")
     assert proc.returncode == 0, proc.stderr
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+
+
+def test_cli_construction_error_from_set_points_at_set_not_the_file():
+    """A value given with --set that only a plugin's constructor rejects is not blamed on the file's line."""
+    proc = run_cli("solve", "examples/holonomic.toml", "--set", 'hyperplanes.collision_free.solver="gurobi"')
+    assert proc.returncode == 2
+    assert "hyperplanes.collision_free.solver (from --set)" in proc.stderr and "(line" not in proc.stderr
