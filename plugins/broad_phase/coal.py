@@ -1,11 +1,8 @@
 """The ``coal`` broad phase: exact distances from Coal (GJK/EPA), any convex primitive.
 
-2D primitives are embedded in 3D (circles as spheres and capsules in the plane
-z = 0, polygons as prisms), which leaves distances and penetration depths
-unchanged as long as a prism is taller than any in-plane penetration can be
-deep. Not much taller: Coal's GJK returned 0 instead of 0.25 for two
-unit boxes embedded as prisms 2 000 m tall (found by the property tests), so
-the default height is twice the polygon's diameter plus one metre.  Collision objects are built once per
+2D primitives are embedded in 3D (see ``embedding``: circles as spheres and
+capsules in the plane z = 0, polygons as prisms no taller than needed), which
+leaves distances and penetration depths unchanged.  Collision objects are built once per
 obstacle and once per robot primitive; only poses change between calls.
 """
 
@@ -17,6 +14,8 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.options import Option, non_negative
 from sephyr.shapes import Primitives
+
+from .embedding import hull_points, hull_triangles, lift, rotation_z_to
 
 
 class CoalBroadPhase(BroadPhaseBackend):
@@ -41,9 +40,6 @@ class CoalBroadPhase(BroadPhaseBackend):
         self._request.epa_tolerance = 1e-10
 
     # -- geometry ---------------------------------------------------------------
-    def _lift(self, points: np.ndarray) -> np.ndarray:
-        return points if points.shape[-1] == 3 else np.concatenate([points, np.zeros(points.shape[:-1] + (1,))], axis=-1)
-
     def _obstacle(self, obstacles: Primitives, l: int):
         key = ("obstacle", id(obstacles), l)
         if key not in self._cache:
@@ -53,7 +49,7 @@ class CoalBroadPhase(BroadPhaseBackend):
     def _geometry(self, vertices: np.ndarray, inflation: float, core: str):
         """(geometry, rotation, translation); rotation/translation place it in the world."""
         coal = self._coal
-        v = self._lift(np.asarray(vertices, float))
+        v = lift(vertices)
         if core == "point":
             return coal.Sphere(max(inflation, 1e-12)), np.eye(3), v[0]
         if core == "segment":
@@ -61,12 +57,8 @@ class CoalBroadPhase(BroadPhaseBackend):
             length = float(np.linalg.norm(b - a))
             if length < 1e-12:
                 return coal.Sphere(max(inflation, 1e-12)), np.eye(3), a
-            return coal.Capsule(max(inflation, 1e-12), length), _rotation_z_to(b - a), (a + b) / 2
-        pts = v
-        if np.asarray(vertices).shape[-1] == 2:
-            h = self.prism_half_height or 2.0 * float(np.ptp(v, axis=0).max()) + 1.0
-            pts = np.vstack([v + [0, 0, -h], v + [0, 0, h]])
-        return convex(coal, pts), np.eye(3), np.zeros(3)
+            return coal.Capsule(max(inflation, 1e-12), length), rotation_z_to(b - a), (a + b) / 2
+        return convex(coal, hull_points(vertices, self.prism_half_height)), np.eye(3), np.zeros(3)
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
         coal = self._coal
@@ -95,43 +87,27 @@ class CoalBroadPhase(BroadPhaseBackend):
             key = ("robot-sphere", float(robot.inflation[j]))
             if key not in self._cache:
                 self._cache[key] = self._coal.Sphere(max(float(robot.inflation[j]), 1e-12))
-            return self._cache[key], np.eye(3), self._lift(v)[0]
+            return self._cache[key], np.eye(3), lift(v)[0]
         if core == "segment":
-            a, b = self._lift(v)[:2]
+            a, b = lift(v)[:2]
             length = round(float(np.linalg.norm(b - a)), 12)
             key = ("robot-capsule", float(robot.inflation[j]), length)
             if key not in self._cache:
                 self._cache[key] = self._coal.Capsule(max(float(robot.inflation[j]), 1e-12), max(length, 1e-12))
-            return self._cache[key], _rotation_z_to(b - a) if length > 1e-12 else np.eye(3), (a + b) / 2
+            return self._cache[key], rotation_z_to(b - a) if length > 1e-12 else np.eye(3), (a + b) / 2
         return self._geometry(v, float(robot.inflation[j]), core)
 
 
 def convex(coal, points: np.ndarray):
-    """A Coal ``Convex`` from points, triangulated by scipy's qhull.
-
-    Not ``coal.Convex.convexHull``: its bundled qhull segfaulted (instead of
-    raising) on thin prisms and on coordinates of 1e308 in the property and
-    fuzz tests; scipy raises a clean error instead.
-    """
-    from scipy.spatial import ConvexHull
-
-    hull = ConvexHull(np.asarray(points, float))
-    vertices = coal.StdVec_Vec3s()
-    for p in hull.points[hull.vertices]:
-        vertices.append(np.asarray(p, float))
-    index = {int(v): i for i, v in enumerate(hull.vertices)}
-    triangles = coal.StdVec_Triangle()
-    for a, b, c in hull.simplices:
-        triangles.append(coal.Triangle(index[int(a)], index[int(b)], index[int(c)]))
-    return coal.Convex(vertices, triangles)
-
-
-def _rotation_z_to(direction: np.ndarray) -> np.ndarray:
-    z = direction / np.linalg.norm(direction)
-    helper = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
+    """A Coal ``Convex`` from points, triangulated by scipy (``embedding.hull_triangles``)."""
+    vertices, triangles = hull_triangles(points)
+    vec = coal.StdVec_Vec3s()
+    for p in vertices:
+        vec.append(np.asarray(p, float))
+    tris = coal.StdVec_Triangle()
+    for a, b, c in triangles:
+        tris.append(coal.Triangle(int(a), int(b), int(c)))
+    return coal.Convex(vec, tris)
 
 
 @hookimpl

@@ -15,7 +15,7 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.shapes import Primitives
 
-from .coal import _rotation_z_to
+from .embedding import hull_points, hull_triangles, lift, rotation_z_to
 
 
 class FclBroadPhase(BroadPhaseBackend):
@@ -34,13 +34,10 @@ class FclBroadPhase(BroadPhaseBackend):
         self._request = fcl.DistanceRequest(enable_signed_distance=True)
         self._objects: dict = {}
 
-    def _lift(self, v: np.ndarray) -> np.ndarray:
-        return v if v.shape[-1] == 3 else np.concatenate([v, np.zeros(v.shape[:-1] + (1,))], axis=-1)
-
     def _object(self, vertices: np.ndarray, inflation: float, core: str, key):
         """A collision object for a primitive, posed at ``vertices`` (cached by shape, re-posed each call)."""
         fcl = self._fcl
-        v = self._lift(np.asarray(vertices, float))
+        v = lift(vertices)
         # one object per primitive (``key``): two primitives never share an object, whose pose is set per query
         if core == "point":
             geometry_key, R, t = ("sphere", inflation, key), np.eye(3), v[0]
@@ -49,38 +46,25 @@ class FclBroadPhase(BroadPhaseBackend):
             if length < 1e-12:
                 geometry_key, R, t = ("sphere", inflation, key), np.eye(3), v[0]
             else:
-                geometry_key, R, t = ("capsule", inflation, round(length, 12), key), _rotation_z_to(v[1] - v[0]), (v[0] + v[1]) / 2
+                geometry_key, R, t = ("capsule", inflation, round(length, 12), key), rotation_z_to(v[1] - v[0]), (v[0] + v[1]) / 2
         else:
             geometry_key, R, t = ("convex", key), np.eye(3), np.zeros(3)
         moving_hull = geometry_key[0] == "convex" and key[0] == "robot"  # built in world coordinates: never reused
         if moving_hull or geometry_key not in self._objects:
-            self._objects[geometry_key] = fcl.CollisionObject(self._geometry(geometry_key, v, np.asarray(vertices).shape[-1]), fcl.Transform())
+            self._objects[geometry_key] = fcl.CollisionObject(self._geometry(geometry_key, vertices), fcl.Transform())
         obj = self._objects[geometry_key]
         obj.setTransform(fcl.Transform(R, t))
         return obj
 
-    def _geometry(self, key, v: np.ndarray, dim: int):
+    def _geometry(self, key, vertices: np.ndarray):
         fcl = self._fcl
         if key[0] == "sphere":
             return fcl.Sphere(max(key[1], 1e-12))
         if key[0] == "capsule":
             return fcl.Capsule(max(key[1], 1e-12), key[2])
-        from scipy.spatial import ConvexHull
-
-        pts = v
-        if dim == 2:
-            h = 2.0 * float(np.ptp(v, axis=0).max()) + 1.0
-            pts = np.vstack([v + [0, 0, -h], v + [0, 0, h]])
-        hull = ConvexHull(pts)
-        index = {int(i): k for k, i in enumerate(hull.vertices)}
-        faces = []
-        for simplex, normal in zip(hull.simplices, hull.equations[:, :3]):
-            a, b, c = (index[int(i)] for i in simplex)
-            p = hull.points[hull.vertices]
-            if np.cross(p[b] - p[a], p[c] - p[a]) @ normal < 0:  # outward, counter-clockwise faces
-                b, c = c, b
-            faces += [3, a, b, c]
-        return fcl.Convex(hull.points[hull.vertices], len(hull.simplices), np.array(faces, dtype=np.int64))
+        points, triangles = hull_triangles(hull_points(vertices))
+        faces = np.hstack([np.full((len(triangles), 1), 3), triangles]).ravel()
+        return fcl.Convex(points, len(triangles), faces.astype(np.int64))
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
         fcl = self._fcl

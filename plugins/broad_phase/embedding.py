@@ -1,0 +1,58 @@
+"""Geometry shared by the backends that wrap 3D collision libraries (coal, fcl).
+
+2D primitives are embedded in 3D: points and segments in the plane z = 0,
+polygons as prisms. A prism must be taller than any in-plane penetration can
+be deep, but not much taller: Coal's GJK returned 0 instead of 0.25 for two
+unit boxes embedded as prisms 2 000 m tall (found by the property tests), so
+the default half height is twice the polygon's diameter plus one metre.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def lift(points: np.ndarray) -> np.ndarray:
+    """2D points to z = 0; 3D points unchanged."""
+    points = np.asarray(points, float)
+    return points if points.shape[-1] == 3 else np.concatenate([points, np.zeros(points.shape[:-1] + (1,))], axis=-1)
+
+
+def hull_points(vertices: np.ndarray, half_height: float = 0.0) -> np.ndarray:
+    """The 3D points whose hull is the primitive: a prism for 2D vertices (``half_height`` 0: the default)."""
+    vertices = np.asarray(vertices, float)
+    if vertices.shape[-1] == 3:
+        return vertices
+    v = lift(vertices)
+    h = half_height or 2.0 * float(np.ptp(v, axis=0).max()) + 1.0
+    return np.vstack([v + [0, 0, -h], v + [0, 0, h]])
+
+
+def hull_triangles(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hull vertices and outward, counter-clockwise triangles, by scipy's qhull.
+
+    Not the libraries' own hull builders: Coal's bundled qhull segfaulted
+    (instead of raising) on thin prisms and on coordinates of 1e308 in the
+    property and fuzz tests; scipy raises a clean error instead.
+    """
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(np.asarray(points, float))
+    vertices = hull.points[hull.vertices]
+    index = {int(v): i for i, v in enumerate(hull.vertices)}
+    triangles = []
+    for simplex, normal in zip(hull.simplices, hull.equations[:, :3], strict=True):
+        a, b, c = (index[int(i)] for i in simplex)
+        if np.cross(vertices[b] - vertices[a], vertices[c] - vertices[a]) @ normal < 0:
+            b, c = c, b
+        triangles.append((a, b, c))
+    return vertices, np.array(triangles, dtype=np.int64)
+
+
+def rotation_z_to(direction: np.ndarray) -> np.ndarray:
+    """A rotation whose z axis is ``direction`` (capsules are built along z)."""
+    z = direction / np.linalg.norm(direction)
+    helper = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
