@@ -53,11 +53,11 @@ def certify(ocp, z: np.ndarray, backend: BroadPhaseBackend, *, refine: int, marg
     """The certificate, and the exact distances (K, Nr, No) at the samples it was computed from."""
     states = ocp.state_values(z)
     times = ocp.sample_times(z)
-    dist = distances(ocp, states, backend)
-    if dist.size == 0:
-        return Certificate(float("inf"), float("inf"), True, False, backend.name), dist
+    if ocp.scene.obstacle_primitives.n == 0:
+        return Certificate(float("inf"), float("inf"), True, False, backend.name), distances(ocp, states, backend)
     fine_states, fine_times = ocp.interpolate(z, refine) if refine > 1 else (states, times)
-    fine = distances(ocp, fine_states, backend)
+    fine = distances(ocp, fine_states, backend)  # one pass: sample k is column k * refine of the fine grid
+    dist = fine[::refine]
     at_samples = float(dist.min())
     continuous = min(float(fine.min()), at_samples)
     free = at_samples >= margin - tolerance

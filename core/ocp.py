@@ -31,7 +31,8 @@ class OCP:
     time_block: str | None = None  # the variable holding T when the final time is free
     info: dict = field(default_factory=dict)
     #: (z, refine) -> (states (nx, N*refine + 1), times): the trajectory between
-    #: samples as the transcription defines it; set by the transcription.
+    #: samples as the transcription defines it, sample k exactly at column
+    #: k * refine (certification reads the samples from it); set by the transcription.
     interpolator: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]] | None = None
 
     def final_time(self, z: np.ndarray) -> float:

@@ -108,3 +108,17 @@ def test_fcl_backend_keeps_robot_and_obstacle_objects_apart():
         assert got[0, 0] == pytest.approx(np.linalg.norm([1 - shift, -shift, -shift]) - 0.4, abs=1e-4)
         ref = CoalBroadPhase().distances(robot.with_vertices(v[None]), obstacles)[0]
         np.testing.assert_allclose(got, ref, atol=1e-4)
+
+
+def test_the_fine_grid_holds_the_samples_exactly():
+    """Certification reads the sample distances off the refined grid: sample k is column k * refine."""
+    from sephyr.solve import build
+
+    for example, overrides in (("holonomic.toml", []), ("ur5.toml", [])):
+        pipe = build(sephyr.load_config(ROOT / "examples" / example, overrides))
+        ocp = pipe.transcription.transcribe(pipe.robot, pipe.scenario.build(pipe.robot))
+        z = ocp.nlp.bounds()["x0"] + 0.01 * np.arange(ocp.nlp.n_variables) % 0.3
+        for refine in (2, 10):
+            fine, times = ocp.interpolate(z, refine)
+            np.testing.assert_array_equal(fine[:, ::refine], ocp.state_values(z))
+            np.testing.assert_allclose(times[::refine], ocp.sample_times(z))
