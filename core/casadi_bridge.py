@@ -24,7 +24,6 @@ class LiveValues(ca.Callback):
         self._providers = providers
         self._sizes = sizes
         self._n_out = int(sum(sizes))
-        self.evaluations = 0
         self._last: tuple = ()
         self._dm = None
         self.construct("sephyr_live_values", {"enable_fd": False})
@@ -42,7 +41,6 @@ class LiveValues(ca.Callback):
         return ca.Sparsity.dense(self._n_out, 1)
 
     def eval(self, arg):
-        self.evaluations += 1
         parts = tuple(p() for p in self._providers)
         # numpy -> DM costs ~60 µs for a few hundred values: reuse it while the
         # providers hand back the very same arrays (they do until they change)
@@ -73,7 +71,6 @@ class IterationCallback(ca.Callback):
         self._dims = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1, "p": np_, "lam_p": np_}
         self._hooks = hooks
         self.error: BaseException | None = None
-        self.calls = 0
         self.construct("sephyr_iteration", {})
 
     def get_n_in(self):
@@ -93,7 +90,6 @@ class IterationCallback(ca.Callback):
         return ca.Sparsity.dense(n, 1) if n != 1 or ca.nlpsol_out(i) != "f" else ca.Sparsity.scalar()
 
     def eval(self, arg):
-        self.calls += 1
         x = np.asarray(arg[0], dtype=float).reshape(-1)
         try:
             for hook in self._hooks:

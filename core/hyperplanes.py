@@ -46,8 +46,6 @@ class HyperplaneStats:
     t_qp_s: float = 0.0
     t_update_s: float = 0.0  # whole updates: distances, classifiers, filters
     t_init_s: float = 0.0
-    ls_calls: list = field(default_factory=list)  # (pairs, seconds) per batched LS call
-    qp_calls: list = field(default_factory=list)  # (pairs, seconds) per QP backend call
     qp_failures: list = field(default_factory=list)  # reasons, first few
 
     def summary(self) -> dict:
@@ -83,10 +81,6 @@ class HyperplaneEngine:
         self._last_vertices: np.ndarray | None = None
         self._values: np.ndarray | None = None  # cache: read at every constraint evaluation
         self._obstacle_centroid = _centroids(obstacles)
-
-    @property
-    def n_pairs(self) -> int:
-        return int(np.prod(self.shape))
 
     def values(self) -> np.ndarray:
         """Live-parameter vector: all normals (row-major) then all offsets."""
@@ -173,7 +167,6 @@ class HyperplaneEngine:
             return
         setattr(s, f"n_{kind}", getattr(s, f"n_{kind}") + n)
         setattr(s, f"t_{kind}_s", getattr(s, f"t_{kind}_s") + seconds)
-        getattr(s, f"{kind}_calls").append((n, seconds))
 
     def _store(self, mask: np.ndarray, w: np.ndarray) -> None:
         l_idx = np.nonzero(mask)[2]

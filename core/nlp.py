@@ -119,10 +119,6 @@ class NLP:
         block = self.variable_blocks[name]
         return np.asarray(z, dtype=float)[block.start : block.start + block.size]
 
-    def constraint_values(self, g: np.ndarray, name: str) -> np.ndarray:
-        block = self.constraint_blocks[name]
-        return np.asarray(g, dtype=float)[block.start : block.start + block.size]
-
 
 def _fill(value, rows: int, cols: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
