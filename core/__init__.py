@@ -10,6 +10,8 @@ from .config import Config, load_config
 from .errors import ConfigError, GeometryError, PluginError, PluginNotFound, SephyrError, SolverError
 from .hookspecs import hookimpl
 from .manager import PluginManager
+from .ocp import InitialGuess
+from .planner import Planner, PlannerCache
 from .result import Result
 from .solve import build, solve
 
@@ -19,9 +21,12 @@ __all__ = [
     "Config",
     "ConfigError",
     "GeometryError",
+    "InitialGuess",
     "PluginError",
     "PluginManager",
     "PluginNotFound",
+    "Planner",
+    "PlannerCache",
     "Result",
     "SephyrError",
     "SolverError",

@@ -101,16 +101,16 @@ class IterationCallback(ca.Callback):
 
 
 def casadi_problem(nlp: NLP) -> tuple[dict, list]:
-    """The ``nlpsol`` problem dict, plus objects that must outlive the solver."""
-    x = nlp.x
+    """The ``nlpsol`` problem dict (``p``: the NLP's parameters), plus objects that must outlive the solver."""
+    x, p = nlp.x, nlp.p
     if not nlp.live:
-        return {"x": x, "f": nlp.objective, "g": nlp.g}, []
-    p = ca.vertcat(*[lp.symbol for lp in nlp.live])
-    if ca.depends_on(nlp.objective, p):
+        return {"x": x, "p": p, "f": nlp.objective, "g": nlp.g}, []
+    live_p = ca.vertcat(*[lp.symbol for lp in nlp.live])
+    if ca.depends_on(nlp.objective, live_p):
         raise ValueError("live parameters may enter the constraints only, not the objective")
     # separate functions so that evaluating f never calls back into Python
-    objective = ca.Function("sephyr_f", [x], [nlp.objective])
-    constraints = ca.Function("sephyr_g", [x, p], [nlp.g])
-    xm = ca.MX.sym("x", x.numel())
+    objective = ca.Function("sephyr_f", [x, p], [nlp.objective])
+    constraints = ca.Function("sephyr_g", [x, p, live_p], [nlp.g])
+    xm, pm = ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
     live = LiveValues(x.numel(), [lp.value for lp in nlp.live], [lp.symbol.numel() for lp in nlp.live])
-    return {"x": xm, "f": objective(xm), "g": constraints(xm, live(xm))}, [live, objective, constraints]
+    return {"x": xm, "p": pm, "f": objective(xm, pm), "g": constraints(xm, pm, live(xm))}, [live, objective, constraints]

@@ -67,15 +67,21 @@ class HyperplaneEngine:
         filters: Filters,
     ):
         self.robot = robot
-        self.obstacles = obstacles
         self.K = n_samples
         self.in_collision = in_collision
         self.collision_free = collision_free
         self.broad_phase = broad_phase
         self.filters = filters
-        d = robot.dim
         self.shape = (n_samples, robot.n, obstacles.n)
-        self.w = np.zeros(self.shape + (d,))
+        self.obstacles = obstacles
+        self.reset(obstacles)
+
+    def reset(self, obstacles: Primitives) -> None:
+        """Start afresh for a new scene: its obstacles (same count and vertex layout), no hyperplanes, no statistics."""
+        if obstacles.vertices.shape != self.obstacles.vertices.shape:
+            raise ValueError(f"obstacle layout {obstacles.vertices.shape} differs from the engine's {self.obstacles.vertices.shape}")
+        self.obstacles = obstacles
+        self.w = np.zeros(self.shape + (self.robot.dim,))
         self.offset = np.zeros(self.shape)
         self.stats = HyperplaneStats()
         self._last_vertices: np.ndarray | None = None

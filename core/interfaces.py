@@ -111,8 +111,13 @@ class Robot(Plugin):
     def initial_state(self, scene: "Scene") -> np.ndarray: ...
 
     @abstractmethod
-    def terminal_constraint(self, x: "ca.SX", scene: "Scene") -> "ca.SX":
-        """Expression that must equal zero at the final state."""
+    def terminal_constraint(self, x: "ca.SX", goal: "ca.SX") -> "ca.SX":
+        """Expression that must equal zero at the final state.
+
+        ``goal`` is a *symbolic* parameter with as many entries as the scene's
+        goal (the NLP is built once and solved for many goals): use it in
+        CasADi arithmetic, never convert it to numbers.
+        """
 
     @abstractmethod
     def initial_guess(self, scene: "Scene", fractions: np.ndarray) -> np.ndarray:
@@ -162,10 +167,27 @@ class Formulation(Plugin):
 
 
 class NLPSolver(Plugin):
-    """Solves an :class:`~sephyr.nlp.NLP`; failures come back as results."""
+    """Solves an :class:`~sephyr.nlp.NLP`; failures come back as results.
+
+    ``build`` constructs the solver once (the costly part); the returned
+    :class:`BuiltSolver` solves the NLP as its data stand at each call
+    (initial guess, bounds, parameter values), as often as asked.
+    """
 
     @abstractmethod
-    def solve(self, nlp: "NLP") -> "SolverOutput": ...
+    def build(self, nlp: "NLP") -> "BuiltSolver": ...
+
+    def solve(self, nlp: "NLP") -> "SolverOutput":
+        """Build and solve once."""
+        return self.build(nlp).solve()
+
+
+class BuiltSolver(ABC):
+    """A constructed solver for one NLP structure."""
+
+    @abstractmethod
+    def solve(self) -> "SolverOutput":
+        """Solve from the NLP's current initial guess, bounds and parameter values."""
 
 
 class Executor(Plugin):

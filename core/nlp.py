@@ -2,8 +2,11 @@
 
 Transcriptions add variables and constraints; formulations add constraints,
 *live parameters* (values that change between solver iterations, read through
-one zero-derivative callback) and iteration hooks.  NLP solver plugins turn it
-into a CasADi ``nlpsol`` with :func:`sephyr.casadi_bridge.casadi_problem`.
+one zero-derivative callback) and iteration hooks.  *Parameters* hold the
+scene data that change between solves (start, goal, obstacles): the NLP is
+built once per structure and solved many times with new parameter values and
+initial guesses.  NLP solver plugins turn it into a CasADi ``nlpsol`` with
+:func:`sephyr.casadi_bridge.casadi_problem`.
 """
 
 from __future__ import annotations
@@ -42,6 +45,10 @@ class NLP:
         self.constraint_blocks: dict[str, Block] = {}
         self.objective: ca.SX = ca.SX(0)
         self.live: list[LiveParameter] = []
+        self._params: list[ca.SX] = []
+        self._param_values: list[np.ndarray] = []
+        self.parameter_blocks: dict[str, Block] = {}
+        self._np = 0
         self.iteration_hooks: list[Callable[[np.ndarray], None]] = []
         self._nx = 0
         self._ng = 0
@@ -65,6 +72,25 @@ class NLP:
         i = list(self.variable_blocks).index(name)
         block = self.variable_blocks[name]
         self._x0[i] = np.asarray(value, dtype=float).reshape(-1, order="F") * np.ones(block.size)
+
+    def parameter(self, name: str, size: int) -> ca.SX:
+        """A parameter vector, fixed during a solve; its value is set per solve with :meth:`set_parameter`."""
+        if name in self.parameter_blocks:
+            raise ValueError(f"parameter block {name!r} exists")
+        sym = ca.SX.sym(name, size)
+        self._params.append(sym)
+        self._param_values.append(np.full(size, np.nan))  # NaN until set: an unset parameter cannot go unnoticed
+        self.parameter_blocks[name] = Block(name, self._np, size)
+        self._np += size
+        return sym
+
+    def set_parameter(self, name: str, value) -> None:
+        i = list(self.parameter_blocks).index(name)
+        size = self.parameter_blocks[name].size
+        value = np.asarray(value, dtype=float).reshape(-1, order="F")
+        if value.size != size:
+            raise ValueError(f"parameter {name!r} has {size} values, got {value.size}")
+        self._param_values[i] = value.copy()
 
     def constraint(self, name: str, expr, lb=0.0, ub=0.0) -> None:
         """``lb <= expr <= ub`` (expr flattened column-major)."""
@@ -101,6 +127,17 @@ class NLP:
     @property
     def g(self) -> ca.SX:
         return ca.vertcat(*self._cons) if self._cons else ca.SX(0, 1)
+
+    @property
+    def p(self) -> ca.SX:
+        return ca.vertcat(*self._params) if self._params else ca.SX(0, 1)
+
+    @property
+    def n_parameters(self) -> int:
+        return self._np
+
+    def parameter_values(self) -> np.ndarray:
+        return np.concatenate(self._param_values) if self._param_values else np.zeros(0)
 
     @property
     def n_variables(self) -> int:

@@ -18,6 +18,15 @@ if TYPE_CHECKING:  # pragma: no cover
 
 
 @dataclass
+class InitialGuess:
+    """A warm start: states (nx, N + 1), optionally controls (nu, N) and the final time."""
+
+    states: np.ndarray
+    controls: np.ndarray | None = None
+    final_time: float | None = None
+
+
+@dataclass
 class OCP:
     nlp: NLP
     robot: "Robot"
@@ -34,6 +43,21 @@ class OCP:
     #: samples as the transcription defines it, sample k exactly at column
     #: k * refine (certification reads the samples from it); set by the transcription.
     interpolator: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]] | None = None
+    #: (scene, guess) -> None: the transcription's part of :meth:`load` (parameters, initial guess).
+    scene_loader: Callable[["Scene", InitialGuess | None], None] | None = None
+    #: scene -> None, run after the transcription's loader (formulations: initial hyperplanes, obstacle parameters).
+    scene_hooks: list[Callable[["Scene"], None]] = field(default_factory=list)
+
+    def load(self, scene: "Scene", guess: InitialGuess | None = None) -> None:
+        """Make the NLP describe ``scene`` (same structure as the one it was built for), optionally warm-started."""
+        self.scene = scene
+        if self.scene_loader is not None:
+            self.scene_loader(scene, guess)
+        for hook in self.scene_hooks:
+            hook(scene)
+
+    def on_load(self, hook: Callable[["Scene"], None]) -> None:
+        self.scene_hooks.append(hook)
 
     def final_time(self, z: np.ndarray) -> float:
         return float(self.nlp.value(z, self.time_block)[0]) if self.time_block else float(self.horizon)

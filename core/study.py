@@ -176,13 +176,23 @@ def _worker_plugins() -> PluginManager:
     return PluginManager()
 
 
+@lru_cache(maxsize=1)
+def _worker_planners():
+    """One planner cache per worker process: cases of one structure share a build.
+
+    A cache, not state: a reused planner returns the very result a fresh
+    build would (tests/test_planner.py checks it bit for bit).
+    """
+    from .planner import PlannerCache
+
+    return PlannerCache(_worker_plugins())
+
+
 def run_case(config: dict) -> dict:
     """Solve one case in the current process; every outcome becomes a row."""
-    from .solve import solve
-
     started = time.perf_counter()
     try:
-        result = solve(config, plugins=_worker_plugins())
+        result = _worker_planners().solve(config)
     except SephyrError as exc:
         return {"success": False, "status": "invalid_input", "error": str(exc), "wall_time_s": time.perf_counter() - started}
     except Exception as exc:  # a bug in a plugin must not end a study of thousands of cases

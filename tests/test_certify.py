@@ -116,7 +116,9 @@ def test_the_fine_grid_holds_the_samples_exactly():
 
     for example, overrides in (("holonomic.toml", []), ("ur5.toml", [])):
         pipe = build(sephyr.load_config(ROOT / "examples" / example, overrides))
-        ocp = pipe.transcription.transcribe(pipe.robot, pipe.scenario.build(pipe.robot))
+        scene = pipe.scenario.build(pipe.robot)
+        ocp = pipe.transcription.transcribe(pipe.robot, scene)
+        ocp.load(scene)
         z = ocp.nlp.bounds()["x0"] + 0.01 * np.arange(ocp.nlp.n_variables) % 0.3
         for refine in (2, 10):
             fine, times = ocp.interpolate(z, refine)

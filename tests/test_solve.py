@@ -47,6 +47,7 @@ def test_holonomic_example_starts_in_collision_and_ends_free():
     pipe = build(config)
     scene = pipe.scenario.build(pipe.robot)
     ocp = pipe.transcription.transcribe(pipe.robot, scene)
+    ocp.load(scene)
     from sephyr.certify import distances
 
     initial = distances(ocp, ocp.state_values(ocp.nlp.bounds()["x0"]), pipe.certifier)
@@ -83,15 +84,15 @@ def test_decoupled_nlp_is_sparse():
     engine = HyperplaneEngine(pipe.robot.primitive_layout(), scene.obstacle_primitives, ocp.n_samples, pipe.in_collision, pipe.collision_free, pipe.broad_phase, pipe.filters)
     pipe.formulation.apply(ocp, engine)
     problem, _ = casadi_problem(ocp.nlp)
-    x, g = problem["x"], problem["g"]
-    jac = ca.Function("j", [x], [ca.jacobian(g, x)]).sparsity_out(0)
+    x, p, g = problem["x"], problem["p"], problem["g"]
+    jac = ca.Function("j", [x, p], [ca.jacobian(g, x)]).sparsity_out(0)
     n_collision = ocp.nlp.constraint_blocks["collision"].size
     # each collision row depends on the 2 position variables of one sample only
     block = ocp.nlp.constraint_blocks["collision"]
     rows = np.array(jac.get_triplet()[0])
     assert np.count_nonzero((rows >= block.start) & (rows < block.start + block.size)) == 2 * n_collision
     lam = ca.MX.sym("lam", g.numel())
-    hess = ca.Function("h", [x, lam], [ca.hessian(problem["f"] + ca.dot(lam, g), x)[0]]).sparsity_out(0)
+    hess = ca.Function("h", [x, p, lam], [ca.hessian(problem["f"] + ca.dot(lam, g), x)[0]]).sparsity_out(0)
     assert hess.nnz() <= 2 * 30  # only the control cost Σ‖v‖² is curved
     assert jac.nnz() < 0.05 * jac.numel()
 

@@ -34,17 +34,22 @@ class CoalBroadPhase(BroadPhaseBackend):
 
         self._coal = coal
         self.prism_half_height = prism_half_height
-        self._cache: dict = {}
+        self._cache: dict = {}  # robot geometry by shape
+        self._obstacles: Primitives | None = None
+        self._obstacle_geometry: dict = {}
         self._request = coal.DistanceRequest()
         self._request.gjk_tolerance = 1e-10
         self._request.epa_tolerance = 1e-10
 
     # -- geometry ---------------------------------------------------------------
     def _obstacle(self, obstacles: Primitives, l: int):
-        key = ("obstacle", id(obstacles), l)
-        if key not in self._cache:
-            self._cache[key] = self._geometry(obstacles.vertices[l][obstacles.mask[l]], float(obstacles.inflation[l]), obstacles.cores[l])
-        return self._cache[key]
+        # geometry of the obstacle set seen last; a new set (a planner's next scene) replaces it,
+        # never keyed by id() alone, which Python recycles once an old set is freed
+        if self._obstacles is not obstacles:
+            self._obstacles, self._obstacle_geometry = obstacles, {}
+        if l not in self._obstacle_geometry:
+            self._obstacle_geometry[l] = self._geometry(obstacles.vertices[l][obstacles.mask[l]], float(obstacles.inflation[l]), obstacles.cores[l])
+        return self._obstacle_geometry[l]
 
     def _geometry(self, vertices: np.ndarray, inflation: float, core: str):
         """(geometry, rotation, translation); rotation/translation place it in the world."""

@@ -33,6 +33,7 @@ class FclBroadPhase(BroadPhaseBackend):
         self._fcl = fcl
         self._request = fcl.DistanceRequest(enable_signed_distance=True)
         self._objects: dict = {}
+        self._obstacles: Primitives | None = None
 
     def _object(self, vertices: np.ndarray, inflation: float, core: str, key):
         """A collision object for a primitive, posed at ``vertices`` (cached by shape, re-posed each call)."""
@@ -71,6 +72,9 @@ class FclBroadPhase(BroadPhaseBackend):
         lead = robot.vertices.shape[:-3]
         flat = robot.vertices.reshape((-1,) + robot.vertices.shape[-3:])
         out = np.empty((flat.shape[0], robot.n, obstacles.n))
+        if self._obstacles is not obstacles:  # a new obstacle set: never reuse objects keyed by a recycled id()
+            self._objects = {k: v for k, v in self._objects.items() if k[-1][0] != "obstacle"}
+            self._obstacles = obstacles
         swept = ("point", "segment")
         closed_form = [l for l, c in enumerate(obstacles.cores) if c in swept] if all(c in swept for c in robot.cores) else []
         if closed_form:

@@ -42,11 +42,13 @@ class Coupled(Formulation):
             return
         d = engine.robot.dim
         layout, obstacles = engine.robot, engine.obstacles
-        vertices0 = ocp.initial_vertices()
-        engine.initialise(vertices0, engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free)
         n_pairs = K * Nr * No
-        W = nlp.variable("W", d, n_pairs, init=engine.w.reshape(n_pairs, d).T)
-        B = nlp.variable("B", 1, n_pairs, init=engine.offset.reshape(1, n_pairs))
+        W = nlp.variable("W", d, n_pairs)
+        B = nlp.variable("B", 1, n_pairs)
+        # obstacles are parameters, so one NLP serves every scene of this structure
+        vo = obstacles.vertices.shape[-2]
+        obstacle_vertices = nlp.parameter("obstacle_vertices", No * vo * d)  # (l, v, coordinate), row-major
+        obstacle_inflation = nlp.parameter("obstacle_inflation", No)
         robot_rows, obstacle_rows = [], []
         v_per = layout.vertices.shape[-2]
         for k in range(K):
@@ -58,11 +60,23 @@ class Coupled(Formulation):
                     for v in np.nonzero(layout.mask[j])[0]:
                         robot_rows.append(ca.dot(V[j * v_per + v, :].T, w) + b - float(layout.inflation[j]))
                     for v in np.nonzero(obstacles.mask[l])[0]:
-                        obstacle_rows.append(ca.dot(ca.DM(obstacles.vertices[l, v]), w) + b + float(obstacles.inflation[l]))
+                        at = (l * vo + v) * d
+                        obstacle_rows.append(ca.dot(obstacle_vertices[at : at + d], w) + b + obstacle_inflation[l])
         nlp.constraint("collision_robot", ca.vertcat(*robot_rows), 0.0, np.inf)
         nlp.constraint("collision_obstacle", ca.vertcat(*obstacle_rows), -np.inf, 0.0)
         norms = ca.sum1(W * W).T
         nlp.constraint("hyperplane_norm", norms, -np.inf if self.norm == "ball" else 1.0, 1.0)
+        ocp.on_load(lambda scene: self._load(ocp, engine))
+
+    def _load(self, ocp: OCP, engine: HyperplaneEngine) -> None:
+        """This solve's obstacles, and its initial hyperplanes along the initial guess."""
+        nlp, obstacles = ocp.nlp, engine.obstacles
+        nlp.set_parameter("obstacle_vertices", obstacles.vertices.reshape(-1))
+        nlp.set_parameter("obstacle_inflation", obstacles.inflation)
+        engine.initialise(ocp.initial_vertices(), engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free)
+        n_pairs = engine.offset.size
+        nlp.set_initial("W", engine.w.reshape(n_pairs, -1).T)
+        nlp.set_initial("B", engine.offset.reshape(1, n_pairs))
 
 
 @hookimpl

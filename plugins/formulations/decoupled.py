@@ -36,8 +36,7 @@ class Decoupled(Formulation):
         K, Nr, No = engine.shape
         d = engine.robot.dim
         layout = engine.robot
-        vertices0 = ocp.initial_vertices()
-        engine.initialise(vertices0, self._initial(engine, vertices0))
+        ocp.on_load(lambda scene: self._initialise(ocp, engine))
         if No == 0:
             return
         p = nlp.live_parameter("hyperplanes", K * Nr * No * (d + 1), engine.values)
@@ -55,6 +54,11 @@ class Decoupled(Formulation):
         nlp.constraint("collision", ca.vertcat(*rows), 0.0, np.inf)
         if self.update:
             nlp.on_iteration(lambda z: engine.update(ocp.sample_vertices(ocp.state_values(z))))
+
+    def _initialise(self, ocp: OCP, engine: HyperplaneEngine) -> None:
+        """Hyperplanes along the initial guess of this solve."""
+        vertices0 = ocp.initial_vertices()
+        engine.initialise(vertices0, self._initial(engine, vertices0))
 
     def _initial(self, engine: HyperplaneEngine, vertices0: np.ndarray):
         if self.initial_backend == "in_collision":

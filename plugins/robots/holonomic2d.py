@@ -45,8 +45,8 @@ class Holonomic2D(Robot):
     def initial_state(self, scene: Scene) -> np.ndarray:
         return np.asarray(scene.start, dtype=float)
 
-    def terminal_constraint(self, x, scene: Scene):
-        return x - np.asarray(scene.goal, dtype=float)
+    def terminal_constraint(self, x, goal):
+        return x - goal
 
     def initial_guess(self, scene: Scene, fractions: np.ndarray) -> np.ndarray:
         start, goal = np.asarray(scene.start, float), np.asarray(scene.goal, float)

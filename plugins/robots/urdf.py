@@ -215,8 +215,8 @@ class UrdfRobot(Robot):
     def initial_state(self, scene: Scene) -> np.ndarray:
         return np.concatenate([np.asarray(scene.start, float), np.zeros(self.nv)])
 
-    def terminal_constraint(self, x, scene: Scene):
-        return ca.vertcat(self.end_effector_position(x[: self.nv]) - np.asarray(scene.goal, float), x[self.nv :])
+    def terminal_constraint(self, x, goal):
+        return ca.vertcat(self.end_effector_position(x[: self.nv]) - goal, x[self.nv :])
 
     def initial_guess(self, scene: Scene, fractions: np.ndarray) -> np.ndarray:
         q0 = np.asarray(scene.start, float)

@@ -12,7 +12,7 @@ import numpy as np
 from sephyr.casadi_bridge import IterationCallback, casadi_problem
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
-from sephyr.interfaces import NLPSolver
+from sephyr.interfaces import BuiltSolver, NLPSolver
 from sephyr.nlp import NLP, SolverOutput
 from sephyr.options import Option, in_range
 
@@ -47,27 +47,39 @@ class Ipopt(NLPSolver):
                 raise ConfigError(f"options.{key}", f"got {value!r}", accepted="a finite number or a string (an Ipopt option value)")
         self.ipopt_options = {"print_level": print_level, "sb": "yes", **options}
 
-    def solve(self, nlp: NLP) -> SolverOutput:
-        problem, keep_alive = casadi_problem(nlp)
-        bounds = nlp.bounds()
-        opts: dict = {"ipopt": self.ipopt_options, "print_time": False, "error_on_fail": False}
-        iteration = None
+    def build(self, nlp: NLP) -> "IpoptSolver":
+        return IpoptSolver(nlp, self.ipopt_options)
+
+
+class IpoptSolver(BuiltSolver):
+    """One ``nlpsol`` for one NLP structure, solved as often as asked."""
+
+    def __init__(self, nlp: NLP, ipopt_options: dict):
+        self.nlp = nlp
+        problem, self._keep_alive = casadi_problem(nlp)  # Python callbacks the solver calls: they live as long as it does
+        opts: dict = {"ipopt": ipopt_options, "print_time": False, "error_on_fail": False}
+        self.iteration = None
         if nlp.iteration_hooks:
-            iteration = IterationCallback(nlp.n_variables, nlp.n_constraints, 0, nlp.iteration_hooks)
-            opts["iteration_callback"] = iteration
+            self.iteration = IterationCallback(nlp.n_variables, nlp.n_constraints, nlp.n_parameters, nlp.iteration_hooks)
+            opts["iteration_callback"] = self.iteration
         try:
-            solver = ca.nlpsol("sephyr_ipopt", "ipopt", problem, opts)
+            self.solver = ca.nlpsol("sephyr_ipopt", "ipopt", problem, opts)
         except RuntimeError as exc:
             raise ConfigError("solver.options", f"Ipopt rejected the set-up: {_first_line(exc)}", accepted="valid Ipopt options") from None
+
+    def solve(self) -> SolverOutput:
+        nlp, iteration = self.nlp, self.iteration
+        bounds = nlp.bounds()
+        if iteration is not None:
+            iteration.error = None
         t0 = time.perf_counter()
         try:
-            res = solver(x0=bounds["x0"], lbx=bounds["lbx"], ubx=bounds["ubx"], lbg=bounds["lbg"], ubg=bounds["ubg"])
+            res = self.solver(x0=bounds["x0"], p=nlp.parameter_values(), lbx=bounds["lbx"], ubx=bounds["ubx"], lbg=bounds["lbg"], ubg=bounds["ubg"])
         except RuntimeError as exc:  # evaluation errors: a result, not a crash
             elapsed = time.perf_counter() - t0
             return SolverOutput(bounds["x0"], math.nan, np.full(nlp.n_constraints, np.nan), False, "exception", 0, elapsed, _first_line(exc))
         elapsed = time.perf_counter() - t0
-        del keep_alive
-        stats = solver.stats()
+        stats = self.solver.stats()
         status = str(stats.get("return_status", "unknown"))
         reason = ""
         if iteration is not None and iteration.error is not None:

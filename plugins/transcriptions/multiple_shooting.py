@@ -8,7 +8,7 @@ import numpy as np
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Transcription
 from sephyr.nlp import NLP
-from sephyr.ocp import OCP
+from sephyr.ocp import OCP, InitialGuess
 from sephyr.errors import ConfigError
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
@@ -56,27 +56,55 @@ class MultipleShooting(Transcription):
         self.free_time, self.time_weight, self.min_horizon, self.max_horizon = free_time, time_weight, min_horizon, max_horizon
 
     def transcribe(self, robot: Robot, scene: Scene) -> OCP:
-        N, T = self.N, self.horizon
+        N = self.N
         nlp = NLP()
-        fractions = np.linspace(0.0, 1.0, N + 1)
-        x_guess = robot.initial_guess(scene, fractions)
-        u_guess = robot.initial_controls(x_guess, T / N)
         xlb, xub = robot.state_bounds()
         ulb, uub = robot.control_bounds()
-        X = nlp.variable("X", robot.nx, N + 1, lb=xlb, ub=xub, init=x_guess)
-        U = nlp.variable("U", robot.nu, N, lb=ulb, ub=uub, init=u_guess)
+        X = nlp.variable("X", robot.nx, N + 1, lb=xlb, ub=xub)
+        U = nlp.variable("U", robot.nu, N, lb=ulb, ub=uub)
+        T = self.horizon
         if self.free_time:
             T = nlp.variable("T", 1, 1, lb=self.min_horizon, ub=self.max_horizon, init=self.horizon)
+        start = nlp.parameter("start", robot.nx)
+        goal = nlp.parameter("goal", np.asarray(scene.goal).size)
         F = integrator_step(robot, self.integrator, self.steps).map(N)
         nlp.constraint("dynamics", X[:, 1:] - F(X[:, :-1], U, T / N))
-        nlp.constraint("start", X[:, 0] - robot.initial_state(scene))
-        nlp.constraint("goal", robot.terminal_constraint(X[:, N], scene))
+        nlp.constraint("start", X[:, 0] - start)
+        nlp.constraint("goal", robot.terminal_constraint(X[:, N], goal))
         nlp.objective = sum(robot.stage_cost(X[:, k], U[:, k]) for k in range(N))
         if self.free_time:
             nlp.objective = nlp.objective + self.time_weight * T
         ocp = OCP(nlp, robot, scene, N, X, U, self.horizon, time_block="T" if self.free_time else None, info={"integrator": self.integrator})
         ocp.interpolator = self._interpolator(ocp, robot)
+        ocp.scene_loader = self._loader(nlp, robot)
         return ocp
+
+    def _loader(self, nlp: NLP, robot: Robot):
+        """Per solve: start and goal parameters, and the initial guess (straight line, or a warm start)."""
+        fractions = np.linspace(0.0, 1.0, self.N + 1)
+
+        def load(scene: Scene, guess: InitialGuess | None) -> None:
+            nlp.set_parameter("start", robot.initial_state(scene))
+            nlp.set_parameter("goal", scene.goal)
+            T0 = self.horizon
+            if guess is None:
+                states = robot.initial_guess(scene, fractions)
+                controls = robot.initial_controls(states, T0 / self.N)
+            else:
+                states = np.asarray(guess.states, dtype=float)
+                if states.shape != (robot.nx, self.N + 1):
+                    raise ConfigError("warm_start", f"states of shape {states.shape}", accepted=f"({robot.nx}, {self.N + 1}): one column per sample of this transcription")
+                if self.free_time and guess.final_time is not None:
+                    T0 = float(np.clip(guess.final_time, self.min_horizon, self.max_horizon))
+                controls = robot.initial_controls(states, T0 / self.N) if guess.controls is None else np.asarray(guess.controls, dtype=float)
+                if controls.shape != (robot.nu, self.N):
+                    raise ConfigError("warm_start", f"controls of shape {controls.shape}", accepted=f"({robot.nu}, {self.N}): one column per interval")
+            nlp.set_initial("X", states)
+            nlp.set_initial("U", controls)
+            if self.free_time:
+                nlp.set_initial("T", T0)
+
+        return load
 
     def _interpolator(self, ocp: OCP, robot: Robot):
         """Between samples: the same integrator, run in sub-steps from each sample with its control."""

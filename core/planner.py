@@ -1,0 +1,307 @@
+"""Build once, solve many: a planner for one problem structure.
+
+Constructing an NLP and its solver (CasADi expressions, derivatives, Ipopt's
+set-up) costs far more than a 2D solve.  A :class:`Planner` builds them once
+for a *structure* — robot, transcription and N, formulation, backends, the
+obstacle count and each obstacle's vertex count — and takes what changes
+between solves as data: start and goal (NLP parameters), obstacles (NLP
+parameters of the coupled formulation, hyperplane-engine inputs of the
+decoupled one) and the initial guess (a straight line, or a warm start).
+A solve of a reused planner is the same computation as a solve of a fresh
+one: same NLP, same numbers in, same result out.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .certify import certification_backend, certify, distances
+from .config import Config, load_config
+from .errors import ConfigError
+from .hyperplanes import Filters, HyperplaneEngine
+from .interfaces import BroadPhaseBackend, Formulation, HyperplaneBackend, NLPSolver, Plugin, Robot, Scenario, Transcription
+from .manager import PluginManager
+from .ocp import InitialGuess
+from .result import Result
+from .scene import Scene
+from .shapes import Shape
+
+
+@dataclass
+class Pipeline:
+    """Every configured plugin, instantiated."""
+
+    config: Config
+    robot: Robot
+    scenario: Scenario
+    transcription: Transcription
+    formulation: Formulation
+    in_collision: HyperplaneBackend
+    collision_free: HyperplaneBackend
+    broad_phase: BroadPhaseBackend
+    solver: NLPSolver
+    filters: Filters
+    certifier: BroadPhaseBackend
+
+
+def instantiate(plugins: PluginManager, kind: str, section: str, table: Mapping[str, Any], selector: str) -> Plugin:
+    cls = plugins.get(kind, table[selector], key=f"{section}.{selector}")
+    options = {k: v for k, v in table.items() if k != selector}
+    try:
+        return cls(**options)
+    except ConfigError as exc:
+        if exc.key == section or exc.key.startswith(section.split(".")[0] + ".") or exc.key.startswith(section.split(".")[0] + "["):
+            raise
+        # plugins name their own option; the full key path is added here
+        raise exc.with_key(f"{section}.{exc.key}") from None
+
+
+def build(config: Config | Mapping | str, plugins: PluginManager | None = None) -> Pipeline:
+    plugins = plugins or PluginManager()
+    cfg = load_config(config, plugins=plugins)
+    d = cfg.data
+    make = lambda kind, section, selector="name": instantiate(plugins, kind, section, _section(d, section), selector)  # noqa: E731
+    return Pipeline(
+        config=cfg,
+        robot=make("robot", "robot"),
+        scenario=make("scenario", "scenario"),
+        transcription=make("transcription", "transcription"),
+        formulation=make("formulation", "formulation"),
+        in_collision=make("hyperplane", "hyperplanes.in_collision", "backend"),
+        collision_free=make("hyperplane", "hyperplanes.collision_free", "backend"),
+        broad_phase=make("broad_phase", "broad_phase", "backend"),
+        solver=make("nlp_solver", "solver"),
+        filters=Filters(**d["filters"]),
+        certifier=certification_backend(d["certify"]["backend"], plugins),
+    )
+
+
+def _section(data: dict, dotted: str) -> dict:
+    node = data
+    for part in dotted.split("."):
+        node = node[part]
+    return node
+
+
+def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float) -> None:
+    """Start or goal inside an obstacle is bad input, not a solver failure."""
+    states = ocp.state_values(ocp.nlp.bounds()["x0"])
+    dist = distances(ocp, states[:, [0, -1]], backend)
+    for key, row in (("scenario.start", dist[0]), ("scenario.goal", dist[-1])):
+        if row.size and row.min() < -tolerance:
+            j, l = np.unravel_index(int(np.argmin(row)), row.shape)
+            raise ConfigError(
+                key,
+                f"the robot there overlaps obstacle {l} (signed distance {row[j, l]:.4g} m)",
+                accepted="a start and goal where the robot is collision-free",
+            )
+
+
+def scene_signature(scene: Scene) -> tuple:
+    """What a built NLP fixes about a scene: sizes of start and goal, obstacle count, vertex layout and kinds."""
+    o = scene.obstacle_primitives
+    return (np.asarray(scene.start).shape, np.asarray(scene.goal).shape, scene.dim, o.vertices.shape, o.mask.tobytes(), o.cores)
+
+
+class Planner:
+    """One built NLP and solver for a config's structure; :meth:`solve` as often as needed.
+
+    ``Planner(config)`` builds the plugins, the config's scene, the
+    transcription, the formulation and the solver.  ``planner.solve()``
+    solves that scene; ``planner.solve(start=..., goal=..., obstacles=...)``
+    or ``planner.solve(scene)`` solves another one of the same structure
+    (same obstacle count and vertex counts), and ``warm_start`` (a previous
+    :class:`~sephyr.result.Result` or an :class:`~sephyr.ocp.InitialGuess`)
+    replaces the straight-line initial guess.
+    """
+
+    def __init__(self, config: Config | Mapping | str, *, plugins: PluginManager | None = None):
+        t0 = time.perf_counter()
+        self.plugins = plugins or PluginManager()
+        pipe = build(config, self.plugins)
+        self.pipeline = pipe
+        self.config = pipe.config
+        robot = pipe.robot
+        self.robot = robot
+        self.scene = self.scene_from(self.config)
+        self.ocp = pipe.transcription.transcribe(robot, self.scene)
+        self.engine = HyperplaneEngine(robot.primitive_layout(), self.scene.obstacle_primitives, self.ocp.n_samples, pipe.in_collision, pipe.collision_free, pipe.broad_phase, pipe.filters)
+        pipe.formulation.apply(self.ocp, self.engine)
+        self.solver = pipe.solver.build(self.ocp.nlp)
+        self.signature = scene_signature(self.scene)
+        self._build_time = time.perf_counter() - t0  # charged to the first solve
+        resolved = self.config.to_dict()
+        if getattr(robot, "urdf_path", None) is not None:  # the file actually used, so the result reproduces the run
+            resolved["robot"]["urdf"] = str(robot.urdf_path)
+        self._resolved = resolved
+
+    def scene_from(self, config: Config) -> Scene:
+        """The scene of ``config``'s scenario section, for this planner's robot."""
+        scenario = instantiate(self.plugins, "scenario", "scenario", config.data["scenario"], "name")
+        scene = scenario.build(self.robot)
+        self.robot.check_scene(scene)
+        return scene
+
+    def accepts(self, scene: Scene) -> bool:
+        return scene_signature(scene) == self.signature
+
+    def solve(
+        self,
+        scene: Scene | None = None,
+        *,
+        start: Sequence[float] | None = None,
+        goal: Sequence[float] | None = None,
+        obstacles: Sequence[Shape] | None = None,
+        warm_start: Result | InitialGuess | None = None,
+        config: Config | None = None,
+    ) -> Result:
+        """Solve ``scene`` (default: the config's), with ``start``/``goal``/``obstacles`` replaced where given.
+
+        ``config``: the resolved config to record in the result when ``scene``
+        came from it (a study case); otherwise a scene other than the
+        config's own is recorded as an ``explicit`` scenario.
+        """
+        t0 = time.perf_counter()
+        own = scene is None and start is None and goal is None and obstacles is None
+        scene = scene or self.scene
+        if start is not None or goal is not None or obstacles is not None:
+            scene = Scene(
+                np.asarray(scene.start if start is None else start, dtype=float),
+                np.asarray(scene.goal if goal is None else goal, dtype=float),
+                list(scene.obstacles if obstacles is None else obstacles),
+                scene.dim if obstacles is None or not obstacles else obstacles[0].dim,
+                {} if obstacles is not None else dict(scene.info),
+            )
+        if not own:
+            self.robot.check_scene(scene)
+            if not self.accepts(scene):
+                raise ConfigError(
+                    "scene",
+                    f"start {np.shape(scene.start)}, goal {np.shape(scene.goal)}, obstacles {scene.obstacle_primitives.vertices.shape[:2]} does not match the built structure "
+                    f"(start {self.signature[0]}, goal {self.signature[1]}, obstacles {self.signature[3][:2]}, cores {self.signature[5]})",
+                    accepted="the same number of obstacles, each with the same vertex count and kind, or a new Planner",
+                )
+        pipe, ocp, engine = self.pipeline, self.ocp, self.engine
+        engine.reset(scene.obstacle_primitives)
+        ocp.load(scene, _initial_guess(warm_start))
+        cert_options = self.config["certify"]
+        tolerance = cert_options["tolerance"]
+        check_endpoints(ocp, pipe.certifier, tolerance)
+        build_time = time.perf_counter() - t0 + self._build_time
+        self._build_time = 0.0
+        if config is not None:
+            resolved = config.to_dict()
+            if getattr(self.robot, "urdf_path", None) is not None:
+                resolved["robot"]["urdf"] = str(self.robot.urdf_path)
+        elif own:
+            resolved = self._resolved
+        else:
+            resolved = {**self._resolved, "scenario": {"name": "explicit", **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")}}}
+        out = self.solver.solve()
+        return self._result(scene, out, build_time, resolved)
+
+    def _result(self, scene: Scene, out, build_time: float, resolved: dict) -> Result:
+        pipe, ocp, engine = self.pipeline, self.ocp, self.engine
+        cert_options = self.config["certify"]
+        cert, sample_distances = certify(ocp, out.x, pipe.certifier, refine=cert_options["refine"], margin=cert_options["margin"], tolerance=cert_options["tolerance"])
+        success = out.success and cert.collision_free
+        status, reason = out.status, out.reason
+        if out.success and not cert.collision_free:
+            status = "collision"
+            w = cert.worst_pair
+            reason = f"the solver converged ({out.status}) but the trajectory collides: clearance {cert.min_clearance:.3g} m at sample {w['sample']} (obstacle {w['obstacle']})"
+        s = engine.stats
+        n_ls, n_qp = s.n_ls, s.n_qp
+        if pipe.formulation.counts_initialisation:
+            n_ls, n_qp = n_ls + s.n_ls_init, n_qp + s.n_qp_init
+        return Result(
+            success=bool(success),
+            status=status,
+            reason=reason,
+            iterations=out.iterations,
+            wall_time_s=out.wall_time_s,
+            wall_per_iter_s=out.wall_time_s / max(out.iterations, 1),
+            build_time_s=build_time,
+            objective=out.objective,
+            n_ls=n_ls,
+            n_qp=n_qp,
+            t_ls_s=s.t_ls_s,
+            t_qp_s=s.t_qp_s,
+            min_clearance=cert.min_clearance,
+            min_clearance_continuous=cert.min_clearance_continuous,
+            collision_free=cert.collision_free,
+            inter_sample_collision=cert.inter_sample_collision,
+            solver_status=out.status,
+            n_qp_fallback=s.n_qp_fallback,
+            trajectory=ocp.state_values(out.x).T.tolist(),
+            controls=ocp.control_values(out.x).T.tolist(),
+            times=ocp.sample_times(out.x).tolist(),
+            final_time_s=ocp.final_time(out.x) if ocp.time_block else None,
+            scene=scene.to_dict(),
+            config=resolved,
+            hyperplanes=s.summary(),
+            solver_stats=out.stats,
+            worst_pair=cert.worst_pair,
+            certificate=cert.to_dict(),
+            active_hyperplanes=active_hyperplanes(engine, sample_distances, max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)),
+        )
+
+
+def _initial_guess(warm_start: Result | InitialGuess | None) -> InitialGuess | None:
+    if warm_start is None or isinstance(warm_start, InitialGuess):
+        return warm_start
+    if isinstance(warm_start, Result):
+        return InitialGuess(np.asarray(warm_start.trajectory, dtype=float).T, np.asarray(warm_start.controls, dtype=float).T, warm_start.final_time_s)
+    raise ConfigError("warm_start", f"got a {type(warm_start).__name__}", accepted="a sephyr Result or a sephyr.InitialGuess(states, controls, final_time)")
+
+
+def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: float) -> list[dict]:
+    """The final hyperplanes of the pairs that matter (within the broad-phase threshold)."""
+    if dist.size == 0:
+        return []
+    rows = []
+    for k, j, l in zip(*np.nonzero(dist <= threshold)):
+        rows.append({"sample": int(k), "robot_primitive": int(j), "obstacle": int(l), "normal": engine.w[k, j, l].tolist(), "offset": float(engine.offset[k, j, l])})
+    return rows
+
+
+class PlannerCache:
+    """Planners kept by structure, so cases that differ only in scene data share one build.
+
+    A config's structure is everything but its ``scenario`` section, plus
+    the signature of the scene that section makes (obstacle count, vertex
+    counts, kinds).  At most ``size`` planners are kept, least recently used
+    dropped first.
+    """
+
+    def __init__(self, plugins: PluginManager | None = None, size: int = 8):
+        self.plugins = plugins or PluginManager()
+        self.size = size
+        self._planners: OrderedDict[tuple, Planner] = OrderedDict()
+        self.builds = 0  # planners built: how well the cache serves
+
+    def solve(self, config: Config | Mapping | str) -> Result:
+        cfg = load_config(config, plugins=self.plugins)
+        family = json.dumps({k: v for k, v in cfg.data.items() if k != "scenario"}, sort_keys=True, default=str)
+        donor = next((p for (f, _), p in self._planners.items() if f == family), None)
+        if donor is not None:  # its robot makes this case's scene; a planner of that layout may exist
+            scene = donor.scene_from(cfg)
+            key = (family, scene_signature(scene))
+            if key in self._planners:
+                self._planners.move_to_end(key)
+                return self._planners[key].solve(scene, config=cfg)
+        planner = Planner(cfg, plugins=self.plugins)
+        self.builds += 1
+        self._planners[(family, planner.signature)] = planner
+        while len(self._planners) > self.size:
+            self._planners.popitem(last=False)
+        return planner.solve(config=cfg)
+
+
+__all__ = ["Planner", "PlannerCache", "Pipeline", "build"]

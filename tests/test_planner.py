@@ -1,0 +1,107 @@
+"""Build once, solve many: a reused planner gives the very result of a fresh build."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+import sephyr
+from sephyr.errors import ConfigError
+from sephyr.shapes import Box, Circle
+
+HOLONOMIC = ROOT / "examples" / "holonomic.toml"
+
+
+def same_solution(a: sephyr.Result, b: sephyr.Result) -> None:
+    """Bit for bit: the same iterates, hence the same trajectory, objective, counts and certificate."""
+    assert (a.status, a.iterations, a.n_ls, a.n_qp, a.n_qp_fallback) == (b.status, b.iterations, b.n_ls, b.n_qp, b.n_qp_fallback)
+    assert a.trajectory == b.trajectory
+    assert a.controls == b.controls
+    assert a.objective == b.objective
+    assert a.min_clearance == b.min_clearance and a.min_clearance_continuous == b.min_clearance_continuous
+    assert a.active_hyperplanes == b.active_hyperplanes
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("formulation", ["decoupled", "coupled"])
+def test_cached_planner_equals_fresh_build(formulation):
+    """Cases that differ in scene data only (seed, pair) share one build and give the fresh results."""
+    cache = sephyr.PlannerCache()
+    cases = [(1, 2), (0, 3), (4, 7), (1, 2)]  # the last repeats the first: no state survives a solve
+    for seed, pair in cases:
+        config = sephyr.load_config(HOLONOMIC, [f'formulation.name="{formulation}"', f"scenario.seed={seed}", f"scenario.pair={pair}"])
+        reused = cache.solve(config)
+        fresh = sephyr.solve(config)
+        same_solution(reused, fresh)
+        assert reused.config == fresh.config and reused.scene == fresh.scene
+    assert cache.builds == 1
+
+
+def test_cache_builds_one_planner_per_obstacle_layout():
+    cache = sephyr.PlannerCache()
+    for m in (1, 2, 1):
+        cache.solve(sephyr.load_config(HOLONOMIC, [f"scenario.obstacles={m}"]))
+    assert cache.builds == 2
+    cache.solve(sephyr.load_config(HOLONOMIC, ["scenario.obstacles=1", "transcription.N=20"]))  # another structure
+    assert cache.builds == 3
+
+
+def test_planner_scene_arguments_equal_an_explicit_config():
+    """start/goal/obstacles handed to solve() == the same scene written as an explicit config."""
+    obstacles = [Box([5.0, 5.0], [1.0, 2.0]), Circle([2.0, 6.0], 0.5)]
+    base = {
+        "robot": {"name": "holonomic2d", "radius": 0.2},
+        "scenario": {"name": "explicit", "start": [0.5, 0.5], "goal": [9.5, 9.5], "obstacles": [o.to_config() for o in obstacles]},
+        "transcription": {"name": "multiple_shooting", "N": 30, "horizon": 10.0},
+    }
+    planner = sephyr.Planner(base)
+    moved = [Box([4.0, 5.0], [2.0, 1.0]), Circle([6.0, 3.0], 0.8)]
+    reused = planner.solve(start=[0.5, 9.0], goal=[9.0, 0.5], obstacles=moved)
+    config = {**base, "scenario": {"name": "explicit", "start": [0.5, 9.0], "goal": [9.0, 0.5], "obstacles": [o.to_config() for o in moved]}}
+    fresh = sephyr.solve(config)
+    same_solution(reused, fresh)
+    assert reused.success and reused.scene == fresh.scene
+    assert reused.config["scenario"] == sephyr.load_config(config).data["scenario"]  # the result says which scene it solved
+
+
+def test_planner_refuses_another_structure():
+    planner = sephyr.Planner(sephyr.load_config(HOLONOMIC))
+    with pytest.raises(ConfigError, match="does not match the built structure"):
+        planner.solve(obstacles=[Circle([5.0, 5.0], 1.0)])  # one circle instead of four rectangles
+    with pytest.raises(ConfigError, match="scenario.goal"):
+        planner.solve(goal=[1.0, 2.0, 3.0])
+
+
+def test_warm_start_from_the_previous_result():
+    """Re-planning: a warm start replaces the straight line; from the previous optimum it ends no worse.
+
+    (Better, in fact: the initial hyperplanes along the optimum no longer hold
+    the trajectory back as those of the straight line did.  A primal warm
+    start does not cut Ipopt's iterations: its barrier starts at mu_init again.)
+    """
+    planner = sephyr.Planner(sephyr.load_config(HOLONOMIC))
+    first = planner.solve()
+    again = planner.solve(warm_start=first)
+    assert again.success
+    assert again.objective <= first.objective * (1 + 1e-9)
+    x0 = planner.ocp.state_values(planner.ocp.nlp.bounds()["x0"])
+    np.testing.assert_array_equal(x0, np.asarray(first.trajectory).T)
+    guess = sephyr.InitialGuess(np.asarray(first.trajectory).T)  # states only: controls follow from them
+    assert planner.solve(warm_start=guess).success
+    with pytest.raises(ConfigError, match="warm_start"):
+        planner.solve(warm_start=sephyr.InitialGuess(np.zeros((2, 5))))
+
+
+@pytest.mark.slow
+def test_ur5_planner_new_goal_equals_fresh_build():
+    """The arm: the goal is an NLP parameter; another goal on a built planner == a fresh build for it."""
+    sampled = sephyr.Planner(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.obstacles=2"])).scene.to_dict()
+    explicit = lambda goal: {"name": "explicit", "start": sampled["start"], "goal": list(goal), "obstacles": sampled["obstacles"]}  # noqa: E731
+    base = sephyr.load_config(ROOT / "examples" / "ur5.toml").to_dict()
+    planner = sephyr.Planner({**base, "scenario": explicit(sampled["goal"])})
+    assert planner.solve().success
+    goal = np.asarray(sampled["goal"]) + np.array([0.0, 0.05, -0.05])
+    reused = planner.solve(goal=goal)
+    fresh = sephyr.solve({**base, "scenario": explicit(goal.tolist())})
+    same_solution(reused, fresh)
