@@ -8,10 +8,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sephyr.manager import PluginManager
+from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
 from sephyr.plugins.hyperplanes.lssvm import LSSVM, cholesky_solve, lssvm_dense_reference, lssvm_hyperplanes
 from sephyr.plugins.hyperplanes.qp import QP_BACKENDS, QPSVM, installed_qp_backends, verify_svm_solution
 from sephyr.shapes import Box, Circle, Polygon, Primitives
+from sephyr.shapes.closest import separating_direction
 from sephyr.shapes.distance import pairwise
+
+coal_reference = pytest.importorskip("coal_reference")
 
 
 def _pad(sets: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -189,3 +193,84 @@ def test_chunked_batches_equal_one_block(monkeypatch):
     w1, b1 = lssvm.lssvm_hyperplanes(rv, rm, ov, om, 100.0)
     np.testing.assert_allclose(w, w1, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(b, b1, rtol=1e-12, atol=1e-12)
+
+
+# -- closest points: the exact max-margin normal without a QP -------------------------------
+ACCURATE_QP = {"daqp", "osqp", "proxqp"}  # at sephyr's settings these reach the exact normal to ~2e-8 rad
+
+
+def _separable_pairs(rng, dim: int, va: int, vb: int, n: int = 80):
+    """Random vertex sets of ``va`` and ``vb`` points, the second shifted 1.5-4 units away (mostly separable)."""
+    a = rng.normal(size=(n, va, dim)) * 0.5
+    direction = rng.normal(size=(n, 1, dim))
+    direction /= np.linalg.norm(direction, axis=2, keepdims=True)
+    b = rng.normal(size=(n, vb, dim)) * 0.5 + direction * rng.uniform(1.5, 4.0, size=(n, 1, 1))
+    return a, np.ones((n, va), bool), b, np.ones((n, vb), bool)
+
+
+def _margin(w, a, b):
+    return np.einsum("pvd,pd->pv", a, w).min(axis=1) - np.einsum("pvd,pd->pv", b, w).max(axis=1)
+
+
+LAYOUTS = [(2, 1, 4), (2, 2, 4), (2, 4, 5), (3, 1, 8), (3, 2, 8), (3, 8, 8)]  # point, segment, box/polygon cores
+
+
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+@pytest.mark.parametrize("dim,va,vb", LAYOUTS, ids=lambda v: str(v))
+def test_closest_points_is_the_qp_svm_normal(solver, dim, va, vb):
+    """Same normal as every installed qpsolvers backend, and a margin no QP answer beats."""
+    a, am, b, bm = _separable_pairs(np.random.default_rng(dim * 100 + va * 10 + vb), dim, va, vb)
+    exact = ClosestPoints().solve(a, am, b, bm)
+    qp = QPSVM(solver=solver).solve(a, am, b, bm)
+    both = exact.ok & qp.ok
+    assert both.sum() >= 0.9 * len(a)
+    qw = qp.w / np.maximum(np.linalg.norm(qp.w, axis=1, keepdims=True), 1e-300)  # failed answers are zero
+    angle = np.arccos(np.clip(np.einsum("pd,pd->p", exact.w, qw), -1.0, 1.0))[both]
+    tolerance = 1e-6 if solver in ACCURATE_QP else np.radians(QP_BACKENDS.get(solver, QP_BACKENDS["piqp"]).angle_tolerance_deg)
+    assert angle.max() <= tolerance, f"{solver}: {angle.max():.2e} rad"
+    # optimality without trusting any solver: the margin of the closest-point normal is the hull distance,
+    # the largest any unit normal can have, so a QP answer is never wider
+    _, _, dist, _ = separating_direction(a, am, b, bm)
+    np.testing.assert_allclose(_margin(exact.w, a, b)[exact.ok], dist[exact.ok], atol=1e-12)
+    assert (_margin(exact.w, a, b)[both] >= _margin(qw, a, b)[both] - 1e-12).all()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from(LAYOUTS), st.floats(0.0, 3.0))
+def test_closest_points_distance_is_coal_distance(seed, layout, shift):
+    """The kernel's hull distance against Coal's GJK on the same hulls (zero radii); overlaps are not ok."""
+    dim, va, vb = layout
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(1, va, dim))
+    b = rng.normal(size=(1, vb, dim)) + shift * np.eye(dim)[0]
+    cores = {1: "point", 2: "segment"}
+    a_core, b_core = cores.get(va, "polytope" if dim == 3 else "polygon"), cores.get(vb, "polytope" if dim == 3 else "polygon")
+    ref = coal_reference.signed_distance(a[0], 0.0, a_core, b[0], 0.0, b_core)
+    _, _, dist, ok = separating_direction(a, np.ones((1, va), bool), b, np.ones((1, vb), bool))
+    if ref > 1e-6:
+        assert ok[0]
+        assert dist[0] == pytest.approx(ref, abs=1e-6)
+    elif ref < -1e-6:
+        assert not ok[0]
+
+
+def test_closest_points_flags_touching_and_overlapping_pairs():
+    box = Box([0.0, 0.0], [2.0, 2.0]).vertices
+    robots = np.array([[[1.0, 0.3]], [[0.2, 0.1]], [[1.5, 0.0]]])  # on the edge, inside, clear
+    batch = ClosestPoints().solve(robots, np.ones((3, 1), bool), np.broadcast_to(box, (3, 4, 2)), np.ones((3, 4), bool))
+    assert batch.ok.tolist() == [False, False, True]
+    assert len(batch.reasons) == 2 and "touch or overlap" in batch.reasons[0]
+    np.testing.assert_allclose(batch.w[2], [1.0, 0.0])
+    # a segment through a box whose end points are both outside: overlapping although no vertex is inside
+    seg = np.array([[[-2.0, 0.2], [2.0, -0.1]]])
+    assert not ClosestPoints().solve(seg, np.ones((1, 2), bool), box[None], np.ones((1, 4), bool)).ok[0]
+
+
+def test_closest_points_ignores_padding_vertices():
+    triangle = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    padded = np.vstack([triangle, triangle[-1:], triangle[-1:]])  # rows past the real ones repeat the last
+    robot = np.array([[[2.0, 2.0]]])
+    one = ClosestPoints().solve(robot, np.ones((1, 1), bool), triangle[None], np.ones((1, 3), bool))
+    two = ClosestPoints().solve(robot, np.ones((1, 1), bool), padded[None], np.array([[True, True, True, False, False]]))
+    np.testing.assert_array_equal(one.w, two.w)
+    np.testing.assert_allclose(one.w[0], np.array([1.0, 1.0]) / np.sqrt(2))

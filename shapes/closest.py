@@ -1,0 +1,166 @@
+"""Closest points between the convex hulls of two vertex sets, vectorised over pairs.
+
+For two disjoint convex polytopes a closest pair of points is always realised
+by a vertex of one and a face of the other, or by two edges (in 2D: a vertex
+and an edge).  The hulls' faces and edges are not needed: every segment
+between two vertices of a set and every triangle of three lies inside its
+hull, so the minimum over *all* vertex pairs (and, in 3D, triples) is the hull
+distance, the true features being among them.  Padding vertices repeat a real
+one and only add degenerate features, so padded sets need no mask here.
+
+This is exact, needs no topology and no iteration (unlike GJK), and costs
+O(v²) features per set in 2D and O(v³) in 3D: a few for the paper's points,
+segments and boxes, but many for polytopes with dozens of vertices.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from itertools import combinations
+
+import numpy as np
+
+_EPS = 1e-300  # guards divisions by squared lengths of degenerate features
+
+
+@lru_cache(maxsize=64)
+def segment_indices(v: int) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end vertex index of every segment between two of ``v`` vertices (a point: one degenerate segment)."""
+    pairs = list(combinations(range(v), 2)) or [(0, 0)]
+    i, j = np.array(pairs).T
+    return i, j
+
+
+@lru_cache(maxsize=64)
+def triangle_indices(v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertex indices of every triangle of three of ``v`` vertices (none for fewer than three)."""
+    triples = list(combinations(range(v), 3))
+    if not triples:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0, int)
+    i, j, k = np.array(triples).T
+    return i, j, k
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return (a * b).sum(axis=-1)
+
+
+def _unit_interval(t: np.ndarray) -> np.ndarray:
+    return np.minimum(np.maximum(t, 0.0), 1.0)  # np.clip costs several times more on small arrays
+
+
+def _pick(sq: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pair (axis 0), the candidate of smallest squared distance; candidates on the middle axes."""
+    P, d = pa.shape[0], pa.shape[-1]
+    sq = sq.reshape(P, -1)
+    i = sq.argmin(axis=1)
+    rows = np.arange(P)
+    return pa.reshape(P, -1, d)[rows, i], pb.reshape(P, -1, d)[rows, i], sq[rows, i]
+
+
+def _vertices_segments(x: np.ndarray, s0: np.ndarray, s1: np.ndarray):
+    """Best (point of x, closest point on a segment) over vertices x (P, m, d) and segments (P, S, d)."""
+    e = s1 - s0
+    rel = x[:, :, None, :] - s0[:, None, :, :]  # (P, m, S, d)
+    t = _unit_interval((rel * e[:, None]).sum(axis=-1) / np.maximum((e * e).sum(axis=-1), _EPS)[:, None])
+    diff = rel - t[..., None] * e[:, None]  # vertex minus its foot on the segment
+    sq = (diff * diff).sum(axis=-1).reshape(len(x), -1)
+    i = sq.argmin(axis=1)
+    rows = np.arange(len(x))
+    vertex = x[rows, i // s0.shape[1]]
+    return vertex, vertex - diff.reshape(len(x), -1, x.shape[-1])[rows, i], sq[rows, i]
+
+
+def _segments_segments(p0, p1, q0, q1):
+    """Best pair over segments p (P, Sa, d) x segments q (P, Sb, d) (Ericson, RTCD 5.1.9; degenerate ones included)."""
+    p0, p1, q0, q1 = p0[:, :, None], p1[:, :, None], q0[:, None], q1[:, None]
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = _dot(d1, d1), _dot(d2, d2), _dot(d2, r)
+    c, b = _dot(d1, r), _dot(d1, d2)
+    a_safe, e_safe = np.maximum(a, _EPS), np.maximum(e, _EPS)
+    denom = a * e - b * b
+    s = np.where(denom > 1e-14 * a * e, _unit_interval((b * f - c * e) / np.maximum(denom, _EPS)), 0.0)
+    t = (b * s + f) / e_safe
+    # t outside [0, 1]: clamp it and take the s closest to the clamped point
+    s = np.where(t < 0.0, _unit_interval(-c / a_safe), np.where(t > 1.0, _unit_interval((b - c) / a_safe), s))
+    t = _unit_interval(t)
+    s = np.where(a > _EPS, s, 0.0)  # a point: s = 0, t its projection
+    t = np.where(a > _EPS, t, _unit_interval(f / e_safe))
+    t = np.where(e > _EPS, t, 0.0)
+    s = np.where((e > _EPS) | (a <= _EPS), s, _unit_interval(-c / a_safe))
+    pa, pb = p0 + s[..., None] * d1, q0 + t[..., None] * d2
+    diff = pa - pb
+    return _pick((diff * diff).sum(axis=-1), pa, pb)
+
+
+def _vertices_faces(x: np.ndarray, y: np.ndarray):
+    """Best (vertex of x, its projection inside a triangle of y's vertices), by barycentric coordinates.
+
+    Projections that fall outside a triangle are left to the segment
+    features, so flat (degenerate) triangles are never candidates.
+    """
+    t0, t1, t2 = triangle_indices(y.shape[1])
+    a = y[:, t0]  # (P, T, 3)
+    v0, v1 = y[:, t1] - a, y[:, t2] - a
+    d00, d01, d11 = _dot(v0, v0), _dot(v0, v1), _dot(v1, v1)
+    denom = d00 * d11 - d01 * d01
+    flat = denom <= 1e-12 * d00 * d11
+    v2 = x[:, :, None, :] - a[:, None]  # (P, m, T, 3)
+    d20, d21 = _dot(v2, v0[:, None]), _dot(v2, v1[:, None])
+    inv = 1.0 / np.where(flat, 1.0, denom)[:, None]
+    bv = (d11[:, None] * d20 - d01[:, None] * d21) * inv
+    bw = (d00[:, None] * d21 - d01[:, None] * d20) * inv
+    proj = a[:, None] + bv[..., None] * v0[:, None] + bw[..., None] * v1[:, None]
+    diff = x[:, :, None, :] - proj
+    sq = np.where((bv >= 0) & (bw >= 0) & (bv + bw <= 1) & ~flat[:, None], (diff * diff).sum(axis=-1), np.inf)
+    return _pick(sq, np.broadcast_to(x[:, :, None, :], proj.shape), proj)
+
+
+def closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Closest points ``pa`` in hull(a), ``pb`` in hull(b) and their distance, for disjoint hulls.
+
+    ``a`` (P, va, d), ``b`` (P, vb, d) with d = 2 or 3.  For overlapping hulls
+    the result is some pair of boundary points, not a penetration: callers
+    check separation (see :func:`separating_direction`).
+    """
+    va, d = a.shape[1], a.shape[2]
+    vb = b.shape[1]
+    sa0, sa1 = segment_indices(va)
+    sb0, sb1 = segment_indices(vb)
+    found = [_vertices_segments(a, b[:, sb0], b[:, sb1])]
+    if va > 1:
+        pb, pa, sq = _vertices_segments(b, a[:, sa0], a[:, sa1])
+        found.append((pa, pb, sq))
+    if d == 3:
+        if va > 1 and vb > 1:
+            found.append(_segments_segments(a[:, sa0], a[:, sa1], b[:, sb0], b[:, sb1]))
+        if vb > 2:
+            found.append(_vertices_faces(a, b))
+        if va > 2:
+            pb, pa, sq = _vertices_faces(b, a)
+            found.append((pa, pb, sq))
+    if len(found) == 1:
+        pa, pb, sq = found[0]
+    else:
+        pa, pb, sq = _pick(np.stack([f[2] for f in found], axis=1), np.stack([f[0] for f in found], axis=1), np.stack([f[1] for f in found], axis=1))
+    return pa, pb, np.sqrt(sq)
+
+
+def separating_direction(a: np.ndarray, am: np.ndarray, b: np.ndarray, bm: np.ndarray, tolerance: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Unit normal ``w`` from hull(b) to hull(a), the bisecting offset ``c``, the distance, and ``ok``.
+
+    ``w·y + c`` is positive on ``a``'s side.  ``ok`` is True where the hulls
+    are disjoint, verified on the vertices (``mask`` True): every vertex of
+    ``a`` is on or beyond the plane through its closest point, every vertex
+    of ``b`` on or behind the plane through its own, both to ``tolerance``
+    times the coordinates' scale.  Touching or overlapping hulls are not ok.
+    """
+    pa, pb, dist = closest_points(a, b)
+    scale = np.maximum(np.maximum(np.abs(a).max(axis=(1, 2)), np.abs(b).max(axis=(1, 2))), 1.0) * tolerance
+    gap = dist > scale
+    w = (pa - pb) / np.where(gap, dist, 1.0)[:, None]
+    ok = gap & (np.where(bm, ((b - pb[:, None]) * w[:, None]).sum(axis=-1), -np.inf).max(axis=1) <= scale)
+    if a.shape[1] > 1:  # a single vertex is its own closest point: nothing to check on its side
+        ok &= np.where(am, ((a - pa[:, None]) * w[:, None]).sum(axis=-1), np.inf).min(axis=1) >= -scale
+    c = -0.5 * ((pa + pb) * w).sum(axis=-1)
+    return w, c, dist, ok
