@@ -7,6 +7,11 @@
   Hessian fill in (measured: 9.2 ms vs 0.96 ms per Ipopt iteration).
 * :class:`IterationCallback` — ``nlpsol``'s ``iteration_callback``: runs the
   NLP's iteration hooks with the current primal iterate.
+
+Both use ``eval_buffer`` (raw memory in and out) instead of ``eval``: with
+``eval``, SWIG wraps every input in a ``DM`` first, and for the iteration
+callback's seven inputs that alone cost 85 µs per iteration against 16 µs
+(measured, holonomic example, N = 30).
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ class LiveValues(ca.Callback):
         self._sizes = sizes
         self._n_out = int(sum(sizes))
         self._last: tuple = ()
-        self._dm = None
+        self._joined: np.ndarray | None = None
         self.construct("sephyr_live_values", {"enable_fd": False})
 
     def get_n_in(self):
@@ -40,15 +45,17 @@ class LiveValues(ca.Callback):
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(self._n_out, 1)
 
-    def eval(self, arg):
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
         parts = tuple(p() for p in self._providers)
-        # numpy -> DM costs ~60 µs for a few hundred values: reuse it while the
-        # providers hand back the very same arrays (they do until they change)
-        if self._dm is None or len(parts) != len(self._last) or any(a is not b for a, b in zip(parts, self._last)):
-            flat = [np.asarray(p, dtype=float).reshape(-1) for p in parts]
-            self._dm = ca.DM(np.concatenate(flat) if flat else np.zeros(0))
+        # the providers hand back the very same arrays until the values change: join them only then
+        if self._joined is None or len(parts) != len(self._last) or any(a is not b for a, b in zip(parts, self._last)):
+            self._joined = np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in parts]) if parts else np.zeros(0)
             self._last = parts
-        return [self._dm]
+        np.frombuffer(res[0], dtype=float)[:] = self._joined
+        return 0
 
     def has_jac_sparsity(self, oind, iind):
         return True
@@ -89,15 +96,20 @@ class IterationCallback(ca.Callback):
         n = self._dims[ca.nlpsol_out(i)]
         return ca.Sparsity.dense(n, 1) if n != 1 or ca.nlpsol_out(i) != "f" else ca.Sparsity.scalar()
 
-    def eval(self, arg):
-        x = np.asarray(arg[0], dtype=float).reshape(-1)
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        x = np.frombuffer(arg[0], dtype=float).copy()  # CasADi's memory: valid during this call only
+        status = 0
         try:
             for hook in self._hooks:
                 hook(x)
         except Exception as exc:  # surfaced after the solve; stop the solver cleanly
             self.error = exc
-            return [1]
-        return [0]
+            status = 1
+        np.frombuffer(res[0], dtype=float)[0] = status
+        return 0
 
 
 def casadi_problem(nlp: NLP) -> tuple[dict, list]:

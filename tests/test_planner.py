@@ -105,3 +105,18 @@ def test_ur5_planner_new_goal_equals_fresh_build():
     reused = planner.solve(goal=goal)
     fresh = sephyr.solve({**base, "scenario": explicit(goal.tolist())})
     same_solution(reused, fresh)
+
+
+@pytest.mark.parametrize("example", ["holonomic.toml", "ur5.toml"])
+def test_buffered_vertices_equal_the_vertex_map(example):
+    """The update's hot path (one compiled function of z, through a FunctionBuffer) == the plain map, and it copies."""
+    planner = sephyr.Planner(sephyr.load_config(ROOT / "examples" / example))
+    ocp = planner.ocp
+    ocp.load(planner.scene)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        z = ocp.nlp.bounds()["x0"] + rng.normal(scale=0.1, size=ocp.nlp.n_variables)
+        first = ocp.vertices_at(z)
+        np.testing.assert_array_equal(first, ocp.sample_vertices(ocp.state_values(z)))
+        ocp.vertices_at(z + 1.0)
+        np.testing.assert_array_equal(first, ocp.sample_vertices(ocp.state_values(z)))  # not overwritten by the next call

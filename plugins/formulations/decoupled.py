@@ -53,7 +53,7 @@ class Decoupled(Formulation):
                         rows.append(ca.dot(pv.T, W[pair * d : (pair + 1) * d]) + B[pair] - float(layout.inflation[j]))
         nlp.constraint("collision", ca.vertcat(*rows), 0.0, np.inf)
         if self.update:
-            nlp.on_iteration(lambda z: engine.update(ocp.sample_vertices(ocp.state_values(z))))
+            nlp.on_iteration(lambda z: engine.update(ocp.vertices_at(z)))
 
     def _initialise(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         """Hyperplanes along the initial guess of this solve."""

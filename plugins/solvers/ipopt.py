@@ -52,12 +52,19 @@ class Ipopt(NLPSolver):
 
 
 class IpoptSolver(BuiltSolver):
-    """One ``nlpsol`` for one NLP structure, solved as often as asked."""
+    """One ``nlpsol`` for one NLP structure, solved as often as asked.
+
+    It is called through a CasADi ``FunctionBuffer`` bound to preallocated
+    numpy arrays: a plain call converts its six numpy arguments to ``DM``
+    first, which cost 0.2-0.4 ms per solve (measured, holonomic example),
+    as much as a third of a short 2D solve.
+    """
 
     def __init__(self, nlp: NLP, ipopt_options: dict):
         self.nlp = nlp
         problem, self._keep_alive = casadi_problem(nlp)  # Python callbacks the solver calls: they live as long as it does
-        opts: dict = {"ipopt": ipopt_options, "print_time": False, "error_on_fail": False}
+        # calc_lam_p: with parameters, CasADi would evaluate the Lagrangian's p-gradient after every solve; nothing reads it
+        opts: dict = {"ipopt": ipopt_options, "print_time": False, "error_on_fail": False, "calc_lam_p": False}
         self.iteration = None
         if nlp.iteration_hooks:
             self.iteration = IterationCallback(nlp.n_variables, nlp.n_constraints, nlp.n_parameters, nlp.iteration_hooks)
@@ -66,20 +73,32 @@ class IpoptSolver(BuiltSolver):
             self.solver = ca.nlpsol("sephyr_ipopt", "ipopt", problem, opts)
         except RuntimeError as exc:
             raise ConfigError("solver.options", f"Ipopt rejected the set-up: {_first_line(exc)}", accepted="valid Ipopt options") from None
+        s = self.solver
+        self._in = {s.name_in(i): np.zeros(s.size1_in(i) * s.size2_in(i)) for i in range(s.n_in())}
+        self._out = {s.name_out(i): np.zeros(s.size1_out(i) * s.size2_out(i)) for i in range(s.n_out())}
+        self._buffer, self._call = s.buffer()
+        for i in range(s.n_in()):
+            self._buffer.set_arg(i, memoryview(self._in[s.name_in(i)]))
+        for i in range(s.n_out()):
+            self._buffer.set_res(i, memoryview(self._out[s.name_out(i)]))
 
     def solve(self) -> SolverOutput:
         nlp, iteration = self.nlp, self.iteration
         bounds = nlp.bounds()
+        for name in ("x0", "lbx", "ubx", "lbg", "ubg"):
+            self._in[name][:] = bounds[name]
+        self._in["p"][:] = nlp.parameter_values()
         if iteration is not None:
             iteration.error = None
         t0 = time.perf_counter()
         try:
-            res = self.solver(x0=bounds["x0"], p=nlp.parameter_values(), lbx=bounds["lbx"], ubx=bounds["ubx"], lbg=bounds["lbg"], ubg=bounds["ubg"])
+            self._call()
         except RuntimeError as exc:  # evaluation errors: a result, not a crash
             elapsed = time.perf_counter() - t0
             return SolverOutput(bounds["x0"], math.nan, np.full(nlp.n_constraints, np.nan), False, "exception", 0, elapsed, _first_line(exc))
         elapsed = time.perf_counter() - t0
-        stats = self.solver.stats()
+        res = {k: v.copy() for k, v in self._out.items()}  # the buffer's arrays are overwritten by the next solve
+        stats = self._buffer.stats()
         status = str(stats.get("return_status", "unknown"))
         reason = ""
         if iteration is not None and iteration.error is not None:
@@ -88,9 +107,9 @@ class IpoptSolver(BuiltSolver):
         elif not stats.get("success", False):
             reason = _REASONS.get(status, status.replace("_", " ").lower())
         return SolverOutput(
-            x=np.asarray(res["x"], dtype=float).reshape(-1),
-            objective=float(res["f"]),
-            g=np.asarray(res["g"], dtype=float).reshape(-1),
+            x=res["x"],
+            objective=float(res["f"][0]),
+            g=res["g"],
             success=bool(stats.get("success", False)) and (iteration is None or iteration.error is None),
             status=status,
             iterations=int(stats.get("iter_count", 0)),
