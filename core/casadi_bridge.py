@@ -16,6 +16,8 @@ callback's seven inputs that alone cost 85 µs per iteration against 16 µs
 
 from __future__ import annotations
 
+import time
+
 import casadi as ca
 import numpy as np
 
@@ -26,11 +28,10 @@ class LiveValues(ca.Callback):
     def __init__(self, n_in: int, providers, sizes: list[int]):
         ca.Callback.__init__(self)
         self._n_in = n_in
-        self._providers = providers
-        self._sizes = sizes
+        self._value = _joined(providers)
         self._n_out = int(sum(sizes))
-        self._last: tuple = ()
-        self._joined: np.ndarray | None = None
+        self.evaluations = 0  # Python crossings from function evaluations, and their time: per-iteration diagnostics
+        self.seconds = 0.0
         self.construct("sephyr_live_values", {"enable_fd": False})
 
     def get_n_in(self):
@@ -49,12 +50,10 @@ class LiveValues(ca.Callback):
         return True
 
     def eval_buffer(self, arg, res):
-        parts = tuple(p() for p in self._providers)
-        # the providers hand back the very same arrays until the values change: join them only then
-        if self._joined is None or len(parts) != len(self._last) or any(a is not b for a, b in zip(parts, self._last)):
-            self._joined = np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in parts]) if parts else np.zeros(0)
-            self._last = parts
-        np.frombuffer(res[0], dtype=float)[:] = self._joined
+        t0 = time.perf_counter()
+        np.frombuffer(res[0], dtype=float)[:] = self._value()
+        self.evaluations += 1
+        self.seconds += time.perf_counter() - t0
         return 0
 
     def has_jac_sparsity(self, oind, iind):
@@ -70,6 +69,29 @@ class LiveValues(ca.Callback):
         x = ca.MX.sym("x", self._n_in)
         out = ca.MX.sym("out", self._n_out)
         return ca.Function(name, [x, out], [ca.MX(self._n_out, self._n_in)], inames, onames, opts)
+
+
+def _joined(providers):
+    """One flat value for all live parameters: their values joined, again only when one changes.
+
+    Providers hand back the very same array until its values change (the
+    contract of :meth:`sephyr.nlp.NLP.live_parameter`).
+    """
+    if len(providers) == 1:  # the common case (one hyperplane vector): no joining at all
+        (provider,) = providers
+        return lambda: np.asarray(provider(), dtype=float).reshape(-1)
+    last: list = [None] * len(providers)
+    joined = np.zeros(0)
+
+    def value() -> np.ndarray:
+        nonlocal joined
+        parts = [p() for p in providers]
+        if any(a is not b for a, b in zip(parts, last)):
+            joined = np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in parts])
+            last[:] = parts
+        return joined
+
+    return value
 
 
 class IterationCallback(ca.Callback):

@@ -102,7 +102,7 @@ class HyperplaneEngine:
         """Hyperplanes for every pair along the initial guess (no filter: nothing to keep)."""
         t0 = time.perf_counter()
         backend = backend or self.in_collision
-        every = np.ones(self.shape, dtype=bool)
+        every = np.nonzero(np.ones(self.shape, dtype=bool))
         w, ok = self._classify(backend, every, robot_vertices, initial=True)
         w = np.where(ok[:, None], w, self._fallback_direction(every, robot_vertices))
         self._store(every, w)
@@ -111,7 +111,13 @@ class HyperplaneEngine:
 
     # -- Algorithms 2 and 3 -----------------------------------------------------------
     def update(self, robot_vertices: np.ndarray) -> bool:
-        """One inter-iteration update; returns whether the trajectory was in collision."""
+        """One inter-iteration update; returns whether the trajectory was in collision.
+
+        Runs between every two solver iterations, on a few hundred pairs at
+        most: it works on index arrays of the pairs that matter and avoids
+        ``einsum``/``linalg.norm``, whose fixed cost per call dominates at
+        these sizes.
+        """
         if self._last_vertices is not None and np.array_equal(robot_vertices, self._last_vertices):
             return False  # same iterate (e.g. the callback at iteration 0): nothing can change
         t0 = time.perf_counter()
@@ -119,31 +125,27 @@ class HyperplaneEngine:
         in_collision = bool((dist < -self.filters.collision_tolerance).any())
         backend = self.in_collision if in_collision else self.collision_free
         threshold = self.filters.broad_phase_ls if in_collision else self.filters.broad_phase_qp
-        near = dist <= threshold
-        if near.any():
+        near = np.nonzero(dist <= threshold)
+        if len(near[0]):
             w_new, ok = self._classify(backend, near, robot_vertices)
-            w_old = self.w[near]
-            turned = np.degrees(np.arccos(np.clip(np.einsum("pd,pd->p", w_new, w_old), -1.0, 1.0)))
+            turned = np.degrees(np.arccos(np.clip((w_new * self.w[near]).sum(axis=1), -1.0, 1.0)))
             accept = ok & (turned > self.filters.trust_region_deg)
-            self.stats.n_kept_trust_region += int((ok & ~accept).sum())
-            idx = tuple(a[accept] for a in np.nonzero(near))
-            mask = np.zeros(self.shape, dtype=bool)
-            mask[idx] = True
-            self._store(mask, w_new[accept])
+            self.stats.n_kept_trust_region += int(ok.sum() - accept.sum())
+            self._store(tuple(a[accept] for a in near), w_new[accept])
         self._last_vertices = robot_vertices.copy()
         self.stats.n_updates += 1
         self.stats.n_updates_in_collision += int(in_collision)
         self.stats.t_update_s += time.perf_counter() - t0
         return in_collision
 
-    # -- pieces -------------------------------------------------------------------------
-    def _pair_data(self, mask: np.ndarray, robot_vertices: np.ndarray):
-        k, j, l = np.nonzero(mask)
-        return robot_vertices[k, j], self.robot.mask[j], self.obstacles.vertices[l], self.obstacles.mask[l], (k, j, l)
+    # -- pieces: ``pairs`` are index arrays (k, j, l) ------------------------------------
+    def _pair_data(self, pairs: tuple, robot_vertices: np.ndarray):
+        k, j, l = pairs
+        return robot_vertices[k, j], self.robot.mask[j], self.obstacles.vertices[l], self.obstacles.mask[l]
 
-    def _classify(self, backend: HyperplaneBackend, mask: np.ndarray, robot_vertices: np.ndarray, *, initial: bool = False):
-        """Unit normals for the masked pairs; ok=False where none could be found."""
-        rv, rm, ov, om, _ = self._pair_data(mask, robot_vertices)
+    def _classify(self, backend: HyperplaneBackend, pairs: tuple, robot_vertices: np.ndarray, *, initial: bool = False):
+        """Unit normals for the pairs; ok=False where none could be found."""
+        rv, rm, ov, om = self._pair_data(pairs, robot_vertices)
         n = len(rv)
         t0 = time.perf_counter()
         batch = backend.solve(rv, rm, ov, om)
@@ -160,7 +162,7 @@ class HyperplaneEngine:
             self._count(True, int(bad.sum()), time.perf_counter() - t1, initial)
             batch.w[bad] = fallback.w
             ok[bad] = fallback.ok
-        norm = np.linalg.norm(batch.w, axis=1)
+        norm = np.sqrt((batch.w * batch.w).sum(axis=1))
         ok &= np.isfinite(norm) & (norm > 1e-12)
         w = batch.w / np.where(ok, norm, 1.0)[:, None]
         return w, ok
@@ -174,18 +176,18 @@ class HyperplaneEngine:
         setattr(s, f"n_{kind}", getattr(s, f"n_{kind}") + n)
         setattr(s, f"t_{kind}_s", getattr(s, f"t_{kind}_s") + seconds)
 
-    def _store(self, mask: np.ndarray, w: np.ndarray) -> None:
-        l_idx = np.nonzero(mask)[2]
-        support = np.einsum("pd,pvd->pv", w, self.obstacles.vertices[l_idx]).max(axis=1)
-        self.w[mask] = w
-        self.offset[mask] = -(support + self.obstacles.inflation[l_idx])
+    def _store(self, pairs: tuple, w: np.ndarray) -> None:
+        l_idx = pairs[2]
+        support = (w[:, None, :] * self.obstacles.vertices[l_idx]).sum(axis=-1).max(axis=1)
+        self.w[pairs] = w
+        self.offset[pairs] = -(support + self.obstacles.inflation[l_idx])
         self._values = None
 
-    def _fallback_direction(self, mask: np.ndarray, robot_vertices: np.ndarray) -> np.ndarray:
+    def _fallback_direction(self, pairs: tuple, robot_vertices: np.ndarray) -> np.ndarray:
         """Obstacle-to-robot centroid direction: used only where a classifier gave no normal."""
-        rv, rm, _, _, (_, _, l) = self._pair_data(mask, robot_vertices)
+        rv, rm, _, _ = self._pair_data(pairs, robot_vertices)
         rc = np.einsum("pv,pvd->pd", rm.astype(float), rv) / rm.sum(axis=1)[:, None]
-        direction = rc - self._obstacle_centroid[l]
+        direction = rc - self._obstacle_centroid[pairs[2]]
         norm = np.linalg.norm(direction, axis=1)
         unit = np.zeros_like(direction)
         unit[:, 0] = 1.0

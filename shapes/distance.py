@@ -56,16 +56,41 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def pairwise(robot: Primitives, obstacles: Primitives) -> np.ndarray:
-    """Signed distances ``(..., Nr, No)`` between posed robot primitives ``(..., Nr, v, d)`` and obstacles."""
+class PolygonEdges:
+    """What :func:`point_distance_2d` needs of the obstacles alone, computed once per obstacle set.
+
+    Obstacles stay put during a solve while the robot moves: hoisting this
+    out of the per-iteration call halves its cost (the arithmetic, and so
+    every result, is unchanged).
+    """
+
+    __slots__ = ("polygon", "ex", "ey", "ee_safe", "valid", "length_safe", "bx", "by")
+
+    def __init__(self, obstacles: Primitives):
+        b = obstacles.vertices
+        eb = np.roll(b, -1, axis=-2) - b
+        self.polygon = np.array([c in ("polygon", "box") for c in obstacles.cores])
+        self.ex, self.ey = eb[..., 0], eb[..., 1]
+        ee = self.ex * self.ex + self.ey * self.ey
+        self.ee_safe = np.maximum(ee, _TINY)
+        length = np.sqrt(ee)
+        self.valid = length > 1e-12
+        self.length_safe = np.where(self.valid, length, 1.0)
+        self.bx, self.by = b[..., 0], b[..., 1]
+
+
+def pairwise(robot: Primitives, obstacles: Primitives, edges: PolygonEdges | None = None) -> np.ndarray:
+    """Signed distances ``(..., Nr, No)`` between posed robot primitives ``(..., Nr, v, d)`` and obstacles.
+
+    ``edges``: the obstacles' :class:`PolygonEdges`, when the caller keeps them (used for circle robots in 2D).
+    """
     if obstacles.n == 0 or robot.n == 0:
         return np.zeros(robot.vertices.shape[:-2] + (obstacles.n,))
     a = robot.vertices[..., :, None, :, :]  # (..., Nr, 1, va, d)
     b = obstacles.vertices  # (No, vb, d) broadcasts as (..., 1, No, vb, d)
     d = robot.dim
     if d == 2 and a.shape[-2] == 1:  # every robot primitive is a circle: the common, fast case
-        polygon = np.array([c in ("polygon", "box") for c in obstacles.cores])
-        core = point_distance_2d(a[..., 0, :], b, polygon)
+        core = point_distance_2d(a[..., 0, :], edges or PolygonEdges(obstacles))
     elif d == 2:
         core = core_distance_2d(a, b)
     else:
@@ -73,26 +98,21 @@ def pairwise(robot: Primitives, obstacles: Primitives) -> np.ndarray:
     return core - robot.inflation[:, None] - obstacles.inflation[None, :]
 
 
-def point_distance_2d(p: np.ndarray, b: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Signed distance from points ``(..., 2)`` to convex hulls ``(..., v, 2)`` (CCW, padded).
+def point_distance_2d(p: np.ndarray, edges: PolygonEdges) -> np.ndarray:
+    """Signed distance from points ``(..., 2)`` to the convex hulls (CCW, padded) behind ``edges``.
 
     Outside: the nearest edge distance.  Inside a polygon (``polygon`` True):
     minus the distance to the nearest edge line, the exact penetration depth.
     """
-    eb = np.roll(b, -1, axis=-2) - b
-    rel = p[..., None, :] - b
-    ex, ey = eb[..., 0], eb[..., 1]
-    rx, ry = rel[..., 0], rel[..., 1]
-    ee = ex * ex + ey * ey
-    t = np.clip((rx * ex + ry * ey) / np.maximum(ee, _TINY), 0.0, 1.0)
-    dx, dy = rx - t * ex, ry - t * ey
+    e = edges
+    rx, ry = p[..., 0, None] - e.bx, p[..., 1, None] - e.by
+    t = np.minimum(np.maximum((rx * e.ex + ry * e.ey) / e.ee_safe, 0.0), 1.0)
+    dx, dy = rx - t * e.ex, ry - t * e.ey
     dist = np.sqrt(_amin(dx * dx + dy * dy))
-    length = np.sqrt(ee)
-    valid = length > 1e-12
     # outward normal of a CCW edge is (ey, -ex)
-    side = np.where(valid, (rx * ey - ry * ex) / np.where(valid, length, 1.0), -np.inf)
+    side = np.where(e.valid, (rx * e.ey - ry * e.ex) / e.length_safe, -np.inf)
     inside_depth = _amax(side)
-    inside = polygon & (inside_depth <= 0)
+    inside = e.polygon & (inside_depth <= 0)
     return np.where(inside, inside_depth, dist)
 
 

@@ -113,10 +113,20 @@ def test_buffered_vertices_equal_the_vertex_map(example):
     planner = sephyr.Planner(sephyr.load_config(ROOT / "examples" / example))
     ocp = planner.ocp
     ocp.load(planner.scene)
+    vertices_at = ocp.vertex_evaluator()
     rng = np.random.default_rng(0)
     for _ in range(3):
         z = ocp.nlp.bounds()["x0"] + rng.normal(scale=0.1, size=ocp.nlp.n_variables)
-        first = ocp.vertices_at(z)
+        first = vertices_at(z)
         np.testing.assert_array_equal(first, ocp.sample_vertices(ocp.state_values(z)))
-        ocp.vertices_at(z + 1.0)
+        vertices_at(z + 1.0)
         np.testing.assert_array_equal(first, ocp.sample_vertices(ocp.state_values(z)))  # not overwritten by the next call
+
+
+def test_solver_timings_are_per_solve():
+    """A built solver's CasADi timers add up over solves; each result reports its own solve's share."""
+    planner = sephyr.Planner(sephyr.load_config(HOLONOMIC))
+    for _ in range(3):
+        result = planner.solve()
+        assert 0 < result.solver_stats["t_wall_callback"] < result.wall_time_s
+        assert 0 < result.solver_stats["t_wall_nlp_g"] < result.wall_time_s

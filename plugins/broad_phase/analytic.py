@@ -7,7 +7,7 @@ import numpy as np
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.shapes import Primitives
-from sephyr.shapes.distance import pairwise
+from sephyr.shapes.distance import PolygonEdges, pairwise
 
 
 class AnalyticBroadPhase(BroadPhaseBackend):
@@ -16,8 +16,15 @@ class AnalyticBroadPhase(BroadPhaseBackend):
     tolerance = 1e-9  # agreement with the exact distance (metres), for tests and comparisons
     options = {}
 
+    def __init__(self):
+        super().__init__()
+        self._obstacles: Primitives | None = None
+        self._edges: PolygonEdges | None = None
+
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
-        return pairwise(robot, obstacles)
+        if robot.dim == 2 and obstacles.n and obstacles is not self._obstacles:  # a new obstacle set (identity, never id())
+            self._obstacles, self._edges = obstacles, PolygonEdges(obstacles)
+        return pairwise(robot, obstacles, self._edges if obstacles is self._obstacles else None)
 
 
 @hookimpl

@@ -53,7 +53,8 @@ class Decoupled(Formulation):
                         rows.append(ca.dot(pv.T, W[pair * d : (pair + 1) * d]) + B[pair] - float(layout.inflation[j]))
         nlp.constraint("collision", ca.vertcat(*rows), 0.0, np.inf)
         if self.update:
-            nlp.on_iteration(lambda z: engine.update(ocp.vertices_at(z)))
+            vertices_at = ocp.vertex_evaluator()
+            nlp.on_iteration(lambda z: engine.update(vertices_at(z)))
 
     def _initialise(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         """Hyperplanes along the initial guess of this solve."""

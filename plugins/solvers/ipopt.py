@@ -9,7 +9,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from sephyr.casadi_bridge import IterationCallback, casadi_problem
+from sephyr.casadi_bridge import IterationCallback, LiveValues, casadi_problem
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BuiltSolver, NLPSolver
@@ -63,6 +63,7 @@ class IpoptSolver(BuiltSolver):
     def __init__(self, nlp: NLP, ipopt_options: dict):
         self.nlp = nlp
         problem, self._keep_alive = casadi_problem(nlp)  # Python callbacks the solver calls: they live as long as it does
+        self.live = next((obj for obj in self._keep_alive if isinstance(obj, LiveValues)), None)
         # calc_lam_p: with parameters, CasADi would evaluate the Lagrangian's p-gradient after every solve; nothing reads it
         opts: dict = {"ipopt": ipopt_options, "print_time": False, "error_on_fail": False, "calc_lam_p": False}
         self.iteration = None
@@ -81,6 +82,7 @@ class IpoptSolver(BuiltSolver):
             self._buffer.set_arg(i, memoryview(self._in[s.name_in(i)]))
         for i in range(s.n_out()):
             self._buffer.set_res(i, memoryview(self._out[s.name_out(i)]))
+        self._timers: dict[str, float] = {}  # the buffer's timers add up over its solves: the totals after the last one
 
     def solve(self) -> SolverOutput:
         nlp, iteration = self.nlp, self.iteration
@@ -90,6 +92,8 @@ class IpoptSolver(BuiltSolver):
         self._in["p"][:] = nlp.parameter_values()
         if iteration is not None:
             iteration.error = None
+        if self.live is not None:
+            self.live.evaluations, self.live.seconds = 0, 0.0
         t0 = time.perf_counter()
         try:
             self._call()
@@ -99,6 +103,9 @@ class IpoptSolver(BuiltSolver):
         elapsed = time.perf_counter() - t0
         res = {k: v.copy() for k, v in self._out.items()}  # the buffer's arrays are overwritten by the next solve
         stats = self._buffer.stats()
+        totals = {k: float(v) for k, v in stats.items() if k.startswith(("t_wall_", "t_proc_", "n_call_"))}
+        stats.update({k: v - self._timers.get(k, 0.0) for k, v in totals.items()})  # this solve's share
+        self._timers = totals
         status = str(stats.get("return_status", "unknown"))
         reason = ""
         if iteration is not None and iteration.error is not None:
@@ -115,7 +122,15 @@ class IpoptSolver(BuiltSolver):
             iterations=int(stats.get("iter_count", 0)),
             wall_time_s=elapsed,
             reason=reason,
-            stats={"t_wall_nlp_f": _t(stats, "nlp_f"), "t_wall_nlp_g": _t(stats, "nlp_g"), "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"), "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"), "t_wall_callback": _t(stats, "callback_fun")},
+            stats={
+                "t_wall_nlp_f": _t(stats, "nlp_f"),
+                "t_wall_nlp_g": _t(stats, "nlp_g"),
+                "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"),
+                "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"),
+                "t_wall_callback": _t(stats, "callback_fun"),  # the iteration callback: hyperplane updates included
+                "n_live_values": self.live.evaluations if self.live is not None else 0,  # Python crossings from function evaluations
+                "t_live_values": self.live.seconds if self.live is not None else 0.0,
+            },
         )
 
 
