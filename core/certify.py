@@ -9,11 +9,14 @@ shooting: the integrator run in sub-steps from each sample with its control).
 from __future__ import annotations
 
 import importlib.util
+import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .errors import GeometryError
 from .interfaces import BroadPhaseBackend
+from .shapes.distance import pairwise
 
 
 @dataclass
@@ -42,21 +45,40 @@ def _worst(dist: np.ndarray, times: np.ndarray) -> dict:
     return {"index": int(k), "time": float(times[k]), "robot_primitive": int(j), "obstacle": int(l), "distance": float(dist[k, j, l])}
 
 
-def distances(ocp, states: np.ndarray, backend: BroadPhaseBackend) -> np.ndarray:
+def distances(ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float = math.inf) -> np.ndarray:
+    """Exact signed distances (K, Nr, No) at the given states.
+
+    With a finite ``screen``, ``backend`` (Coal: a Python loop over pairs)
+    computes only the pairs that the vectorised analytic kernel — exact too,
+    and checked against Coal in the tests — puts within ``screen``; the far
+    pairs keep the analytic values.  Primitives the analytic kernel has no
+    formula for are checked by ``backend`` throughout.
+    """
     layout = ocp.robot.primitive_layout()
-    if ocp.scene.obstacle_primitives.n == 0:
+    obstacles = ocp.scene.obstacle_primitives
+    if obstacles.n == 0:
         return np.full((states.shape[1], layout.n, 0), np.inf)
-    return backend.distances(layout.with_vertices(ocp.sample_vertices(states)), ocp.scene.obstacle_primitives)
+    robot = layout.with_vertices(ocp.sample_vertices(states))
+    if math.isinf(screen) or backend.name == "analytic":
+        return backend.distances(robot, obstacles)
+    try:
+        dist = pairwise(robot, obstacles)
+    except GeometryError:
+        return backend.distances(robot, obstacles)
+    near = np.nonzero(dist <= screen)
+    if len(near[0]):
+        dist[near] = backend.distances_of(robot, obstacles, near)
+    return dist
 
 
-def certify(ocp, z: np.ndarray, backend: BroadPhaseBackend, *, refine: int, margin: float, tolerance: float) -> tuple[Certificate, np.ndarray]:
+def certify(ocp, z: np.ndarray, backend: BroadPhaseBackend, *, refine: int, margin: float, tolerance: float, screen: float = math.inf) -> tuple[Certificate, np.ndarray]:
     """The certificate, and the exact distances (K, Nr, No) at the samples it was computed from."""
     states = ocp.state_values(z)
     times = ocp.sample_times(z)
     if ocp.scene.obstacle_primitives.n == 0:
         return Certificate(float("inf"), float("inf"), True, False, backend.name), distances(ocp, states, backend)
     fine_states, fine_times = ocp.interpolate(z, refine) if refine > 1 else (states, times)
-    fine = distances(ocp, fine_states, backend)  # one pass: sample k is column k * refine of the fine grid
+    fine = distances(ocp, fine_states, backend, screen)  # one pass: sample k is column k * refine of the fine grid
     dist = fine[::refine]
     at_samples = float(dist.min())
     continuous = min(float(fine.min()), at_samples)

@@ -41,6 +41,7 @@ CERTIFY_OPTIONS: dict[str, Option] = {
     "margin": Option(0.0, "float", "required clearance in metres", non_negative),
     "refine": Option(10, "int", "sub-steps per interval for the check between samples (1: samples only)", in_range(1, 1000)),
     "backend": Option("auto", "str", "exact-geometry backend of the check: 'auto' (coal where installed, else analytic) or a broad-phase plugin name"),
+    "screen": Option(0.25, "float", "the backend re-checks only the samples that the vectorised exact analytic kernel puts within this distance (m) of an obstacle; inf: it checks every sample", non_negative, allow_inf=True),
 }
 SECTIONS = (*PLUGIN_SECTIONS, "hyperplanes", "filters", "certify")
 

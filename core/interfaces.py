@@ -83,6 +83,14 @@ class BroadPhaseBackend(Plugin):
     def distances(self, robot: "Primitives", obstacles: "Primitives") -> np.ndarray:
         """``robot.vertices`` is (K, Nr, v, d); return (K, Nr, No) signed distances."""
 
+    def distances_of(self, robot: "Primitives", obstacles: "Primitives", pairs: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+        """Signed distances of the listed pairs only: index arrays (k, j, l) in C order, one value each.
+
+        The default computes every pair and picks; a backend that pays per
+        pair (a Python loop over a geometry library) computes just these.
+        """
+        return self.distances(robot, obstacles)[pairs]
+
 
 class Robot(Plugin):
     """Dynamics, cost, bounds and collision primitives of one robot."""

@@ -209,7 +209,9 @@ class Planner:
     def _result(self, scene: Scene, out, build_time: float, resolved: dict) -> Result:
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
         cert_options = self.config["certify"]
-        cert, sample_distances = certify(ocp, out.x, pipe.certifier, refine=cert_options["refine"], margin=cert_options["margin"], tolerance=cert_options["tolerance"])
+        cert, sample_distances = certify(
+            ocp, out.x, pipe.certifier, refine=cert_options["refine"], margin=cert_options["margin"], tolerance=cert_options["tolerance"], screen=cert_options["screen"]
+        )
         success = out.success and cert.collision_free
         status, reason = out.status, out.reason
         if out.success and not cert.collision_free:

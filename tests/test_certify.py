@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from conftest import ROOT, scene_config
 
 import sephyr
 from sephyr import hookimpl
+from sephyr.certify import certify
 from sephyr.interfaces import Formulation
 from sephyr.manager import PluginManager
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
@@ -124,3 +127,29 @@ def test_the_fine_grid_holds_the_samples_exactly():
             fine, times = ocp.interpolate(z, refine)
             np.testing.assert_array_equal(fine[:, ::refine], ocp.state_values(z))
             np.testing.assert_allclose(times[::refine], ocp.sample_times(z))
+
+
+@pytest.mark.parametrize("example,overrides", [("holonomic.toml", ["scenario.obstacles=10"]), ("explicit_shapes.toml", []), ("ur5.toml", ["scenario.obstacles=2"])])
+def test_screened_certificate_equals_the_full_check(example, overrides):
+    """Coal on the pairs the analytic kernel puts within certify.screen only == Coal on every pair."""
+    planner = sephyr.Planner(sephyr.load_config(ROOT / "examples" / example, overrides))
+    result = planner.solve()
+    z = planner.solver._out["x"]
+    certificates = [certify(planner.ocp, z, planner.pipeline.certifier, refine=10, margin=0.0, tolerance=1e-6, screen=s) for s in (0.25, math.inf)]
+    (screened, d_screened), (full, d_full) = certificates
+    assert screened == full
+    assert screened.min_clearance == result.min_clearance
+    near = d_full <= 0.25
+    np.testing.assert_array_equal(d_screened[near], d_full[near])  # where it matters, the very same Coal numbers
+    np.testing.assert_allclose(d_screened, d_full, atol=1e-8)  # elsewhere the analytic kernel's exact values
+
+
+def test_coal_pairs_equal_coal_all_pairs():
+    rng = np.random.default_rng(3)
+    robot = Primitives.from_shapes([Capsule([0, 0, 0], [0.3, 0.1, 0.0], 0.05), Sphere([0, 0, 0], 0.1)])
+    obstacles = Primitives.from_shapes([Box(rng.uniform(-1, 1, 3), [0.3, 0.2, 0.4]) for _ in range(3)])
+    posed = robot.with_vertices(robot.vertices[None] + rng.normal(scale=0.5, size=(7, 1, 1, 3)))
+    backend = CoalBroadPhase()
+    full = backend.distances(posed, obstacles)
+    pairs = np.nonzero(rng.uniform(size=full.shape) < 0.4)
+    np.testing.assert_array_equal(backend.distances_of(posed, obstacles, pairs), full[pairs])

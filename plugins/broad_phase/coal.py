@@ -66,24 +66,28 @@ class CoalBroadPhase(BroadPhaseBackend):
         return convex(coal, hull_points(vertices, self.prism_half_height)), np.eye(3), np.zeros(3)
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
-        coal = self._coal
         lead = robot.vertices.shape[:-3]
-        flat = robot.vertices.reshape((-1,) + robot.vertices.shape[-3:])
-        out = np.empty((flat.shape[0], robot.n, obstacles.n))
-        T_robot, T_obstacle = coal.Transform3s(), coal.Transform3s()
+        flat = robot.with_vertices(robot.vertices.reshape((-1,) + robot.vertices.shape[-3:]))
+        every = np.nonzero(np.ones((flat.vertices.shape[0], robot.n, obstacles.n), dtype=bool))
+        return self.distances_of(flat, obstacles, every).reshape(lead + (robot.n, obstacles.n))
+
+    def distances_of(self, robot: Primitives, obstacles: Primitives, pairs) -> np.ndarray:
+        coal = self._coal
+        placed = []  # (geometry, transform) per obstacle, built once per call
         for l in range(obstacles.n):
             g_o, R_o, t_o = self._obstacle(obstacles, l)
-            T_obstacle.setRotation(R_o)
-            T_obstacle.setTranslation(t_o)
-            for j in range(robot.n):
-                for k in range(flat.shape[0]):
-                    # the robot primitive moves; its geometry is rebuilt only when its shape is not rigid
-                    g_r, R_r, t_r = self._robot_geometry(robot, j, flat[k, j])
-                    T_robot.setRotation(R_r)
-                    T_robot.setTranslation(t_r)
-                    result = coal.DistanceResult()
-                    out[k, j, l] = coal.distance(g_r, T_robot, g_o, T_obstacle, self._request, result)
-        return out.reshape(lead + (robot.n, obstacles.n))
+            placed.append((g_o, coal.Transform3s(R_o, t_o)))
+        out = np.empty(len(pairs[0]))
+        result = coal.DistanceResult()
+        posed = None
+        for i, (k, j, l) in enumerate(zip(*(a.tolist() for a in pairs))):
+            if posed is None or posed[0] != (k, j):  # pairs come in C order: one robot pose serves its run of obstacles
+                g_r, R_r, t_r = self._robot_geometry(robot, j, robot.vertices[k, j])
+                posed = ((k, j), g_r, coal.Transform3s(R_r, t_r))
+            g_o, T_obstacle = placed[l]
+            result.clear()
+            out[i] = coal.distance(posed[1], posed[2], g_o, T_obstacle, self._request, result)
+        return out
 
     def _robot_geometry(self, robot: Primitives, j: int, vertices: np.ndarray):
         core = robot.cores[j]
