@@ -28,7 +28,7 @@ PLUGIN_SECTIONS: dict[str, tuple[str, str, str | None]] = {
     "solver": ("nlp_solver", "name", "ipopt"),
 }
 # hyperplanes.<slot> -> default backend
-HYPERPLANE_SLOTS: dict[str, str] = {"in_collision": "lssvm", "collision_free": "qp"}
+HYPERPLANE_SLOTS: dict[str, str] = {"in_collision": "lssvm", "collision_free": "closest_points"}  # closest_points: the QP-SVM plane without a QP
 
 FILTER_OPTIONS: dict[str, Option] = {
     "broad_phase_ls": Option(0.15, "float", "d_bp,1: while LS-SVM is active, pairs farther than this keep their hyperplane", non_negative),

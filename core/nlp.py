@@ -159,7 +159,7 @@ class NLP:
 
 def _fill(value, rows: int, cols: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
-    if arr.ndim == 1 and arr.shape[0] == rows and cols > 1:
+    if arr.ndim == 1 and arr.shape[0] == rows:  # one value per row, for every column (N = 1 too)
         arr = np.repeat(arr[:, None], cols, axis=1)
     return np.broadcast_to(arr, (rows, cols)).reshape(-1, order="F").copy()
 

@@ -63,7 +63,7 @@ def test_result_has_the_contract_fields():
     assert len(result["trajectory"]) == 31 and len(result["controls"]) == 30
     cfg = result["config"]
     assert cfg["filters"] == {"broad_phase_ls": 0.15, "broad_phase_qp": 0.15, "trust_region_deg": 5.0, "collision_tolerance": 1e-6}
-    assert cfg["hyperplanes"]["collision_free"]["solver"] == "proxqp"
+    assert cfg["hyperplanes"]["collision_free"] == {"backend": "closest_points", "tolerance": 1e-9}
     assert cfg["certify"]["tolerance"] == 1e-6
     json.dumps(result, allow_nan=False)  # strict JSON
     # the resolved config alone reproduces the scene
@@ -139,13 +139,15 @@ def test_solve_is_deterministic():
 
 
 def test_every_qp_backend_solves_the_example():
+    """Every qpsolvers backend, and the closest-point plane that needs none, reach the same optimum."""
     from sephyr.plugins.hyperplanes.qp import installed_qp_backends
 
     objectives = {}
-    for solver in installed_qp_backends():
-        r = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", [f'hyperplanes.collision_free.solver="{solver}"']))
-        assert r.success, (solver, r.summary())
-        objectives[solver] = r.objective
+    tables = {s: f'{{backend="qp", solver="{s}"}}' for s in installed_qp_backends()} | {"closest_points": '{backend="closest_points"}'}
+    for name, table in tables.items():
+        r = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", [f"hyperplanes.collision_free={table}"]))
+        assert r.success, (name, r.summary())
+        objectives[name] = r.objective
     values = np.array(list(objectives.values()))
     assert values.max() - values.min() < 1e-3 * values.min(), objectives
 
@@ -275,3 +277,9 @@ def test_cli_construction_error_from_set_points_at_set_not_the_file():
     proc = run_cli("solve", "examples/holonomic.toml", "--set", 'hyperplanes.collision_free.solver="gurobi"')
     assert proc.returncode == 2
     assert "hyperplanes.collision_free.solver (from --set)" in proc.stderr and "(line" not in proc.stderr
+
+
+def test_a_single_interval_solves():
+    """N = 1: per-row bounds of a one-column variable block (found by the config fuzzer)."""
+    result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["transcription.N=1"]))
+    assert len(result.controls) == 1 and result.status

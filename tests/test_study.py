@@ -252,3 +252,13 @@ def test_a_case_that_kills_its_worker_is_a_crashed_row(tmp_path):
     crashed = [r for r in rows if r["status"] == "crashed"]
     assert len(crashed) == 2 and all(r["robot.radius"] == 0.13 for r in crashed)
     assert all(r["success"] for r in rows if r["robot.radius"] != 0.13)
+
+
+@pytest.mark.parametrize("name", ["paper_obstacles", "paper_table1", "paper_manipulator"])
+def test_paper_studies_keep_the_papers_settings(name):
+    """The reproduction does not follow the examples: QP-SVM through ProxQP, Ipopt's own multiplier start."""
+    study = load_study(ROOT / "studies" / f"{name}.toml")
+    case = next(iter(study.cases()))
+    assert case.config["hyperplanes"]["collision_free"]["backend"] == "qp"
+    assert case.config["hyperplanes"]["collision_free"]["solver"] == "proxqp"
+    assert case.config["solver"]["options"]["constr_mult_init_max"] == 1000.0
