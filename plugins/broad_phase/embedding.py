@@ -39,14 +39,13 @@ def hull_triangles(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     hull = ConvexHull(np.asarray(points, float))
     vertices = hull.points[hull.vertices]
-    index = {int(v): i for i, v in enumerate(hull.vertices)}
-    triangles = []
-    for simplex, normal in zip(hull.simplices, hull.equations[:, :3], strict=True):
-        a, b, c = (index[int(i)] for i in simplex)
-        if np.cross(vertices[b] - vertices[a], vertices[c] - vertices[a]) @ normal < 0:
-            b, c = c, b
-        triangles.append((a, b, c))
-    return vertices, np.array(triangles, dtype=np.int64)
+    position = np.empty(len(hull.points), dtype=np.int64)
+    position[hull.vertices] = np.arange(len(hull.vertices))
+    triangles = position[hull.simplices]  # (T, 3) into ``vertices``
+    a, b, c = (vertices[triangles[:, i]] for i in range(3))
+    inward = np.einsum("td,td->t", np.cross(b - a, c - a), hull.equations[:, :3]) < 0  # all triangles at once
+    triangles[inward] = triangles[inward][:, [0, 2, 1]]
+    return vertices, triangles
 
 
 def rotation_z_to(direction: np.ndarray) -> np.ndarray:
