@@ -134,17 +134,37 @@ class IterationCallback(ca.Callback):
         return 0
 
 
-def casadi_problem(nlp: NLP) -> tuple[dict, list]:
-    """The ``nlpsol`` problem dict (``p``: the NLP's parameters), plus objects that must outlive the solver."""
+def casadi_problem(nlp: NLP) -> tuple[dict, list, dict]:
+    """The ``nlpsol`` problem dict (``p``: the NLP's parameters), objects that must outlive the solver, and solver options.
+
+    With live parameters, the constraint Jacobian and the Lagrangian's
+    Hessian are generated in SX with the live values as one more input and
+    handed to ``nlpsol`` (options ``jac_g``, ``hess_lag``), wrapped around a
+    single call of the live-value callback.  Left to itself, CasADi
+    differentiates through the MX call of the constraint function instead,
+    which cost 4-5x more per evaluation on the UR5 (jac_g 0.53 vs 0.11 ms,
+    hess_l 0.74 vs 0.11 ms per iteration) for the same numbers.
+    """
     x, p = nlp.x, nlp.p
     if not nlp.live:
-        return {"x": x, "p": p, "f": nlp.objective, "g": nlp.g}, []
+        return {"x": x, "p": p, "f": nlp.objective, "g": nlp.g}, [], {}
     live_p = ca.vertcat(*[lp.symbol for lp in nlp.live])
     if ca.depends_on(nlp.objective, live_p):
         raise ValueError("live parameters may enter the constraints only, not the objective")
+    g = nlp.g
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
     # separate functions so that evaluating f never calls back into Python
     objective = ca.Function("sephyr_f", [x, p], [nlp.objective])
-    constraints = ca.Function("sephyr_g", [x, p, live_p], [nlp.g])
+    constraints = ca.Function("sephyr_g", [x, p, live_p], [g])
+    jacobian = ca.Function("sephyr_jac_g", [x, p, live_p], [g, ca.jacobian(g, x)])
+    hessian = ca.Function("sephyr_hess_l", [x, p, live_p, lam_f, lam_g], [ca.triu(ca.hessian(lam_f * nlp.objective + ca.dot(lam_g, g), x)[0])])
     xm, pm = ca.MX.sym("x", x.numel()), ca.MX.sym("p", p.numel())
+    lam_fm, lam_gm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
     live = LiveValues(x.numel(), [lp.value for lp in nlp.live], [lp.symbol.numel() for lp in nlp.live])
-    return {"x": xm, "p": pm, "f": objective(xm, pm), "g": constraints(xm, pm, live(xm))}, [live, objective, constraints]
+    values = live(xm)
+    options = {
+        "jac_g": ca.Function("nlp_jac_g", [xm, pm], jacobian(xm, pm, values), ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("nlp_hess_l", [xm, pm, lam_fm, lam_gm], [hessian(xm, pm, values, lam_fm, lam_gm)], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]),
+    }
+    problem = {"x": xm, "p": pm, "f": objective(xm, pm), "g": constraints(xm, pm, values)}
+    return problem, [live, objective, constraints, jacobian, hessian, *options.values()], options

@@ -83,7 +83,7 @@ def test_decoupled_nlp_is_sparse():
     ocp = pipe.transcription.transcribe(pipe.robot, scene)
     engine = HyperplaneEngine(pipe.robot.primitive_layout(), scene.obstacle_primitives, ocp.n_samples, pipe.in_collision, pipe.collision_free, pipe.broad_phase, pipe.filters)
     pipe.formulation.apply(ocp, engine)
-    problem, _ = casadi_problem(ocp.nlp)
+    problem, _, derivatives = casadi_problem(ocp.nlp)
     x, p, g = problem["x"], problem["p"], problem["g"]
     jac = ca.Function("j", [x, p], [ca.jacobian(g, x)]).sparsity_out(0)
     n_collision = ocp.nlp.constraint_blocks["collision"].size
@@ -95,6 +95,20 @@ def test_decoupled_nlp_is_sparse():
     hess = ca.Function("h", [x, p, lam], [ca.hessian(problem["f"] + ca.dot(lam, g), x)[0]]).sparsity_out(0)
     assert hess.nnz() <= 2 * 30  # only the control cost Σ‖v‖² is curved
     assert jac.nnz() < 0.05 * jac.numel()
+    # the derivatives sephyr hands to nlpsol: the structure and the values CasADi's own would have
+    ocp.load(scene)
+    rng = np.random.default_rng(0)
+    z, par = ocp.nlp.bounds()["x0"] + rng.normal(size=x.numel()), ocp.nlp.parameter_values()
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    own_jac = ca.Function("j", [x, p], [ca.jacobian(g, x)])
+    own_hess = ca.Function("h", [x, p, lam_f, lam_g], [ca.triu(ca.hessian(lam_f * problem["f"] + ca.dot(lam_g, g), x)[0])])
+    assert derivatives["jac_g"].sparsity_out(1) == own_jac.sparsity_out(0)
+    np.testing.assert_allclose(np.asarray(ca.densify(derivatives["jac_g"](z, par)[1])), np.asarray(ca.densify(own_jac(z, par))), atol=1e-12)
+    multipliers = (0.7, rng.normal(size=g.numel()))
+    np.testing.assert_allclose(
+        np.asarray(ca.densify(derivatives["hess_lag"](z, par, *multipliers))), np.asarray(ca.densify(own_hess(z, par, *multipliers))), atol=1e-12
+    )
+    assert derivatives["hess_lag"].sparsity_out(0).nnz() <= 2 * 30
 
 
 def test_polygon_and_circle_obstacles():

@@ -62,10 +62,10 @@ class IpoptSolver(BuiltSolver):
 
     def __init__(self, nlp: NLP, ipopt_options: dict):
         self.nlp = nlp
-        problem, self._keep_alive = casadi_problem(nlp)  # Python callbacks the solver calls: they live as long as it does
+        problem, self._keep_alive, derivatives = casadi_problem(nlp)  # Python callbacks the solver calls: they live as long as it does
         self.live = next((obj for obj in self._keep_alive if isinstance(obj, LiveValues)), None)
         # calc_lam_p: with parameters, CasADi would evaluate the Lagrangian's p-gradient after every solve; nothing reads it
-        opts: dict = {"ipopt": ipopt_options, "print_time": False, "error_on_fail": False, "calc_lam_p": False}
+        opts: dict = {"ipopt": ipopt_options, "print_time": False, "error_on_fail": False, "calc_lam_p": False, **derivatives}
         self.iteration = None
         if nlp.iteration_hooks:
             self.iteration = IterationCallback(nlp.n_variables, nlp.n_constraints, nlp.n_parameters, nlp.iteration_hooks)
