@@ -54,7 +54,7 @@ def median(values) -> float:
 
 def per_iteration(r: sephyr.Result) -> dict:
     s, it = r.solver_stats, max(r.iterations, 1)
-    outside = s.get("t_wall_callback", 0.0) + s.get("t_live_values", 0.0)
+    outside = s.get("t_wall_callback", 0.0)  # the only crossing into Python: the iteration callback
     return {
         "wall_ms": 1e3 * r.wall_time_s,
         "iterations": r.iterations,
@@ -92,7 +92,7 @@ def paper(args) -> None:
         }
         rows = solve_cases(configs, args.repeats)
         coupled = rows["coupled"]
-        print(f"\nm = {m}: {len(coupled)} scenes, median of {args.repeats} solves each")
+        print(f"\nm = {m}: {len(coupled)} scenes, median of {args.repeats} solves each (pairs/iter: hyperplanes computed per iteration; coupled: none)")
         print(f"  {'variant':<28}{'wall ms':>9}{'ratio':>7}{'iter':>6}{'ms/iter':>9}{'outside us/iter':>17}{'update us/iter':>16}{'pairs/iter':>12}{'Opt. %':>8}{'success':>9}")
         base = median(r["wall_ms"] for r in coupled)
         for name, cases in rows.items():
@@ -100,8 +100,9 @@ def paper(args) -> None:
             gap = 100 * statistics.mean((a["objective"] - c["objective"]) / abs(c["objective"]) for a, c in zip(cases, coupled))
             print(
                 f"  {name:<28}{wall:>9.2f}{wall / base:>7.2f}{median(r['iterations'] for r in cases):>6.1f}{median(r['ms_per_iter'] for r in cases):>9.3f}"
-                f"{median(r['outside_us_per_iter'] for r in cases):>17.0f}{median(r['update_us_per_iter'] for r in cases):>16.0f}{median(r['pairs_per_iter'] for r in cases):>12.1f}"
-                f"{gap:>8.2f}{sum(r['success'] for r in cases):>6}/{len(cases)}",
+                f"{median(r['outside_us_per_iter'] for r in cases):>17.0f}{median(r['update_us_per_iter'] for r in cases):>16.0f}"
+                + (f"{'–':>12}" if name == "coupled" else f"{median(r['pairs_per_iter'] for r in cases):>12.1f}")
+                + f"{gap:>8.2f}{sum(r['success'] for r in cases):>6}/{len(cases)}",
                 flush=True,
             )
 
@@ -109,7 +110,7 @@ def paper(args) -> None:
 def fixed(args) -> None:
     print("\n## Fixed cost of a solve: max_iter = 0, built planner (median of 50)")
     for form in ("coupled", "decoupled"):
-        for label, extra in (("sephyr defaults", []), ("constr_mult_init_max = 0", ["solver.options.constr_mult_init_max=0.0"])):
+        for label, extra in (("Ipopt's multiplier estimate", ["solver.options.constr_mult_init_max=1000.0"]), ("constr_mult_init_max = 0", ["solver.options.constr_mult_init_max=0.0"])):
             planner = sephyr.Planner(sephyr.load_config(HOLONOMIC, [f'formulation.name="{form}"', "solver.options.max_iter=0", *extra]))
             times = []
             for _ in range(50):

@@ -105,11 +105,12 @@ class NLP:
         self._ng += n
 
     def live_parameter(self, name: str, size: int, value: Callable[[], np.ndarray]) -> ca.SX:
-        """A parameter vector whose current value is ``value()`` at every evaluation.
+        """A parameter vector that changes *during* a solve: ``value()`` is read at its start and after every iteration's hooks.
 
-        Its derivative is zero (the zero-order Taylor approximation of Eq. 7).
-        ``value()`` must return a *new* array object whenever the values change:
-        the bridge reuses its CasADi copy while it gets the same object back.
+        To the solver it is a parameter, so its derivative is zero (the
+        zero-order Taylor approximation of Eq. 7).  ``value()`` must return a
+        *new* array object whenever the values change: several live
+        parameters are joined again only when one of them does.
         """
         sym = ca.SX.sym(name, size)
         self.live.append(LiveParameter(name, sym, value))

@@ -134,7 +134,8 @@ def test_screened_certificate_equals_the_full_check(example, overrides):
     """Coal on the pairs the analytic kernel puts within certify.screen only == Coal on every pair."""
     planner = sephyr.Planner(sephyr.load_config(ROOT / "examples" / example, overrides))
     result = planner.solve()
-    z = planner.solver._out["x"]
+    # the primal vector of the decoupled NLP: states, controls (column-major), then T when free
+    z = np.concatenate([np.asarray(result.trajectory).reshape(-1), np.asarray(result.controls).reshape(-1)] + ([[result.final_time_s]] if result.final_time_s else []))
     certificates = [certify(planner.ocp, z, planner.pipeline.certifier, refine=10, margin=0.0, tolerance=1e-6, screen=s) for s in (0.25, math.inf)]
     (screened, d_screened), (full, d_full) = certificates
     assert screened == full

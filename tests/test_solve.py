@@ -74,7 +74,7 @@ def test_result_has_the_contract_fields():
 
 
 def test_decoupled_nlp_is_sparse():
-    """The live-parameter callback must not densify the Jacobian or the Hessian (pitfalls.md)."""
+    """The live parameters (hyperplanes) must not densify the Jacobian or the Hessian (pitfalls.md)."""
     from sephyr.casadi_bridge import casadi_problem
     from sephyr.hyperplanes import HyperplaneEngine
 
@@ -83,32 +83,25 @@ def test_decoupled_nlp_is_sparse():
     ocp = pipe.transcription.transcribe(pipe.robot, scene)
     engine = HyperplaneEngine(pipe.robot.primitive_layout(), scene.obstacle_primitives, ocp.n_samples, pipe.in_collision, pipe.collision_free, pipe.broad_phase, pipe.filters)
     pipe.formulation.apply(ocp, engine)
-    problem, _, derivatives = casadi_problem(ocp.nlp)
+    problem = casadi_problem(ocp.nlp)
     x, p, g = problem["x"], problem["p"], problem["g"]
+    assert x.is_symbolic() and isinstance(g, ca.SX)  # one SX problem: no Python inside function evaluations
     jac = ca.Function("j", [x, p], [ca.jacobian(g, x)]).sparsity_out(0)
-    n_collision = ocp.nlp.constraint_blocks["collision"].size
     # each collision row depends on the 2 position variables of one sample only
     block = ocp.nlp.constraint_blocks["collision"]
     rows = np.array(jac.get_triplet()[0])
-    assert np.count_nonzero((rows >= block.start) & (rows < block.start + block.size)) == 2 * n_collision
-    lam = ca.MX.sym("lam", g.numel())
+    assert np.count_nonzero((rows >= block.start) & (rows < block.start + block.size)) == 2 * block.size
+    lam = ca.SX.sym("lam", g.numel())
     hess = ca.Function("h", [x, p, lam], [ca.hessian(problem["f"] + ca.dot(lam, g), x)[0]]).sparsity_out(0)
     assert hess.nnz() <= 2 * 30  # only the control cost Σ‖v‖² is curved
     assert jac.nnz() < 0.05 * jac.numel()
-    # the derivatives sephyr hands to nlpsol: the structure and the values CasADi's own would have
-    ocp.load(scene)
-    rng = np.random.default_rng(0)
-    z, par = ocp.nlp.bounds()["x0"] + rng.normal(size=x.numel()), ocp.nlp.parameter_values()
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
-    own_jac = ca.Function("j", [x, p], [ca.jacobian(g, x)])
-    own_hess = ca.Function("h", [x, p, lam_f, lam_g], [ca.triu(ca.hessian(lam_f * problem["f"] + ca.dot(lam_g, g), x)[0])])
-    assert derivatives["jac_g"].sparsity_out(1) == own_jac.sparsity_out(0)
-    np.testing.assert_allclose(np.asarray(ca.densify(derivatives["jac_g"](z, par)[1])), np.asarray(ca.densify(own_jac(z, par))), atol=1e-12)
-    multipliers = (0.7, rng.normal(size=g.numel()))
-    np.testing.assert_allclose(
-        np.asarray(ca.densify(derivatives["hess_lag"](z, par, *multipliers))), np.asarray(ca.densify(own_hess(z, par, *multipliers))), atol=1e-12
-    )
-    assert derivatives["hess_lag"].sparsity_out(0).nnz() <= 2 * 30
+
+
+def test_casadi_reads_parameters_through_the_buffer():
+    """The hyperplane update writes into the solver's parameter array mid-solve: CasADi must read it in place."""
+    from sephyr.casadi_bridge import parameters_read_through_buffer
+
+    assert parameters_read_through_buffer()
 
 
 def test_polygon_and_circle_obstacles():

@@ -6,10 +6,9 @@ import ctypes.util
 import math
 import time
 
-import casadi as ca
 import numpy as np
 
-from sephyr.casadi_bridge import IterationCallback, LiveValues, casadi_problem
+from sephyr.casadi_bridge import BufferedSolve
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BuiltSolver, NLPSolver
@@ -52,60 +51,24 @@ class Ipopt(NLPSolver):
 
 
 class IpoptSolver(BuiltSolver):
-    """One ``nlpsol`` for one NLP structure, solved as often as asked.
-
-    It is called through a CasADi ``FunctionBuffer`` bound to preallocated
-    numpy arrays: a plain call converts its six numpy arguments to ``DM``
-    first, which cost 0.2-0.4 ms per solve (measured, holonomic example),
-    as much as a third of a short 2D solve.
-    """
+    """One Ipopt ``nlpsol`` for one NLP structure, solved as often as asked (see :class:`~sephyr.casadi_bridge.BufferedSolve`)."""
 
     def __init__(self, nlp: NLP, ipopt_options: dict):
         self.nlp = nlp
-        problem, self._keep_alive, derivatives = casadi_problem(nlp)  # Python callbacks the solver calls: they live as long as it does
-        self.live = next((obj for obj in self._keep_alive if isinstance(obj, LiveValues)), None)
-        # calc_lam_p: with parameters, CasADi would evaluate the Lagrangian's p-gradient after every solve; nothing reads it
-        opts: dict = {"ipopt": ipopt_options, "print_time": False, "error_on_fail": False, "calc_lam_p": False, **derivatives}
-        self.iteration = None
-        if nlp.iteration_hooks:
-            self.iteration = IterationCallback(nlp.n_variables, nlp.n_constraints, nlp.n_parameters, nlp.iteration_hooks)
-            opts["iteration_callback"] = self.iteration
+        # calc_lam_p: CasADi would evaluate the Lagrangian's p-gradient after every solve; nothing reads it
+        opts = {"ipopt": ipopt_options, "print_time": False, "error_on_fail": False, "calc_lam_p": False}
         try:
-            self.solver = ca.nlpsol("sephyr_ipopt", "ipopt", problem, opts)
+            self.buffered = BufferedSolve(nlp, "ipopt", "sephyr_ipopt", opts)
         except RuntimeError as exc:
             raise ConfigError("solver.options", f"Ipopt rejected the set-up: {_first_line(exc)}", accepted="valid Ipopt options") from None
-        s = self.solver
-        self._in = {s.name_in(i): np.zeros(s.size1_in(i) * s.size2_in(i)) for i in range(s.n_in())}
-        self._out = {s.name_out(i): np.zeros(s.size1_out(i) * s.size2_out(i)) for i in range(s.n_out())}
-        self._buffer, self._call = s.buffer()
-        for i in range(s.n_in()):
-            self._buffer.set_arg(i, memoryview(self._in[s.name_in(i)]))
-        for i in range(s.n_out()):
-            self._buffer.set_res(i, memoryview(self._out[s.name_out(i)]))
-        self._timers: dict[str, float] = {}  # the buffer's timers add up over its solves: the totals after the last one
 
     def solve(self) -> SolverOutput:
-        nlp, iteration = self.nlp, self.iteration
-        bounds = nlp.bounds()
-        for name in ("x0", "lbx", "ubx", "lbg", "ubg"):
-            self._in[name][:] = bounds[name]
-        self._in["p"][:] = nlp.parameter_values()
-        if iteration is not None:
-            iteration.error = None
-        if self.live is not None:
-            self.live.evaluations, self.live.seconds = 0, 0.0
+        nlp, iteration = self.nlp, self.buffered.iteration
         t0 = time.perf_counter()
         try:
-            self._call()
+            res, stats, elapsed = self.buffered.solve()
         except RuntimeError as exc:  # evaluation errors: a result, not a crash
-            elapsed = time.perf_counter() - t0
-            return SolverOutput(bounds["x0"], math.nan, np.full(nlp.n_constraints, np.nan), False, "exception", 0, elapsed, _first_line(exc))
-        elapsed = time.perf_counter() - t0
-        res = {k: v.copy() for k, v in self._out.items()}  # the buffer's arrays are overwritten by the next solve
-        stats = self._buffer.stats()
-        totals = {k: float(v) for k, v in stats.items() if k.startswith(("t_wall_", "t_proc_", "n_call_"))}
-        stats.update({k: v - self._timers.get(k, 0.0) for k, v in totals.items()})  # this solve's share
-        self._timers = totals
+            return SolverOutput(nlp.bounds()["x0"], math.nan, np.full(nlp.n_constraints, np.nan), False, "exception", 0, time.perf_counter() - t0, _first_line(exc))
         status = str(stats.get("return_status", "unknown"))
         reason = ""
         if iteration is not None and iteration.error is not None:
@@ -128,8 +91,6 @@ class IpoptSolver(BuiltSolver):
                 "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"),
                 "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"),
                 "t_wall_callback": _t(stats, "callback_fun"),  # the iteration callback: hyperplane updates included
-                "n_live_values": self.live.evaluations if self.live is not None else 0,  # Python crossings from function evaluations
-                "t_live_values": self.live.seconds if self.live is not None else 0.0,
             },
         )
 
