@@ -233,8 +233,11 @@ def segment_box_distance(p0, p1, center, axes, half) -> np.ndarray:
     q0, q1, h = np.broadcast_arrays(q0, q1, half)
     d = q1 - q0
     dist = _segment_box_local(q0, d, h)
-    depth = _segment_box_depth(q0, q1, h)
-    return np.where(dist > 0, dist, -depth)
+    inside = dist <= 0  # the penetration depth only where there is one: most pairs are apart
+    if inside.any():
+        dist = dist.copy()
+        dist[inside] = -_segment_box_depth(q0[inside], q1[inside], h[inside])
+    return dist
 
 
 def _excess(p: np.ndarray, h: np.ndarray) -> np.ndarray:

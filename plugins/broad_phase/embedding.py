@@ -52,6 +52,11 @@ def rotation_z_to(direction: np.ndarray) -> np.ndarray:
     """A rotation whose z axis is ``direction`` (capsules are built along z)."""
     z = direction / np.linalg.norm(direction)
     helper = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0, 0])
-    x = np.cross(helper, z)
+    x = _cross(helper, z)
     x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
+    return np.column_stack([x, _cross(z, x), z])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b for two 3-vectors: np.cross costs ~10 µs a call, once per robot pose here."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
