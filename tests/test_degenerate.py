@@ -122,3 +122,11 @@ def test_nan_in_evaluation_is_a_result():
     result = sephyr.solve(config, plugins=manager)
     assert not result.success and result.status in ("Invalid_Number_Detected", "exception")
     assert result.reason
+
+
+def test_a_box_of_vanishing_width_is_certified():
+    """Its prism is flat, so qhull has no 3D hull for Coal: the joggled hull stands in (found by the config fuzzer)."""
+    config = scene_config([{"shape": "box", "center": [5.0, 2.0], "size": [3e-71, 1.0]}], start=(0.5, 0.5), goal=(9.5, 9.5))
+    result = sephyr.solve(config)
+    assert result.status and result.certificate["backend"] == "coal"
+    assert np.isfinite(result.min_clearance)

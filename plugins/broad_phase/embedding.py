@@ -33,11 +33,18 @@ def hull_triangles(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     Not the libraries' own hull builders: Coal's bundled qhull segfaulted
     (instead of raising) on thin prisms and on coordinates of 1e308 in the
-    property and fuzz tests; scipy raises a clean error instead.
+    property and fuzz tests; scipy raises a clean error instead.  A flat set
+    (a box of zero width, found by the config fuzzer) has no 3D hull: qhull
+    then runs on joggled input ("QJ"), a full-dimensional hull within about
+    1e-11 of the flat one, relative to its size.
     """
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull, QhullError
 
-    hull = ConvexHull(np.asarray(points, float))
+    points = np.asarray(points, float)
+    try:
+        hull = ConvexHull(points)
+    except QhullError:
+        hull = ConvexHull(points, qhull_options="QJ")
     vertices = hull.points[hull.vertices]
     position = np.empty(len(hull.points), dtype=np.int64)
     position[hull.vertices] = np.arange(len(hull.vertices))
