@@ -130,3 +130,13 @@ def test_solver_timings_are_per_solve():
         result = planner.solve()
         assert 0 < result.solver_stats["t_wall_callback"] < result.wall_time_s
         assert 0 < result.solver_stats["t_wall_nlp_g"] < result.wall_time_s
+
+
+@pytest.mark.parametrize("mode", [[], ["--warm"]])
+def test_replanning_example_runs(mode):
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "replanning.py"), "--steps", "3", *mode], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert out.stdout.count("Solve_Succeeded") == 4 and "built once" in out.stdout
