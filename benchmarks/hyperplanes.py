@@ -6,6 +6,9 @@ Prints:
   (11×11: two capsule end points and eight box corners), with the dense Eq. 6
   solved in the same process as baselines (batched, and pair by pair);
 * µs per QP-SVM solve for every installed qpsolvers backend;
+* the ``closest_points`` backend (the same max-margin normal without a QP):
+  µs per call and per pair at 1..1 000 pairs for the paper's primitive
+  pairs, with daqp (the fastest QP backend) in the same process;
 * wall time per Ipopt iteration of examples/holonomic.toml including the
   hyperplane updates, and the share spent in updates.
 """
@@ -20,10 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-
-
 import sephyr
 from sephyr.environment import describe_line
+from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
 from sephyr.plugins.hyperplanes.lssvm import lssvm_dense_reference, lssvm_hyperplanes
 from sephyr.plugins.hyperplanes.qp import QPSVM, installed_qp_backends
 from sephyr.shapes import Box, Capsule
@@ -101,16 +103,47 @@ def bench_qp(n: int = 300) -> list[str]:
     return lines
 
 
+def closest_points_case(robot: np.ndarray, obstacle: np.ndarray, pairs: int, rng) -> tuple:
+    """``pairs`` copies of (robot, obstacle) vertex sets, the robot shifted 0.5-2 units away in a random direction."""
+    d = robot.shape[1]
+    direction = rng.normal(size=(pairs, 1, d))
+    direction /= np.linalg.norm(direction, axis=2, keepdims=True)
+    rv = robot[None] + direction * rng.uniform(0.5, 2.0, size=(pairs, 1, 1)) * (1 + np.abs(obstacle).max())
+    ov = np.broadcast_to(obstacle, (pairs,) + obstacle.shape).copy()
+    return rv, np.ones(rv.shape[:2], bool), ov, np.ones(ov.shape[:2], bool)
+
+
+def bench_closest_points() -> list[str]:
+    rng = np.random.default_rng(2)
+    box2, box3 = Box([0, 0], [0.6, 0.5]).vertices, Box([0, 0, 0], [0.5, 0.4, 0.3]).vertices
+    cases = [
+        ("2D point vs box", np.zeros((1, 2)), box2),
+        ("2D box vs box", Box([0, 0], [0.3, 0.2]).vertices, box2),
+        ("3D point vs box", np.zeros((1, 3)), box3),
+        ("3D segment vs box", np.array([[0.0, 0, 0], [0.2, 0.1, 0.0]]), box3),
+    ]
+    backend, daqp = ClosestPoints(), QPSVM(solver="daqp") if "daqp" in installed_qp_backends() else None
+    lines = ["closest_points (the max-margin normal without a QP): µs per call / per pair", f"{'pair':<20}{'pairs':>7}{'µs/call':>10}{'µs/pair':>10}{'daqp µs/call':>14}"]
+    for label, robot, obstacle in cases:
+        for pairs in (1, 10, 100, 1000):
+            args = closest_points_case(robot, obstacle, pairs, rng)
+            ours = best_of(lambda: backend.solve(*args), repeat=21 if pairs < 1000 else 7)
+            qp = best_of(lambda: daqp.solve(*args), repeat=3) if daqp is not None and pairs <= 100 else float("nan")
+            lines.append(f"{label:<20}{pairs:>7}{ours * 1e6:>10.1f}{ours * 1e6 / pairs:>10.2f}{qp * 1e6:>14.0f}")
+    lines.append("  targets: <= 2 µs per pair at 1 000 pairs, <= 30 µs per call at 1-10 pairs")
+    return lines
+
+
 def bench_iterations(repeat: int = 15) -> list[str]:
     """Per-iteration wall time, its breakdown, and a baseline without updates."""
     example = ROOT / "examples" / "holonomic.toml"
-    config = sephyr.load_config(example)
-    frozen = sephyr.load_config(example, ["formulation.update=false"])
-    sephyr.solve(config)
+    updated = sephyr.Planner(sephyr.load_config(example))
+    frozen = sephyr.Planner(sephyr.load_config(example, ["formulation.update=false"]))
+    updated.solve(), frozen.solve()
     runs, baseline = [], []
     for _ in range(repeat):
-        runs.append(sephyr.solve(config))
-        baseline.append(sephyr.solve(frozen))
+        runs.append(updated.solve())
+        baseline.append(frozen.solve())
     med = statistics.median
     per_iter = med(r.wall_per_iter_s for r in runs)
     per_iter_frozen = med(r.wall_per_iter_s for r in baseline)
@@ -135,10 +168,10 @@ def bench_iterations(repeat: int = 15) -> list[str]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=("lssvm", "qp", "iterations"))
+    parser.add_argument("--only", choices=("lssvm", "qp", "closest_points", "iterations"))
     args = parser.parse_args(argv)
-    print(f"machine: {describe_line()}\n")
-    parts = {"lssvm": bench_lssvm, "qp": bench_qp, "iterations": bench_iterations}
+    print(f"machine: {describe_line()}; {time.strftime('%Y-%m-%d')}\n")
+    parts = {"lssvm": bench_lssvm, "qp": bench_qp, "closest_points": bench_closest_points, "iterations": bench_iterations}
     for name, fn in parts.items():
         if args.only in (None, name):
             print("\n".join(fn()), end="\n\n", flush=True)

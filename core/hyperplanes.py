@@ -5,7 +5,9 @@ State: for every sample ``k``, robot primitive ``j`` and obstacle primitive
 the obstacle's support point (Section V), so that the constraint on robot
 vertex ``p`` of primitive ``j`` is ``w·p + offset ≥ D_j``.
 
-One update: exact distances for all pairs (one broad-phase call) → is the
+One update: exact distances for all pairs (one broad-phase call; in 3D only
+for the pairs whose bounding spheres come within the filters' reach, the
+others keep the spheres' lower bound, which decides the same) → is the
 trajectory in collision? → LS-SVM (in collision) or QP-SVM (collision-free)
 for the pairs within the broad-phase threshold → normalise, shift offsets →
 trust region: a pair whose normal turned by at most ``trust_region_deg``
@@ -87,6 +89,7 @@ class HyperplaneEngine:
         self._last_vertices: np.ndarray | None = None
         self._values: np.ndarray | None = None  # cache: read at every constraint evaluation
         self._obstacle_centroid = _centroids(obstacles)
+        self._obstacle_radius = _radii(obstacles.vertices, obstacles.mask, self._obstacle_centroid) + obstacles.inflation
 
     def values(self) -> np.ndarray:
         """Live-parameter vector: all normals (row-major) then all offsets."""
@@ -94,8 +97,28 @@ class HyperplaneEngine:
             self._values = np.concatenate([self.w.reshape(-1), self.offset.reshape(-1)])
         return self._values
 
+    #: bounding-sphere culling before the exact distances: in 3D the exact kernels cost ~1.7 µs per pair
+    #: (UR5: 660 pairs, 1.1 ms per update); in 2D the whole grid costs no more than culling (30-45 µs)
+    cull_in_3d: bool = True
+
     def distances(self, robot_vertices: np.ndarray) -> np.ndarray:
-        return self.broad_phase.distances(self.robot.with_vertices(robot_vertices), self.obstacles)
+        """Signed distances (K, Nr, No): exact where a pair is within the filters' reach or colliding.
+
+        Elsewhere (3D, culled) the bounding spheres' lower bound, above the
+        reach: it makes the same decisions, neither near nor colliding.
+        """
+        robot = self.robot.with_vertices(robot_vertices)
+        if not (self.cull_in_3d and self.robot.dim == 3) or self.obstacles.n == 0:
+            return self.broad_phase.distances(robot, self.obstacles)
+        mask = self.robot.mask.astype(float)
+        centre = np.einsum("jv,kjvd->kjd", mask, robot_vertices) / mask.sum(axis=1)[None, :, None]
+        radius = _radii(robot_vertices, self.robot.mask, centre) + self.robot.inflation
+        gap = centre[:, :, None, :] - self._obstacle_centroid[None, None]
+        lower = np.sqrt((gap * gap).sum(axis=-1)) - radius[:, :, None] - self._obstacle_radius[None, None]
+        candidates = np.nonzero(lower <= max(self.filters.broad_phase_ls, self.filters.broad_phase_qp))
+        if len(candidates[0]):
+            lower[candidates] = self.broad_phase.distances_of(robot, self.obstacles, candidates)
+        return lower
 
     # -- Algorithm 1, line 1 --------------------------------------------------------
     def initialise(self, robot_vertices: np.ndarray, backend: HyperplaneBackend | None = None) -> None:
@@ -199,6 +222,12 @@ class HyperplaneEngine:
         vals = np.einsum("kjld,kjvd->kjvl", self.w, robot_vertices) + self.offset[:, :, None, :]
         vals = vals - self.robot.inflation[None, :, None, None]
         return np.where(self.robot.mask[None, :, :, None], vals, np.nan)
+
+
+def _radii(vertices: np.ndarray, mask: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Largest distance from ``centre`` (..., n, d) to a real vertex of each set (..., n, v, d)."""
+    rel = vertices - centre[..., None, :]
+    return np.sqrt(np.where(mask, (rel * rel).sum(axis=-1), 0.0).max(axis=-1))
 
 
 def _centroids(p: Primitives) -> np.ndarray:

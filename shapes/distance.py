@@ -98,6 +98,48 @@ def pairwise(robot: Primitives, obstacles: Primitives, edges: PolygonEdges | Non
     return core - robot.inflation[:, None] - obstacles.inflation[None, :]
 
 
+def pairwise_of(robot: Primitives, obstacles: Primitives, pairs: tuple[np.ndarray, np.ndarray, np.ndarray], edges: PolygonEdges | None = None) -> np.ndarray:
+    """Signed distances of the listed pairs only: index arrays (k, j, l) into ``robot.vertices`` (K, Nr, v, d) and the obstacles.
+
+    The same kernels as :func:`pairwise`, on one row per pair instead of the
+    full (K, Nr, No) grid: what a caller pays for is the pairs it asks for.
+    """
+    k, j, l = pairs
+    out = np.empty(len(k))
+    if len(k) == 0:
+        return out
+    a = robot.vertices[k, j]  # (P, va, d)
+    if robot.dim == 2 and a.shape[-2] == 1:
+        e = edges or PolygonEdges(obstacles)
+        picked = object.__new__(PolygonEdges)
+        for name in PolygonEdges.__slots__:
+            setattr(picked, name, getattr(e, name)[l])
+        core = point_distance_2d(a[:, 0, :], picked)
+    elif robot.dim == 2:
+        core = core_distance_2d(a, obstacles.vertices[l])
+    else:
+        bad = [c for c in robot.cores if c not in _SWEPT]
+        if bad:
+            raise GeometryError("broad_phase.backend", f"the analytic backend handles 3D robot primitives as spheres and capsules, got {bad[0]!r}", accepted="spheres/capsules on the robot, or backend 'coal'")
+        seg0 = a[:, 0, :]
+        seg1 = a[:, 1, :] if a.shape[-2] > 1 else seg0
+        seg1 = np.where(np.array([robot.cores[i] == "segment" for i in j.tolist()], dtype=bool)[:, None], seg1, seg0)
+        core = np.empty(len(k))
+        kinds = np.array(obstacles.cores)[l]
+        for kind in set(kinds.tolist()):
+            sel = kinds == kind
+            ob = obstacles.vertices[l[sel]]
+            if kind in _SWEPT:
+                core[sel] = segment_segment_distance(seg0[sel], seg1[sel], ob[:, 0, :], ob[:, 1, :] if ob.shape[1] > 1 else ob[:, 0, :])
+            elif kind == "box":
+                center, axes, half = box_frame(ob[:, :8, :])
+                core[sel] = segment_box_distance(seg0[sel], seg1[sel], center, axes, half)
+            else:
+                raise GeometryError("broad_phase.backend", f"the analytic backend has no exact 3D distance for {kind!r} obstacles", accepted="spheres, capsules and boxes, or backend 'coal' for polytopes")
+    out[:] = core - robot.inflation[j] - obstacles.inflation[l]
+    return out
+
+
 def point_distance_2d(p: np.ndarray, edges: PolygonEdges) -> np.ndarray:
     """Signed distance from points ``(..., 2)`` to the convex hulls (CCW, padded) behind ``edges``.
 

@@ -39,3 +39,12 @@ def test_readme_commands_are_the_ci_commands():
     assert 'pip install -e ".[all]"' in readme and 'pip install -e ".[all]"' in ci
     assert "sephyr solve examples/holonomic.toml" in readme and "sephyr solve examples/holonomic.toml" in ci
     assert "python -m pytest" in readme and "python -m pytest" in ci
+
+
+def test_api_page_snippets_run(monkeypatch):
+    """The Python blocks of docs/api.md are run as written (from the repository root)."""
+    monkeypatch.chdir(ROOT)
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "api.md").read_text(), re.S)
+    assert len(blocks) >= 2
+    for block in blocks:
+        exec(compile(block, "docs/api.md", "exec"), {})

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import ROOT
+
+import sephyr
 
 from sephyr.hyperplanes import Filters, HyperplaneEngine
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
@@ -121,3 +124,13 @@ def test_collision_tolerance_ignores_solver_tolerance_penetration():
     strict = make_engine(Filters(1.0, 1.0, 0.0, collision_tolerance=0.0), samples=1)
     strict.initialise(positions([1.0, 0.0]))
     assert strict.update(x)
+
+
+def test_culled_3d_update_decides_as_the_full_one(monkeypatch):
+    """Bounding-sphere culling only skips pairs beyond the filters' reach: the same solve, bit for bit."""
+    config = sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.obstacles=3"])
+    culled = sephyr.solve(config)
+    monkeypatch.setattr(HyperplaneEngine, "cull_in_3d", False)
+    full = sephyr.solve(config)
+    assert culled.trajectory == full.trajectory and culled.objective == full.objective
+    assert (culled.n_ls, culled.n_qp, culled.iterations) == (full.n_ls, full.n_qp, full.iterations)

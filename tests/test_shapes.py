@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from sephyr.errors import GeometryError
 from sephyr.shapes import Box, Capsule, Circle, Polygon, Polytope, Primitives, Sphere, shape_from_config
-from sephyr.shapes.distance import pairwise
+from sephyr.shapes.distance import pairwise, pairwise_of
 
 coal_reference = pytest.importorskip("coal_reference")
 
@@ -206,3 +206,20 @@ def test_batched_distances_equal_single_pairs():
     for k in range(20):
         for l, ob in enumerate(obstacles):
             assert batched[k, 0, l] == pytest.approx(sd(Circle(positions[k, 0, 0], 0.2), ob), abs=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([2, 3]))
+def test_pairwise_of_listed_pairs_equals_the_grid(seed, dim):
+    """Distances of listed pairs == the same entries of the full (K, Nr, No) grid."""
+    rng = np.random.default_rng(seed)
+    if dim == 2:
+        robot = Primitives.from_shapes([Circle([0, 0], 0.2), Capsule([0, 0], [0.3, 0.1], 0.1)])
+        obstacles = Primitives.from_shapes([Box(rng.uniform(0, 4, 2), rng.uniform(0.2, 1, 2)) for _ in range(3)] + [Circle(rng.uniform(0, 4, 2), 0.3)])
+    else:
+        robot = Primitives.from_shapes([Capsule([0, 0, 0], [0.3, 0.1, 0], 0.05), Sphere([0, 0, 0], 0.1)])
+        obstacles = Primitives.from_shapes([Box(rng.uniform(0, 2, 3), rng.uniform(0.2, 1, 3)) for _ in range(3)] + [Sphere(rng.uniform(0, 2, 3), 0.2)])
+    posed = robot.with_vertices(robot.vertices[None] + rng.uniform(0, 4 if dim == 2 else 2, size=(9, 1, 1, dim)))
+    grid = pairwise(posed, obstacles)
+    pairs = np.nonzero(rng.uniform(size=grid.shape) < 0.5)
+    np.testing.assert_array_equal(pairwise_of(posed, obstacles, pairs), grid[pairs])

@@ -7,7 +7,7 @@ import numpy as np
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.shapes import Primitives
-from sephyr.shapes.distance import PolygonEdges, pairwise
+from sephyr.shapes.distance import PolygonEdges, pairwise, pairwise_of
 
 
 class AnalyticBroadPhase(BroadPhaseBackend):
@@ -22,9 +22,15 @@ class AnalyticBroadPhase(BroadPhaseBackend):
         self._edges: PolygonEdges | None = None
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
+        return pairwise(robot, obstacles, self._polygon_edges(robot, obstacles))
+
+    def distances_of(self, robot: Primitives, obstacles: Primitives, pairs) -> np.ndarray:
+        return pairwise_of(robot, obstacles, pairs, self._polygon_edges(robot, obstacles))
+
+    def _polygon_edges(self, robot: Primitives, obstacles: Primitives) -> PolygonEdges | None:
         if robot.dim == 2 and obstacles.n and obstacles is not self._obstacles:  # a new obstacle set (identity, never id())
             self._obstacles, self._edges = obstacles, PolygonEdges(obstacles)
-        return pairwise(robot, obstacles, self._edges if obstacles is self._obstacles else None)
+        return self._edges if obstacles is self._obstacles else None
 
 
 @hookimpl
