@@ -118,9 +118,7 @@ def pairwise_of(robot: Primitives, obstacles: Primitives, pairs: tuple[np.ndarra
     elif robot.dim == 2:
         core = core_distance_2d(a, obstacles.vertices[l])
     else:
-        bad = [c for c in robot.cores if c not in _SWEPT]
-        if bad:
-            raise GeometryError("broad_phase.backend", f"the analytic backend handles 3D robot primitives as spheres and capsules, got {bad[0]!r}", accepted="spheres/capsules on the robot, or backend 'coal'")
+        _check_robot_3d(robot)
         seg0 = a[:, 0, :]
         seg1 = a[:, 1, :] if a.shape[-2] > 1 else seg0
         seg1 = np.where(np.array([robot.cores[i] == "segment" for i in j.tolist()], dtype=bool)[:, None], seg1, seg0)
@@ -128,14 +126,7 @@ def pairwise_of(robot: Primitives, obstacles: Primitives, pairs: tuple[np.ndarra
         kinds = np.array(obstacles.cores)[l]
         for kind in set(kinds.tolist()):
             sel = kinds == kind
-            ob = obstacles.vertices[l[sel]]
-            if kind in _SWEPT:
-                core[sel] = segment_segment_distance(seg0[sel], seg1[sel], ob[:, 0, :], ob[:, 1, :] if ob.shape[1] > 1 else ob[:, 0, :])
-            elif kind == "box":
-                center, axes, half = box_frame(ob[:, :8, :])
-                core[sel] = segment_box_distance(seg0[sel], seg1[sel], center, axes, half)
-            else:
-                raise GeometryError("broad_phase.backend", f"the analytic backend has no exact 3D distance for {kind!r} obstacles", accepted="spheres, capsules and boxes, or backend 'coal' for polytopes")
+            core[sel] = _segment_core_distance(seg0[sel], seg1[sel], obstacles.vertices[l[sel]], kind)
     out[:] = core - robot.inflation[j] - obstacles.inflation[l]
     return out
 
@@ -208,9 +199,7 @@ _SWEPT = ("point", "segment")
 
 
 def _pairwise_3d(robot: Primitives, obstacles: Primitives, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    bad = [c for c in robot.cores if c not in _SWEPT]
-    if bad:
-        raise GeometryError("broad_phase.backend", f"the analytic backend handles 3D robot primitives as spheres and capsules, got {bad[0]!r}", accepted="spheres/capsules on the robot, or backend 'coal'")
+    _check_robot_3d(robot)
     lead = a.shape[:-3] + (obstacles.n,)
     out = np.empty(lead)
     # robot cores as segments (a point is a segment of length 0)
@@ -218,17 +207,24 @@ def _pairwise_3d(robot: Primitives, obstacles: Primitives, a: np.ndarray, b: np.
     seg1 = _segment_end(a, robot)
     for core in set(obstacles.cores):
         idx = np.array([i for i, c in enumerate(obstacles.cores) if c == core])
-        ob = b[idx]
-        if core in _SWEPT:
-            q0 = ob[:, 0, :]
-            q1 = ob[:, 1, :] if ob.shape[1] > 1 else q0
-            out[..., idx] = segment_segment_distance(seg0, seg1, q0, q1)
-        elif core == "box":
-            center, axes, half = box_frame(ob[:, :8, :])
-            out[..., idx] = segment_box_distance(seg0, seg1, center, axes, half)
-        else:
-            raise GeometryError("broad_phase.backend", f"the analytic backend has no exact 3D distance for {core!r} obstacles", accepted="spheres, capsules and boxes, or backend 'coal' for polytopes")
+        out[..., idx] = _segment_core_distance(seg0, seg1, b[idx], core)
     return out
+
+
+def _check_robot_3d(robot: Primitives) -> None:
+    bad = [c for c in robot.cores if c not in _SWEPT]
+    if bad:
+        raise GeometryError("broad_phase.backend", f"the analytic backend handles 3D robot primitives as spheres and capsules, got {bad[0]!r}", accepted="spheres/capsules on the robot, or backend 'coal'")
+
+
+def _segment_core_distance(seg0: np.ndarray, seg1: np.ndarray, ob: np.ndarray, core: str) -> np.ndarray:
+    """Distance from robot segments to obstacle cores ``ob`` (n, v, 3), all of kind ``core`` (broadcast)."""
+    if core in _SWEPT:
+        return segment_segment_distance(seg0, seg1, ob[:, 0, :], ob[:, 1, :] if ob.shape[1] > 1 else ob[:, 0, :])
+    if core == "box":
+        center, axes, half = box_frame(ob[:, :8, :])
+        return segment_box_distance(seg0, seg1, center, axes, half)
+    raise GeometryError("broad_phase.backend", f"the analytic backend has no exact 3D distance for {core!r} obstacles", accepted="spheres, capsules and boxes, or backend 'coal' for polytopes")
 
 
 def _segment_end(a: np.ndarray, robot: Primitives) -> np.ndarray:
