@@ -9,8 +9,14 @@ distance, the true features being among them.  Padding vertices repeat a real
 one and only add degenerate features, so padded sets need no mask here.
 
 This is exact, needs no topology and no iteration (unlike GJK), and costs
-O(v²) features per set in 2D and O(v³) in 3D: a few for the paper's points,
-segments and boxes, but many for polytopes with dozens of vertices.
+O(v²) features per set in 2D and O(v³) in 3D: a few for the paper's points
+and 2D boxes, but 56 triangles and 28 edges for a 3D box.  So a 3D point or
+segment against a box (the arms' capsules among cuboids) takes a fast path:
+in the box's own frame, the segment point closest to the box minimises a
+convex piecewise quadratic (:func:`sephyr.shapes.distance.segment_box_local_closest`)
+and the box point is its clamp.  Boxes are recognised from their vertices
+(the corner order of :class:`~sephyr.shapes.Box`, orthonormal axes);
+anything else takes the general path.
 """
 
 from __future__ import annotations
@@ -19,6 +25,9 @@ from functools import lru_cache
 from itertools import combinations
 
 import numpy as np
+
+from .distance import segment_box_local_closest
+from .shapes import box_frame
 
 _EPS = 1e-300  # guards divisions by squared lengths of degenerate features
 
@@ -116,6 +125,31 @@ def _vertices_faces(x: np.ndarray, y: np.ndarray):
     return _pick(sq, np.broadcast_to(x[:, :, None, :], proj.shape), proj)
 
 
+_CORNER_SIGNS = np.array([[1.0 if (i >> j) & 1 else -1.0 for j in range(3)] for i in range(8)])
+
+
+def _boxes(b: np.ndarray, tolerance: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(center, axes as rows, half extents, is_box) of 3D vertex sets of eight, in Box's corner order."""
+    center, axes, half = box_frame(b)
+    corners = center[:, None, :] + (_CORNER_SIGNS[None, :, :, None] * (half[:, None, :, None] * axes[:, None, :, :])).sum(axis=2)
+    gram = axes @ axes.transpose(0, 2, 1)
+    scale = np.maximum(np.abs(b).max(axis=(1, 2)), 1.0)
+    is_box = (np.abs(corners - b).max(axis=(1, 2)) <= tolerance * scale) & (np.abs(gram - np.eye(3)).max(axis=(1, 2)) <= tolerance) & np.isfinite(half).all(axis=1)
+    return center, axes, half, is_box
+
+
+def _segment_box(p0: np.ndarray, p1: np.ndarray, center: np.ndarray, axes: np.ndarray, half: np.ndarray):
+    """Closest points of segments [p0, p1] (P, 3) and boxes, by the box-frame minimiser."""
+    q0 = (axes * (p0 - center)[:, None, :]).sum(axis=-1)
+    d = (axes * (p1 - p0)[:, None, :]).sum(axis=-1)
+    t, _ = segment_box_local_closest(q0, d, half)
+    local = q0 + t[:, None] * d
+    pa = p0 + t[:, None] * (p1 - p0)
+    pb = center + (axes * np.minimum(np.maximum(local, -half), half)[:, :, None]).sum(axis=1)
+    diff = pa - pb
+    return pa, pb, (diff * diff).sum(axis=-1)
+
+
 def closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Closest points ``pa`` in hull(a), ``pb`` in hull(b) and their distance, for disjoint hulls.
 
@@ -123,6 +157,22 @@ def closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray
     the result is some pair of boundary points, not a penetration: callers
     check separation (see :func:`separating_direction`).
     """
+    if a.shape[2] == 3 and a.shape[1] <= 2 and b.shape[1] == 8 and len(a):
+        center, axes, half, is_box = _boxes(b)
+        if is_box.all():
+            pa, pb, sq = _segment_box(a[:, 0], a[:, -1], center, axes, half)
+            return pa, pb, np.sqrt(sq)
+        if is_box.any():
+            pa, pb, dist = np.empty((len(a), 3)), np.empty((len(a), 3)), np.empty(len(a))
+            fast, rest = is_box, ~is_box
+            pa[fast], pb[fast], sq = _segment_box(a[fast, 0], a[fast, -1], center[fast], axes[fast], half[fast])
+            dist[fast] = np.sqrt(sq)
+            pa[rest], pb[rest], dist[rest] = _general_closest_points(a[rest], b[rest])
+            return pa, pb, dist
+    return _general_closest_points(a, b)
+
+
+def _general_closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     va, d = a.shape[1], a.shape[2]
     vb = b.shape[1]
     sa0, sa1 = segment_indices(va)

@@ -284,6 +284,16 @@ def _excess(p: np.ndarray, h: np.ndarray) -> np.ndarray:
 
 
 def _segment_box_local(q0: np.ndarray, d: np.ndarray, h: np.ndarray) -> np.ndarray:
+    return segment_box_local_closest(q0, d, h)[1]
+
+
+def segment_box_local_closest(q0: np.ndarray, d: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, distance) of the point q0 + t d, t in [0, 1], closest to the box [-h, h] (local frame).
+
+    The squared distance is convex and piecewise quadratic in t between the
+    breakpoints where a coordinate crosses a face: its minimum is a
+    breakpoint, an end point, or a stationary point of one piece.
+    """
     moving = np.abs(d) > 1e-15
     safe = np.where(moving, d, 1.0)
     bps = np.concatenate([(h - q0) / safe, (-h - q0) / safe], axis=-1)
@@ -301,7 +311,9 @@ def _segment_box_local(q0: np.ndarray, d: np.ndarray, h: np.ndarray) -> np.ndarr
     tstar = np.clip(np.where(den > 0, num / np.where(den > 0, den, 1.0), mid), lo, hi)
     cand = np.concatenate([ts, tstar], axis=-1)
     pts = q0[..., None, :] + cand[..., None] * d[..., None, :]
-    return _excess(pts, h[..., None, :]).min(-1)
+    excess = _excess(pts, h[..., None, :])
+    best = excess.argmin(axis=-1)[..., None]
+    return np.take_along_axis(cand, best, axis=-1)[..., 0], np.take_along_axis(excess, best, axis=-1)[..., 0]
 
 
 def _segment_box_depth(q0: np.ndarray, q1: np.ndarray, h: np.ndarray) -> np.ndarray:

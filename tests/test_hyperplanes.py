@@ -274,3 +274,40 @@ def test_closest_points_ignores_padding_vertices():
     two = ClosestPoints().solve(robot, np.ones((1, 1), bool), padded[None], np.array([[True, True, True, False, False]]))
     np.testing.assert_array_equal(one.w, two.w)
     np.testing.assert_allclose(one.w[0], np.array([1.0, 1.0]) / np.sqrt(2))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([1, 2]))
+def test_box_fast_path_equals_the_general_kernel(seed, va):
+    """3D points/segments against rotated boxes: the box-frame minimiser == all-features closest points, and == daqp's normal."""
+    from sephyr.shapes import closest
+
+    rng = np.random.default_rng(seed)
+    n = 12
+    boxes = np.array([Box(rng.uniform(-1, 1, 3), rng.uniform(0.1, 1.0, 3), rng.uniform(-180, 180, 3)).vertices for _ in range(n)])
+    robots = rng.normal(size=(n, va, 3)) * 0.3 + rng.normal(size=(n, 1, 3)) * 2.5
+    fast = closest.closest_points(robots, boxes)
+    general = closest._general_closest_points(robots, boxes)
+    assert closest._boxes(boxes)[3].all()
+    apart = fast[2] > 1e-6  # the box-frame minimiser is exact inside too: 0 where they overlap
+    np.testing.assert_allclose(fast[2][apart], general[2][apart], atol=1e-10)
+    np.testing.assert_allclose(fast[0][apart] - fast[1][apart], general[0][apart] - general[1][apart], atol=1e-9)
+    w, _, _, ok = separating_direction(robots, np.ones((n, va), bool), boxes, np.ones((n, 8), bool))
+    assert not ok[~apart].any()  # overlapping pairs are never trusted
+    if "daqp" in QP_SOLVERS:
+        qp = QPSVM(solver="daqp").solve(robots, np.ones((n, va), bool), boxes, np.ones((n, 8), bool))
+        both = ok & qp.ok & (general[2] > 0.05)
+        qw = qp.w[both] / np.linalg.norm(qp.w[both], axis=1, keepdims=True)
+        assert np.arccos(np.clip(np.einsum("pd,pd->p", w[both], qw), -1, 1)).max(initial=0.0) <= 1e-6
+
+
+def test_a_parallelepiped_is_not_taken_for_a_box():
+    from sephyr.shapes import closest
+
+    box = Box([0, 0, 0], [1.0, 1.0, 1.0]).vertices
+    sheared = box + np.outer(box[:, 2], [0.3, 0.0, 0.0])  # eight corners in Box's order, axes not orthogonal
+    assert closest._boxes(np.stack([box, sheared]))[3].tolist() == [True, False]
+    robot = np.array([[[2.0, 0.2, 0.1]], [[2.0, 0.2, 0.1]]])
+    fast = closest.closest_points(robot, np.stack([box, sheared]))
+    general = closest._general_closest_points(robot, np.stack([box, sheared]))
+    np.testing.assert_allclose(fast[2], general[2], atol=1e-12)
