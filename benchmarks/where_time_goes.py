@@ -3,12 +3,15 @@
 For the paper's 2D scenes with 1 and 10 obstacles (20 scenes each, the
 median of every share), splits a solve into: hyperplane updates (QP-SVM,
 LS-SVM, the rest: exact distances, robot vertices, filters), the CasADi ->
-Python iteration callback itself, NLP function evaluations (which call the
-live-parameter callback), and Ipopt's own work plus the fixed set-up.
+Python iteration callback itself, NLP function evaluations, and Ipopt's own
+work plus the fixed set-up.  ``--base`` picks the config (default: the
+paper's settings, ``studies/bases/paper_holonomic.toml``; the shipped example
+uses the closest_points backend instead of ProxQP).
 """
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import sys
 from pathlib import Path
@@ -36,19 +39,22 @@ def parts(r: sephyr.Result) -> dict[str, float]:
     }
 
 
-def main() -> int:
-    print(f"machine: {describe_line()}\n")
-    base = ROOT / "examples" / "holonomic.toml"
-    sephyr.solve(base)
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--base", default=str(ROOT / "studies" / "bases" / "paper_holonomic.toml"))
+    args = parser.parse_args(argv)
+    print(f"machine: {describe_line()}; base {Path(args.base).relative_to(ROOT) if Path(args.base).is_relative_to(ROOT) else args.base}\n")
+    base = Path(args.base)
     for m in (1, 10):
         print(f"m = {m} obstacles (median over 20 scenes)")
         table = {}
         for formulation in ("coupled", "decoupled"):
             rows = []
-            for seed in range(2):
-                for pair in range(10):
-                    config = sephyr.load_config(base, [f"scenario.obstacles={m}", f"scenario.seed={seed}", f"scenario.pair={pair}", f'formulation.name="{formulation}"'])
-                    rows.append(parts(sephyr.solve(config)))
+            cache = sephyr.PlannerCache()  # one build per formulation; the solve times exclude it anyway
+            configs = [sephyr.load_config(base, [f"scenario.obstacles={m}", f"scenario.seed={seed}", f"scenario.pair={pair}", f'formulation.name="{formulation}"']) for seed in range(2) for pair in range(10)]
+            cache.solve(configs[0])  # warm-up
+            for config in configs:
+                rows.append(parts(cache.solve(config)))
             table[formulation] = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
         print(f"  {'':34}{'coupled':>10}{'decoupled':>11}")
         for key in table["coupled"]:

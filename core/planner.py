@@ -89,10 +89,10 @@ def _section(data: dict, dotted: str) -> dict:
     return node
 
 
-def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float) -> None:
-    """Start or goal inside an obstacle is bad input, not a solver failure."""
+def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float, screen: float) -> None:
+    """Start or goal inside an obstacle is bad input, not a solver failure (exact distances, screened as the certificate)."""
     states = ocp.state_values(ocp.nlp.bounds()["x0"])
-    dist = distances(ocp, states[:, [0, -1]], backend)
+    dist = distances(ocp, states[:, [0, -1]], backend, screen)
     for key, row in (("scenario.start", dist[0]), ("scenario.goal", dist[-1])):
         if row.size and row.min() < -tolerance:
             j, l = np.unravel_index(int(np.argmin(row)), row.shape)
@@ -192,7 +192,7 @@ class Planner:
         ocp.load(scene, _initial_guess(warm_start))
         cert_options = self.config["certify"]
         tolerance = cert_options["tolerance"]
-        check_endpoints(ocp, pipe.certifier, tolerance)
+        check_endpoints(ocp, pipe.certifier, tolerance, cert_options["screen"])
         build_time = time.perf_counter() - t0 + self._build_time
         self._build_time = 0.0
         if config is not None:

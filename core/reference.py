@@ -70,7 +70,8 @@ def config_reference(plugins: PluginManager | None = None, distribution: str | N
         lines.append(f"### `[{title}]`")
         lines.append("")
         if section.startswith("hyperplanes"):
-            lines.append(f"`backend` picks the {kind} plugin (defaults: in_collision `\"lssvm\"`, collision_free `\"qp\"`; in_collision must accept penetrating shapes).")
+            defaults = ", ".join(f'{slot} `"{name}"`' for slot, name in HYPERPLANE_SLOTS.items())
+            lines.append(f"`backend` picks the {kind} plugin (defaults: {defaults}; in_collision must accept penetrating shapes).")
         else:
             dflt = f'`"{default}"`' if default else "required"
             lines.append(f"`{selector}` picks the {kind.replace('_', ' ')} plugin (default {dflt}).")

@@ -171,8 +171,8 @@ def load_study(source: str | Path | Mapping) -> Study:
 
 # -- running -----------------------------------------------------------------------
 @lru_cache(maxsize=1)
-def _worker_plugins() -> PluginManager:
-    """One plugin manager per worker process: entry points are read once, not per case."""
+def _process_plugins() -> PluginManager:
+    """One plugin manager per process (driver or worker): entry points are read once, not per case or per step."""
     return PluginManager()
 
 
@@ -185,7 +185,7 @@ def _worker_planners():
     """
     from .planner import PlannerCache
 
-    return PlannerCache(_worker_plugins())
+    return PlannerCache(_process_plugins())
 
 
 def run_case(config: dict) -> dict:
@@ -271,10 +271,10 @@ def run_study(
         raise ConfigError("--flush-every", f"got {flush_every}", accepted="an integer >= 1")
     if executor is None:
         settings = dict(study.executor or {"name": "local", "workers": workers})
-        executor = make_executor(settings.pop("name", "local"), settings)
+        executor = make_executor(settings.pop("name", "local"), settings, plugins=_process_plugins())
     out.mkdir(parents=True, exist_ok=True)
     _write_study_files(study, out)
-    cases = {c.case_id: c for c in study.cases()}
+    cases = {c.case_id: c for c in study.cases(_process_plugins())}
     table = ResultsTable(table_path, grid_keys=list(study.grid))
     done = table.case_ids()
     todo = [c for c in cases.values() if c.case_id not in done]
