@@ -51,7 +51,11 @@ def triangle_indices(v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return (a * b).sum(axis=-1)
+    """Sum over the last (2 or 3 long) axis, by components: a reduction costs several elementwise operations here."""
+    out = a[..., 0] * b[..., 0]
+    for i in range(1, a.shape[-1]):
+        out = out + a[..., i] * b[..., i]
+    return out
 
 
 def _unit_interval(t: np.ndarray) -> np.ndarray:
@@ -71,9 +75,9 @@ def _vertices_segments(x: np.ndarray, s0: np.ndarray, s1: np.ndarray):
     """Best (point of x, closest point on a segment) over vertices x (P, m, d) and segments (P, S, d)."""
     e = s1 - s0
     rel = x[:, :, None, :] - s0[:, None, :, :]  # (P, m, S, d)
-    t = _unit_interval((rel * e[:, None]).sum(axis=-1) / np.maximum((e * e).sum(axis=-1), _EPS)[:, None])
+    t = _unit_interval(_dot(rel, e[:, None]) / np.maximum(_dot(e, e), _EPS)[:, None])
     diff = rel - t[..., None] * e[:, None]  # vertex minus its foot on the segment
-    sq = (diff * diff).sum(axis=-1).reshape(len(x), -1)
+    sq = _dot(diff, diff).reshape(len(x), -1)
     i = sq.argmin(axis=1)
     rows = np.arange(len(x))
     vertex = x[rows, i // s0.shape[1]]
@@ -99,7 +103,7 @@ def _segments_segments(p0, p1, q0, q1):
     s = np.where((e > _EPS) | (a <= _EPS), s, _unit_interval(-c / a_safe))
     pa, pb = p0 + s[..., None] * d1, q0 + t[..., None] * d2
     diff = pa - pb
-    return _pick((diff * diff).sum(axis=-1), pa, pb)
+    return _pick(_dot(diff, diff), pa, pb)
 
 
 def _vertices_faces(x: np.ndarray, y: np.ndarray):
@@ -121,7 +125,7 @@ def _vertices_faces(x: np.ndarray, y: np.ndarray):
     bw = (d00[:, None] * d21 - d01[:, None] * d20) * inv
     proj = a[:, None] + bv[..., None] * v0[:, None] + bw[..., None] * v1[:, None]
     diff = x[:, :, None, :] - proj
-    sq = np.where((bv >= 0) & (bw >= 0) & (bv + bw <= 1) & ~flat[:, None], (diff * diff).sum(axis=-1), np.inf)
+    sq = np.where((bv >= 0) & (bw >= 0) & (bv + bw <= 1) & ~flat[:, None], _dot(diff, diff), np.inf)
     return _pick(sq, np.broadcast_to(x[:, :, None, :], proj.shape), proj)
 
 
@@ -140,14 +144,14 @@ def _boxes(b: np.ndarray, tolerance: float = 1e-9) -> tuple[np.ndarray, np.ndarr
 
 def _segment_box(p0: np.ndarray, p1: np.ndarray, center: np.ndarray, axes: np.ndarray, half: np.ndarray):
     """Closest points of segments [p0, p1] (P, 3) and boxes, by the box-frame minimiser."""
-    q0 = (axes * (p0 - center)[:, None, :]).sum(axis=-1)
-    d = (axes * (p1 - p0)[:, None, :]).sum(axis=-1)
+    q0 = _dot(axes, (p0 - center)[:, None, :])
+    d = _dot(axes, (p1 - p0)[:, None, :])
     t, _ = segment_box_local_closest(q0, d, half)
     local = q0 + t[:, None] * d
     pa = p0 + t[:, None] * (p1 - p0)
     pb = center + (axes * np.minimum(np.maximum(local, -half), half)[:, :, None]).sum(axis=1)
     diff = pa - pb
-    return pa, pb, (diff * diff).sum(axis=-1)
+    return pa, pb, _dot(diff, diff)
 
 
 def closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -203,14 +207,16 @@ def separating_direction(a: np.ndarray, am: np.ndarray, b: np.ndarray, bm: np.nd
     are disjoint, verified on the vertices (``mask`` True): every vertex of
     ``a`` is on or beyond the plane through its closest point, every vertex
     of ``b`` on or behind the plane through its own, both to ``tolerance``
-    times the coordinates' scale.  Touching or overlapping hulls are not ok.
+    times the coordinates' scale (one scale per call: its pairs come from
+    one scene, and per-pair reductions would double the cost of a call).
+    Touching or overlapping hulls are not ok.
     """
     pa, pb, dist = closest_points(a, b)
-    scale = np.maximum(np.maximum(np.abs(a).max(axis=(1, 2)), np.abs(b).max(axis=(1, 2))), 1.0) * tolerance
+    scale = tolerance * max(1.0, float(np.abs(a).max(initial=0.0)), float(np.abs(b).max(initial=0.0)))
     gap = dist > scale
     w = (pa - pb) / np.where(gap, dist, 1.0)[:, None]
-    ok = gap & (np.where(bm, ((b - pb[:, None]) * w[:, None]).sum(axis=-1), -np.inf).max(axis=1) <= scale)
+    ok = gap & (np.where(bm, _dot(b - pb[:, None], w[:, None]), -np.inf).max(axis=1) <= scale)
     if a.shape[1] > 1:  # a single vertex is its own closest point: nothing to check on its side
-        ok &= np.where(am, ((a - pa[:, None]) * w[:, None]).sum(axis=-1), np.inf).min(axis=1) >= -scale
-    c = -0.5 * ((pa + pb) * w).sum(axis=-1)
+        ok &= np.where(am, _dot(a - pa[:, None], w[:, None]), np.inf).min(axis=1) >= -scale
+    c = -0.5 * _dot(pa + pb, w)
     return w, c, dist, ok
