@@ -64,7 +64,7 @@ def live_values(nlp: NLP) -> Callable[[], np.ndarray]:
         nonlocal joined
         parts = [p() for p in providers]
         if any(a is not b for a, b in zip(parts, last)):
-            joined = np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in parts]) if parts else np.zeros(0)
+            joined = np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in parts])
             last[:] = parts
         return joined
 

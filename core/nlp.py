@@ -1,8 +1,8 @@
 """A solver-agnostic NLP container built with CasADi SX.
 
 Transcriptions add variables and constraints; formulations add constraints,
-*live parameters* (values that change between solver iterations, read through
-one zero-derivative callback) and iteration hooks.  *Parameters* hold the
+*live parameters* (values that change between solver iterations: the solver
+reads them again after every iteration's hooks) and iteration hooks.  *Parameters* hold the
 scene data that change between solves (start, goal, obstacles): the NLP is
 built once per structure and solved many times with new parameter values and
 initial guesses.  NLP solver plugins turn it into a CasADi ``nlpsol`` with

@@ -13,6 +13,7 @@ one: same NLP, same numbers in, same result out.
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 from collections import OrderedDict
@@ -136,10 +137,13 @@ class Planner:
         self.solver = pipe.solver.build(self.ocp.nlp)
         self.signature = scene_signature(self.scene)
         self._build_time = time.perf_counter() - t0  # charged to the first solve
-        resolved = self.config.to_dict()
-        if getattr(robot, "urdf_path", None) is not None:  # the file actually used, so the result reproduces the run
-            resolved["robot"]["urdf"] = str(robot.urdf_path)
-        self._resolved = resolved
+        self._resolved = self._recorded(self.config.to_dict())
+
+    def _recorded(self, data: dict) -> dict:
+        """A resolved config as results record it: with the URDF file actually used, so the result reproduces the run."""
+        if getattr(self.robot, "urdf_path", None) is not None:
+            data["robot"]["urdf"] = str(self.robot.urdf_path)
+        return data
 
     def scene_from(self, config: Config) -> Scene:
         """The scene of ``config``'s scenario section, for this planner's robot."""
@@ -196,13 +200,11 @@ class Planner:
         build_time = time.perf_counter() - t0 + self._build_time
         self._build_time = 0.0
         if config is not None:
-            resolved = config.to_dict()
-            if getattr(self.robot, "urdf_path", None) is not None:
-                resolved["robot"]["urdf"] = str(self.robot.urdf_path)
-        elif own:
-            resolved = self._resolved
-        else:
-            resolved = {**self._resolved, "scenario": {"name": "explicit", **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")}}}
+            resolved = self._recorded(config.to_dict())
+        else:  # every result owns its config: the planner's stays as built
+            resolved = copy.deepcopy(self._resolved)
+            if not own:
+                resolved["scenario"] = {"name": "explicit", **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")}}
         out = self.solver.solve()
         return self._result(scene, out, build_time, resolved)
 

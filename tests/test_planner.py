@@ -140,3 +140,10 @@ def test_replanning_example_runs(mode):
     out = subprocess.run([sys.executable, str(ROOT / "examples" / "replanning.py"), "--steps", "3", *mode], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stdout + out.stderr
     assert out.stdout.count("Solve_Succeeded") == 4 and "built once" in out.stdout
+
+
+def test_results_own_their_config():
+    planner = sephyr.Planner(sephyr.load_config(HOLONOMIC))
+    first, second = planner.solve(), planner.solve()
+    first.config["robot"]["radius"] = 99.0
+    assert second.config["robot"]["radius"] == 0.2 and planner.solve().config["robot"]["radius"] == 0.2
