@@ -65,11 +65,19 @@ class Result:
             f"{verdict}: status {self.status}" + (f" ({self.reason})" if self.reason else ""),
             f"  iterations {self.iterations}, wall {self.wall_time_s * 1e3:.2f} ms ({self.wall_per_iter_s * 1e3:.3f} ms/iter), build {self.build_time_s * 1e3:.0f} ms",
             f"  objective {self.objective:.6g}",
-            f"  hyperplanes: {self.n_ls} LS-SVM ({self.t_ls_s * 1e3:.3f} ms), {self.n_qp} QP-SVM ({self.t_qp_s * 1e3:.3f} ms), {self.n_qp_fallback} QP fallbacks",
+            f"  hyperplanes: {self.n_ls} in collision ({self._backend('in_collision')}, {self.t_ls_s * 1e3:.3f} ms), "
+            f"{self.n_qp} collision-free ({self._backend('collision_free')}, {self.t_qp_s * 1e3:.3f} ms), {self.n_qp_fallback} rejected and replaced",
             f"  min clearance {self.min_clearance:.4g} m at the samples, {self.min_clearance_continuous:.4g} m between them (exact geometry) -> "
             + ("IN COLLISION" if not self.collision_free else "collision-free" + (", but not between samples" if self.inter_sample_collision else "")),
         ]
         return "\n".join(lines)
+
+
+    def _backend(self, slot: str) -> str:
+        """The hyperplane backend of a slot as the config names it (``qp`` with its qpsolvers backend)."""
+        table = self.config.get("hyperplanes", {}).get(slot, {})
+        name = str(table.get("backend", "?"))
+        return f"{name}: {table['solver']}" if "solver" in table else name
 
 
 def json_safe(value):

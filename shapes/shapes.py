@@ -180,6 +180,11 @@ class Box(Shape):
         if d == 2:
             signs = signs[[0, 1, 3, 2]]  # counter-clockwise
         corners = (signs * (s / 2)) @ R.T + c
+        edges = corners[[1, 3]] - corners[0] if d == 2 else corners[[1, 2, 4]] - corners[0]
+        if np.any(np.linalg.norm(edges, axis=1) == 0):  # e.g. a side of 3e-71 m at x = 5 m: the corners coincide
+            raise GeometryError(
+                f"{key}.size", f"got {size!r}: a side this small vanishes at center {c.tolist()} (floating-point resolution)", accepted="sides larger than about 1e-15 times the coordinates"
+            )
         object.__setattr__(self, "vertices", corners)
         object.__setattr__(self, "inflation", 0.0)
 

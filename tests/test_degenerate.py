@@ -124,9 +124,16 @@ def test_nan_in_evaluation_is_a_result():
     assert result.reason
 
 
-def test_a_box_of_vanishing_width_is_certified():
-    """Its prism is flat, so qhull has no 3D hull for Coal: the joggled hull stands in (found by the config fuzzer)."""
-    config = scene_config([{"shape": "box", "center": [5.0, 2.0], "size": [3e-71, 1.0]}], start=(0.5, 0.5), goal=(9.5, 9.5))
+def test_a_box_thinner_than_qhull_resolves_is_certified():
+    """A 1e-14 m wide box: qhull has no 3D hull of its prism for Coal, the joggled hull stands in (found by the config fuzzer)."""
+    config = scene_config([{"shape": "box", "center": [5.0, 2.0], "size": [1e-14, 1.0]}], start=(0.5, 0.5), goal=(9.5, 9.5))
     result = sephyr.solve(config)
     assert result.status and result.certificate["backend"] == "coal"
     assert np.isfinite(result.min_clearance)
+    assert sephyr.load_config({**config, "scenario": {"name": "explicit", **{k: result.scene[k] for k in ("start", "goal", "obstacles")}}})  # the result reproduces
+
+
+def test_a_box_side_that_vanishes_at_its_position_is_bad_input():
+    """3e-71 m at x = 5 m: the corners coincide in floating point, so it is no box (and its config could not be written back)."""
+    with pytest.raises(sephyr.ConfigError, match="vanishes"):
+        sephyr.solve(scene_config([{"shape": "box", "center": [5.0, 2.0], "size": [3e-71, 1.0]}]))

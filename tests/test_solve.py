@@ -290,3 +290,11 @@ def test_a_single_interval_solves():
     """N = 1: per-row bounds of a one-column variable block (found by the config fuzzer)."""
     result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["transcription.N=1"]))
     assert len(result.controls) == 1 and result.status
+
+
+def test_summary_names_the_backends_of_both_slots():
+    """The summary counts per slot with the backends' own names, not the paper's (LS-SVM / QP-SVM)."""
+    default = sephyr.solve(ROOT / "examples" / "holonomic.toml").summary()
+    assert "in collision (lssvm," in default and "collision-free (closest_points," in default
+    qp = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['hyperplanes.collision_free={backend="qp", solver="daqp"}'])).summary()
+    assert "collision-free (qp: daqp," in qp
