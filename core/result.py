@@ -6,7 +6,7 @@ import json
 import math
 import os
 import tempfile
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +44,41 @@ class Result:
     certificate: dict = field(default_factory=dict)
     active_hyperplanes: list = field(default_factory=list)  # final planes of pairs within the broad-phase threshold
 
+    def __repr__(self) -> str:  # the dataclass repr would print the whole trajectory
+        return (
+            f"Result(success={self.success}, status={self.status!r}, iterations={self.iterations}, objective={self.objective:.6g}, "
+            f"wall_time_s={self.wall_time_s:.3g}, min_clearance={self.min_clearance:.3g}, samples={len(self.trajectory)})"
+        )
+
+    # numpy views of the JSON-ready lists
+    @property
+    def state_array(self) -> np.ndarray:
+        """States, one row per sample: (N + 1, nx)."""
+        return np.asarray(self.trajectory, dtype=float)
+
+    @property
+    def control_array(self) -> np.ndarray:
+        """Controls, one row per interval: (N, nu)."""
+        return np.asarray(self.controls, dtype=float)
+
+    @property
+    def time_array(self) -> np.ndarray:
+        """Sample times: (N + 1,)."""
+        return np.asarray(self.times, dtype=float)
+
+    @classmethod
+    def read(cls, path: str | Path) -> "Result":
+        """A result written by :meth:`write` (or ``sephyr solve --out``), with its numbers restored."""
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: _restore(v) for k, v in data.items() if k in known})
+
+    def plot(self, path: str | Path) -> None:
+        """The figure of ``sephyr solve --plot``: the 2D scene with the trajectory and active hyperplanes, or the arm in 3D."""
+        from .plotting import plot_result
+
+        plot_result(self, Path(path))
+
     def to_dict(self) -> dict:
         return json_safe(asdict(self))
 
@@ -78,6 +113,18 @@ class Result:
         table = self.config.get("hyperplanes", {}).get(slot, {})
         name = str(table.get("backend", "?"))
         return f"{name}: {table['solver']}" if "solver" in table else name
+
+
+_NON_FINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+
+
+def _restore(value):
+    """Inverse of :func:`json_safe` for what it changed: non-finite numbers written as strings."""
+    if isinstance(value, dict):
+        return {k: _restore(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_restore(v) for v in value]
+    return _NON_FINITE.get(value, value) if isinstance(value, str) else value
 
 
 def json_safe(value):

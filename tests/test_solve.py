@@ -298,3 +298,24 @@ def test_summary_names_the_backends_of_both_slots():
     assert "in collision (lssvm," in default and "collision-free (closest_points," in default
     qp = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['hyperplanes.collision_free={backend="qp", solver="daqp"}'])).summary()
     assert "collision-free (qp: daqp," in qp
+
+
+def test_result_reads_back_repr_is_short_and_arrays_are_numpy(tmp_path):
+    result = sephyr.solve(ROOT / "examples" / "holonomic.toml")
+    path = tmp_path / "result.json"
+    result.write(path)
+    again = sephyr.Result.read(path)
+    assert again.trajectory == result.trajectory and again.objective == result.objective and again.config == result.config
+    assert again.min_clearance_continuous == result.min_clearance_continuous and again.final_time_s is None
+    assert len(repr(result)) < 250 and "Solve_Succeeded" in repr(result)
+    assert result.state_array.shape == (31, 2) and result.control_array.shape == (30, 2) and result.time_array.shape == (31,)
+    np.testing.assert_array_equal(result.state_array[-1], result.scene["goal"])
+    result.plot(tmp_path / "plot.png")
+    assert (tmp_path / "plot.png").stat().st_size > 1000
+
+
+def test_read_restores_non_finite_numbers(tmp_path):
+    result = sephyr.solve(scene_config([]))  # no obstacles: clearances are infinite
+    result.write(tmp_path / "r.json")
+    assert '"inf"' in (tmp_path / "r.json").read_text()
+    assert sephyr.Result.read(tmp_path / "r.json").min_clearance == float("inf")
