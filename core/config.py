@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from .errors import ConfigError
+from .errors import ConfigError, closest
 from .options import Option, in_range, non_negative, resolve_options
 from .manager import PluginManager
 
@@ -146,7 +146,7 @@ def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
         raise ConfigError("<config>", f"got {type(raw).__name__}", accepted="a table of sections")
     unknown = sorted(set(raw) - set(SECTIONS))
     if unknown:
-        raise ConfigError(unknown[0], "unknown section", accepted=", ".join(SECTIONS))
+        raise ConfigError(unknown[0], "unknown section", accepted=", ".join(SECTIONS), suggestion=closest(unknown[0], SECTIONS))
     _reject_non_finite(raw, "")
     data: dict[str, Any] = {}
     for section, (kind, selector, default) in PLUGIN_SECTIONS.items():
@@ -156,7 +156,7 @@ def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
         raise ConfigError("hyperplanes", f"got {hyper!r}", accepted="a table with in_collision and collision_free")
     extra = sorted(set(hyper) - set(HYPERPLANE_SLOTS))
     if extra:
-        raise ConfigError(f"hyperplanes.{extra[0]}", "unknown key", accepted=", ".join(HYPERPLANE_SLOTS))
+        raise ConfigError(f"hyperplanes.{extra[0]}", "unknown key", accepted=", ".join(HYPERPLANE_SLOTS), suggestion=closest(extra[0], HYPERPLANE_SLOTS))
     data["hyperplanes"] = {
         slot: resolve_plugin_section(hyper.get(slot, {}), f"hyperplanes.{slot}", "hyperplane", "backend", default, plugins)
         for slot, default in HYPERPLANE_SLOTS.items()

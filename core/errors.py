@@ -8,6 +8,15 @@ is reserved for a solver that cannot even be set up.
 
 from __future__ import annotations
 
+import difflib
+from typing import Iterable
+
+
+def closest(name: str, candidates: Iterable[str]) -> str | None:
+    """The candidate a mistyped ``name`` most likely meant, if one is close."""
+    matches = difflib.get_close_matches(str(name), [str(c) for c in candidates], n=1, cutoff=0.6)
+    return matches[0] if matches else None
+
 
 class SephyrError(Exception):
     """Base class of every error raised on purpose by sephyr."""
@@ -16,16 +25,19 @@ class SephyrError(Exception):
 class ConfigError(SephyrError, ValueError):
     """Invalid configuration: names the key path, the value and what is accepted."""
 
-    def __init__(self, key: str, problem: str, *, accepted: str | None = None, line: int | None = None):
+    def __init__(self, key: str, problem: str, *, accepted: str | None = None, line: int | None = None, suggestion: str | None = None):
         self.key = key
         self.problem = problem
         self.accepted = accepted
         self.line = line
+        self.suggestion = suggestion  # the close name the user probably meant
         super().__init__(self._format())
 
     def _format(self) -> str:
         where = f"{self.key}" if self.line is None else f"{self.key} (line {self.line})"
         message = f"{where}: {self.problem}"
+        if getattr(self, "suggestion", None):
+            message += f"; did you mean {self.suggestion!r}?"
         if self.accepted:
             message += f"; accepted: {self.accepted}"
         return message
@@ -66,7 +78,7 @@ class PluginNotFound(ConfigError):
             accepted += f" ({hint})"
         else:
             accepted += " (third-party plugins register through the 'sephyr' entry-point group; `sephyr plugins` lists what is installed)"
-        super().__init__(key or kind, problem, accepted=accepted)
+        super().__init__(key or kind, problem, accepted=accepted, suggestion=closest(name, self.available))
 
 
 class SolverError(SephyrError):

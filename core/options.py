@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
-from .errors import ConfigError
+from .errors import ConfigError, closest
 
 REQUIRED = object()
 """Marker default: the option has no default and must be given."""
@@ -112,7 +112,9 @@ def coerce(option: Option, value: Any, key: str) -> Any:
             if isinstance(value, float) and value.is_integer():
                 value = int(value)
             else:
-                raise bad
+                accepted = option.describe_type()
+                needs = accepted if accepted.startswith("an integer") else f"an integer ({accepted.removeprefix('a number ')})" if accepted.startswith("a number") else f"an integer; {accepted}"
+                raise ConfigError(key, f"got {value!r} ({type(value).__name__}), not an integer", accepted=needs)
     elif kind == "bool":
         if not isinstance(value, bool):
             raise bad
@@ -151,7 +153,7 @@ def resolve_options(schema: Mapping[str, Option], given: Mapping[str, Any], path
     unknown = sorted(set(given) - set(schema))
     if unknown:
         accepted = ", ".join(sorted(schema)) or "no options"
-        raise ConfigError(f"{path}.{unknown[0]}", "unknown key", accepted=accepted)
+        raise ConfigError(f"{path}.{unknown[0]}", "unknown key", accepted=accepted, suggestion=closest(unknown[0], schema))
     resolved: dict[str, Any] = {}
     for name, option in schema.items():
         key = f"{path}.{name}"

@@ -22,7 +22,7 @@ from typing import Any, Iterator, Mapping
 
 from .config import load_config, parse_toml
 from .environment import describe_environment
-from .errors import ConfigError, SephyrError
+from .errors import ConfigError, SephyrError, closest
 from .manager import PluginManager
 from .results import ResultsTable
 
@@ -135,7 +135,8 @@ def load_study(source: str | Path | Mapping) -> Study:
         raw, where, folder = parse_toml(text, str(path)), str(path), path.parent
     unknown = sorted(set(raw) - {"base", "grid", "variants", "study", "executor"})
     if unknown:
-        raise ConfigError(unknown[0], "unknown study key", accepted="base, grid, variants, study, executor")
+        keys = ("base", "grid", "variants", "study", "executor")
+        raise ConfigError(unknown[0], "unknown study key", accepted=", ".join(keys), suggestion=closest(unknown[0], keys))
     executor = raw.get("executor")
     if executor is not None and not isinstance(executor, dict):
         raise ConfigError("executor", f"got {executor!r}", accepted="a table: name = 'local' | 'dask' | ..., and its options")

@@ -319,3 +319,23 @@ def test_read_restores_non_finite_numbers(tmp_path):
     result.write(tmp_path / "r.json")
     assert '"inf"' in (tmp_path / "r.json").read_text()
     assert sephyr.Result.read(tmp_path / "r.json").min_clearance == float("inf")
+
+
+@pytest.mark.parametrize(
+    "override,expected",
+    [
+        ('hyperplanes.in_collision.backend="lsvm"', "did you mean 'lssvm'?"),
+        ('robot.name="holonomic"', "did you mean 'holonomic2d'?"),
+        ("transcription.horizn=3", "did you mean 'horizon'?"),
+        ("filtres.x=1", "did you mean 'filters'?"),
+        ('hyperplanes.collision_free={backend="qp", solver="proxqpp"}', "qpsolvers has no backend 'proxqpp'; did you mean 'proxqp'?"),
+        ('hyperplanes.collision_free={backend="qp", solver="gurobi"}', "qpsolvers backend 'gurobi' is not installed"),
+        ("transcription.N=30.5", "got 30.5 (float), not an integer; accepted: an integer (in [1, 10000])"),
+    ],
+)
+def test_bad_names_get_a_suggestion_and_the_right_problem(override, expected):
+    with pytest.raises(sephyr.ConfigError) as info:
+        sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", [override]))
+    assert expected in str(info.value)
+    if "gurobi" in override:
+        assert "did you mean" not in str(info.value)  # a real backend that is absent: nothing to suggest

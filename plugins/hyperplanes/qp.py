@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sephyr.errors import ConfigError
+from sephyr.errors import ConfigError, closest
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
 from sephyr.options import Option, positive
@@ -49,6 +49,15 @@ def installed_qp_backends() -> list[str]:
     import qpsolvers
 
     return sorted(qpsolvers.available_solvers)
+
+
+def known_qp_backends() -> list[str]:
+    """Every backend qpsolvers has an adapter for, installed or not (its one ``<name>_`` module per backend)."""
+    import pkgutil
+
+    import qpsolvers.solvers
+
+    return sorted(m.name[:-1] for m in pkgutil.iter_modules(qpsolvers.solvers.__path__) if m.name.endswith("_"))
 
 
 def verify_svm_batch(P: np.ndarray, G: np.ndarray, mask: np.ndarray, x: np.ndarray, z: np.ndarray, tol: float) -> list[str]:
@@ -108,10 +117,13 @@ class QPSVM(HyperplaneBackend):
         super().__init__(solver=solver, settings=settings or {}, tolerance=tolerance)
         available = installed_qp_backends()
         if solver not in available:
+            known = known_qp_backends()
+            problem = f"qpsolvers backend {solver!r} is not installed" if solver in known else f"qpsolvers has no backend {solver!r}"
             raise ConfigError(
                 "solver",
-                f"qpsolvers backend {solver!r} is not installed",
+                problem,
                 accepted=", ".join(repr(s) for s in available) + " (install others with pip, e.g. `pip install qpsolvers[open_source_solvers]`)",
+                suggestion=None if solver in known else closest(solver, known),
             )
         self.solver = solver
         info = QP_BACKENDS.get(solver, QPBackendInfo())
