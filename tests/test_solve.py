@@ -174,6 +174,13 @@ def test_every_qp_backend_solves_the_example():
         ("robots.radius=1.0", "robots"),
         ('hyperplanes.collision_free.solver="gurobi"', "hyperplanes.collision_free.solver"),
         ('solver.options.linear_solver="ma27"', "HSL"),
+        # a close name is suggested; the problem says what is wrong
+        ('hyperplanes.in_collision.backend="lsvm"', "did you mean 'lssvm'?"),
+        ('robot.name="holonomic"', "did you mean 'holonomic2d'?"),
+        ("transcription.horizn=3", "did you mean 'horizon'?"),
+        ("filtres.x=1", "did you mean 'filters'?"),
+        ('hyperplanes.collision_free={backend="qp", solver="proxqpp"}', "qpsolvers has no backend 'proxqpp'; did you mean 'proxqp'?"),
+        ("transcription.N=30.5", "got 30.5 (float), not an integer; accepted: an integer (in [1, 10000])"),
     ],
 )
 def test_bad_values_name_the_key(override, fragment):
@@ -321,21 +328,8 @@ def test_read_restores_non_finite_numbers(tmp_path):
     assert sephyr.Result.read(tmp_path / "r.json").min_clearance == float("inf")
 
 
-@pytest.mark.parametrize(
-    "override,expected",
-    [
-        ('hyperplanes.in_collision.backend="lsvm"', "did you mean 'lssvm'?"),
-        ('robot.name="holonomic"', "did you mean 'holonomic2d'?"),
-        ("transcription.horizn=3", "did you mean 'horizon'?"),
-        ("filtres.x=1", "did you mean 'filters'?"),
-        ('hyperplanes.collision_free={backend="qp", solver="proxqpp"}', "qpsolvers has no backend 'proxqpp'; did you mean 'proxqp'?"),
-        ('hyperplanes.collision_free={backend="qp", solver="gurobi"}', "qpsolvers backend 'gurobi' is not installed"),
-        ("transcription.N=30.5", "got 30.5 (float), not an integer; accepted: an integer (in [1, 10000])"),
-    ],
-)
-def test_bad_names_get_a_suggestion_and_the_right_problem(override, expected):
+def test_an_absent_qp_backend_gets_no_suggestion():
+    """'gurobi' is a real qpsolvers backend, just not installed: no 'did you mean'."""
     with pytest.raises(sephyr.ConfigError) as info:
-        sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", [override]))
-    assert expected in str(info.value)
-    if "gurobi" in override:
-        assert "did you mean" not in str(info.value)  # a real backend that is absent: nothing to suggest
+        sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['hyperplanes.collision_free={backend="qp", solver="gurobi"}']))
+    assert "qpsolvers backend 'gurobi' is not installed" in str(info.value) and "did you mean" not in str(info.value)
