@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+from . import __version__
 from .errors import ConfigError, PluginError, SephyrError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -15,6 +16,7 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="sephyr", description="Collision avoidance in optimal control with decoupled separating hyperplanes.")
     parser.add_argument("--debug", action="store_true", help="show Python tracebacks for unexpected errors")
+    parser.add_argument("--version", action="version", version=f"sephyr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p_solve = sub.add_parser("solve", help="solve one planning problem from a TOML config")
@@ -23,6 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     p_solve.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a config value (TOML syntax), repeatable")
     p_solve.add_argument("--plot", help="write a PNG figure of the trajectory and obstacles (needs matplotlib)")
     p_solve.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p_solve.add_argument("-v", "--verbose", action="store_true", help="show the NLP solver's own log (Ipopt: print_level 5)")
 
     p_plugins = sub.add_parser("plugins", help="list every plugin kind with its registered names and providers")
     p_plugins.add_argument("--kind", help="only this kind")
@@ -40,11 +43,12 @@ def main(argv: list[str] | None = None) -> int:
 
     p_report = sub.add_parser("report", help="write report.md and figures for a study's results")
     p_report.add_argument("out", help="the study's results folder")
-    p_report.add_argument("--baseline", default="coupled", help="formulation the others are compared with (default: coupled)")
+    p_report.add_argument("--baseline", help="formulation the others are compared with (default: coupled, when the study has it)")
 
-    p_check = sub.add_parser("check", help="validate a config and print it fully resolved")
-    p_check.add_argument("config")
-    p_check.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    p_check = sub.add_parser("check", help="validate a config (every check a solve makes before solving) and print it with every default filled in")
+    p_check.add_argument("config", help="path to the TOML config")
+    p_check.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a config value (TOML syntax), repeatable")
+    p_check.add_argument("--json", action="store_true", help="print strict JSON instead of TOML")
 
     try:
         args = parser.parse_args(argv)
@@ -69,6 +73,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sephyr: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (`| head`): stop quietly, and keep Python's exit flush from failing again
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (AttributeError, OSError, ValueError):
+            pass
+        return EXIT_FAILED
     except Exception as exc:  # last line of defence: no traceback for users unless asked
         if args.debug or os.environ.get("SEPHYR_DEBUG"):
             raise
@@ -81,6 +91,10 @@ def _solve(args) -> int:
     from .solve import solve
 
     config = load_config(args.config, args.overrides)
+    if args.verbose:
+        if "print_level" not in config["solver"]:
+            raise ConfigError("--verbose", f"solver {config['solver']['name']!r} has no print_level option", accepted=f"--set for its own log options ({', '.join(sorted(config['solver']))})")
+        config = load_config(args.config, [*args.overrides, "solver.print_level=5"])
     try:
         result = solve(config)
     except ConfigError as exc:  # raised while building plugins: point at its origin too
@@ -158,10 +172,14 @@ def _report(args) -> int:
 def _check(args) -> int:
     import json
 
-    from .config import load_config
+    from .config import load_config, to_toml
+    from .result import json_safe
 
     config = load_config(args.config, args.overrides)
-    print(json.dumps(config.to_dict(), indent=2, default=str))
+    if args.json:
+        print(json.dumps(json_safe(config.to_dict()), indent=2, allow_nan=False))  # strict JSON: inf as "inf", as results write it
+    else:
+        print(to_toml(config.to_dict()), end="")
     return EXIT_OK
 
 

@@ -109,6 +109,20 @@ def locate(exc: ConfigError, text: str | None, overridden: tuple[str, ...] = ())
     return exc
 
 
+def to_toml(data: Mapping) -> str:
+    """TOML text of a config-like table: what ``sephyr check`` prints and studies write (TOML has no null: None is left out)."""
+    import tomli_w
+
+    def drop_none(value):
+        if isinstance(value, Mapping):
+            return {k: drop_none(v) for k, v in value.items() if v is not None}
+        if isinstance(value, (list, tuple)):
+            return [drop_none(v) for v in value]
+        return value
+
+    return tomli_w.dumps(drop_none(data))
+
+
 def parse_toml(text: str, name: str = "<config>") -> dict:
     try:
         return tomllib.loads(text)

@@ -8,7 +8,8 @@ import statistics
 from collections import Counter, defaultdict
 from pathlib import Path
 
-from .errors import SephyrError
+from .errors import ConfigError, closest
+from .result import json_safe
 from .results import ResultsTable
 from .study import read_study_file
 
@@ -98,20 +99,27 @@ def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "co
     return out
 
 
-def make_report(out: str | Path, baseline: str | None = "coupled") -> Path:
+def make_report(out: str | Path, baseline: str | None = None) -> Path:
+    """Write ``report.md``, ``report.json`` and the figures; ``baseline``: the formulation the others are compared with.
+
+    ``None`` compares with ``coupled`` when the study has it, else with nothing;
+    a baseline the study does not have is bad input.
+    """
     out = Path(out)
     if not (out / "results.parquet").exists() and not (out / "results.parquet.journal").exists():
-        raise SephyrError(f"{out} holds no results.parquet: run `sephyr study STUDY.toml --out {out}` first")
+        raise ConfigError(str(out), "holds no results.parquet", accepted=f"a folder written by `sephyr study STUDY.toml --out {out}`")
     rows = ResultsTable.read(out)
     study = read_study_file(out)
     env = json.loads((out / "environment.json").read_text()) if (out / "environment.json").exists() else {}
     grid_keys = list(study.get("grid", {}))
-    formulations = {r["formulation"] for r in rows}
-    if baseline and baseline not in formulations:
-        baseline = None
+    formulations = sorted({r["formulation"] for r in rows})
+    if baseline is None:
+        baseline = "coupled" if "coupled" in formulations else None
+    elif baseline not in formulations:
+        raise ConfigError("--baseline", f"no case of this study has formulation {baseline!r}", accepted=", ".join(formulations), suggestion=closest(baseline, formulations))
     numbers = summarise(rows, grid_keys, baseline)
     figures = _figures(rows, out, numbers, baseline)
-    (out / "report.json").write_text(json.dumps(numbers, indent=2, default=str))
+    (out / "report.json").write_text(json.dumps(json_safe(numbers), indent=2, allow_nan=False))  # strict JSON: NaN as "nan"
     report = out / "report.md"
     report.write_text(_markdown(study, env, numbers, figures, len(rows)), encoding="utf-8")
     return report

@@ -20,7 +20,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
-from .config import load_config, parse_toml
+from .config import load_config, parse_toml, to_toml
 from .environment import describe_environment
 from .errors import ConfigError, SephyrError, closest
 from .manager import PluginManager
@@ -312,18 +312,8 @@ def _row(case: Case, row: dict) -> dict:
 
 
 def _write_study_files(study: Study, out: Path) -> None:
-    import tomli_w
-
-    _atomic_write(out / "study.toml", tomli_w.dumps(_toml_safe(study.to_dict())))
+    _atomic_write(out / "study.toml", to_toml(study.to_dict()))
     _atomic_write(out / "environment.json", json.dumps(describe_environment(), indent=2))
-
-
-def _toml_safe(value):
-    if isinstance(value, dict):
-        return {k: _toml_safe(v) for k, v in value.items() if v is not None}
-    if isinstance(value, list):
-        return [_toml_safe(v) for v in value]
-    return value
 
 
 def _atomic_write(path: Path, text: str) -> None:

@@ -241,9 +241,12 @@ def test_cli_missing_file_and_bad_set():
 
 
 def test_cli_check_prints_resolved_config():
+    import tomllib
+
     proc = run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=12")
     assert proc.returncode == 0
-    assert json.loads(proc.stdout)["transcription"]["N"] == 12
+    assert tomllib.loads(proc.stdout)["transcription"]["N"] == 12
+    assert json.loads(run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=12", "--json").stdout)["transcription"]["N"] == 12
 
 
 def test_cli_plugins_lists_every_kind():
@@ -333,3 +336,47 @@ def test_an_absent_qp_backend_gets_no_suggestion():
     with pytest.raises(sephyr.ConfigError) as info:
         sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['hyperplanes.collision_free={backend="qp", solver="gurobi"}']))
     assert "qpsolvers backend 'gurobi' is not installed" in str(info.value) and "did you mean" not in str(info.value)
+
+
+def test_cli_version_verbose_and_check(tmp_path):
+    import tomllib
+
+    assert run_cli("--version").stdout.strip() == f"sephyr {sephyr.__version__}"
+    verbose = run_cli("solve", "examples/holonomic.toml", "-v")
+    assert verbose.returncode == 0 and "iter    objective" in verbose.stdout  # Ipopt's own iteration log
+    checked = run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=20")
+    assert checked.returncode == 0
+    printed = tomllib.loads(checked.stdout)  # the TOML a user edits, every default filled in
+    assert printed["transcription"]["N"] == 20 and printed["robot"]["max_speed"] == float("inf")
+    assert sephyr.load_config(printed).data == sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["transcription.N=20"]).data
+    strict = run_cli("check", "examples/holonomic.toml", "--json")
+    assert json.loads(strict.stdout, parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))["robot"]["max_speed"] == "inf"
+    assert "path to the TOML config" in run_cli("check", "--help").stdout
+
+
+def test_cli_report_refuses_a_missing_folder_and_an_unknown_baseline(tmp_path):
+    assert run_cli("report", str(tmp_path / "nowhere")).returncode == 2
+    out = tmp_path / "study"
+    assert run_cli("study", "studies/smoke.toml", "--out", str(out), "--no-progress").returncode == 0
+    assert run_cli("report", str(out)).returncode == 0
+    before = (out / "report.md").read_text()
+    proc = run_cli("report", str(out), "--baseline", "decoupledd")
+    assert proc.returncode == 2 and "did you mean 'decoupled'?" in proc.stderr
+    assert (out / "report.md").read_text() == before  # nothing overwritten
+    json.loads((out / "report.json").read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
+
+
+def test_cli_stops_quietly_when_its_reader_goes_away(capsys, monkeypatch):
+    """`sephyr solve ... | head -1`: a closed pipe is not an internal error."""
+    from sephyr import cli
+
+    class ClosedPipe:
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            pass
+
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
+    assert cli.main(["solve", str(ROOT / "examples" / "holonomic.toml")]) == 1
+    assert "internal error" not in capsys.readouterr().err

@@ -185,7 +185,7 @@ def test_cli_study_and_report(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "sephyr.cli", "report", str(out)], capture_output=True, text=True)
     assert proc.returncode == 0 and (out / "report.md").exists()
     missing = subprocess.run([sys.executable, "-m", "sephyr.cli", "report", str(tmp_path / "nothing")], capture_output=True, text=True)
-    assert missing.returncode == 1 and "no results.parquet" in missing.stderr
+    assert missing.returncode == 2 and "no results.parquet" in missing.stderr  # bad input
 
 
 def test_table_survives_a_torn_journal_line_and_duplicates(tmp_path):
