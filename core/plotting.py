@@ -38,21 +38,20 @@ def plot_result(result: Result, path: Path) -> None:
         ax.add_patch(plt.Circle(p, radius, fill=False, color="tab:blue", alpha=0.35))
     ax.plot(*traj.T, "-o", color="tab:blue", markersize=2, label="trajectory")
     span = np.ptp(np.vstack([traj] + [o.vertices for o in obstacles]), axis=0).max() if obstacles else 1.0
-    for plane in result.active_hyperplanes:
+    for i, plane in enumerate(result.active_hyperplanes):
         w, b = np.asarray(plane["normal"]), plane["offset"]
         centre = traj[plane["sample"]]
         foot = centre - (w @ centre + b) * w  # the robot's projection onto the plane w·p + b = 0
         tangent = np.array([-w[1], w[0]]) * 0.08 * span
-        ax.plot(*np.stack([foot - tangent, foot + tangent]).T, color="tab:red", linewidth=0.8, alpha=0.7)
+        ax.plot(*np.stack([foot - tangent, foot + tangent]).T, color="tab:red", linewidth=0.8, alpha=0.7, label="active hyperplanes" if i == 0 else None)
     ax.plot(*traj[0], "s", color="tab:green", label="start")
     ax.plot(*traj[-1], "*", color="tab:orange", markersize=12, label="goal")
     ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
     ax.set_title(f"{'success' if result.success else 'failed'}: {result.iterations} iterations, clearance {result.min_clearance:.3g} m")
-    ax.legend(loc="best")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    ax.legend(loc="best", fontsize="small")
+    _save(fig, path, plt, dpi=120)
 
 
 def _plot_3d(result: Result, obstacles, path: Path, plt) -> None:
@@ -95,7 +94,13 @@ def _plot_3d(result: Result, obstacles, path: Path, plt) -> None:
     title = f"{'success' if result.success else 'failed'}: T = {result.final_time_s:.3g} s, clearance {result.min_clearance:.3g} m" if result.final_time_s else f"clearance {result.min_clearance:.3g} m"
     ax.set_title(title)
     ax.legend(loc="upper left")
-    fig.tight_layout()
+    times = np.asarray(result.times)
+    scale = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(times[0], times[-1]))
+    fig.colorbar(scale, ax=ax, shrink=0.6, pad=0.1, label="time along the trajectory (s)")  # the capsules' colours
+    _save(fig, path, plt, dpi=110)
+
+
+def _save(fig, path: Path, plt, dpi: int) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight", pad_inches=0.05)  # no wide white margins
     plt.close(fig)
