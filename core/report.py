@@ -164,8 +164,8 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
         ls, qp = g["ls_per_solve_us"], g["qp_per_solve_us"]
         lines.append(
             f"| {g['formulation']} | {g['variant']} | {_fmt(g['mean_t_ls_ms'], 3)} | {_fmt(g['ls_share_pct'][0])}–{_fmt(g['ls_share_pct'][1])} "
-            f"| {_fmt(ls['mean'], 1)} / {_fmt(ls['max'], 1)} / {_fmt(ls['min'], 1)} | {_fmt(g['mean_t_qp_ms'], 3)} | {_fmt(g['qp_share_pct'][0])}–{_fmt(g['qp_share_pct'][1])} "
-            f"| {_fmt(qp['mean'], 1)} / {_fmt(qp['max'], 1)} / {_fmt(qp['min'], 1)} | {_fmt(g['mean_opt_final_time_pct'])} |"
+            f"| {_spread(ls)} | {_fmt(g['mean_t_qp_ms'], 3)} | {_fmt(g['qp_share_pct'][0])}–{_fmt(g['qp_share_pct'][1])} "
+            f"| {_spread(qp)} | {_fmt(g['mean_opt_final_time_pct'])} |"
         )
     lines.append("")
     if "by_obstacles" in numbers:
@@ -197,6 +197,12 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     return "\n".join(lines)
 
 
+def _spread(stats: dict) -> str:
+    """"mean / max / min" of a per-solve figure, or the one value when all three agree (a single case)."""
+    cells = [_fmt(stats[k], 1) for k in ("mean", "max", "min")]
+    return cells[0] if len(set(cells)) == 1 else " / ".join(cells)
+
+
 def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -> list[str]:
     if "by_obstacles" not in numbers:
         return []
@@ -207,28 +213,52 @@ def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -
         import matplotlib.pyplot as plt
     except ImportError:
         return []
+    from matplotlib.ticker import FuncFormatter
+
+    plain = FuncFormatter(lambda value, _: f"{value:g}")  # "30", not matplotlib's log-axis "3×10¹"
+    two_five = FuncFormatter(lambda value, _: f"{value:g}" if f"{value:e}"[0] in "25" else "")  # minor ticks: 2s and 5s only
     ms = [e["obstacles"] for e in numbers["by_obstacles"]]
     forms = sorted({r["formulation"] for r in rows})
-    fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
-    width = 0.8 / max(len(forms), 1)
     colours = ["tab:red", "tab:blue", "tab:green", "tab:orange"]
-    for ax, key, label in ((axes[0], "wall_time_s", "total wall time (ms)"), (axes[1], "wall_per_iter_s", "wall time per iteration (ms)")):
+    width = 0.8 / max(len(forms), 1)
+
+    def boxes(ax, key: str, label: str, scale: float, log: bool) -> None:
         for i, f in enumerate(forms):
-            data = [[1e3 * r[key] for r in rows if r[OBSTACLES_KEY] == m and r["formulation"] == f and r.get(key) is not None] for m in ms]
+            data = [[scale * r[key] for r in rows if r[OBSTACLES_KEY] == m and r["formulation"] == f and r.get(key) is not None] for m in ms]
             positions = [j + (i - (len(forms) - 1) / 2) * width for j in range(len(ms))]
             bp = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True, showfliers=False)
             for patch in bp["boxes"]:
                 patch.set_facecolor(colours[i % len(colours)])
                 patch.set_alpha(0.6)
             ax.plot([], [], color=colours[i % len(colours)], linewidth=8, alpha=0.6, label=f)
-        ax.set_yscale("log")
+        if log:
+            ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(plain)
+            ax.yaxis.set_minor_formatter(two_five)
         ax.set_ylabel(label)
         ax.grid(True, axis="y", alpha=0.3)
-    axes[0].legend()
-    axes[1].set_xticks(range(len(ms)), [str(m) for m in ms])
-    axes[1].set_xlabel("number of obstacles")
-    fig.tight_layout()
-    name = "wall_time_vs_obstacles.png"
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return [name]
+
+    def finish(fig, axes, name: str) -> str:
+        axes[0].legend()
+        axes[-1].set_xticks(range(len(ms)), [str(m) for m in ms])
+        axes[-1].set_xlabel("number of obstacles")
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        return name
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    boxes(axes[0], "wall_time_s", "total wall time (ms)", 1e3, log=True)
+    boxes(axes[1], "wall_per_iter_s", "wall time per iteration (ms)", 1e3, log=True)
+    names = [finish(fig, axes, "wall_time_vs_obstacles.png")]
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for i, f in enumerate(forms):
+        cases = [[r for r in rows if r[OBSTACLES_KEY] == m and r["formulation"] == f] for m in ms]
+        rate = [100 * sum(bool(r.get("success")) for r in c) / len(c) if c else float("nan") for c in cases]
+        axes[0].plot(range(len(ms)), rate, "-" + "osd^"[i % 4], color=colours[i % len(colours)], label=f, markersize=8 - 2 * i, alpha=0.8)
+    axes[0].set_ylabel("success (%)")
+    axes[0].set_ylim(min(90.0, axes[0].get_ylim()[0]), 100.5)
+    axes[0].grid(True, axis="y", alpha=0.3)
+    boxes(axes[1], "iterations", "solver iterations", 1.0, log=False)
+    names.append(finish(fig, axes, "success_and_iterations_vs_obstacles.png"))
+    return names

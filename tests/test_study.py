@@ -156,7 +156,8 @@ def test_report_numbers_are_recomputed_from_the_table(tmp_path):
     report = make_report(tmp_path)
     text = report.read_text()
     assert "Table I" in text and "decoupled/coupled median wall" in text
-    assert (tmp_path / "wall_time_vs_obstacles.png").exists()
+    assert (tmp_path / "wall_time_vs_obstacles.png").exists() and (tmp_path / "success_and_iterations_vs_obstacles.png").exists()
+    assert "success_and_iterations_vs_obstacles.png" in text
     rows = ResultsTable.read(tmp_path)
     numbers = summarise(rows, list(study.grid), "coupled")
     dec = next(g for g in numbers["groups"] if g["formulation"] == "decoupled")
