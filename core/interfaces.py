@@ -18,7 +18,7 @@ from .options import Option
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import casadi as ca
 
-    from .geometry import Primitives
+    from .shapes import Primitives
     from .hyperplanes import HyperplaneEngine
     from .nlp import NLP, SolverOutput
     from .ocp import OCP
