@@ -41,7 +41,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     s = study(seeds=args.seeds)
     print(f"machine: {describe_line()}\n")
-    runs = [("local", {"workers": 1}, "local, 1 worker (in-process)"), ("local", {"workers": 2}, "local, 2 worker processes"), ("dask", {"workers": 2}, "dask, LocalCluster of 2 workers")]
+    runs = [
+        ("local", {"workers": 1}, "local, 1 worker (in-process)"),
+        ("local", {"workers": 2}, "local, 2 worker processes"),
+        ("dask", {"workers": 2}, "dask, LocalCluster of 2 workers"),
+    ]
     base = None
     print(f"{'executor':<34}{'cases':>6}{'seconds':>9}{'cases/s':>9}{'vs local-1':>11}")
     for name, options, label in runs:

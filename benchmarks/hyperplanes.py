@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 import sephyr
 from sephyr.environment import describe_line
 from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
@@ -33,14 +32,19 @@ from sephyr.shapes import Box, Capsule
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def best_of(fn, repeat: int = 7) -> float:
-    fn()
+def best_of(fn, *args, repeat: int = 7) -> float:
+    """The fastest of ``repeat`` calls of ``fn(*args)``, after one warm-up call."""
+    fn(*args)
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        fn()
+        fn(*args)
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+def dense_pair_loop(robot, obstacle, tau: float, n: int) -> list:
+    return [lssvm_dense_reference(robot[i], obstacle[i], tau) for i in range(n)]
 
 
 def lssvm_case(dim: int, pairs: int, rng) -> tuple:
@@ -48,7 +52,10 @@ def lssvm_case(dim: int, pairs: int, rng) -> tuple:
         robot = rng.uniform(-2, 2, size=(pairs, 1, 2)) + np.array([3.0, 0])
         box = Box([0, 0], [0.6, 0.5]).vertices
     else:
-        ends = [Capsule(rng.uniform(-1, 1, 3) + [3, 0, 0], rng.uniform(-1, 1, 3) + [3, 0, 0], 0.05).vertices for _ in range(pairs)]
+        ends = [
+            Capsule(rng.uniform(-1, 1, 3) + [3, 0, 0], rng.uniform(-1, 1, 3) + [3, 0, 0], 0.05).vertices
+            for _ in range(pairs)
+        ]
         robot = np.array(ends)
         box = Box([0, 0, 0], [0.5, 0.4, 0.3]).vertices
     obstacle = np.broadcast_to(box, (pairs,) + box.shape).copy()
@@ -71,15 +78,21 @@ def dense_batched(robot, obstacle, tau):
 
 def bench_lssvm(tau: float = 1000.0) -> list[str]:
     rng = np.random.default_rng(0)
-    lines = ["LS-SVM (µs per pair)", f"{'system':<22}{'pairs':>7}{'sephyr batched':>16}{'dense Eq.6 batched':>20}{'dense pair loop':>17}{'speed-up vs loop':>18}"]
+    lines = [
+        "LS-SVM (µs per pair)",
+        f"{'system':<22}{'pairs':>7}{'sephyr batched':>16}"
+        f"{'dense Eq.6 batched':>20}{'dense pair loop':>17}{'speed-up vs loop':>18}",
+    ]
     for dim, label in ((2, "2D (Eq. 6: 6x6)"), (3, "manipulator (11x11)")):
         for pairs in (100, 1000, 10000):
             rv, rm, ov, om = lssvm_case(dim, pairs, rng)
-            ours = best_of(lambda: lssvm_hyperplanes(rv, rm, ov, om, tau)) / pairs
-            dense = best_of(lambda: dense_batched(rv, ov, tau)) / pairs
+            ours = best_of(lssvm_hyperplanes, rv, rm, ov, om, tau) / pairs
+            dense = best_of(dense_batched, rv, ov, tau) / pairs
             n_loop = min(pairs, 300)
-            loop = best_of(lambda: [lssvm_dense_reference(rv[i], ov[i], tau) for i in range(n_loop)], repeat=3) / n_loop
-            lines.append(f"{label:<22}{pairs:>7}{ours * 1e6:>16.3f}{dense * 1e6:>20.3f}{loop * 1e6:>17.2f}{loop / ours:>17.0f}x")
+            loop = best_of(dense_pair_loop, rv, ov, tau, n_loop, repeat=3) / n_loop
+            lines.append(
+                f"{label:<22}{pairs:>7}{ours * 1e6:>16.3f}{dense * 1e6:>20.3f}{loop * 1e6:>17.2f}{loop / ours:>17.0f}x"
+            )
     lines.append("  paper: 8.71 µs per 11x11 solve (lapacklu); target: <= 1 µs per pair batched")
     return lines
 
@@ -91,7 +104,10 @@ def bench_qp(n: int = 300) -> list[str]:
     robot = (np.column_stack([np.cos(angles), np.sin(angles)]) * rng.uniform(0.8, 2.0, (n, 1)))[:, None, :]
     obstacle = np.broadcast_to(box, (n, 4, 2)).copy()
     rm, om = np.ones((n, 1), bool), np.ones((n, 4), bool)
-    lines = ["QP-SVM (µs per solve, 2D point vs box, KKT verification included)", f"{'backend':<12}{'µs/solve':>10}{'verified':>10}"]
+    lines = [
+        "QP-SVM (µs per solve, 2D point vs box, KKT verification included)",
+        f"{'backend':<12}{'µs/solve':>10}{'verified':>10}",
+    ]
     for solver in installed_qp_backends():
         backend = QPSVM(solver=solver)
         backend.solve(robot[:5], rm[:5], obstacle[:5], om[:5])
@@ -123,12 +139,15 @@ def bench_closest_points() -> list[str]:
         ("3D segment vs box", np.array([[0.0, 0, 0], [0.2, 0.1, 0.0]]), box3),
     ]
     backend, daqp = ClosestPoints(), QPSVM(solver="daqp") if "daqp" in installed_qp_backends() else None
-    lines = ["closest_points (the max-margin normal without a QP): µs per call / per pair", f"{'pair':<20}{'pairs':>7}{'µs/call':>10}{'µs/pair':>10}{'daqp µs/call':>14}"]
+    lines = [
+        "closest_points (the max-margin normal without a QP): µs per call / per pair",
+        f"{'pair':<20}{'pairs':>7}{'µs/call':>10}{'µs/pair':>10}{'daqp µs/call':>14}",
+    ]
     for label, robot, obstacle in cases:
         for pairs in (1, 10, 100, 1000):
             args = closest_points_case(robot, obstacle, pairs, rng)
-            ours = best_of(lambda: backend.solve(*args), repeat=21 if pairs < 1000 else 7)
-            qp = best_of(lambda: daqp.solve(*args), repeat=3) if daqp is not None and pairs <= 100 else float("nan")
+            ours = best_of(backend.solve, *args, repeat=21 if pairs < 1000 else 7)
+            qp = best_of(daqp.solve, *args, repeat=3) if daqp is not None and pairs <= 100 else float("nan")
             lines.append(f"{label:<20}{pairs:>7}{ours * 1e6:>10.1f}{ours * 1e6 / pairs:>10.2f}{qp * 1e6:>14.0f}")
     lines.append("  targets: <= 2 µs per pair at 1 000 pairs, <= 30 µs per call at 1-10 pairs")
     return lines
@@ -154,14 +173,26 @@ def bench_iterations(repeat: int = 15) -> list[str]:
 
     lines = [f"Ipopt wall time per iteration, examples/holonomic.toml (median of {repeat} solves)"]
     lines.append(f"  decoupled, hyperplanes updated        {per_iter * 1e3:8.3f} ms/iter  ({iters:.0f} iterations)")
-    lines.append(f"  same NLP, hyperplanes frozen (base)   {per_iter_frozen * 1e3:8.3f} ms/iter  ({med(r.iterations for r in baseline):.0f} iterations)")
+    lines.append(
+        f"  same NLP, hyperplanes frozen (base)   {per_iter_frozen * 1e3:8.3f} ms/iter  "
+        f"({med(r.iterations for r in baseline):.0f} iterations)"
+    )
     lines.append(f"  ratio updated / frozen                {per_iter / per_iter_frozen:8.2f}")
     lines.append("  where the time of an updated solve goes:")
-    lines.append(f"    hyperplane updates (distances, classifiers, filters)  {share(lambda r: r.hyperplanes['t_update_s']):5.1f} %")
+    lines.append(
+        "    hyperplane updates (distances, classifiers, filters)  "
+        f"{share(lambda r: r.hyperplanes['t_update_s']):5.1f} %"
+    )
     lines.append(f"      of which QP-SVM solves                                {share(lambda r: r.t_qp_s):5.1f} %")
     lines.append(f"      of which LS-SVM solves                                {share(lambda r: r.t_ls_s):5.1f} %")
-    lines.append(f"    iteration callback overhead (CasADi -> Python)        {share(lambda r: r.solver_stats['t_wall_callback'] - r.hyperplanes['t_update_s']):5.1f} %")
-    lines.append(f"    NLP function evaluations (g, jac_g, hess_l, f)        {share(lambda r: sum(v for k, v in r.solver_stats.items() if k.startswith('t_wall_nlp'))):5.1f} %")
+    lines.append(
+        "    iteration callback overhead (CasADi -> Python)        "
+        f"{share(lambda r: r.solver_stats['t_wall_callback'] - r.hyperplanes['t_update_s']):5.1f} %"
+    )
+    lines.append(
+        "    NLP function evaluations (g, jac_g, hess_l, f)        "
+        f"{share(lambda r: sum(v for k, v in r.solver_stats.items() if k.startswith('t_wall_nlp'))):5.1f} %"
+    )
     lines.append("  paper: 0.69 ms per iteration ([0.15, 0.15, 5°], ma27, i7-10810U)")
     return lines
 
@@ -171,7 +202,12 @@ def main(argv=None) -> int:
     parser.add_argument("--only", choices=("lssvm", "qp", "closest_points", "iterations"))
     args = parser.parse_args(argv)
     print(f"machine: {describe_line()}; {time.strftime('%Y-%m-%d')}\n")
-    parts = {"lssvm": bench_lssvm, "qp": bench_qp, "closest_points": bench_closest_points, "iterations": bench_iterations}
+    parts = {
+        "lssvm": bench_lssvm,
+        "qp": bench_qp,
+        "closest_points": bench_closest_points,
+        "iterations": bench_iterations,
+    }
     for name, fn in parts.items():
         if args.only in (None, name):
             print("\n".join(fn()), end="\n\n", flush=True)

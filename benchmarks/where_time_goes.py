@@ -43,7 +43,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", default=str(ROOT / "studies" / "bases" / "paper_holonomic.toml"))
     args = parser.parse_args(argv)
-    print(f"machine: {describe_line()}; base {Path(args.base).relative_to(ROOT) if Path(args.base).is_relative_to(ROOT) else args.base}\n")
+    print(
+        f"machine: {describe_line()}; base "
+        f"{Path(args.base).relative_to(ROOT) if Path(args.base).is_relative_to(ROOT) else args.base}\n"
+    )
     base = Path(args.base)
     for m in (1, 10):
         print(f"m = {m} obstacles (median over 20 scenes)")
@@ -51,7 +54,19 @@ def main(argv=None) -> int:
         for formulation in ("coupled", "decoupled"):
             rows = []
             cache = sephyr.PlannerCache()  # one build per formulation; the solve times exclude it anyway
-            configs = [sephyr.load_config(base, [f"scenario.obstacles={m}", f"scenario.seed={seed}", f"scenario.pair={pair}", f'formulation.name="{formulation}"']) for seed in range(2) for pair in range(10)]
+            configs = [
+                sephyr.load_config(
+                    base,
+                    [
+                        f"scenario.obstacles={m}",
+                        f"scenario.seed={seed}",
+                        f"scenario.pair={pair}",
+                        f'formulation.name="{formulation}"',
+                    ],
+                )
+                for seed in range(2)
+                for pair in range(10)
+            ]
             cache.solve(configs[0])  # warm-up
             for config in configs:
                 rows.append(parts(cache.solve(config)))

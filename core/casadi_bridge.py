@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from functools import lru_cache
-from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -63,7 +63,7 @@ def live_values(nlp: NLP) -> Callable[[], np.ndarray]:
     def value() -> np.ndarray:
         nonlocal joined
         parts = [p() for p in providers]
-        if any(a is not b for a, b in zip(parts, last)):
+        if any(a is not b for a, b in zip(parts, last, strict=True)):
             joined = np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in parts])
             last[:] = parts
         return joined
@@ -130,11 +130,18 @@ class BufferedSolve:
         opts = dict(options)
         if nlp.live and not parameters_read_through_buffer():
             raise SolverError(
-                f"this CasADi ({ca.__version__}) copies an nlpsol's parameters at the start of a solve, so the hyperplanes cannot be "
+                f"this CasADi ({ca.__version__}) copies an nlpsol's parameters at the start of a solve, so the "
+                "hyperplanes cannot be "
                 "updated between iterations; sephyr needs CasADi >= 3.6, whose FunctionBuffer reads them in place"
             )
         if nlp.iteration_hooks:
-            self.iteration = IterationCallback(nlp.n_variables, nlp.n_constraints, self.n_static + sum(lp.symbol.numel() for lp in nlp.live), nlp.iteration_hooks, self._write_live)
+            self.iteration = IterationCallback(
+                nlp.n_variables,
+                nlp.n_constraints,
+                self.n_static + sum(lp.symbol.numel() for lp in nlp.live),
+                nlp.iteration_hooks,
+                self._write_live,
+            )
             opts["iteration_callback"] = self.iteration
         self.solver = ca.nlpsol(name, plugin, casadi_problem(nlp), opts)
         s = self.solver
@@ -182,7 +189,16 @@ def parameters_read_through_buffer() -> bool:
     solver read the moved value.
     """
     x, p = ca.SX.sym("x"), ca.SX.sym("p")
-    values = {"x0": 10.0, "p": 1.0, "lbx": -math.inf, "ubx": math.inf, "lbg": 0.0, "ubg": math.inf, "lam_x0": 0.0, "lam_g0": 0.0}
+    values = {
+        "x0": 10.0,
+        "p": 1.0,
+        "lbx": -math.inf,
+        "ubx": math.inf,
+        "lbg": 0.0,
+        "ubg": math.inf,
+        "lam_x0": 0.0,
+        "lam_g0": 0.0,
+    }
     arrays = {k: np.array([v]) for k, v in values.items()}
     calls = []
 
@@ -192,7 +208,17 @@ def parameters_read_through_buffer() -> bool:
             arrays["p"][0] = 5.0
 
     probe = IterationCallback(1, 1, 1, [move], lambda: None)
-    solver = ca.nlpsol("sephyr_probe", "ipopt", {"x": x, "p": p, "f": x * x, "g": x - p}, {"ipopt": {"print_level": 0, "sb": "yes"}, "print_time": False, "iteration_callback": probe, "calc_lam_p": False})
+    solver = ca.nlpsol(
+        "sephyr_probe",
+        "ipopt",
+        {"x": x, "p": p, "f": x * x, "g": x - p},
+        {
+            "ipopt": {"print_level": 0, "sb": "yes"},
+            "print_time": False,
+            "iteration_callback": probe,
+            "calc_lam_p": False,
+        },
+    )
     buffer, call = solver.buffer()
     outputs = {solver.name_out(i): np.zeros(1) for i in range(solver.n_out())}
     for i in range(solver.n_in()):

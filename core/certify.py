@@ -42,7 +42,13 @@ def certification_backend(name: str, plugins) -> BroadPhaseBackend:
 
 def _worst(dist: np.ndarray, times: np.ndarray) -> dict:
     k, j, l = np.unravel_index(int(np.argmin(dist)), dist.shape)
-    return {"index": int(k), "time": float(times[k]), "robot_primitive": int(j), "obstacle": int(l), "distance": float(dist[k, j, l])}
+    return {
+        "index": int(k),
+        "time": float(times[k]),
+        "robot_primitive": int(j),
+        "obstacle": int(l),
+        "distance": float(dist[k, j, l]),
+    }
 
 
 def distances(ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float = math.inf) -> np.ndarray:
@@ -71,7 +77,16 @@ def distances(ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float
     return dist
 
 
-def certify(ocp, z: np.ndarray, backend: BroadPhaseBackend, *, refine: int, margin: float, tolerance: float, screen: float = math.inf) -> tuple[Certificate, np.ndarray]:
+def certify(
+    ocp,
+    z: np.ndarray,
+    backend: BroadPhaseBackend,
+    *,
+    refine: int,
+    margin: float,
+    tolerance: float,
+    screen: float = math.inf,
+) -> tuple[Certificate, np.ndarray]:
     """The certificate, and the exact distances (K, Nr, No) at the samples it was computed from."""
     states = ocp.state_values(z)
     times = ocp.sample_times(z)

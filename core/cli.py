@@ -14,18 +14,21 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="sephyr", description="Collision avoidance in optimal control with decoupled separating hyperplanes.")
+    parser = argparse.ArgumentParser(
+        prog="sephyr", description="Collision avoidance in optimal control with decoupled separating hyperplanes."
+    )
     parser.add_argument("--debug", action="store_true", help="show Python tracebacks for unexpected errors")
     parser.add_argument("--version", action="version", version=f"sephyr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p_solve = sub.add_parser("solve", help="solve one planning problem from a TOML config")
-    p_solve.add_argument("config", help="path to the TOML config")
+    _config_arguments(p_solve)
     p_solve.add_argument("--out", help="write the result JSON here (default: print the summary only)")
-    p_solve.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a config value (TOML syntax), repeatable")
     p_solve.add_argument("--plot", help="write a PNG figure of the trajectory and obstacles (needs matplotlib)")
     p_solve.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    p_solve.add_argument("-v", "--verbose", action="store_true", help="show the NLP solver's own log (Ipopt: print_level 5)")
+    p_solve.add_argument(
+        "-v", "--verbose", action="store_true", help="show the NLP solver's own log (Ipopt: print_level 5)"
+    )
 
     p_plugins = sub.add_parser("plugins", help="list every plugin kind with its registered names and providers")
     p_plugins.add_argument("--kind", help="only this kind")
@@ -39,15 +42,25 @@ def main(argv: list[str] | None = None) -> int:
     p_study.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (executor 'dask')")
     p_study.add_argument("--resume", action="store_true", help="skip the cases already in the results table")
     p_study.add_argument("--no-progress", action="store_true", help="no progress line")
-    p_study.add_argument("--flush-every", type=int, default=20, metavar="N", help="rewrite results.parquet every N finished cases (default 20; every case is journaled at once)")
+    p_study.add_argument(
+        "--flush-every",
+        type=int,
+        default=20,
+        metavar="N",
+        help="rewrite results.parquet every N finished cases (default 20; every case is journaled at once)",
+    )
 
     p_report = sub.add_parser("report", help="write report.md and figures for a study's results")
     p_report.add_argument("out", help="the study's results folder")
-    p_report.add_argument("--baseline", help="formulation the others are compared with (default: coupled, when the study has it)")
+    p_report.add_argument(
+        "--baseline", help="formulation the others are compared with (default: coupled, when the study has it)"
+    )
 
-    p_check = sub.add_parser("check", help="validate a config (every check a solve makes before solving) and print it with every default filled in")
-    p_check.add_argument("config", help="path to the TOML config")
-    p_check.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE", help="override a config value (TOML syntax), repeatable")
+    p_check = sub.add_parser(
+        "check",
+        help="validate a config and print it with every default filled in",
+    )
+    _config_arguments(p_check)
     p_check.add_argument("--json", action="store_true", help="print strict JSON instead of TOML")
 
     try:
@@ -73,7 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("sephyr: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # the reader went away (`| head`): stop quietly, and keep Python's exit flush from failing again
+    except (
+        BrokenPipeError
+    ):  # the reader went away (`| head`): stop quietly, and keep Python's exit flush from failing again
         try:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         except (AttributeError, OSError, ValueError):
@@ -82,8 +97,25 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # last line of defence: no traceback for users unless asked
         if args.debug or os.environ.get("SEPHYR_DEBUG"):
             raise
-        print(f"sephyr: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback, and please report it)", file=sys.stderr)
+        print(
+            f"sephyr: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback, and please "
+            "report it)",
+            file=sys.stderr,
+        )
         return EXIT_FAILED
+
+
+def _config_arguments(parser: argparse.ArgumentParser) -> None:
+    """The config path and its ``--set`` overrides, as ``solve`` and ``check`` take them."""
+    parser.add_argument("config", help="path to the TOML config")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a config value (TOML syntax), repeatable",
+    )
 
 
 def _solve(args) -> int:
@@ -93,7 +125,11 @@ def _solve(args) -> int:
     config = load_config(args.config, args.overrides)
     if args.verbose:
         if "print_level" not in config["solver"]:
-            raise ConfigError("--verbose", f"solver {config['solver']['name']!r} has no print_level option", accepted=f"--set for its own log options ({', '.join(sorted(config['solver']))})")
+            raise ConfigError(
+                "--verbose",
+                f"solver {config['solver']['name']!r} has no print_level option",
+                accepted=f"--set for its own log options ({', '.join(sorted(config['solver']))})",
+            )
         config = load_config(args.config, [*args.overrides, "solver.print_level=5"])
     try:
         result = solve(config)
@@ -155,9 +191,19 @@ def _study(args) -> int:
     if args.scheduler is not None:
         settings["scheduler"] = args.scheduler
     executor = make_executor(name, settings, key="--executor" if args.executor else "executor")
-    table = run_study(study, args.out, executor=executor, resume=args.resume, progress=not args.no_progress, flush_every=args.flush_every)
+    table = run_study(
+        study,
+        args.out,
+        executor=executor,
+        resume=args.resume,
+        progress=not args.no_progress,
+        flush_every=args.flush_every,
+    )
     ok = sum(bool(r.get("success")) for r in table.rows)
-    print(f"{len(table)} cases in {args.out}/results.parquet, {ok} successful; `sephyr report {args.out}` writes the report")
+    print(
+        f"{len(table)} cases in {args.out}/results.parquet, {ok} successful; `sephyr report {args.out}` writes the "
+        "report"
+    )
     return EXIT_OK
 
 
@@ -177,7 +223,9 @@ def _check(args) -> int:
 
     config = load_config(args.config, args.overrides)
     if args.json:
-        print(json.dumps(json_safe(config.to_dict()), indent=2, allow_nan=False))  # strict JSON: inf as "inf", as results write it
+        print(
+            json.dumps(json_safe(config.to_dict()), indent=2, allow_nan=False)
+        )  # strict JSON: inf as "inf", as results write it
     else:
         print(to_toml(config.to_dict()), end="")
     return EXIT_OK

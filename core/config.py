@@ -10,13 +10,14 @@ import copy
 import math
 import re
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from .errors import ConfigError, closest
-from .options import Option, in_range, non_negative, resolve_options
 from .manager import PluginManager
+from .options import Option, in_range, non_negative, resolve_options
 
 # section -> (plugin kind, key that names the plugin, default plugin name)
 PLUGIN_SECTIONS: dict[str, tuple[str, str, str | None]] = {
@@ -28,20 +29,54 @@ PLUGIN_SECTIONS: dict[str, tuple[str, str, str | None]] = {
     "solver": ("nlp_solver", "name", "ipopt"),
 }
 # hyperplanes.<slot> -> default backend
-HYPERPLANE_SLOTS: dict[str, str] = {"in_collision": "lssvm", "collision_free": "closest_points"}  # closest_points: the QP-SVM plane without a QP
+HYPERPLANE_SLOTS: dict[str, str] = {
+    "in_collision": "lssvm",
+    "collision_free": "closest_points",
+}  # closest_points: the QP-SVM plane without a QP
 
 FILTER_OPTIONS: dict[str, Option] = {
-    "broad_phase_ls": Option(0.15, "float", "d_bp,1: while LS-SVM is active, pairs farther than this keep their hyperplane", non_negative),
-    "broad_phase_qp": Option(0.15, "float", "d_bp,2: while QP-SVM is active, pairs farther than this keep their hyperplane", non_negative),
-    "trust_region_deg": Option(5.0, "float", "θ_tr in degrees: a new normal within this angle of the old one is discarded", non_negative),
-    "collision_tolerance": Option(1e-6, "float", "the update treats the trajectory as in collision (LS-SVM) when a distance < -collision_tolerance (the paper: 0; see docs/method.md)", non_negative),
+    "broad_phase_ls": Option(
+        0.15, "float", "d_bp,1: while LS-SVM is active, pairs farther than this keep their hyperplane", non_negative
+    ),
+    "broad_phase_qp": Option(
+        0.15, "float", "d_bp,2: while QP-SVM is active, pairs farther than this keep their hyperplane", non_negative
+    ),
+    "trust_region_deg": Option(
+        5.0, "float", "θ_tr in degrees: a new normal within this angle of the old one is discarded", non_negative
+    ),
+    "collision_tolerance": Option(
+        1e-6,
+        "float",
+        "the update treats the trajectory as in collision (LS-SVM) when a distance < -collision_tolerance (the "
+        "paper: 0; see docs/method.md)",
+        non_negative,
+    ),
 }
 CERTIFY_OPTIONS: dict[str, Option] = {
-    "tolerance": Option(1e-6, "float", "slack on the clearance test: collision-free when min_clearance >= margin - tolerance", non_negative),
+    "tolerance": Option(
+        1e-6,
+        "float",
+        "slack on the clearance test: collision-free when min_clearance >= margin - tolerance",
+        non_negative,
+    ),
     "margin": Option(0.0, "float", "required clearance in metres", non_negative),
-    "refine": Option(10, "int", "sub-steps per interval for the check between samples (1: samples only)", in_range(1, 1000)),
-    "backend": Option("auto", "str", "exact-geometry backend of the check: 'auto' (coal where installed, else analytic) or a broad-phase plugin name"),
-    "screen": Option(0.25, "float", "the backend re-checks only the samples that the vectorised exact analytic kernel puts within this distance (m) of an obstacle; inf: it checks every sample", non_negative, allow_inf=True),
+    "refine": Option(
+        10, "int", "sub-steps per interval for the check between samples (1: samples only)", in_range(1, 1000)
+    ),
+    "backend": Option(
+        "auto",
+        "str",
+        "exact-geometry backend of the check: 'auto' (coal where installed, else analytic) or a broad-phase plugin "
+        "name",
+    ),
+    "screen": Option(
+        0.25,
+        "float",
+        "the backend re-checks only the samples that the vectorised exact analytic kernel puts within this distance "
+        "(m) of an obstacle; inf: it checks every sample",
+        non_negative,
+        allow_inf=True,
+    ),
 }
 SECTIONS = (*PLUGIN_SECTIONS, "hyperplanes", "filters", "certify")
 
@@ -66,7 +101,12 @@ class Config:
         return copy.deepcopy(self.data)
 
 
-def load_config(source: "str | Path | Mapping | Config", overrides: list[str] | tuple[str, ...] = (), *, plugins: PluginManager | None = None) -> Config:
+def load_config(
+    source: str | Path | Mapping | Config,
+    overrides: list[str] | tuple[str, ...] = (),
+    *,
+    plugins: PluginManager | None = None,
+) -> Config:
     """Read (path) or take (dict) a config, apply ``section.key=value`` overrides, validate it."""
     if isinstance(source, Config) and not overrides:
         return source
@@ -110,7 +150,10 @@ def locate(exc: ConfigError, text: str | None, overridden: tuple[str, ...] = ())
 
 
 def to_toml(data: Mapping) -> str:
-    """TOML text of a config-like table: what ``sephyr check`` prints and studies write (TOML has no null: None is left out)."""
+    """TOML text of a config-like table: what ``sephyr check`` prints and studies write.
+
+    TOML has no null: None values are left out.
+    """
     import tomli_w
 
     def drop_none(value):
@@ -140,7 +183,9 @@ def apply_override(raw: dict, item: str) -> str:
     key, _, text = item.partition("=")
     parts = [p.strip() for p in key.strip().split(".")]
     if len(parts) < 2 or not all(parts):
-        raise ConfigError("--set", f"key {key!r} has no section", accepted="section.key=value, e.g. solver.options.max_iter=100")
+        raise ConfigError(
+            "--set", f"key {key!r} has no section", accepted="section.key=value, e.g. solver.options.max_iter=100"
+        )
     try:
         value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -149,7 +194,11 @@ def apply_override(raw: dict, item: str) -> str:
     for i, part in enumerate(parts[:-1]):
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
-            raise ConfigError(".".join(parts[: i + 1]), f"is {child!r}, not a table, so --set cannot go inside it", accepted="a key path through tables")
+            raise ConfigError(
+                ".".join(parts[: i + 1]),
+                f"is {child!r}, not a table, so --set cannot go inside it",
+                accepted="a key path through tables",
+            )
         node = child
     node[parts[-1]] = value
     return ".".join(parts)
@@ -160,7 +209,9 @@ def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
         raise ConfigError("<config>", f"got {type(raw).__name__}", accepted="a table of sections")
     unknown = sorted(set(raw) - set(SECTIONS))
     if unknown:
-        raise ConfigError(unknown[0], "unknown section", accepted=", ".join(SECTIONS), suggestion=closest(unknown[0], SECTIONS))
+        raise ConfigError(
+            unknown[0], "unknown section", accepted=", ".join(SECTIONS), suggestion=closest(unknown[0], SECTIONS)
+        )
     _reject_non_finite(raw, "")
     data: dict[str, Any] = {}
     for section, (kind, selector, default) in PLUGIN_SECTIONS.items():
@@ -170,9 +221,16 @@ def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
         raise ConfigError("hyperplanes", f"got {hyper!r}", accepted="a table with in_collision and collision_free")
     extra = sorted(set(hyper) - set(HYPERPLANE_SLOTS))
     if extra:
-        raise ConfigError(f"hyperplanes.{extra[0]}", "unknown key", accepted=", ".join(HYPERPLANE_SLOTS), suggestion=closest(extra[0], HYPERPLANE_SLOTS))
+        raise ConfigError(
+            f"hyperplanes.{extra[0]}",
+            "unknown key",
+            accepted=", ".join(HYPERPLANE_SLOTS),
+            suggestion=closest(extra[0], HYPERPLANE_SLOTS),
+        )
     data["hyperplanes"] = {
-        slot: resolve_plugin_section(hyper.get(slot, {}), f"hyperplanes.{slot}", "hyperplane", "backend", default, plugins)
+        slot: resolve_plugin_section(
+            hyper.get(slot, {}), f"hyperplanes.{slot}", "hyperplane", "backend", default, plugins
+        )
         for slot, default in HYPERPLANE_SLOTS.items()
     }
     in_collision = plugins.get("hyperplane", data["hyperplanes"]["in_collision"]["backend"])
@@ -187,7 +245,9 @@ def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
     return data
 
 
-def resolve_plugin_section(table, section: str, kind: str, selector: str, default: str | None, plugins: PluginManager) -> dict:
+def resolve_plugin_section(
+    table, section: str, kind: str, selector: str, default: str | None, plugins: PluginManager
+) -> dict:
     if not isinstance(table, Mapping):
         raise ConfigError(section, f"got {table!r}", accepted=f"a table with '{selector}' naming a {kind} plugin")
     name = table.get(selector, default)

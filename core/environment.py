@@ -6,7 +6,21 @@ import os
 import platform
 from importlib import metadata
 
-PACKAGES = ("sephyr", "casadi", "numpy", "scipy", "qpsolvers", "proxsuite", "osqp", "clarabel", "piqp", "daqp", "quadprog", "pyarrow", "coal")
+PACKAGES = (
+    "sephyr",
+    "casadi",
+    "numpy",
+    "scipy",
+    "qpsolvers",
+    "proxsuite",
+    "osqp",
+    "clarabel",
+    "piqp",
+    "daqp",
+    "quadprog",
+    "pyarrow",
+    "coal",
+)
 
 
 def cpu_model() -> str:

@@ -9,7 +9,7 @@ is reserved for a solver that cannot even be set up.
 from __future__ import annotations
 
 import difflib
-from typing import Iterable
+from collections.abc import Iterable
 
 
 def closest(name: str, candidates: Iterable[str]) -> str | None:
@@ -25,7 +25,15 @@ class SephyrError(Exception):
 class ConfigError(SephyrError, ValueError):
     """Invalid configuration: names the key path, the value and what is accepted."""
 
-    def __init__(self, key: str, problem: str, *, accepted: str | None = None, line: int | None = None, suggestion: str | None = None):
+    def __init__(
+        self,
+        key: str,
+        problem: str,
+        *,
+        accepted: str | None = None,
+        line: int | None = None,
+        suggestion: str | None = None,
+    ):
         self.key = key
         self.problem = problem
         self.accepted = accepted
@@ -42,17 +50,17 @@ class ConfigError(SephyrError, ValueError):
             message += f"; accepted: {self.accepted}"
         return message
 
-    def _replace(self, **changes) -> "ConfigError":
+    def _replace(self, **changes) -> ConfigError:
         new = type(self).__new__(type(self))
         new.__dict__.update(self.__dict__, **changes)
         Exception.__init__(new, new._format())
         return new
 
-    def with_line(self, line: int | None) -> "ConfigError":
+    def with_line(self, line: int | None) -> ConfigError:
         """The same error (same class) pointing at a line of the config file."""
         return self._replace(line=line)
 
-    def with_key(self, key: str) -> "ConfigError":
+    def with_key(self, key: str) -> ConfigError:
         return self._replace(key=key)
 
 
@@ -77,7 +85,10 @@ class PluginNotFound(ConfigError):
         if hint:
             accepted += f" ({hint})"
         else:
-            accepted += " (third-party plugins register through the 'sephyr' entry-point group; `sephyr plugins` lists what is installed)"
+            accepted += (
+                " (third-party plugins register through the 'sephyr' entry-point group; "
+                "`sephyr plugins` lists what is installed)"
+            )
         super().__init__(key or kind, problem, accepted=accepted, suggestion=closest(name, self.available))
 
 

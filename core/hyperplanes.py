@@ -51,7 +51,20 @@ class HyperplaneStats:
     qp_failures: list = field(default_factory=list)  # reasons, first few
 
     def summary(self) -> dict:
-        keys = ("n_updates", "n_updates_in_collision", "n_ls", "n_qp", "n_qp_fallback", "n_ls_init", "n_qp_init", "n_kept_trust_region", "t_ls_s", "t_qp_s", "t_update_s", "t_init_s")
+        keys = (
+            "n_updates",
+            "n_updates_in_collision",
+            "n_ls",
+            "n_qp",
+            "n_qp_fallback",
+            "n_ls_init",
+            "n_qp_init",
+            "n_kept_trust_region",
+            "t_ls_s",
+            "t_qp_s",
+            "t_update_s",
+            "t_init_s",
+        )
         out = {k: getattr(self, k) for k in keys}
         out["qp_failures"] = self.qp_failures[:5]
         return out
@@ -81,7 +94,9 @@ class HyperplaneEngine:
     def reset(self, obstacles: Primitives) -> None:
         """Start afresh for a new scene: its obstacles (same count and vertex layout), no hyperplanes, no statistics."""
         if obstacles.vertices.shape != self.obstacles.vertices.shape:
-            raise ValueError(f"obstacle layout {obstacles.vertices.shape} differs from the engine's {self.obstacles.vertices.shape}")
+            raise ValueError(
+                f"obstacle layout {obstacles.vertices.shape} differs from the engine's {self.obstacles.vertices.shape}"
+            )
         self.obstacles = obstacles
         self.w = np.zeros(self.shape + (self.robot.dim,))
         self.offset = np.zeros(self.shape)
@@ -89,7 +104,9 @@ class HyperplaneEngine:
         self._last_vertices: np.ndarray | None = None
         self._values: np.ndarray | None = None  # cache: read at every constraint evaluation
         self._obstacle_centroid = _centroids(obstacles)
-        self._obstacle_radius = _radii(obstacles.vertices, obstacles.mask, self._obstacle_centroid) + obstacles.inflation
+        self._obstacle_radius = (
+            _radii(obstacles.vertices, obstacles.mask, self._obstacle_centroid) + obstacles.inflation
+        )
 
     def values(self) -> np.ndarray:
         """Live-parameter vector: all normals (row-major) then all offsets."""

@@ -9,7 +9,8 @@ options as keyword arguments.  ``requires`` lists importable modules it needs;
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any, Callable, ClassVar
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -18,11 +19,11 @@ from .options import Option
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import casadi as ca
 
-    from .shapes import Primitives
     from .hyperplanes import HyperplaneEngine
     from .nlp import NLP, SolverOutput
     from .ocp import OCP
     from .scene import Scene
+    from .shapes import Primitives
 
 
 class Plugin(ABC):
@@ -53,14 +54,14 @@ class HyperplaneBackend(Plugin):
         robot_mask: np.ndarray,  # (P, nr) bool, False marks padding
         obstacle_vertices: np.ndarray,  # (P, no, d)
         obstacle_mask: np.ndarray,  # (P, no)
-    ) -> "HyperplaneBatch":
+    ) -> HyperplaneBatch:
         """Return one (unnormalised) hyperplane per pair and whether it is trustworthy."""
 
 
 class HyperplaneBatch:
     """Result of a backend call: ``w`` (P, d), ``b`` (P,), ``ok`` (P,) and diagnostics."""
 
-    __slots__ = ("w", "b", "ok", "reasons")
+    __slots__ = ("b", "ok", "reasons", "w")
 
     def __init__(self, w: np.ndarray, b: np.ndarray, ok: np.ndarray | None = None, reasons: list[str] | None = None):
         self.w = w
@@ -80,10 +81,12 @@ class BroadPhaseBackend(Plugin):
     tolerance: ClassVar[float] = 1e-6
 
     @abstractmethod
-    def distances(self, robot: "Primitives", obstacles: "Primitives") -> np.ndarray:
+    def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
         """``robot.vertices`` is (K, Nr, v, d); return (K, Nr, No) signed distances."""
 
-    def distances_of(self, robot: "Primitives", obstacles: "Primitives", pairs: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    def distances_of(
+        self, robot: Primitives, obstacles: Primitives, pairs: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> np.ndarray:
         """Signed distances of the listed pairs only: index arrays (k, j, l) in C order, one value each.
 
         The default computes every pair and picks; a backend that pays per
@@ -100,26 +103,26 @@ class Robot(Plugin):
     nu: int
 
     @abstractmethod
-    def dynamics(self, x: "ca.SX", u: "ca.SX") -> "ca.SX":
+    def dynamics(self, x: ca.SX, u: ca.SX) -> ca.SX:
         """Continuous-time state derivative."""
 
     @abstractmethod
-    def stage_cost(self, x: "ca.SX", u: "ca.SX") -> "ca.SX":
+    def stage_cost(self, x: ca.SX, u: ca.SX) -> ca.SX:
         """Cost of one control interval (summed over the grid)."""
 
     @abstractmethod
-    def primitive_layout(self) -> "Primitives":
+    def primitive_layout(self) -> Primitives:
         """Masks, inflations and kinds of the robot primitives (vertices unused)."""
 
     @abstractmethod
-    def vertices(self, x: "ca.SX") -> "ca.SX":
+    def vertices(self, x: ca.SX) -> ca.SX:
         """World positions of every robot primitive vertex, (Nr * v, d), padding included."""
 
     @abstractmethod
-    def initial_state(self, scene: "Scene") -> np.ndarray: ...
+    def initial_state(self, scene: Scene) -> np.ndarray: ...
 
     @abstractmethod
-    def terminal_constraint(self, x: "ca.SX", goal: "ca.SX") -> "ca.SX":
+    def terminal_constraint(self, x: ca.SX, goal: ca.SX) -> ca.SX:
         """Expression that must equal zero at the final state.
 
         ``goal`` is a *symbolic* parameter with as many entries as the scene's
@@ -128,7 +131,7 @@ class Robot(Plugin):
         """
 
     @abstractmethod
-    def initial_guess(self, scene: "Scene", fractions: np.ndarray) -> np.ndarray:
+    def initial_guess(self, scene: Scene, fractions: np.ndarray) -> np.ndarray:
         """States (nx, K) at the given fractions of the horizon (straight line)."""
 
     def initial_controls(self, states: np.ndarray, dt: float) -> np.ndarray:
@@ -145,7 +148,7 @@ class Robot(Plugin):
         """Radius of a ball around the start/goal reference point that holds the robot."""
         return 0.0
 
-    def check_scene(self, scene: "Scene") -> None:
+    def check_scene(self, scene: Scene) -> None:
         """Raise ConfigError when the scene does not fit this robot (wrong dimension...)."""
 
 
@@ -153,14 +156,14 @@ class Scenario(Plugin):
     """Start, goal and obstacles."""
 
     @abstractmethod
-    def build(self, robot: Robot) -> "Scene": ...
+    def build(self, robot: Robot) -> Scene: ...
 
 
 class Transcription(Plugin):
     """Turns the continuous OCP into an NLP over sample states."""
 
     @abstractmethod
-    def transcribe(self, robot: Robot, scene: "Scene") -> "OCP": ...
+    def transcribe(self, robot: Robot, scene: Scene) -> OCP: ...
 
 
 class Formulation(Plugin):
@@ -171,7 +174,7 @@ class Formulation(Plugin):
     counts_initialisation: ClassVar[bool] = False
 
     @abstractmethod
-    def apply(self, ocp: "OCP", engine: "HyperplaneEngine") -> None: ...
+    def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None: ...
 
 
 class NLPSolver(Plugin):
@@ -183,9 +186,9 @@ class NLPSolver(Plugin):
     """
 
     @abstractmethod
-    def build(self, nlp: "NLP") -> "BuiltSolver": ...
+    def build(self, nlp: NLP) -> BuiltSolver: ...
 
-    def solve(self, nlp: "NLP") -> "SolverOutput":
+    def solve(self, nlp: NLP) -> SolverOutput:
         """Build and solve once."""
         return self.build(nlp).solve()
 
@@ -194,7 +197,7 @@ class BuiltSolver(ABC):
     """A constructed solver for one NLP structure."""
 
     @abstractmethod
-    def solve(self) -> "SolverOutput":
+    def solve(self) -> SolverOutput:
         """Solve from the NLP's current initial guess, bounds and parameter values."""
 
 
@@ -209,7 +212,9 @@ class Executor(Plugin):
     """
 
     @abstractmethod
-    def run(self, fn: Callable[[dict], dict], payloads: list[tuple[str, dict]], record: Callable[[str, dict], None]) -> None: ...
+    def run(
+        self, fn: Callable[[dict], dict], payloads: list[tuple[str, dict]], record: Callable[[str, dict], None]
+    ) -> None: ...
 
 
 KINDS: dict[str, tuple[str, type[Plugin]]] = {

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from importlib import metadata
-from typing import Iterable
 
 import pluggy
 
@@ -105,7 +105,9 @@ class PluginManager:
             # one plugin at a time, so the registry knows who provides each class
             for impl in getattr(pm.hook, hook_name).get_hookimpls():
                 others = [pm.get_plugin(n) for n in names if n != impl.plugin_name]
-                registry.current_provider = self._dists.get(impl.plugin_name, f"{impl.plugin_name} (registered at run time)")
+                registry.current_provider = self._dists.get(
+                    impl.plugin_name, f"{impl.plugin_name} (registered at run time)"
+                )
                 pm.subset_hook_caller(hook_name, remove_plugins=others)(register=registry)
             self._registries[kind] = registry
         return self._registries[kind]

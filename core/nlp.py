@@ -11,8 +11,8 @@ initial guesses.  NLP solver plugins turn it into a CasADi ``nlpsol`` with
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -105,7 +105,9 @@ class NLP:
         self._ng += n
 
     def live_parameter(self, name: str, size: int, value: Callable[[], np.ndarray]) -> ca.SX:
-        """A parameter vector that changes *during* a solve: ``value()`` is read at its start and after every iteration's hooks.
+        """A parameter vector that changes *during* a solve.
+
+        ``value()`` is read at the start of a solve and after every iteration's hooks.
 
         To the solver it is a parameter, so its derivative is zero (the
         zero-order Taylor approximation of Eq. 7).  ``value()`` must return a
@@ -150,7 +152,13 @@ class NLP:
 
     def bounds(self) -> dict[str, np.ndarray]:
         cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
-        return {"x0": cat(self._x0), "lbx": cat(self._lbx), "ubx": cat(self._ubx), "lbg": cat(self._lbg), "ubg": cat(self._ubg)}
+        return {
+            "x0": cat(self._x0),
+            "lbx": cat(self._lbx),
+            "ubx": cat(self._ubx),
+            "lbg": cat(self._lbg),
+            "ubg": cat(self._ubg),
+        }
 
     def value(self, z: np.ndarray, name: str) -> np.ndarray:
         """The named variable block of a primal vector (flat, column-major)."""

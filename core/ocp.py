@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Callable
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -29,8 +29,8 @@ class InitialGuess:
 @dataclass
 class OCP:
     nlp: NLP
-    robot: "Robot"
-    scene: "Scene"
+    robot: Robot
+    scene: Scene
     N: int
     states: ca.SX  # (nx, N + 1) decision variables, one column per sample
     controls: ca.SX  # (nu, N)
@@ -44,11 +44,11 @@ class OCP:
     #: k * refine (certification reads the samples from it); set by the transcription.
     interpolator: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]] | None = None
     #: (scene, guess) -> None: the transcription's part of :meth:`load` (parameters, initial guess).
-    scene_loader: Callable[["Scene", InitialGuess | None], None] | None = None
+    scene_loader: Callable[[Scene, InitialGuess | None], None] | None = None
     #: scene -> None, run after the transcription's loader (formulations: initial hyperplanes, obstacle parameters).
-    scene_hooks: list[Callable[["Scene"], None]] = field(default_factory=list)
+    scene_hooks: list[Callable[[Scene], None]] = field(default_factory=list)
 
-    def load(self, scene: "Scene", guess: InitialGuess | None = None) -> None:
+    def load(self, scene: Scene, guess: InitialGuess | None = None) -> None:
         """Make the NLP describe ``scene`` (same structure as the one it was built for), optionally warm-started."""
         self.scene = scene
         if self.scene_loader is not None:
@@ -56,7 +56,7 @@ class OCP:
         for hook in self.scene_hooks:
             hook(scene)
 
-    def on_load(self, hook: Callable[["Scene"], None]) -> None:
+    def on_load(self, hook: Callable[[Scene], None]) -> None:
         self.scene_hooks.append(hook)
 
     def final_time(self, z: np.ndarray) -> float:

@@ -8,8 +8,9 @@ ranges, raising :class:`~sephyr.errors.ConfigError` with the key path.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any
 
 from .errors import ConfigError, closest
 
@@ -113,7 +114,13 @@ def coerce(option: Option, value: Any, key: str) -> Any:
                 value = int(value)
             else:
                 accepted = option.describe_type()
-                needs = accepted if accepted.startswith("an integer") else f"an integer ({accepted.removeprefix('a number ')})" if accepted.startswith("a number") else f"an integer; {accepted}"
+                needs = (
+                    accepted
+                    if accepted.startswith("an integer")
+                    else f"an integer ({accepted.removeprefix('a number ')})"
+                    if accepted.startswith("a number")
+                    else f"an integer; {accepted}"
+                )
                 raise ConfigError(key, f"got {value!r} ({type(value).__name__}), not an integer", accepted=needs)
     elif kind == "bool":
         if not isinstance(value, bool):
@@ -123,7 +130,9 @@ def coerce(option: Option, value: Any, key: str) -> Any:
             raise bad
     elif kind == "vector":
         if not isinstance(value, (list, tuple)) or not all(_finite(v) for v in value):
-            if isinstance(value, (list, tuple)) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            if isinstance(value, (list, tuple)) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+            ):
                 raise ConfigError(key, f"got {list(value)!r}, which has a non-finite entry", accepted="finite numbers")
             raise bad
         if option.length is not None and len(value) != option.length:
@@ -153,7 +162,9 @@ def resolve_options(schema: Mapping[str, Option], given: Mapping[str, Any], path
     unknown = sorted(set(given) - set(schema))
     if unknown:
         accepted = ", ".join(sorted(schema)) or "no options"
-        raise ConfigError(f"{path}.{unknown[0]}", "unknown key", accepted=accepted, suggestion=closest(unknown[0], schema))
+        raise ConfigError(
+            f"{path}.{unknown[0]}", "unknown key", accepted=accepted, suggestion=closest(unknown[0], schema)
+        )
     resolved: dict[str, Any] = {}
     for name, option in schema.items():
         key = f"{path}.{name}"

@@ -17,8 +17,9 @@ import copy
 import json
 import time
 from collections import OrderedDict
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +27,16 @@ from .certify import certification_backend, certify, distances
 from .config import Config, load_config
 from .errors import ConfigError
 from .hyperplanes import Filters, HyperplaneEngine
-from .interfaces import BroadPhaseBackend, Formulation, HyperplaneBackend, NLPSolver, Plugin, Robot, Scenario, Transcription
+from .interfaces import (
+    BroadPhaseBackend,
+    Formulation,
+    HyperplaneBackend,
+    NLPSolver,
+    Plugin,
+    Robot,
+    Scenario,
+    Transcription,
+)
 from .manager import PluginManager
 from .ocp import InitialGuess
 from .result import Result
@@ -57,7 +67,11 @@ def instantiate(plugins: PluginManager, kind: str, section: str, table: Mapping[
     try:
         return cls(**options)
     except ConfigError as exc:
-        if exc.key == section or exc.key.startswith(section.split(".")[0] + ".") or exc.key.startswith(section.split(".")[0] + "["):
+        if (
+            exc.key == section
+            or exc.key.startswith(section.split(".")[0] + ".")
+            or exc.key.startswith(section.split(".")[0] + "[")
+        ):
             raise
         # plugins name their own option; the full key path is added here
         raise exc.with_key(f"{section}.{exc.key}") from None
@@ -91,7 +105,7 @@ def _section(data: dict, dotted: str) -> dict:
 
 
 def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float, screen: float) -> None:
-    """Start or goal inside an obstacle is bad input, not a solver failure (exact distances, screened as the certificate)."""
+    """Start or goal inside an obstacle is bad input, not a solver failure (exact distances, screened as certified)."""
     states = ocp.state_values(ocp.nlp.bounds()["x0"])
     dist = distances(ocp, states[:, [0, -1]], backend, screen)
     for key, row in (("scenario.start", dist[0]), ("scenario.goal", dist[-1])):
@@ -107,7 +121,14 @@ def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float, screen: f
 def scene_signature(scene: Scene) -> tuple:
     """What a built NLP fixes about a scene: sizes of start and goal, obstacle count, vertex layout and kinds."""
     o = scene.obstacle_primitives
-    return (np.asarray(scene.start).shape, np.asarray(scene.goal).shape, scene.dim, o.vertices.shape, o.mask.tobytes(), o.cores)
+    return (
+        np.asarray(scene.start).shape,
+        np.asarray(scene.goal).shape,
+        scene.dim,
+        o.vertices.shape,
+        o.mask.tobytes(),
+        o.cores,
+    )
 
 
 class Planner:
@@ -132,7 +153,15 @@ class Planner:
         self.robot = robot
         self.scene = self.scene_from(self.config)
         self.ocp = pipe.transcription.transcribe(robot, self.scene)
-        self.engine = HyperplaneEngine(robot.primitive_layout(), self.scene.obstacle_primitives, self.ocp.n_samples, pipe.in_collision, pipe.collision_free, pipe.broad_phase, pipe.filters)
+        self.engine = HyperplaneEngine(
+            robot.primitive_layout(),
+            self.scene.obstacle_primitives,
+            self.ocp.n_samples,
+            pipe.in_collision,
+            pipe.collision_free,
+            pipe.broad_phase,
+            pipe.filters,
+        )
         pipe.formulation.apply(self.ocp, self.engine)
         self.solver = pipe.solver.build(self.ocp.nlp)
         self.signature = scene_signature(self.scene)
@@ -140,7 +169,7 @@ class Planner:
         self._resolved = self._recorded(self.config.to_dict())
 
     def _recorded(self, data: dict) -> dict:
-        """A resolved config as results record it: with the URDF file actually used, so the result reproduces the run."""
+        """A resolved config as results record it: with the URDF file actually used, so the result reproduces."""
         if getattr(self.robot, "urdf_path", None) is not None:
             data["robot"]["urdf"] = str(self.robot.urdf_path)
         return data
@@ -187,8 +216,10 @@ class Planner:
             if not self.accepts(scene):
                 raise ConfigError(
                     "scene",
-                    f"start {np.shape(scene.start)}, goal {np.shape(scene.goal)}, obstacles {scene.obstacle_primitives.vertices.shape[:2]} does not match the built structure "
-                    f"(start {self.signature[0]}, goal {self.signature[1]}, obstacles {self.signature[3][:2]}, cores {self.signature[5]})",
+                    f"start {np.shape(scene.start)}, goal {np.shape(scene.goal)}, obstacles "
+                    f"{scene.obstacle_primitives.vertices.shape[:2]} does not match the built structure "
+                    f"(start {self.signature[0]}, goal {self.signature[1]}, obstacles {self.signature[3][:2]}, cores "
+                    f"{self.signature[5]})",
                     accepted="the same number of obstacles, each with the same vertex count and kind, or a new Planner",
                 )
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
@@ -204,7 +235,10 @@ class Planner:
         else:  # every result owns its config: the planner's stays as built
             resolved = copy.deepcopy(self._resolved)
             if not own:
-                resolved["scenario"] = {"name": "explicit", **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")}}
+                resolved["scenario"] = {
+                    "name": "explicit",
+                    **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")},
+                }
         out = self.solver.solve()
         return self._result(scene, out, build_time, resolved)
 
@@ -212,14 +246,23 @@ class Planner:
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
         cert_options = self.config["certify"]
         cert, sample_distances = certify(
-            ocp, out.x, pipe.certifier, refine=cert_options["refine"], margin=cert_options["margin"], tolerance=cert_options["tolerance"], screen=cert_options["screen"]
+            ocp,
+            out.x,
+            pipe.certifier,
+            refine=cert_options["refine"],
+            margin=cert_options["margin"],
+            tolerance=cert_options["tolerance"],
+            screen=cert_options["screen"],
         )
         success = out.success and cert.collision_free
         status, reason = out.status, out.reason
         if out.success and not cert.collision_free:
             status = "collision"
             w = cert.worst_pair
-            reason = f"the solver converged ({out.status}) but the trajectory collides: clearance {cert.min_clearance:.3g} m at sample {w['sample']} (obstacle {w['obstacle']})"
+            reason = (
+                f"the solver converged ({out.status}) but the trajectory collides: "
+                f"clearance {cert.min_clearance:.3g} m at sample {w['sample']} (obstacle {w['obstacle']})"
+            )
         s = engine.stats
         n_ls, n_qp = s.n_ls, s.n_qp
         if pipe.formulation.counts_initialisation:
@@ -253,7 +296,9 @@ class Planner:
             solver_stats=out.stats,
             worst_pair=cert.worst_pair,
             certificate=cert.to_dict(),
-            active_hyperplanes=active_hyperplanes(engine, sample_distances, max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)),
+            active_hyperplanes=active_hyperplanes(
+                engine, sample_distances, max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)
+            ),
         )
 
 
@@ -261,8 +306,16 @@ def _initial_guess(warm_start: Result | InitialGuess | None) -> InitialGuess | N
     if warm_start is None or isinstance(warm_start, InitialGuess):
         return warm_start
     if isinstance(warm_start, Result):
-        return InitialGuess(np.asarray(warm_start.trajectory, dtype=float).T, np.asarray(warm_start.controls, dtype=float).T, warm_start.final_time_s)
-    raise ConfigError("warm_start", f"got a {type(warm_start).__name__}", accepted="a sephyr Result or a sephyr.InitialGuess(states, controls, final_time)")
+        return InitialGuess(
+            np.asarray(warm_start.trajectory, dtype=float).T,
+            np.asarray(warm_start.controls, dtype=float).T,
+            warm_start.final_time_s,
+        )
+    raise ConfigError(
+        "warm_start",
+        f"got a {type(warm_start).__name__}",
+        accepted="a sephyr Result or a sephyr.InitialGuess(states, controls, final_time)",
+    )
 
 
 def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: float) -> list[dict]:
@@ -270,8 +323,16 @@ def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: fl
     if dist.size == 0:
         return []
     rows = []
-    for k, j, l in zip(*np.nonzero(dist <= threshold)):
-        rows.append({"sample": int(k), "robot_primitive": int(j), "obstacle": int(l), "normal": engine.w[k, j, l].tolist(), "offset": float(engine.offset[k, j, l])})
+    for k, j, l in zip(*np.nonzero(dist <= threshold), strict=True):
+        rows.append(
+            {
+                "sample": int(k),
+                "robot_primitive": int(j),
+                "obstacle": int(l),
+                "normal": engine.w[k, j, l].tolist(),
+                "offset": float(engine.offset[k, j, l]),
+            }
+        )
     return rows
 
 
@@ -308,4 +369,4 @@ class PlannerCache:
         return planner.solve(config=cfg)
 
 
-__all__ = ["Planner", "PlannerCache", "Pipeline", "build"]
+__all__ = ["Pipeline", "Planner", "PlannerCache", "build"]

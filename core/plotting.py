@@ -21,7 +21,9 @@ def plot_result(result: Result, path: Path) -> None:
     from sephyr.shapes import shape_from_config
 
     obstacles = [shape_from_config(t, f"scene.obstacles[{i}]") for i, t in enumerate(result.scene["obstacles"])]
-    if (obstacles and obstacles[0].dim == 3) or len(result.scene["goal"]) == 3 and result.config["robot"]["name"] != "holonomic2d":
+    if (obstacles and obstacles[0].dim == 3) or (
+        len(result.scene["goal"]) == 3 and result.config["robot"]["name"] != "holonomic2d"
+    ):
         _plot_3d(result, obstacles, path, plt)
         return
     traj = np.asarray(result.trajectory)[:, :2]
@@ -43,13 +45,22 @@ def plot_result(result: Result, path: Path) -> None:
         centre = traj[plane["sample"]]
         foot = centre - (w @ centre + b) * w  # the robot's projection onto the plane w·p + b = 0
         tangent = np.array([-w[1], w[0]]) * 0.08 * span
-        ax.plot(*np.stack([foot - tangent, foot + tangent]).T, color="tab:red", linewidth=0.8, alpha=0.7, label="active hyperplanes" if i == 0 else None)
+        ax.plot(
+            *np.stack([foot - tangent, foot + tangent]).T,
+            color="tab:red",
+            linewidth=0.8,
+            alpha=0.7,
+            label="active hyperplanes" if i == 0 else None,
+        )
     ax.plot(*traj[0], "s", color="tab:green", label="start")
     ax.plot(*traj[-1], "*", color="tab:orange", markersize=12, label="goal")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"{'success' if result.success else 'failed'}: {result.iterations} iterations, clearance {result.min_clearance:.3g} m")
+    ax.set_title(
+        f"{'success' if result.success else 'failed'}: {result.iterations} iterations, clearance "
+        f"{result.min_clearance:.3g} m"
+    )
     ax.legend(loc="best", fontsize="small")
     _save(fig, path, plt, dpi=120)
 
@@ -80,7 +91,13 @@ def _plot_3d(result: Result, obstacles, path: Path, plt) -> None:
     for k, state in enumerate(traj):
         v = np.asarray(vertex_fn(state)).reshape(layout.n, layout.vertices.shape[-2], 3)
         for j in range(layout.n):
-            ax.plot(*v[j, :2].T, color=colours[k], linewidth=2 + 60 * float(layout.inflation[j]), alpha=0.35, solid_capstyle="round")
+            ax.plot(
+                *v[j, :2].T,
+                color=colours[k],
+                linewidth=2 + 60 * float(layout.inflation[j]),
+                alpha=0.35,
+                solid_capstyle="round",
+            )
     ee = np.array([robot.end_effector(state[: robot.nv]) for state in traj])
     ax.plot(*ee.T, "-o", color="tab:red", markersize=2, label="end effector")
     ax.scatter(*np.asarray(result.scene["goal"]), marker="*", s=150, color="tab:orange", label="goal")
@@ -89,9 +106,14 @@ def _plot_3d(result: Result, obstacles, path: Path, plt) -> None:
     ax.set_zlabel("z (m)")
     span = np.ptp(np.vstack([ee] + [o.vertices for o in obstacles]), axis=0).max() if obstacles else 1.0
     centre = np.vstack([ee] + [o.vertices for o in obstacles]).mean(axis=0) if obstacles else ee.mean(axis=0)
-    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+    for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
         setter(c - span / 1.6, c + span / 1.6)
-    title = f"{'success' if result.success else 'failed'}: T = {result.final_time_s:.3g} s, clearance {result.min_clearance:.3g} m" if result.final_time_s else f"clearance {result.min_clearance:.3g} m"
+    title = (
+        f"{'success' if result.success else 'failed'}: T = {result.final_time_s:.3g} s, clearance "
+        f"{result.min_clearance:.3g} m"
+        if result.final_time_s
+        else f"clearance {result.min_clearance:.3g} m"
+    )
     ax.set_title(title)
     ax.legend(loc="upper left")
     times = np.asarray(result.times)

@@ -41,7 +41,9 @@ def _table(rows: list[tuple[str, Option]]) -> list[str]:
     return out
 
 
-def _plugin_tables(plugins: PluginManager, kind: str, selector: str, prefix: str, distribution: str | None) -> list[str]:
+def _plugin_tables(
+    plugins: PluginManager, kind: str, selector: str, prefix: str, distribution: str | None
+) -> list[str]:
     """One heading, summary and option table per registered plugin of ``kind``."""
     lines: list[str] = []
     registry = plugins.registry(kind)
@@ -66,12 +68,17 @@ def config_reference(plugins: PluginManager | None = None, distribution: str | N
     for section, (kind, selector, default) in sections.items():
         if section == "hyperplanes.collision_free":
             continue  # documented together with in_collision
-        title = "hyperplanes.in_collision / hyperplanes.collision_free" if section.startswith("hyperplanes") else section
+        title = (
+            "hyperplanes.in_collision / hyperplanes.collision_free" if section.startswith("hyperplanes") else section
+        )
         lines.append(f"### `[{title}]`")
         lines.append("")
         if section.startswith("hyperplanes"):
             defaults = ", ".join(f'{slot} `"{name}"`' for slot, name in HYPERPLANE_SLOTS.items())
-            lines.append(f"`backend` picks the {kind} plugin (defaults: {defaults}; in_collision must accept penetrating shapes).")
+            lines.append(
+                f"`backend` picks the {kind} plugin (defaults: {defaults}; in_collision must accept penetrating "
+                "shapes)."
+            )
         else:
             dflt = f'`"{default}"`' if default else "required"
             lines.append(f"`{selector}` picks the {kind.replace('_', ' ')} plugin (default {dflt}).")
@@ -80,7 +87,10 @@ def config_reference(plugins: PluginManager | None = None, distribution: str | N
         lines.extend(_plugin_tables(plugins, kind, selector, prefix, distribution))
     lines.append("### `[executor]` (study files)")
     lines.append("")
-    lines.append("`name` picks where a study's cases run (default `\"local\"`); `sephyr study --executor/--workers/--scheduler` override it.")
+    lines.append(
+        '`name` picks where a study\'s cases run (default `"local"`); '
+        "`sephyr study --executor/--workers/--scheduler` override it."
+    )
     lines.append("")
     lines.extend(_plugin_tables(plugins, "executor", "name", "executor", distribution))
     lines.append("### `[filters]`")

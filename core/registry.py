@@ -24,10 +24,14 @@ class Registry:
     def add(self, cls: type[Plugin]) -> type[Plugin]:
         """Register ``cls`` under ``cls.name``; returns ``cls`` so it works as a decorator."""
         if not (isinstance(cls, type) and issubclass(cls, self.base)):
-            raise PluginError(f"{self.kind} registry: {cls!r} is not a subclass of {self.base.__module__}.{self.base.__qualname__}")
+            raise PluginError(
+                f"{self.kind} registry: {cls!r} is not a subclass of {self.base.__module__}.{self.base.__qualname__}"
+            )
         name = getattr(cls, "name", None)
         if not isinstance(name, str) or not _NAME.match(name):
-            raise PluginError(f"{self.kind} registry: {cls.__qualname__}.name must be a lower-case identifier, got {name!r}")
+            raise PluginError(
+                f"{self.kind} registry: {cls.__qualname__}.name must be a lower-case identifier, got {name!r}"
+            )
         provider = self.current_provider
         if name in self._classes and self._classes[name] is not cls:
             raise PluginError(

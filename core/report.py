@@ -46,35 +46,55 @@ def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "co
     summary = []
     for (formulation, variant), rs in groups.items():
         ok = [r for r in rs if r.get("success")]
-        opt = [100.0 * (r["objective"] / base_objective[pair(r)] - 1.0) for r in ok if pair(r) in base_objective and base_objective[pair(r)]]
-        opt_t = [100.0 * (r["final_time_s"] / base_time[pair(r)] - 1.0) for r in ok if pair(r) in base_time and r.get("final_time_s")]
+        opt = [
+            100.0 * (r["objective"] / base_objective[pair(r)] - 1.0)
+            for r in ok
+            if pair(r) in base_objective and base_objective[pair(r)]
+        ]
+        opt_t = [
+            100.0 * (r["final_time_s"] / base_time[pair(r)] - 1.0)
+            for r in ok
+            if pair(r) in base_time and r.get("final_time_s")
+        ]
         wall = [r.get("wall_time_s") or 0.0 for r in rs]
-        ls_share = [100.0 * (r.get("t_ls_s") or 0.0) / w for r, w in zip(rs, wall) if w > 0]
-        qp_share = [100.0 * (r.get("t_qp_s") or 0.0) / w for r, w in zip(rs, wall) if w > 0]
+        ls_share = [100.0 * (r.get("t_ls_s") or 0.0) / w for r, w in zip(rs, wall, strict=True) if w > 0]
+        qp_share = [100.0 * (r.get("t_qp_s") or 0.0) / w for r, w in zip(rs, wall, strict=True) if w > 0]
         ls_per = [r["t_ls_s"] / r["n_ls"] for r in rs if r.get("n_ls") and r.get("t_ls_s")]
         qp_per = [r["t_qp_s"] / r["n_qp"] for r in rs if r.get("n_qp") and r.get("t_qp_s")]
-        summary.append({
-            "formulation": formulation,
-            "variant": variant,
-            "cases": len(rs),
-            "success_rate": len(ok) / len(rs),
-            "mean_n_ls": _mean(r.get("n_ls") for r in rs),
-            "mean_n_qp": _mean(r.get("n_qp") for r in rs),
-            "median_iterations": _median(r.get("iterations") for r in rs),
-            "median_wall_per_iter_ms": 1e3 * _median(r.get("wall_per_iter_s") for r in rs),
-            "median_wall_ms": 1e3 * _median(r.get("wall_time_s") for r in rs),
-            "mean_opt_pct": _mean(opt) if formulation != baseline else (0.0 if opt else math.nan),
-            "paired": len(opt),
-            "inter_sample_collisions": sum(bool(r.get("inter_sample_collision")) for r in ok) if any("inter_sample_collision" in r for r in rs) else None,
-            "mean_opt_final_time_pct": _mean(opt_t) if opt_t and formulation != baseline else math.nan,
-            "mean_t_ls_ms": 1e3 * _mean(r.get("t_ls_s") for r in rs),
-            "mean_t_qp_ms": 1e3 * _mean(r.get("t_qp_s") for r in rs),
-            "ls_share_pct": [min(ls_share), max(ls_share)] if ls_share else [math.nan, math.nan],
-            "qp_share_pct": [min(qp_share), max(qp_share)] if qp_share else [math.nan, math.nan],
-            "ls_per_solve_us": {"mean": 1e6 * _mean(ls_per), "max": 1e6 * max(ls_per) if ls_per else math.nan, "min": 1e6 * min(ls_per) if ls_per else math.nan},
-            "qp_per_solve_us": {"mean": 1e6 * _mean(qp_per), "max": 1e6 * max(qp_per) if qp_per else math.nan, "min": 1e6 * min(qp_per) if qp_per else math.nan},
-            "statuses": dict(Counter(r.get("status") for r in rs)),
-        })  # fmt: skip
+        summary.append(
+            {
+                "formulation": formulation,
+                "variant": variant,
+                "cases": len(rs),
+                "success_rate": len(ok) / len(rs),
+                "mean_n_ls": _mean(r.get("n_ls") for r in rs),
+                "mean_n_qp": _mean(r.get("n_qp") for r in rs),
+                "median_iterations": _median(r.get("iterations") for r in rs),
+                "median_wall_per_iter_ms": 1e3 * _median(r.get("wall_per_iter_s") for r in rs),
+                "median_wall_ms": 1e3 * _median(r.get("wall_time_s") for r in rs),
+                "mean_opt_pct": _mean(opt) if formulation != baseline else (0.0 if opt else math.nan),
+                "paired": len(opt),
+                "inter_sample_collisions": sum(bool(r.get("inter_sample_collision")) for r in ok)
+                if any("inter_sample_collision" in r for r in rs)
+                else None,
+                "mean_opt_final_time_pct": _mean(opt_t) if opt_t and formulation != baseline else math.nan,
+                "mean_t_ls_ms": 1e3 * _mean(r.get("t_ls_s") for r in rs),
+                "mean_t_qp_ms": 1e3 * _mean(r.get("t_qp_s") for r in rs),
+                "ls_share_pct": [min(ls_share), max(ls_share)] if ls_share else [math.nan, math.nan],
+                "qp_share_pct": [min(qp_share), max(qp_share)] if qp_share else [math.nan, math.nan],
+                "ls_per_solve_us": {
+                    "mean": 1e6 * _mean(ls_per),
+                    "max": 1e6 * max(ls_per) if ls_per else math.nan,
+                    "min": 1e6 * min(ls_per) if ls_per else math.nan,
+                },
+                "qp_per_solve_us": {
+                    "mean": 1e6 * _mean(qp_per),
+                    "max": 1e6 * max(qp_per) if qp_per else math.nan,
+                    "min": 1e6 * min(qp_per) if qp_per else math.nan,
+                },
+                "statuses": dict(Counter(r.get("status") for r in rs)),
+            }
+        )
     out: dict = {"baseline": baseline, "groups": summary}
     if OBSTACLES_KEY in grid_keys:
         by_m: dict = defaultdict(lambda: defaultdict(list))
@@ -93,7 +113,9 @@ def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "co
             if baseline in entry:
                 for formulation in by_m[m]:
                     if formulation != baseline:
-                        entry[formulation]["wall_ratio_to_baseline"] = entry[formulation]["median_wall_ms"] / entry[baseline]["median_wall_ms"]
+                        entry[formulation]["wall_ratio_to_baseline"] = (
+                            entry[formulation]["median_wall_ms"] / entry[baseline]["median_wall_ms"]
+                        )
             table.append(entry)
         out["by_obstacles"] = table
     return out
@@ -107,7 +129,9 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
     """
     out = Path(out)
     if not (out / "results.parquet").exists() and not (out / "results.parquet.journal").exists():
-        raise ConfigError(str(out), "holds no results.parquet", accepted=f"a folder written by `sephyr study STUDY.toml --out {out}`")
+        raise ConfigError(
+            str(out), "holds no results.parquet", accepted=f"a folder written by `sephyr study STUDY.toml --out {out}`"
+        )
     rows = ResultsTable.read(out)
     study = read_study_file(out)
     env = json.loads((out / "environment.json").read_text()) if (out / "environment.json").exists() else {}
@@ -116,10 +140,17 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
     if baseline is None:
         baseline = "coupled" if "coupled" in formulations else None
     elif baseline not in formulations:
-        raise ConfigError("--baseline", f"no case of this study has formulation {baseline!r}", accepted=", ".join(formulations), suggestion=closest(baseline, formulations))
+        raise ConfigError(
+            "--baseline",
+            f"no case of this study has formulation {baseline!r}",
+            accepted=", ".join(formulations),
+            suggestion=closest(baseline, formulations),
+        )
     numbers = summarise(rows, grid_keys, baseline)
     figures = _figures(rows, out, numbers, baseline)
-    (out / "report.json").write_text(json.dumps(json_safe(numbers), indent=2, allow_nan=False))  # strict JSON: NaN as "nan"
+    (out / "report.json").write_text(
+        json.dumps(json_safe(numbers), indent=2, allow_nan=False)
+    )  # strict JSON: NaN as "nan"
     report = out / "report.md"
     report.write_text(_markdown(study, env, numbers, figures, len(rows)), encoding="utf-8")
     return report
@@ -135,36 +166,58 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     name = study.get("study", {}).get("name", "study")
     versions = ", ".join(f"{k} {v}" for k, v in env.get("versions", {}).items())
     lines = [f"# Study report: {name}", ""]
-    lines.append(f"{n_rows} cases. Machine: {env.get('cpu', '?')}, {env.get('cores', '?')} cores, {env.get('memory_gib', '?')} GiB, Python {env.get('python', '?')}.")
+    lines.append(
+        f"{n_rows} cases. Machine: {env.get('cpu', '?')}, {env.get('cores', '?')} cores, "
+        f"{env.get('memory_gib', '?')} GiB, Python {env.get('python', '?')}."
+    )
     lines.append(f"Versions: {versions}.")
     lines.append("")
     base = numbers["baseline"]
     lines.append("## Summary (the paper's Table I layout)")
     lines.append("")
-    lines.append(f"Opt. = objective / objective of the paired `{base}` case − 1 (paired on every grid key but the formulation; both successful). "
-                 "#LS and #QP are pair solves per trajectory during the iterations (for a formulation without updates, its initialisation). "
-                 "Success = converged and collision-free at the samples by exact distances; inter-sample collisions counts successful cases "
-                 "that penetrate an obstacle between samples (refined check, `certify.refine`).")  # fmt: skip
+    lines.append(
+        f"Opt. = objective / objective of the paired `{base}` case − 1 (paired on every grid key but the "
+        "formulation; both successful). "
+        "#LS and #QP are pair solves per trajectory during the iterations (for a formulation without "
+        "updates, its initialisation). "
+        "Success = converged and collision-free at the samples by exact distances; inter-sample collisions "
+        "counts successful cases "
+        "that penetrate an obstacle between samples (refined check, `certify.refine`)."
+    )
     lines.append("")
-    lines.append("| formulation | variant | cases | success | mean #LS | mean #QP | median #I | median Wall/I (ms) | median wall (ms) | mean Opt. (%) | inter-sample collisions |")
+    lines.append(
+        "| formulation | variant | cases | success | mean #LS | mean #QP | median #I | median Wall/I (ms) | median "
+        "wall (ms) | mean Opt. (%) | inter-sample collisions |"
+    )
     lines.append("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for g in numbers["groups"]:
         lines.append(
-            f"| {g['formulation']} | {g['variant']} | {g['cases']} | {100 * g['success_rate']:.1f} % | {_fmt(g['mean_n_ls'], 1)} | {_fmt(g['mean_n_qp'], 1)} "
-            f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | {_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} | {'–' if g['inter_sample_collisions'] is None else g['inter_sample_collisions']} |"
+            f"| {g['formulation']} | {g['variant']} | {g['cases']} | {100 * g['success_rate']:.1f} % | "
+            f"{_fmt(g['mean_n_ls'], 1)} | {_fmt(g['mean_n_qp'], 1)} "
+            f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | "
+            f"{_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} | "
+            f"{'–' if g['inter_sample_collisions'] is None else g['inter_sample_collisions']} |"
         )
     lines.append("")
     lines.append("## Hyperplane solves (the paper's Tables II-III layout)")
     lines.append("")
-    lines.append("Per case: total LS-SVM / QP-SVM time and its share of the wall time (min–max over cases); per solve: the case's total over its pair solves (mean, max, min over cases).")
+    lines.append(
+        "Per case: total LS-SVM / QP-SVM time and its share of the wall time (min–max over cases); per solve: the "
+        "case's total over its pair solves (mean, max, min over cases)."
+    )
     lines.append("")
-    lines.append("| formulation | variant | mean LS total (ms) | LS share (%) | LS per solve mean / max / min (µs) | mean QP total (ms) | QP share (%) | QP per solve mean / max / min (µs) | mean Opt. in T (%) |")
+    lines.append(
+        "| formulation | variant | mean LS total (ms) | LS share (%) | LS per solve mean / max / min (µs) | mean QP "
+        "total (ms) | QP share (%) | QP per solve mean / max / min (µs) | mean Opt. in T (%) |"
+    )
     lines.append("|---|---|---:|---:|---:|---:|---:|---:|---:|")
     for g in numbers["groups"]:
         ls, qp = g["ls_per_solve_us"], g["qp_per_solve_us"]
         lines.append(
-            f"| {g['formulation']} | {g['variant']} | {_fmt(g['mean_t_ls_ms'], 3)} | {_fmt(g['ls_share_pct'][0])}–{_fmt(g['ls_share_pct'][1])} "
-            f"| {_spread(ls)} | {_fmt(g['mean_t_qp_ms'], 3)} | {_fmt(g['qp_share_pct'][0])}–{_fmt(g['qp_share_pct'][1])} "
+            f"| {g['formulation']} | {g['variant']} | {_fmt(g['mean_t_ls_ms'], 3)} | "
+            f"{_fmt(g['ls_share_pct'][0])}–{_fmt(g['ls_share_pct'][1])} "
+            f"| {_spread(ls)} | {_fmt(g['mean_t_qp_ms'], 3)} | "
+            f"{_fmt(g['qp_share_pct'][0])}–{_fmt(g['qp_share_pct'][1])} "
             f"| {_spread(qp)} | {_fmt(g['mean_opt_final_time_pct'])} |"
         )
     lines.append("")
@@ -172,7 +225,9 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
         forms = sorted({f for e in numbers["by_obstacles"] for f in e if f != "obstacles"})
         lines.append("## Wall time against the number of obstacles")
         lines.append("")
-        header = "| obstacles | " + " | ".join(f"{f}: median wall (ms) | {f}: median Wall/I (ms) | {f}: success" for f in forms)
+        header = "| obstacles | " + " | ".join(
+            f"{f}: median wall (ms) | {f}: median Wall/I (ms) | {f}: success" for f in forms
+        )
         if base:
             header += " | " + " | ".join(f"{f}/{base} median wall" for f in forms if f != base)
         lines.append(header + " |")
@@ -181,7 +236,11 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
             cells = [str(e["obstacles"])]
             for f in forms:
                 v = e.get(f, {})
-                cells += [_fmt(v.get("median_wall_ms"), 1), _fmt(v.get("median_wall_per_iter_ms")), f"{100 * v['success_rate']:.1f} %" if v else "–"]
+                cells += [
+                    _fmt(v.get("median_wall_ms"), 1),
+                    _fmt(v.get("median_wall_per_iter_ms")),
+                    f"{100 * v['success_rate']:.1f} %" if v else "–",
+                ]
             if base:
                 cells += [_fmt(e.get(f, {}).get("wall_ratio_to_baseline"), 3) for f in forms if f != base]
             lines.append("| " + " | ".join(cells) + " |")
@@ -192,13 +251,16 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     lines.append("## Statuses")
     lines.append("")
     for g in numbers["groups"]:
-        lines.append(f"- {g['formulation']} / {g['variant']}: " + ", ".join(f"{k} {v}" for k, v in sorted(g["statuses"].items(), key=lambda kv: -kv[1])))
+        lines.append(
+            f"- {g['formulation']} / {g['variant']}: "
+            + ", ".join(f"{k} {v}" for k, v in sorted(g["statuses"].items(), key=lambda kv: -kv[1]))
+        )
     lines.append("")
     return "\n".join(lines)
 
 
 def _spread(stats: dict) -> str:
-    """"mean / max / min" of a per-solve figure, or the one value when all three agree (a single case)."""
+    """ "mean / max / min" of a per-solve figure, or the one value when all three agree (a single case)."""
     cells = [_fmt(stats[k], 1) for k in ("mean", "max", "min")]
     return cells[0] if len(set(cells)) == 1 else " / ".join(cells)
 
@@ -216,7 +278,9 @@ def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -
     from matplotlib.ticker import FuncFormatter
 
     plain = FuncFormatter(lambda value, _: f"{value:g}")  # "30", not matplotlib's log-axis "3×10¹"
-    two_five = FuncFormatter(lambda value, _: f"{value:g}" if f"{value:e}"[0] in "25" else "")  # minor ticks: 2s and 5s only
+    two_five = FuncFormatter(
+        lambda value, _: f"{value:g}" if f"{value:e}"[0] in "25" else ""
+    )  # minor ticks: 2s and 5s only
     ms = [e["obstacles"] for e in numbers["by_obstacles"]]
     forms = sorted({r["formulation"] for r in rows})
     colours = ["tab:red", "tab:blue", "tab:green", "tab:orange"]
@@ -224,7 +288,14 @@ def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -
 
     def boxes(ax, key: str, label: str, scale: float, log: bool) -> None:
         for i, f in enumerate(forms):
-            data = [[scale * r[key] for r in rows if r[OBSTACLES_KEY] == m and r["formulation"] == f and r.get(key) is not None] for m in ms]
+            data = [
+                [
+                    scale * r[key]
+                    for r in rows
+                    if r[OBSTACLES_KEY] == m and r["formulation"] == f and r.get(key) is not None
+                ]
+                for m in ms
+            ]
             positions = [j + (i - (len(forms) - 1) / 2) * width for j in range(len(ms))]
             bp = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True, showfliers=False)
             for patch in bp["boxes"]:
@@ -255,7 +326,15 @@ def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -
     for i, f in enumerate(forms):
         cases = [[r for r in rows if r[OBSTACLES_KEY] == m and r["formulation"] == f] for m in ms]
         rate = [100 * sum(bool(r.get("success")) for r in c) / len(c) if c else float("nan") for c in cases]
-        axes[0].plot(range(len(ms)), rate, "-" + "osd^"[i % 4], color=colours[i % len(colours)], label=f, markersize=8 - 2 * i, alpha=0.8)
+        axes[0].plot(
+            range(len(ms)),
+            rate,
+            "-" + "osd^"[i % 4],
+            color=colours[i % len(colours)],
+            label=f,
+            markersize=8 - 2 * i,
+            alpha=0.8,
+        )
     axes[0].set_ylabel("success (%)")
     axes[0].set_ylim(min(90.0, axes[0].get_ylim()[0]), 100.5)
     axes[0].grid(True, axis="y", alpha=0.3)

@@ -46,8 +46,10 @@ class Result:
 
     def __repr__(self) -> str:  # the dataclass repr would print the whole trajectory
         return (
-            f"Result(success={self.success}, status={self.status!r}, iterations={self.iterations}, objective={self.objective:.6g}, "
-            f"wall_time_s={self.wall_time_s:.3g}, min_clearance={self.min_clearance:.3g}, samples={len(self.trajectory)})"
+            f"Result(success={self.success}, status={self.status!r}, iterations={self.iterations}, "
+            f"objective={self.objective:.6g}, "
+            f"wall_time_s={self.wall_time_s:.3g}, min_clearance={self.min_clearance:.3g}, "
+            f"samples={len(self.trajectory)})"
         )
 
     # numpy views of the JSON-ready lists
@@ -67,14 +69,14 @@ class Result:
         return np.asarray(self.times, dtype=float)
 
     @classmethod
-    def read(cls, path: str | Path) -> "Result":
+    def read(cls, path: str | Path) -> Result:
         """A result written by :meth:`write` (or ``sephyr solve --out``), with its numbers restored."""
         data = json.loads(Path(path).read_text(encoding="utf-8"))
         known = {f.name for f in fields(cls)}
         return cls(**{k: _restore(v) for k, v in data.items() if k in known})
 
     def plot(self, path: str | Path) -> None:
-        """The figure of ``sephyr solve --plot``: the 2D scene with the trajectory and active hyperplanes, or the arm in 3D."""
+        """The figure of ``sephyr solve --plot``: the 2D scene, trajectory and active hyperplanes, or the arm in 3D."""
         from .plotting import plot_result
 
         plot_result(self, Path(path))
@@ -98,15 +100,21 @@ class Result:
         verdict = "success" if self.success else "FAILED"
         lines = [
             f"{verdict}: status {self.status}" + (f" ({self.reason})" if self.reason else ""),
-            f"  iterations {self.iterations}, wall {self.wall_time_s * 1e3:.2f} ms ({self.wall_per_iter_s * 1e3:.3f} ms/iter), build {self.build_time_s * 1e3:.0f} ms",
+            f"  iterations {self.iterations}, wall {self.wall_time_s * 1e3:.2f} ms ({self.wall_per_iter_s * 1e3:.3f} "
+            f"ms/iter), build {self.build_time_s * 1e3:.0f} ms",
             f"  objective {self.objective:.6g}",
             f"  hyperplanes: {self.n_ls} in collision ({self._backend('in_collision')}, {self.t_ls_s * 1e3:.3f} ms), "
-            f"{self.n_qp} collision-free ({self._backend('collision_free')}, {self.t_qp_s * 1e3:.3f} ms), {self.n_qp_fallback} rejected and replaced",
-            f"  min clearance {self.min_clearance:.4g} m at the samples, {self.min_clearance_continuous:.4g} m between them (exact geometry) -> "
-            + ("IN COLLISION" if not self.collision_free else "collision-free" + (", but not between samples" if self.inter_sample_collision else "")),
+            f"{self.n_qp} collision-free ({self._backend('collision_free')}, {self.t_qp_s * 1e3:.3f} ms), "
+            f"{self.n_qp_fallback} rejected and replaced",
+            f"  min clearance {self.min_clearance:.4g} m at the samples, {self.min_clearance_continuous:.4g} m "
+            "between them (exact geometry) -> "
+            + (
+                "IN COLLISION"
+                if not self.collision_free
+                else "collision-free" + (", but not between samples" if self.inter_sample_collision else "")
+            ),
         ]
         return "\n".join(lines)
-
 
     def _backend(self, slot: str) -> str:
         """The hyperplane backend of a slot as the config names it (``qp`` with its qpsolvers backend)."""

@@ -15,10 +15,11 @@ import os
 import sys
 import time
 import tomllib
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any
 
 from .config import load_config, parse_toml, to_toml
 from .environment import describe_environment
@@ -27,10 +28,24 @@ from .manager import PluginManager
 from .results import ResultsTable
 
 ROW_FIELDS = (
-    "success", "status", "iterations", "wall_time_s", "wall_per_iter_s", "build_time_s", "objective",
-    "n_ls", "n_qp", "t_ls_s", "t_qp_s", "n_qp_fallback", "min_clearance", "min_clearance_continuous",
-    "inter_sample_collision", "solver_status", "final_time_s",
-)  # fmt: skip
+    "success",
+    "status",
+    "iterations",
+    "wall_time_s",
+    "wall_per_iter_s",
+    "build_time_s",
+    "objective",
+    "n_ls",
+    "n_qp",
+    "t_ls_s",
+    "t_qp_s",
+    "n_qp_fallback",
+    "min_clearance",
+    "min_clearance_continuous",
+    "inter_sample_collision",
+    "solver_status",
+    "final_time_s",
+)
 
 
 @dataclass
@@ -58,14 +73,16 @@ class Study:
         for values in itertools.product(*(self.grid[k] for k in keys)):
             for variant, overrides in self.variants or [("default", {})]:
                 raw = copy.deepcopy(self.base)
-                point = dict(zip(keys, values))
+                point = dict(zip(keys, values, strict=True))
                 for key, value in {**point, **overrides}.items():
                     set_dotted(raw, key, value)
                 try:
                     config = load_config(raw, plugins=plugins).to_dict()
                 except ConfigError as exc:
                     where = ", ".join(f"{k}={v!r}" for k, v in point.items())
-                    raise ConfigError(exc.key, f"{exc.problem} (study case {where}, variant {variant!r})", accepted=exc.accepted) from None
+                    raise ConfigError(
+                        exc.key, f"{exc.problem} (study case {where}, variant {variant!r})", accepted=exc.accepted
+                    ) from None
                 yield Case(case_id(config), config, point, variant)
 
     def to_dict(self) -> dict:
@@ -97,12 +114,20 @@ def set_dotted(raw: dict, key: str, value: Any) -> None:
 def _grid_values(key: str, spec: Any) -> list:
     if isinstance(spec, list):
         if not spec:
-            raise ConfigError(f"grid.{key}", "empty list", accepted="a non-empty list of values or {range = [start, stop]}")
+            raise ConfigError(
+                f"grid.{key}", "empty list", accepted="a non-empty list of values or {range = [start, stop]}"
+            )
         return spec
     if isinstance(spec, dict) and set(spec) == {"range"}:
         r = spec["range"]
-        if not (isinstance(r, list) and len(r) in (2, 3) and all(isinstance(v, int) and not isinstance(v, bool) for v in r)):
-            raise ConfigError(f"grid.{key}.range", f"got {r!r}", accepted="[start, stop] or [start, stop, step] integers (stop excluded)")
+        if not (
+            isinstance(r, list) and len(r) in (2, 3) and all(isinstance(v, int) and not isinstance(v, bool) for v in r)
+        ):
+            raise ConfigError(
+                f"grid.{key}.range",
+                f"got {r!r}",
+                accepted="[start, stop] or [start, stop, step] integers (stop excluded)",
+            )
         values = list(range(*r))
         if not values:
             raise ConfigError(f"grid.{key}.range", f"{r!r} is empty", accepted="start < stop")
@@ -136,19 +161,27 @@ def load_study(source: str | Path | Mapping) -> Study:
     unknown = sorted(set(raw) - {"base", "grid", "variants", "study", "executor"})
     if unknown:
         keys = ("base", "grid", "variants", "study", "executor")
-        raise ConfigError(unknown[0], "unknown study key", accepted=", ".join(keys), suggestion=closest(unknown[0], keys))
+        raise ConfigError(
+            unknown[0], "unknown study key", accepted=", ".join(keys), suggestion=closest(unknown[0], keys)
+        )
     executor = raw.get("executor")
     if executor is not None and not isinstance(executor, dict):
-        raise ConfigError("executor", f"got {executor!r}", accepted="a table: name = 'local' | 'dask' | ..., and its options")
+        raise ConfigError(
+            "executor", f"got {executor!r}", accepted="a table: name = 'local' | 'dask' | ..., and its options"
+        )
     base = raw.get("base")
     if isinstance(base, str):
         base_path = (folder / base).resolve()
         try:
             base = parse_toml(base_path.read_text(encoding="utf-8"), str(base_path))
         except OSError:
-            raise ConfigError("base", f"cannot read {base_path}", accepted="a config path relative to the study file") from None
+            raise ConfigError(
+                "base", f"cannot read {base_path}", accepted="a config path relative to the study file"
+            ) from None
     if not isinstance(base, dict):
-        raise ConfigError("base", f"got {base!r}", accepted="a config path (relative to the study file) or an inline table")
+        raise ConfigError(
+            "base", f"got {base!r}", accepted="a config path (relative to the study file) or an inline table"
+        )
     grid_raw = raw.get("grid", {})
     if not isinstance(grid_raw, dict):
         raise ConfigError("grid", f"got {grid_raw!r}", accepted="a table of dotted keys")
@@ -160,7 +193,9 @@ def load_study(source: str | Path | Mapping) -> Study:
         overrides = _flatten({k: v for k, v in entry.items() if k != "name"})
         clash = sorted(set(overrides) & set(grid))
         if clash:
-            raise ConfigError(f"variants[{i}].{clash[0]}", "is also a grid key", accepted="a variant sets keys the grid does not vary")
+            raise ConfigError(
+                f"variants[{i}].{clash[0]}", "is also a grid key", accepted="a variant sets keys the grid does not vary"
+            )
         variants.append((entry["name"], overrides))
     names = [n for n, _ in variants]
     if len(set(names)) != len(names):
@@ -195,9 +230,19 @@ def run_case(config: dict) -> dict:
     try:
         result = _worker_planners().solve(config)
     except SephyrError as exc:
-        return {"success": False, "status": "invalid_input", "error": str(exc), "wall_time_s": time.perf_counter() - started}
+        return {
+            "success": False,
+            "status": "invalid_input",
+            "error": str(exc),
+            "wall_time_s": time.perf_counter() - started,
+        }
     except Exception as exc:  # a bug in a plugin must not end a study of thousands of cases
-        return {"success": False, "status": "error", "error": f"{type(exc).__name__}: {exc}", "wall_time_s": time.perf_counter() - started}
+        return {
+            "success": False,
+            "status": "error",
+            "error": f"{type(exc).__name__}: {exc}",
+            "wall_time_s": time.perf_counter() - started,
+        }
     row = {k: getattr(result, k) for k in ROW_FIELDS}
     row["error"] = result.reason or None
     return row
@@ -229,7 +274,10 @@ class Progress:
         rate = (self.done - self.first) / max(now - self.start, 1e-9)
         left = (self.total - self.done) / rate if rate > 0 else float("inf")
         eta = f"{int(left // 60)}m{int(left % 60):02d}s" if left != float("inf") else "?"
-        line = f"[{self.done:>{len(str(self.total))}}/{self.total}] {100 * self.done / max(self.total, 1):5.1f}%  {rate:6.2f} cases/s  ETA {eta}"
+        line = (
+            f"[{self.done:>{len(str(self.total))}}/{self.total}] {100 * self.done / max(self.total, 1):5.1f}%  "
+            f"{rate:6.2f} cases/s  ETA {eta}"
+        )
         self.stream.write(("\r" + line) if self.tty else (line + "\n"))
         if self.tty and self.done >= self.total:
             self.stream.write("\n")
@@ -240,7 +288,9 @@ def crashed_row(reason: str = "the worker process died while solving this case (
     return {"success": False, "status": "crashed", "error": reason}
 
 
-def make_executor(name: str = "local", options: Mapping | None = None, plugins: PluginManager | None = None, key: str = "executor"):
+def make_executor(
+    name: str = "local", options: Mapping | None = None, plugins: PluginManager | None = None, key: str = "executor"
+):
     """An executor plugin by name, its options validated like any config section."""
     from .options import resolve_options
 
@@ -267,7 +317,9 @@ def run_study(
     out = Path(out)
     table_path = out / "results.parquet"
     if (table_path.exists() or table_path.with_name("results.parquet.journal").exists()) and not resume:
-        raise ConfigError("--out", f"{out} already holds results", accepted="--resume to continue it, or a new --out folder")
+        raise ConfigError(
+            "--out", f"{out} already holds results", accepted="--resume to continue it, or a new --out folder"
+        )
     if flush_every < 1:
         raise ConfigError("--flush-every", f"got {flush_every}", accepted="an integer >= 1")
     if executor is None:

@@ -1,7 +1,9 @@
 """Regenerate docs/configuration.md from the plugin schemas: python docs/generate_reference.py"""
+
 from pathlib import Path
 
 from sephyr.reference import config_reference
+
 head = """# Configuration reference
 
 A config is a TOML file (or a dict of the same shape) with these sections;
@@ -19,4 +21,6 @@ The tables below are generated from the plugins' option schemas
 (`sephyr plugins --options`); a test keeps them in sync.
 
 """
-open(Path(__file__).with_name("configuration.md"), "w", encoding="utf-8").write(head + config_reference(distribution="sephyr"))
+open(Path(__file__).with_name("configuration.md"), "w", encoding="utf-8").write(
+    head + config_reference(distribution="sephyr")
+)

@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 import sephyr
 
 CONFIG = Path(__file__).with_name("holonomic.toml")
@@ -35,7 +34,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=8, help="re-plans after the first plan")
     parser.add_argument("--advance", type=int, default=3, help="samples the robot follows between two plans")
-    parser.add_argument("--warm", action="store_true", help="start each re-solve from the shifted previous plan instead of the straight line")
+    parser.add_argument(
+        "--warm",
+        action="store_true",
+        help="start each re-solve from the shifted previous plan instead of the straight line",
+    )
     args = parser.parse_args(argv)
 
     t0 = time.perf_counter()
@@ -44,14 +47,22 @@ def main(argv=None) -> int:
     obstacles = list(planner.scene.obstacles)
     drift = np.array([0.03, -0.02])  # metres per re-plan
     result = planner.solve()
-    print(f"plan 0: {result.status}, {result.iterations} iterations, {1e3 * result.wall_time_s:.2f} ms, clearance {result.min_clearance:.3g} m")
+    print(
+        f"plan 0: {result.status}, {result.iterations} iterations, {1e3 * result.wall_time_s:.2f} ms, clearance "
+        f"{result.min_clearance:.3g} m"
+    )
     if not result.success:
         return 1
     for step in range(1, args.steps + 1):
         start = np.asarray(result.trajectory[args.advance])  # where the robot is after following the plan
         obstacles = [o.transformed(np.eye(2), drift) for o in obstacles]
-        result = planner.solve(start=start, obstacles=obstacles, warm_start=shifted(result, args.advance) if args.warm else None)
-        print(f"plan {step}: {result.status}, {result.iterations} iterations, {1e3 * result.wall_time_s:.2f} ms, clearance {result.min_clearance:.3g} m, from {np.round(start, 2).tolist()}")
+        result = planner.solve(
+            start=start, obstacles=obstacles, warm_start=shifted(result, args.advance) if args.warm else None
+        )
+        print(
+            f"plan {step}: {result.status}, {result.iterations} iterations, {1e3 * result.wall_time_s:.2f} ms, "
+            f"clearance {result.min_clearance:.3g} m, from {np.round(start, 2).tolist()}"
+        )
         if not result.success:
             return 1
     return 0

@@ -135,10 +135,16 @@ _CORNER_SIGNS = np.array([[1.0 if (i >> j) & 1 else -1.0 for j in range(3)] for 
 def _boxes(b: np.ndarray, tolerance: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(center, axes as rows, half extents, is_box) of 3D vertex sets of eight, in Box's corner order."""
     center, axes, half = box_frame(b)
-    corners = center[:, None, :] + (_CORNER_SIGNS[None, :, :, None] * (half[:, None, :, None] * axes[:, None, :, :])).sum(axis=2)
+    corners = center[:, None, :] + (
+        _CORNER_SIGNS[None, :, :, None] * (half[:, None, :, None] * axes[:, None, :, :])
+    ).sum(axis=2)
     gram = axes @ axes.transpose(0, 2, 1)
     scale = np.maximum(np.abs(b).max(axis=(1, 2)), 1.0)
-    is_box = (np.abs(corners - b).max(axis=(1, 2)) <= tolerance * scale) & (np.abs(gram - np.eye(3)).max(axis=(1, 2)) <= tolerance) & np.isfinite(half).all(axis=1)
+    is_box = (
+        (np.abs(corners - b).max(axis=(1, 2)) <= tolerance * scale)
+        & (np.abs(gram - np.eye(3)).max(axis=(1, 2)) <= tolerance)
+        & np.isfinite(half).all(axis=1)
+    )
     return center, axes, half, is_box
 
 
@@ -196,11 +202,17 @@ def _general_closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, n
     if len(found) == 1:
         pa, pb, sq = found[0]
     else:
-        pa, pb, sq = _pick(np.stack([f[2] for f in found], axis=1), np.stack([f[0] for f in found], axis=1), np.stack([f[1] for f in found], axis=1))
+        pa, pb, sq = _pick(
+            np.stack([f[2] for f in found], axis=1),
+            np.stack([f[0] for f in found], axis=1),
+            np.stack([f[1] for f in found], axis=1),
+        )
     return pa, pb, np.sqrt(sq)
 
 
-def separating_direction(a: np.ndarray, am: np.ndarray, b: np.ndarray, bm: np.ndarray, tolerance: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def separating_direction(
+    a: np.ndarray, am: np.ndarray, b: np.ndarray, bm: np.ndarray, tolerance: float = 1e-9
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Unit normal ``w`` from hull(b) to hull(a), the bisecting offset ``c``, the distance, and ``ok``.
 
     ``w·y + c`` is positive on ``a``'s side.  ``ok`` is True where the hulls

@@ -17,7 +17,6 @@ over its breakpoints).  General 3D polytopes need the ``coal`` backend.
 from __future__ import annotations
 
 import numpy as np
-
 from sephyr.errors import GeometryError
 
 from .primitives import Primitives
@@ -64,7 +63,7 @@ class PolygonEdges:
     every result, is unchanged).
     """
 
-    __slots__ = ("polygon", "ex", "ey", "ee_safe", "valid", "length_safe", "bx", "by")
+    __slots__ = ("bx", "by", "ee_safe", "ex", "ey", "length_safe", "polygon", "valid")
 
     def __init__(self, obstacles: Primitives):
         b = obstacles.vertices
@@ -98,8 +97,15 @@ def pairwise(robot: Primitives, obstacles: Primitives, edges: PolygonEdges | Non
     return core - robot.inflation[:, None] - obstacles.inflation[None, :]
 
 
-def pairwise_of(robot: Primitives, obstacles: Primitives, pairs: tuple[np.ndarray, np.ndarray, np.ndarray], edges: PolygonEdges | None = None) -> np.ndarray:
-    """Signed distances of the listed pairs only: index arrays (k, j, l) into ``robot.vertices`` (K, Nr, v, d) and the obstacles.
+def pairwise_of(
+    robot: Primitives,
+    obstacles: Primitives,
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray],
+    edges: PolygonEdges | None = None,
+) -> np.ndarray:
+    """Signed distances of the listed pairs only.
+
+    ``pairs`` are index arrays (k, j, l) into ``robot.vertices`` (K, Nr, v, d) and the obstacles.
 
     The same kernels as :func:`pairwise`, on one row per pair instead of the
     full (K, Nr, No) grid: what a caller pays for is the pairs it asks for.
@@ -214,7 +220,11 @@ def _pairwise_3d(robot: Primitives, obstacles: Primitives, a: np.ndarray, b: np.
 def _check_robot_3d(robot: Primitives) -> None:
     bad = [c for c in robot.cores if c not in _SWEPT]
     if bad:
-        raise GeometryError("broad_phase.backend", f"the analytic backend handles 3D robot primitives as spheres and capsules, got {bad[0]!r}", accepted="spheres/capsules on the robot, or backend 'coal'")
+        raise GeometryError(
+            "broad_phase.backend",
+            f"the analytic backend handles 3D robot primitives as spheres and capsules, got {bad[0]!r}",
+            accepted="spheres/capsules on the robot, or backend 'coal'",
+        )
 
 
 def _segment_core_distance(seg0: np.ndarray, seg1: np.ndarray, ob: np.ndarray, core: str) -> np.ndarray:
@@ -224,7 +234,11 @@ def _segment_core_distance(seg0: np.ndarray, seg1: np.ndarray, ob: np.ndarray, c
     if core == "box":
         center, axes, half = box_frame(ob[:, :8, :])
         return segment_box_distance(seg0, seg1, center, axes, half)
-    raise GeometryError("broad_phase.backend", f"the analytic backend has no exact 3D distance for {core!r} obstacles", accepted="spheres, capsules and boxes, or backend 'coal' for polytopes")
+    raise GeometryError(
+        "broad_phase.backend",
+        f"the analytic backend has no exact 3D distance for {core!r} obstacles",
+        accepted="spheres, capsules and boxes, or backend 'coal' for polytopes",
+    )
 
 
 def _segment_end(a: np.ndarray, robot: Primitives) -> np.ndarray:
@@ -250,7 +264,9 @@ def segment_segment_distance(p0, p1, q0, q1) -> np.ndarray:
     p_point, q_point = a <= eps, e <= eps
     safe_a, safe_e = np.where(p_point, 1.0, a), np.where(q_point, 1.0, e)
     # general case (Ericson): closest points of the lines, clamped, then re-clamped
-    s = np.where(denom > eps * np.maximum(a * e, _TINY), np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0, 1), 0.0)
+    s = np.where(
+        denom > eps * np.maximum(a * e, _TINY), np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0, 1), 0.0
+    )
     t = (b * s + f) / safe_e
     s = np.where(t < 0, np.clip(-c / safe_a, 0, 1), np.where(t > 1, np.clip((b - c) / safe_a, 0, 1), s))
     t = np.clip(t, 0, 1)
@@ -298,7 +314,10 @@ def segment_box_local_closest(q0: np.ndarray, d: np.ndarray, h: np.ndarray) -> t
     safe = np.where(moving, d, 1.0)
     bps = np.concatenate([(h - q0) / safe, (-h - q0) / safe], axis=-1)
     bps = np.where(np.concatenate([moving, moving], axis=-1), bps, 0.0)
-    ts = np.sort(np.clip(np.concatenate([np.zeros(q0.shape[:-1] + (1,)), np.ones(q0.shape[:-1] + (1,)), bps], axis=-1), 0, 1), axis=-1)
+    ts = np.sort(
+        np.clip(np.concatenate([np.zeros(q0.shape[:-1] + (1,)), np.ones(q0.shape[:-1] + (1,)), bps], axis=-1), 0, 1),
+        axis=-1,
+    )
     lo, hi = ts[..., :-1], ts[..., 1:]
     mid = 0.5 * (lo + hi)
     pm = q0[..., None, :] + mid[..., None] * d[..., None, :]

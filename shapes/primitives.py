@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -34,7 +34,7 @@ class Primitives:
         return int(self.vertices.shape[-1])
 
     @staticmethod
-    def from_shapes(shapes: Sequence[Shape]) -> "Primitives":
+    def from_shapes(shapes: Sequence[Shape]) -> Primitives:
         if not shapes:
             return Primitives(np.zeros((0, 1, 2)), np.zeros((0, 1), bool), np.zeros(0), ())
         dims = {s.dim for s in shapes}
@@ -49,13 +49,15 @@ class Primitives:
             vertices[i, :k] = s.vertices
             vertices[i, k:] = s.vertices[-1]
             mask[i, :k] = True
-        return Primitives(vertices, mask, np.array([s.inflation for s in shapes], dtype=float), tuple(s.core for s in shapes))
+        return Primitives(
+            vertices, mask, np.array([s.inflation for s in shapes], dtype=float), tuple(s.core for s in shapes)
+        )
 
-    def with_vertices(self, vertices: np.ndarray) -> "Primitives":
+    def with_vertices(self, vertices: np.ndarray) -> Primitives:
         """Same layout, new (posed) vertices, e.g. ``(K, n, v, d)`` along a trajectory."""
         return Primitives(vertices, self.mask, self.inflation, self.cores)
 
-    def pad_to(self, vmax: int) -> "Primitives":
+    def pad_to(self, vmax: int) -> Primitives:
         v = self.vertices.shape[-2]
         if v >= vmax:
             return self

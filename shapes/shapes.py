@@ -14,7 +14,6 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-
 from sephyr.errors import GeometryError
 
 MAX_COORDINATE = 1e6
@@ -39,7 +38,11 @@ def _vector(value, dim: int | None, key: str, what: str) -> np.ndarray:
 
 def _bounded(arr: np.ndarray, key: str, what: str) -> None:
     if np.abs(arr).max(initial=0.0) > MAX_COORDINATE:
-        raise GeometryError(key, f"{what} has a magnitude above {MAX_COORDINATE:g} m: {arr.tolist()}", accepted=f"coordinates and sizes within ±{MAX_COORDINATE:g} m")
+        raise GeometryError(
+            key,
+            f"{what} has a magnitude above {MAX_COORDINATE:g} m: {arr.tolist()}",
+            accepted=f"coordinates and sizes within ±{MAX_COORDINATE:g} m",
+        )
 
 
 def _radius(value, key: str) -> float:
@@ -71,7 +74,9 @@ def rotation_matrix(rotation, dim: int, key: str = "rotation") -> np.ndarray:
         if np.allclose(arr @ arr.T, np.eye(3), atol=1e-9) and np.linalg.det(arr) > 0:
             return arr
         raise GeometryError(key, "3x3 matrix is not a rotation", accepted="an orthonormal matrix with det +1")
-    raise GeometryError(key, f"got {rotation!r}", accepted="[roll, pitch, yaw] in degrees or a 3x3 rotation matrix (3D)")
+    raise GeometryError(
+        key, f"got {rotation!r}", accepted="[roll, pitch, yaw] in degrees or a 3x3 rotation matrix (3D)"
+    )
 
 
 def _is_numeric(value) -> bool:
@@ -95,7 +100,7 @@ class Shape:
     def dim(self) -> int:
         return int(self.vertices.shape[1])
 
-    def transformed(self, rotation: np.ndarray, translation) -> "Shape":
+    def transformed(self, rotation: np.ndarray, translation) -> Shape:
         """The same shape moved by ``p -> R p + t``."""
         R = np.asarray(rotation, dtype=float)
         t = np.asarray(translation, dtype=float)
@@ -155,7 +160,12 @@ class Capsule(Shape):
         object.__setattr__(self, "inflation", _radius(radius, f"{key}.radius"))
 
     def to_config(self) -> dict:
-        return {"shape": "capsule", "a": self.vertices[0].tolist(), "b": self.vertices[1].tolist(), "radius": self.inflation}
+        return {
+            "shape": "capsule",
+            "a": self.vertices[0].tolist(),
+            "b": self.vertices[1].tolist(),
+            "radius": self.inflation,
+        }
 
 
 class Box(Shape):
@@ -173,7 +183,11 @@ class Box(Shape):
         c = _vector(center, None, f"{key}.center", "center")
         s = _vector(size, c.shape[0], f"{key}.size", "size")
         if np.any(s <= 0):
-            raise GeometryError(f"{key}.size", f"got {size!r}, a box needs every side > 0", accepted="positive side lengths (use a circle of radius 0 for a point)")
+            raise GeometryError(
+                f"{key}.size",
+                f"got {size!r}, a box needs every side > 0",
+                accepted="positive side lengths (use a circle of radius 0 for a point)",
+            )
         R = rotation_matrix(rotation, c.shape[0], f"{key}.rotation")
         d = c.shape[0]
         signs = np.array([[1.0 if (i >> j) & 1 else -1.0 for j in range(d)] for i in range(2**d)])
@@ -183,7 +197,9 @@ class Box(Shape):
         edges = corners[[1, 3]] - corners[0] if d == 2 else corners[[1, 2, 4]] - corners[0]
         if np.any(np.linalg.norm(edges, axis=1) == 0):  # e.g. a side of 3e-71 m at x = 5 m: the corners coincide
             raise GeometryError(
-                f"{key}.size", f"got {size!r}: a side this small vanishes at center {c.tolist()} (floating-point resolution)", accepted="sides larger than about 1e-15 times the coordinates"
+                f"{key}.size",
+                f"got {size!r}: a side this small vanishes at center {c.tolist()} (floating-point resolution)",
+                accepted="sides larger than about 1e-15 times the coordinates",
             )
         object.__setattr__(self, "vertices", corners)
         object.__setattr__(self, "inflation", 0.0)
@@ -221,22 +237,37 @@ class Polygon(Shape):
     def __init__(self, vertices, *, key: str = "polygon", inflation: float = 0.0):
         pts = _points(vertices, 2, f"{key}.vertices")
         if len(pts) < 3:
-            raise GeometryError(f"{key}.vertices", f"got {len(pts)} vertices", accepted="at least 3 vertices of a convex polygon")
+            raise GeometryError(
+                f"{key}.vertices", f"got {len(pts)} vertices", accepted="at least 3 vertices of a convex polygon"
+            )
         hull = _convex_hull_2d(pts)
-        area = 0.5 * abs(_cross2(hull[1:] - hull[0], np.roll(hull, -1, axis=0)[1:] - hull[0]).sum()) if len(hull) >= 3 else 0.0
+        area = (
+            0.5 * abs(_cross2(hull[1:] - hull[0], np.roll(hull, -1, axis=0)[1:] - hull[0]).sum())
+            if len(hull) >= 3
+            else 0.0
+        )
         scale = max(np.ptp(pts, axis=0).max(), 1e-300)
         if len(hull) < 3 or area <= 1e-12 * scale * scale:
-            raise GeometryError(f"{key}.vertices", "the vertices are collinear or coincide (zero area)", accepted="vertices spanning a polygon of positive area")
+            raise GeometryError(
+                f"{key}.vertices",
+                "the vertices are collinear or coincide (zero area)",
+                accepted="vertices spanning a polygon of positive area",
+            )
         on_hull = {tuple(p) for p in hull}
         seen: dict[tuple, int] = {}
         for i, p in enumerate(pts):
             if tuple(p) in seen:
-                raise GeometryError(f"{key}.vertices[{i}]", f"{p.tolist()} repeats vertex {seen[tuple(p)]}", accepted="the corners of a convex polygon, each once")
+                raise GeometryError(
+                    f"{key}.vertices[{i}]",
+                    f"{p.tolist()} repeats vertex {seen[tuple(p)]}",
+                    accepted="the corners of a convex polygon, each once",
+                )
             seen[tuple(p)] = i
             if tuple(p) not in on_hull:
                 raise GeometryError(
                     f"{key}.vertices[{i}]",
-                    f"{p.tolist()} is not a corner of the convex hull (non-convex polygon, or a duplicate or collinear vertex)",
+                    f"{p.tolist()} is not a corner of the convex hull (non-convex polygon, or a duplicate or "
+                    "collinear vertex)",
                     accepted="the corners of a convex polygon, each once",
                 )
         object.__setattr__(self, "vertices", hull)
@@ -257,17 +288,24 @@ class Polytope(Shape):
 
         pts = _points(vertices, 3, f"{key}.vertices")
         if len(pts) < 4:
-            raise GeometryError(f"{key}.vertices", f"got {len(pts)} vertices", accepted="at least 4 vertices of a convex polytope")
+            raise GeometryError(
+                f"{key}.vertices", f"got {len(pts)} vertices", accepted="at least 4 vertices of a convex polytope"
+            )
         try:
             hull = ConvexHull(pts)
         except QhullError:
-            raise GeometryError(f"{key}.vertices", "the vertices are coplanar or coincide (zero volume)", accepted="vertices spanning a polytope of positive volume") from None
+            raise GeometryError(
+                f"{key}.vertices",
+                "the vertices are coplanar or coincide (zero volume)",
+                accepted="vertices spanning a polytope of positive volume",
+            ) from None
         missing = sorted(set(range(len(pts))) - set(hull.vertices.tolist()))
         if missing:
             i = missing[0]
             raise GeometryError(
                 f"{key}.vertices[{i}]",
-                f"{pts[i].tolist()} is not a vertex of the convex hull (non-convex input, or a duplicate or interior point)",
+                f"{pts[i].tolist()} is not a vertex of the convex hull (non-convex input, or a duplicate or interior "
+                "point)",
                 accepted="the vertices of a convex polytope, each once",
             )
         object.__setattr__(self, "vertices", pts)
@@ -283,7 +321,9 @@ def _points(value, dim: int, key: str) -> np.ndarray:
     except (TypeError, ValueError):
         raise GeometryError(key, f"got {value!r}", accepted=f"a list of [{', '.join('xyz'[:dim])}] points") from None
     if pts.ndim != 2 or pts.shape[1] != dim:
-        raise GeometryError(key, f"got an array of shape {pts.shape}", accepted=f"a list of points with {dim} coordinates")
+        raise GeometryError(
+            key, f"got an array of shape {pts.shape}", accepted=f"a list of points with {dim} coordinates"
+        )
     if not np.all(np.isfinite(pts)):
         raise GeometryError(key, "contains NaN or infinite coordinates", accepted="finite numbers")
     _bounded(pts, key, "vertices")

@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from conftest import ROOT, scene_config
-
 import sephyr
+from conftest import ROOT, scene_config
 from sephyr import hookimpl
 from sephyr.certify import certify
 from sephyr.interfaces import Formulation
@@ -17,7 +16,7 @@ from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
 from sephyr.shapes import Box, Capsule, Circle, Polygon, Primitives, Sphere
 
 pytest.importorskip("coal")
-from sephyr.plugins.broad_phase.coal import CoalBroadPhase  # noqa: E402
+from sephyr.plugins.broad_phase.coal import CoalBroadPhase
 
 
 class Ignore(Formulation):
@@ -38,7 +37,9 @@ class IgnorePlugin:
 def test_converged_but_colliding_is_not_success():
     manager = PluginManager(blocked=[])
     manager.register(IgnorePlugin(), name="ignore")
-    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['formulation.name="ignore-obstacles"'], plugins=manager)
+    config = sephyr.load_config(
+        ROOT / "examples" / "holonomic.toml", ['formulation.name="ignore-obstacles"'], plugins=manager
+    )
     result = sephyr.solve(config, plugins=manager)
     assert result.solver_status == "Solve_Succeeded"
     assert result.status == "collision" and not result.success and not result.collision_free
@@ -93,7 +94,9 @@ def test_coal_broad_phase_matches_analytic_in_batches():
     obs3 = Primitives.from_shapes([Box([1.5, 0, 0], [0.5, 0.5, 0.5], [10, 20, 30]), Box([0, 2, 0], [1, 1, 1])])
     v3 = np.stack([robot3.vertices + rng.uniform(-1, 1, 3) for _ in range(10)])
     np.testing.assert_allclose(
-        AnalyticBroadPhase().distances(robot3.with_vertices(v3), obs3), CoalBroadPhase().distances(robot3.with_vertices(v3), obs3), atol=1e-6
+        AnalyticBroadPhase().distances(robot3.with_vertices(v3), obs3),
+        CoalBroadPhase().distances(robot3.with_vertices(v3), obs3),
+        atol=1e-6,
     )
 
 
@@ -129,14 +132,27 @@ def test_the_fine_grid_holds_the_samples_exactly():
             np.testing.assert_allclose(times[::refine], ocp.sample_times(z))
 
 
-@pytest.mark.parametrize("example,overrides", [("holonomic.toml", ["scenario.obstacles=10"]), ("explicit_shapes.toml", []), ("ur5.toml", ["scenario.obstacles=2"])])
+@pytest.mark.parametrize(
+    "example,overrides",
+    [
+        ("holonomic.toml", ["scenario.obstacles=10"]),
+        ("explicit_shapes.toml", []),
+        ("ur5.toml", ["scenario.obstacles=2"]),
+    ],
+)
 def test_screened_certificate_equals_the_full_check(example, overrides):
     """Coal on the pairs the analytic kernel puts within certify.screen only == Coal on every pair."""
     planner = sephyr.Planner(sephyr.load_config(ROOT / "examples" / example, overrides))
     result = planner.solve()
     # the primal vector of the decoupled NLP: states, controls (column-major), then T when free
-    z = np.concatenate([np.asarray(result.trajectory).reshape(-1), np.asarray(result.controls).reshape(-1)] + ([[result.final_time_s]] if result.final_time_s else []))
-    certificates = [certify(planner.ocp, z, planner.pipeline.certifier, refine=10, margin=0.0, tolerance=1e-6, screen=s) for s in (0.25, math.inf)]
+    z = np.concatenate(
+        [np.asarray(result.trajectory).reshape(-1), np.asarray(result.controls).reshape(-1)]
+        + ([[result.final_time_s]] if result.final_time_s else [])
+    )
+    certificates = [
+        certify(planner.ocp, z, planner.pipeline.certifier, refine=10, margin=0.0, tolerance=1e-6, screen=s)
+        for s in (0.25, math.inf)
+    ]
     (screened, d_screened), (full, d_full) = certificates
     assert screened == full
     assert screened.min_clearance == result.min_clearance

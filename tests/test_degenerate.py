@@ -5,9 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import ROOT, scene_config
-
 import sephyr
+from conftest import ROOT, scene_config
 from sephyr import hookimpl
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
 from sephyr.manager import PluginManager
@@ -28,7 +27,9 @@ def test_zero_size_obstacle_is_a_point():
 
 
 def test_start_equals_goal_stays_put():
-    result = sephyr.solve(scene_config([{"shape": "box", "center": [3, 3], "size": [1, 1]}], start=(1.0, 1.0), goal=(1.0, 1.0)))
+    result = sephyr.solve(
+        scene_config([{"shape": "box", "center": [3, 3], "size": [1, 1]}], start=(1.0, 1.0), goal=(1.0, 1.0))
+    )
     assert result.success
     np.testing.assert_allclose(result.trajectory, [[1.0, 1.0]] * 31, atol=1e-8)
     assert result.objective == pytest.approx(0.0, abs=1e-10)
@@ -96,9 +97,15 @@ def test_failing_qp_backend_from_the_registry_falls_back_to_lssvm():
 
 
 def test_infeasible_problem_is_a_result():
-    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["robot.max_speed=0.1"])  # cannot reach the goal in time
+    config = sephyr.load_config(
+        ROOT / "examples" / "holonomic.toml", ["robot.max_speed=0.1"]
+    )  # cannot reach the goal in time
     result = sephyr.solve(config)
-    assert not result.success and result.status in ("Infeasible_Problem_Detected", "Restoration_Failed", "Maximum_Iterations_Exceeded")
+    assert not result.success and result.status in (
+        "Infeasible_Problem_Detected",
+        "Restoration_Failed",
+        "Maximum_Iterations_Exceeded",
+    )
     assert result.reason
 
 
@@ -125,15 +132,25 @@ def test_nan_in_evaluation_is_a_result():
 
 
 def test_a_box_thinner_than_qhull_resolves_is_certified():
-    """A 1e-14 m wide box: qhull has no 3D hull of its prism for Coal, the joggled hull stands in (found by the config fuzzer)."""
-    config = scene_config([{"shape": "box", "center": [5.0, 2.0], "size": [1e-14, 1.0]}], start=(0.5, 0.5), goal=(9.5, 9.5))
+    """A 1e-14 m wide box: qhull has no 3D hull of its prism for Coal; the joggled hull stands in.
+
+    Found by the config fuzzer.
+    """
+    config = scene_config(
+        [{"shape": "box", "center": [5.0, 2.0], "size": [1e-14, 1.0]}], start=(0.5, 0.5), goal=(9.5, 9.5)
+    )
     result = sephyr.solve(config)
     assert result.status and result.certificate["backend"] == "coal"
     assert np.isfinite(result.min_clearance)
-    assert sephyr.load_config({**config, "scenario": {"name": "explicit", **{k: result.scene[k] for k in ("start", "goal", "obstacles")}}})  # the result reproduces
+    assert sephyr.load_config(
+        {**config, "scenario": {"name": "explicit", **{k: result.scene[k] for k in ("start", "goal", "obstacles")}}}
+    )  # the result reproduces
 
 
 def test_a_box_side_that_vanishes_at_its_position_is_bad_input():
-    """3e-71 m at x = 5 m: the corners coincide in floating point, so it is no box (and its config could not be written back)."""
+    """3e-71 m at x = 5 m: the corners coincide in floating point, so it is no box.
+
+    (Its config could not be written back either.)
+    """
     with pytest.raises(sephyr.ConfigError, match="vanishes"):
         sephyr.solve(scene_config([{"shape": "box", "center": [5.0, 2.0], "size": [3e-71, 1.0]}]))

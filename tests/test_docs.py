@@ -5,7 +5,6 @@ from __future__ import annotations
 import re
 
 from conftest import ROOT
-
 from sephyr.manager import PluginManager
 from sephyr.reference import BEGIN, END, config_reference
 
@@ -13,7 +12,9 @@ from sephyr.reference import BEGIN, END, config_reference
 def test_configuration_reference_is_current():
     text = (ROOT / "docs" / "configuration.md").read_text()
     block = text[text.index(BEGIN) : text.index(END) + len(END)] + "\n"
-    assert block == config_reference(PluginManager(blocked=[]), distribution="sephyr"), "run: python docs/generate_reference.py"
+    assert block == config_reference(PluginManager(blocked=[]), distribution="sephyr"), (
+        "run: python docs/generate_reference.py"
+    )
 
 
 def test_every_option_of_every_builtin_is_documented():

@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import ROOT
-
 import sephyr
-
+from conftest import ROOT
 from sephyr.hyperplanes import Filters, HyperplaneEngine
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
@@ -29,10 +27,13 @@ class FailingQP(HyperplaneBackend):
         return HyperplaneBatch(np.full((n, d), np.nan), np.zeros(n), np.zeros(n, bool), ["injected failure"] * n)
 
 
-def make_engine(filters=Filters(), collision_free=None, samples=3):
+def make_engine(filters: Filters | None = None, collision_free=None, samples=3):
+    filters = filters or Filters()
     robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
     obstacles = Primitives.from_shapes([Box([0, 0], [1, 1]), Box([5, 5], [1, 1])])
-    return HyperplaneEngine(robot, obstacles, samples, LSSVM(tau=1000.0), collision_free or QPSVM(solver=QP), AnalyticBroadPhase(), filters)
+    return HyperplaneEngine(
+        robot, obstacles, samples, LSSVM(tau=1000.0), collision_free or QPSVM(solver=QP), AnalyticBroadPhase(), filters
+    )
 
 
 def positions(*points):

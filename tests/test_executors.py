@@ -7,9 +7,8 @@ import threading
 import time
 
 import pytest
-from conftest import ROOT
-
 import sephyr
+from conftest import ROOT
 from sephyr.errors import PluginNotFound
 from sephyr.interfaces import Executor
 from sephyr.manager import PluginManager
@@ -28,14 +27,21 @@ def without_timings(rows):
 
 @pytest.fixture(scope="module")
 def cluster():
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0", host="127.0.0.1") as c:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0", host="127.0.0.1"
+    ) as c:
         yield c
 
 
 def test_dask_table_equals_local_table(tmp_path, cluster):
     study = load_study(SMOKE)
     local = run_study(study, tmp_path / "local", executor=make_executor("local", {"workers": 1}), progress=False)
-    dask = run_study(study, tmp_path / "dask", executor=make_executor("dask", {"scheduler": cluster.scheduler_address}), progress=False)
+    dask = run_study(
+        study,
+        tmp_path / "dask",
+        executor=make_executor("dask", {"scheduler": cluster.scheduler_address}),
+        progress=False,
+    )
     a, b = without_timings(local.rows), without_timings(dask.rows)
     assert a.keys() == b.keys() and len(a) == 8
     for key in a:
@@ -122,7 +128,7 @@ def test_missing_dask_names_the_extra(monkeypatch):
 
 
 def test_executor_options_are_validated():
-    with pytest.raises(sephyr.ConfigError, match="executor.workers"):
+    with pytest.raises(sephyr.ConfigError, match=r"executor\.workers"):
         make_executor("local", {"workers": 0})
-    with pytest.raises(sephyr.ConfigError, match="executor.colour"):
+    with pytest.raises(sephyr.ConfigError, match=r"executor\.colour"):
         make_executor("dask", {"colour": 1})

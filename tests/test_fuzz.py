@@ -8,7 +8,6 @@ import math
 import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
 from sephyr.cli import main
 
 BASE = {
@@ -24,7 +23,10 @@ BASE = {
         ],
     },
     "transcription": {"name": "multiple_shooting", "N": 6, "horizon": 5.0},
-    "hyperplanes": {"in_collision": {"backend": "lssvm", "tau": 1000.0}, "collision_free": {"backend": "qp", "solver": "daqp"}},
+    "hyperplanes": {
+        "in_collision": {"backend": "lssvm", "tau": 1000.0},
+        "collision_free": {"backend": "qp", "solver": "daqp"},
+    },
     "filters": {"broad_phase_ls": 0.15, "broad_phase_qp": 0.15, "trust_region_deg": 5.0},
     "certify": {"refine": 2},
     "solver": {"name": "ipopt", "options": {"max_iter": 25}},
@@ -91,7 +93,9 @@ def _toml(config) -> bytes:
     return tomli_w.dumps(clean(config)).encode()
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+)
 @given(st.sampled_from(PATHS), st.sampled_from(["delete", "replace"]), values)
 def test_mutated_configs_never_crash(tmp_path, capsys, path, action, value):
     config = copy.deepcopy(BASE)
@@ -103,7 +107,9 @@ def test_mutated_configs_never_crash(tmp_path, capsys, path, action, value):
     _run(tmp_path, text, capsys)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+)
 @given(st.data())
 def test_garbled_toml_text_never_crashes(tmp_path, capsys, data):
     text = bytearray(_toml(BASE))

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from sephyr.manager import PluginManager
 from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
 from sephyr.plugins.hyperplanes.lssvm import LSSVM, cholesky_solve, lssvm_dense_reference, lssvm_hyperplanes
@@ -58,7 +57,7 @@ def test_cholesky_solve_matches_numpy():
 def test_lssvm_separates_penetrating_sets():
     """Overlapping sets still give a finite hyperplane (the point of Eq. 6)."""
     box = Box([0, 0], [1, 1]).vertices
-    w, b = lssvm_hyperplanes(np.array([[[0.2, 0.1]]]), np.ones((1, 1), bool), box[None], np.ones((1, 4), bool), 1000.0)
+    w, _ = lssvm_hyperplanes(np.array([[[0.2, 0.1]]]), np.ones((1, 1), bool), box[None], np.ones((1, 4), bool), 1000.0)
     assert np.all(np.isfinite(w)) and np.linalg.norm(w) > 0
 
 
@@ -136,7 +135,9 @@ def test_verification_rejects_a_wrong_answer():
     import qpsolvers
 
     warnings.simplefilter("ignore")
-    sol = qpsolvers.solve_problem(qpsolvers.Problem(P, np.zeros(3), G, h), solver=QP_SOLVERS[0], **QP_BACKENDS.get(QP_SOLVERS[0]).settings)
+    sol = qpsolvers.solve_problem(
+        qpsolvers.Problem(P, np.zeros(3), G, h), solver=QP_SOLVERS[0], **QP_BACKENDS.get(QP_SOLVERS[0]).settings
+    )
     assert verify_svm_solution(P, G, h, sol.x, sol.z, 1e-6) == ""
     assert "margin" in verify_svm_solution(P, G, h, sol.x * 0.5, sol.z, 1e-6)  # infeasible margins
     assert verify_svm_solution(P, G, h, sol.x * 1.5, sol.z, 1e-6)  # feasible, not optimal
@@ -145,7 +146,9 @@ def test_verification_rejects_a_wrong_answer():
 
 
 def test_qp_on_overlapping_sets_is_flagged_not_trusted():
-    batch = QPSVM(solver=QP_SOLVERS[0]).solve(np.array([[[0.2, 0.2]]]), np.ones((1, 1), bool), Box([0, 0], [1, 1]).vertices[None], np.ones((1, 4), bool))
+    batch = QPSVM(solver=QP_SOLVERS[0]).solve(
+        np.array([[[0.2, 0.2]]]), np.ones((1, 1), bool), Box([0, 0], [1, 1]).vertices[None], np.ones((1, 4), bool)
+    )
     assert not batch.ok[0]
 
 
@@ -169,7 +172,9 @@ def test_offsets_touch_the_obstacle_support():
 
     robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
     obstacles = Primitives.from_shapes([Box([2, 0], [1, 1]), Circle([0, 3], 0.5)])
-    engine = HyperplaneEngine(robot, obstacles, 1, LSSVM(), QPSVM(solver=QP_SOLVERS[0]), AnalyticBroadPhase(), Filters())
+    engine = HyperplaneEngine(
+        robot, obstacles, 1, LSSVM(), QPSVM(solver=QP_SOLVERS[0]), AnalyticBroadPhase(), Filters()
+    )
     engine.initialise(np.zeros((1, 1, 1, 2)))
     w, off = engine.w[0, 0], engine.offset[0, 0]
     np.testing.assert_allclose(np.linalg.norm(w, axis=1), 1.0)
@@ -226,7 +231,9 @@ def test_closest_points_is_the_qp_svm_normal(solver, dim, va, vb):
     assert both.sum() >= 0.9 * len(a)
     qw = qp.w / np.maximum(np.linalg.norm(qp.w, axis=1, keepdims=True), 1e-300)  # failed answers are zero
     angle = np.arccos(np.clip(np.einsum("pd,pd->p", exact.w, qw), -1.0, 1.0))[both]
-    tolerance = 1e-6 if solver in ACCURATE_QP else np.radians(QP_BACKENDS.get(solver, QP_BACKENDS["piqp"]).angle_tolerance_deg)
+    tolerance = (
+        1e-6 if solver in ACCURATE_QP else np.radians(QP_BACKENDS.get(solver, QP_BACKENDS["piqp"]).angle_tolerance_deg)
+    )
     assert angle.max() <= tolerance, f"{solver}: {angle.max():.2e} rad"
     # optimality without trusting any solver: the margin of the closest-point normal is the hull distance,
     # the largest any unit normal can have, so a QP answer is never wider
@@ -244,7 +251,10 @@ def test_closest_points_distance_is_coal_distance(seed, layout, shift):
     a = rng.normal(size=(1, va, dim))
     b = rng.normal(size=(1, vb, dim)) + shift * np.eye(dim)[0]
     cores = {1: "point", 2: "segment"}
-    a_core, b_core = cores.get(va, "polytope" if dim == 3 else "polygon"), cores.get(vb, "polytope" if dim == 3 else "polygon")
+    a_core, b_core = (
+        cores.get(va, "polytope" if dim == 3 else "polygon"),
+        cores.get(vb, "polytope" if dim == 3 else "polygon"),
+    )
     ref = coal_reference.signed_distance(a[0], 0.0, a_core, b[0], 0.0, b_core)
     _, _, dist, ok = separating_direction(a, np.ones((1, va), bool), b, np.ones((1, vb), bool))
     if ref > 1e-6:
@@ -271,7 +281,9 @@ def test_closest_points_ignores_padding_vertices():
     padded = np.vstack([triangle, triangle[-1:], triangle[-1:]])  # rows past the real ones repeat the last
     robot = np.array([[[2.0, 2.0]]])
     one = ClosestPoints().solve(robot, np.ones((1, 1), bool), triangle[None], np.ones((1, 3), bool))
-    two = ClosestPoints().solve(robot, np.ones((1, 1), bool), padded[None], np.array([[True, True, True, False, False]]))
+    two = ClosestPoints().solve(
+        robot, np.ones((1, 1), bool), padded[None], np.array([[True, True, True, False, False]])
+    )
     np.testing.assert_array_equal(one.w, two.w)
     np.testing.assert_allclose(one.w[0], np.array([1.0, 1.0]) / np.sqrt(2))
 
@@ -279,12 +291,14 @@ def test_closest_points_ignores_padding_vertices():
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.sampled_from([1, 2]))
 def test_box_fast_path_equals_the_general_kernel(seed, va):
-    """3D points/segments against rotated boxes: the box-frame minimiser == all-features closest points, and == daqp's normal."""
+    """3D points/segments against rotated boxes: the box-frame minimiser == the all-features kernel == daqp."""
     from sephyr.shapes import closest
 
     rng = np.random.default_rng(seed)
     n = 12
-    boxes = np.array([Box(rng.uniform(-1, 1, 3), rng.uniform(0.1, 1.0, 3), rng.uniform(-180, 180, 3)).vertices for _ in range(n)])
+    boxes = np.array(
+        [Box(rng.uniform(-1, 1, 3), rng.uniform(0.1, 1.0, 3), rng.uniform(-180, 180, 3)).vertices for _ in range(n)]
+    )
     robots = rng.normal(size=(n, va, 3)) * 0.3 + rng.normal(size=(n, 1, 3)) * 2.5
     fast = closest.closest_points(robots, boxes)
     general = closest._general_closest_points(robots, boxes)

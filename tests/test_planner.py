@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import ROOT
-
 import sephyr
+from conftest import ROOT
 from sephyr.errors import ConfigError
 from sephyr.shapes import Box, Circle
 
@@ -15,7 +14,13 @@ HOLONOMIC = ROOT / "examples" / "holonomic.toml"
 
 def same_solution(a: sephyr.Result, b: sephyr.Result) -> None:
     """Bit for bit: the same iterates, hence the same trajectory, objective, counts and certificate."""
-    assert (a.status, a.iterations, a.n_ls, a.n_qp, a.n_qp_fallback) == (b.status, b.iterations, b.n_ls, b.n_qp, b.n_qp_fallback)
+    assert (a.status, a.iterations, a.n_ls, a.n_qp, a.n_qp_fallback) == (
+        b.status,
+        b.iterations,
+        b.n_ls,
+        b.n_qp,
+        b.n_qp_fallback,
+    )
     assert a.trajectory == b.trajectory
     assert a.controls == b.controls
     assert a.objective == b.objective
@@ -30,7 +35,9 @@ def test_cached_planner_equals_fresh_build(formulation):
     cache = sephyr.PlannerCache()
     cases = [(1, 2), (0, 3), (4, 7), (1, 2)]  # the last repeats the first: no state survives a solve
     for seed, pair in cases:
-        config = sephyr.load_config(HOLONOMIC, [f'formulation.name="{formulation}"', f"scenario.seed={seed}", f"scenario.pair={pair}"])
+        config = sephyr.load_config(
+            HOLONOMIC, [f'formulation.name="{formulation}"', f"scenario.seed={seed}", f"scenario.pair={pair}"]
+        )
         reused = cache.solve(config)
         fresh = sephyr.solve(config)
         same_solution(reused, fresh)
@@ -52,24 +59,39 @@ def test_planner_scene_arguments_equal_an_explicit_config():
     obstacles = [Box([5.0, 5.0], [1.0, 2.0]), Circle([2.0, 6.0], 0.5)]
     base = {
         "robot": {"name": "holonomic2d", "radius": 0.2},
-        "scenario": {"name": "explicit", "start": [0.5, 0.5], "goal": [9.5, 9.5], "obstacles": [o.to_config() for o in obstacles]},
+        "scenario": {
+            "name": "explicit",
+            "start": [0.5, 0.5],
+            "goal": [9.5, 9.5],
+            "obstacles": [o.to_config() for o in obstacles],
+        },
         "transcription": {"name": "multiple_shooting", "N": 30, "horizon": 10.0},
     }
     planner = sephyr.Planner(base)
     moved = [Box([4.0, 5.0], [2.0, 1.0]), Circle([6.0, 3.0], 0.8)]
     reused = planner.solve(start=[0.5, 9.0], goal=[9.0, 0.5], obstacles=moved)
-    config = {**base, "scenario": {"name": "explicit", "start": [0.5, 9.0], "goal": [9.0, 0.5], "obstacles": [o.to_config() for o in moved]}}
+    config = {
+        **base,
+        "scenario": {
+            "name": "explicit",
+            "start": [0.5, 9.0],
+            "goal": [9.0, 0.5],
+            "obstacles": [o.to_config() for o in moved],
+        },
+    }
     fresh = sephyr.solve(config)
     same_solution(reused, fresh)
     assert reused.success and reused.scene == fresh.scene
-    assert reused.config["scenario"] == sephyr.load_config(config).data["scenario"]  # the result says which scene it solved
+    assert (
+        reused.config["scenario"] == sephyr.load_config(config).data["scenario"]
+    )  # the result says which scene it solved
 
 
 def test_planner_refuses_another_structure():
     planner = sephyr.Planner(sephyr.load_config(HOLONOMIC))
     with pytest.raises(ConfigError, match="does not match the built structure"):
         planner.solve(obstacles=[Circle([5.0, 5.0], 1.0)])  # one circle instead of four rectangles
-    with pytest.raises(ConfigError, match="scenario.goal"):
+    with pytest.raises(ConfigError, match=r"scenario\.goal"):
         planner.solve(goal=[1.0, 2.0, 3.0])
 
 
@@ -96,8 +118,13 @@ def test_warm_start_from_the_previous_result():
 @pytest.mark.slow
 def test_ur5_planner_new_goal_equals_fresh_build():
     """The arm: the goal is an NLP parameter; another goal on a built planner == a fresh build for it."""
-    sampled = sephyr.Planner(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.obstacles=2"])).scene.to_dict()
-    explicit = lambda goal: {"name": "explicit", "start": sampled["start"], "goal": list(goal), "obstacles": sampled["obstacles"]}  # noqa: E731
+    sampled = sephyr.Planner(
+        sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.obstacles=2"])
+    ).scene.to_dict()
+
+    def explicit(goal) -> dict:
+        return {"name": "explicit", "start": sampled["start"], "goal": list(goal), "obstacles": sampled["obstacles"]}
+
     base = sephyr.load_config(ROOT / "examples" / "ur5.toml").to_dict()
     planner = sephyr.Planner({**base, "scenario": explicit(sampled["goal"])})
     assert planner.solve().success
@@ -120,7 +147,9 @@ def test_buffered_vertices_equal_the_vertex_map(example):
         first = vertices_at(z)
         np.testing.assert_array_equal(first, ocp.sample_vertices(ocp.state_values(z)))
         vertices_at(z + 1.0)
-        np.testing.assert_array_equal(first, ocp.sample_vertices(ocp.state_values(z)))  # not overwritten by the next call
+        np.testing.assert_array_equal(
+            first, ocp.sample_vertices(ocp.state_values(z))
+        )  # not overwritten by the next call
 
 
 def test_solver_timings_are_per_solve():
@@ -137,7 +166,12 @@ def test_replanning_example_runs(mode):
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, str(ROOT / "examples" / "replanning.py"), "--steps", "3", *mode], capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "replanning.py"), "--steps", "3", *mode],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
     assert out.stdout.count("Solve_Succeeded") == 4 and "built once" in out.stdout
 

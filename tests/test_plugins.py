@@ -9,7 +9,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 import sephyr
 from sephyr import hookspecs
 from sephyr.errors import ConfigError, PluginError, PluginNotFound
@@ -80,11 +79,24 @@ def test_builtins_come_through_the_entry_point_group():
     from importlib import metadata
 
     names = {ep.name for ep in metadata.entry_points(group="sephyr")}
-    assert {"lssvm", "qp", "analytic", "multiple_shooting", "decoupled", "ipopt", "holonomic2d", "explicit", "random_rectangles"} <= names
+    assert {
+        "lssvm",
+        "qp",
+        "analytic",
+        "multiple_shooting",
+        "decoupled",
+        "ipopt",
+        "holonomic2d",
+        "explicit",
+        "random_rectangles",
+    } <= names
 
 
 def test_entry_points_are_loaded_lazily():
-    code = "import sys, sephyr; m = sephyr.PluginManager(); print('sephyr.plugins.hyperplanes.qp' in sys.modules); m.registry('hyperplane'); print('sephyr.plugins.hyperplanes.qp' in sys.modules)"
+    code = (
+        "import sys, sephyr; m = sephyr.PluginManager(); print('sephyr.plugins.hyperplanes.qp' in sys.modules); "
+        "m.registry('hyperplane'); print('sephyr.plugins.hyperplanes.qp' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "True"]
 
@@ -104,7 +116,9 @@ def test_third_party_backend_solves_from_toml(demo_dist):
 
 def test_third_party_plugin_in_cli_listing(demo_dist):
     env = {**os.environ, "PYTHONPATH": f"{demo_dist}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    out = subprocess.run([sys.executable, "-m", "sephyr.cli", "plugins"], capture_output=True, text=True, env=env, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "sephyr.cli", "plugins"], capture_output=True, text=True, env=env, check=True
+    ).stdout
     line = next(l for l in out.splitlines() if l.strip().startswith("centroid"))
     assert "sephyr-demo-plugin 0.1" in line
 
@@ -120,7 +134,7 @@ def test_blocking_a_plugin_by_name(monkeypatch):
 
 def test_unknown_plugin_lists_what_is_available():
     with pytest.raises(PluginNotFound) as info:
-        sephyr.load_config(EXAMPLE, ["formulation.name=\"coupledd\""])
+        sephyr.load_config(EXAMPLE, ['formulation.name="coupledd"'])
     message = str(info.value)
     assert "formulation.name" in message and "'decoupled'" in message and "sephyr plugins" in message
 

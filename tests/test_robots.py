@@ -5,11 +5,10 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+import sephyr
 from conftest import ROOT
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import sephyr
 from sephyr.errors import ConfigError
 from sephyr.manager import PluginManager
 from sephyr.shapes import Box, Capsule, Primitives, Sphere
@@ -47,7 +46,11 @@ def test_symbolic_fk_matches_pinocchio(robot):
             np.testing.assert_allclose(ours[:9, i].reshape(3, 3, order="F"), data.oMi[i].rotation, atol=1e-9)
             np.testing.assert_allclose(ours[9:, i], data.oMi[i].translation, atol=1e-9)
         np.testing.assert_allclose(robot.end_effector(qq), data.oMf[robot.ee_frame].translation, atol=1e-12)
-        np.testing.assert_allclose(np.asarray(ca.Function("e", [q], [robot.end_effector_position(q)])(qq)).ravel(), data.oMf[robot.ee_frame].translation, atol=1e-9)
+        np.testing.assert_allclose(
+            np.asarray(ca.Function("e", [q], [robot.end_effector_position(q)])(qq)).ravel(),
+            data.oMf[robot.ee_frame].translation,
+            atol=1e-9,
+        )
         v = np.asarray(vertices(qq))
         for n, (joint, _, shape) in enumerate(robot.primitives):
             M = data.oMi[joint]
@@ -68,10 +71,22 @@ def test_urdf_collision_geometry_becomes_capsules_and_spheres():
 
 def test_skeleton_capsules_and_link_selection():
     ur5 = UR5()
-    assert [l for _, l, _ in ur5.primitives] == ["shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link"]
+    assert [l for _, l, _ in ur5.primitives] == [
+        "shoulder_link",
+        "upper_arm_link",
+        "forearm_link",
+        "wrist_1_link",
+        "wrist_2_link",
+        "wrist_3_link",
+    ]
     only = UR5(collision_links=["wrist_3_link"])
     assert [l for _, l, _ in only.primitives] == ["wrist_3_link"]
-    custom = UR5(capsules=[{"link": "forearm_link", "a": [0, 0, 0], "b": [0, 0, 0.39], "radius": 0.06}, {"link": "tool0", "center": [0, 0, 0.05], "radius": 0.04}])
+    custom = UR5(
+        capsules=[
+            {"link": "forearm_link", "a": [0, 0, 0], "b": [0, 0, 0.39], "radius": 0.06},
+            {"link": "tool0", "center": [0, 0, 0.05], "radius": 0.04},
+        ]
+    )
     assert [s.kind for _, _, s in custom.primitives] == ["capsule", "sphere"]
     with pytest.raises(ConfigError, match="no link 'elbow'"):
         UR5(collision_links=["elbow"])
@@ -126,9 +141,14 @@ def test_coal_fcl_and_analytic_agree(a, b):
     values = {}
     for name in ("analytic", "coal", "fcl"):
         cls = registry.get(name)
-        values[name] = (float(cls().distances(robot.with_vertices(robot.vertices[None]), obstacles)[0, 0, 0]), cls.tolerance)
+        values[name] = (
+            float(cls().distances(robot.with_vertices(robot.vertices[None]), obstacles)[0, 0, 0]),
+            cls.tolerance,
+        )
     exact, _ = values["analytic"]
-    crossing = b.core in ("point", "segment") and exact < 0  # Coal/FCL under-report crossing swept cores (docs/method.md)
+    crossing = (
+        b.core in ("point", "segment") and exact < 0
+    )  # Coal/FCL under-report crossing swept cores (docs/method.md)
     for name, (value, tol) in values.items():
         if crossing:
             assert value >= exact - 1e-9, name
@@ -175,7 +195,9 @@ def test_ur5_limits_are_respected(ur5_result):
 
 
 def test_ur5_coupled_formulation_works_unchanged():
-    r = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=1", 'formulation.name="coupled"']))
+    r = sephyr.solve(
+        sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=1", 'formulation.name="coupled"'])
+    )
     d = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=1"]))
     assert r.success and d.success
     assert d.final_time_s == pytest.approx(r.final_time_s, rel=0.05)
@@ -195,11 +217,13 @@ def test_random_cuboids_are_seeded_and_starts_are_free():
 
 
 def test_limits_from_the_urdf_are_overridable():
-    ur5 = UR5(position_lower=[-1] * 6, position_upper=[1] * 6, velocity_limit=0.5, acceleration_limit=[2, 2, 2, 3, 3, 3])
+    ur5 = UR5(
+        position_lower=[-1] * 6, position_upper=[1] * 6, velocity_limit=0.5, acceleration_limit=[2, 2, 2, 3, 3, 3]
+    )
     np.testing.assert_array_equal(ur5.qmin, -np.ones(6))
     np.testing.assert_array_equal(ur5.vmax, 0.5 * np.ones(6))
     np.testing.assert_array_equal(ur5.amax, [2, 2, 2, 3, 3, 3])
-    lo, hi = ur5.state_bounds()
+    _, hi = ur5.state_bounds()
     np.testing.assert_array_equal(hi, np.r_[np.ones(6), 0.5 * np.ones(6)])
     np.testing.assert_allclose(UR5().qmax, [2 * np.pi] * 2 + [np.pi] + [2 * np.pi] * 3)  # the URDF's
     with pytest.raises(ConfigError, match="position_lower"):

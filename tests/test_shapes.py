@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-
 from sephyr.errors import GeometryError
 from sephyr.shapes import Box, Capsule, Circle, Polygon, Polytope, Primitives, Sphere, shape_from_config
 from sephyr.shapes.distance import pairwise, pairwise_of
@@ -215,10 +214,14 @@ def test_pairwise_of_listed_pairs_equals_the_grid(seed, dim):
     rng = np.random.default_rng(seed)
     if dim == 2:
         robot = Primitives.from_shapes([Circle([0, 0], 0.2), Capsule([0, 0], [0.3, 0.1], 0.1)])
-        obstacles = Primitives.from_shapes([Box(rng.uniform(0, 4, 2), rng.uniform(0.2, 1, 2)) for _ in range(3)] + [Circle(rng.uniform(0, 4, 2), 0.3)])
+        obstacles = Primitives.from_shapes(
+            [Box(rng.uniform(0, 4, 2), rng.uniform(0.2, 1, 2)) for _ in range(3)] + [Circle(rng.uniform(0, 4, 2), 0.3)]
+        )
     else:
         robot = Primitives.from_shapes([Capsule([0, 0, 0], [0.3, 0.1, 0], 0.05), Sphere([0, 0, 0], 0.1)])
-        obstacles = Primitives.from_shapes([Box(rng.uniform(0, 2, 3), rng.uniform(0.2, 1, 3)) for _ in range(3)] + [Sphere(rng.uniform(0, 2, 3), 0.2)])
+        obstacles = Primitives.from_shapes(
+            [Box(rng.uniform(0, 2, 3), rng.uniform(0.2, 1, 3)) for _ in range(3)] + [Sphere(rng.uniform(0, 2, 3), 0.2)]
+        )
     posed = robot.with_vertices(robot.vertices[None] + rng.uniform(0, 4 if dim == 2 else 2, size=(9, 1, 1, dim)))
     grid = pairwise(posed, obstacles)
     pairs = np.nonzero(rng.uniform(size=grid.shape) < 0.5)

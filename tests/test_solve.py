@@ -9,11 +9,10 @@ import sys
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import ROOT, scene_config
-
 import sephyr
-from sephyr.solve import build
+from conftest import ROOT, scene_config
 from sephyr.shapes import shape_from_config
+from sephyr.solve import build
 
 coal_reference = pytest.importorskip("coal_reference")
 EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
@@ -26,7 +25,12 @@ def exact_min_clearance(result: sephyr.Result) -> float:
     for state in result.trajectory:
         for table in result.scene["obstacles"]:
             ob = shape_from_config(table, "obstacle")
-            best = min(best, coal_reference.signed_distance(np.array([state[:2]]), radius, "point", ob.vertices, ob.inflation, ob.core))
+            best = min(
+                best,
+                coal_reference.signed_distance(
+                    np.array([state[:2]]), radius, "point", ob.vertices, ob.inflation, ob.core
+                ),
+            )
     return best
 
 
@@ -36,7 +40,9 @@ def test_examples_solve_and_are_collision_free(example):
     assert result.success, result.summary()
     assert result.min_clearance >= -1e-6
     start = np.array(result.scene["start"])
-    np.testing.assert_allclose(np.array(result.trajectory[0])[: len(start)], start, atol=1e-8)  # rows start with the configuration
+    np.testing.assert_allclose(
+        np.array(result.trajectory[0])[: len(start)], start, atol=1e-8
+    )  # rows start with the configuration
     if result.config["robot"]["name"] == "holonomic2d":  # arms: tests/test_robots.py checks them link by link with Coal
         assert exact_min_clearance(result) == pytest.approx(result.min_clearance, abs=1e-6)
         np.testing.assert_allclose(result.trajectory[-1], result.scene["goal"], atol=1e-6)
@@ -58,11 +64,31 @@ def test_holonomic_example_starts_in_collision_and_ends_free():
 
 def test_result_has_the_contract_fields():
     result = sephyr.solve(ROOT / "examples" / "holonomic.toml").to_dict()
-    for key in ("success", "status", "iterations", "wall_time_s", "wall_per_iter_s", "objective", "n_ls", "n_qp", "t_ls_s", "t_qp_s", "min_clearance", "trajectory", "controls", "config"):
+    for key in (
+        "success",
+        "status",
+        "iterations",
+        "wall_time_s",
+        "wall_per_iter_s",
+        "objective",
+        "n_ls",
+        "n_qp",
+        "t_ls_s",
+        "t_qp_s",
+        "min_clearance",
+        "trajectory",
+        "controls",
+        "config",
+    ):
         assert key in result, key
     assert len(result["trajectory"]) == 31 and len(result["controls"]) == 30
     cfg = result["config"]
-    assert cfg["filters"] == {"broad_phase_ls": 0.15, "broad_phase_qp": 0.15, "trust_region_deg": 5.0, "collision_tolerance": 1e-6}
+    assert cfg["filters"] == {
+        "broad_phase_ls": 0.15,
+        "broad_phase_qp": 0.15,
+        "trust_region_deg": 5.0,
+        "collision_tolerance": 1e-6,
+    }
     assert cfg["hyperplanes"]["collision_free"] == {"backend": "closest_points", "tolerance": 1e-9}
     assert cfg["certify"]["tolerance"] == 1e-6
     json.dumps(result, allow_nan=False)  # strict JSON
@@ -81,7 +107,15 @@ def test_decoupled_nlp_is_sparse():
     pipe = build(sephyr.load_config(ROOT / "examples" / "holonomic.toml"))
     scene = pipe.scenario.build(pipe.robot)
     ocp = pipe.transcription.transcribe(pipe.robot, scene)
-    engine = HyperplaneEngine(pipe.robot.primitive_layout(), scene.obstacle_primitives, ocp.n_samples, pipe.in_collision, pipe.collision_free, pipe.broad_phase, pipe.filters)
+    engine = HyperplaneEngine(
+        pipe.robot.primitive_layout(),
+        scene.obstacle_primitives,
+        ocp.n_samples,
+        pipe.in_collision,
+        pipe.collision_free,
+        pipe.broad_phase,
+        pipe.filters,
+    )
     pipe.formulation.apply(ocp, engine)
     problem = casadi_problem(ocp.nlp)
     x, p, g = problem["x"], problem["p"], problem["g"]
@@ -150,9 +184,13 @@ def test_every_qp_backend_solves_the_example():
     from sephyr.plugins.hyperplanes.qp import installed_qp_backends
 
     objectives = {}
-    tables = {s: f'{{backend="qp", solver="{s}"}}' for s in installed_qp_backends()} | {"closest_points": '{backend="closest_points"}'}
+    tables = {s: f'{{backend="qp", solver="{s}"}}' for s in installed_qp_backends()} | {
+        "closest_points": '{backend="closest_points"}'
+    }
     for name, table in tables.items():
-        r = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", [f"hyperplanes.collision_free={table}"]))
+        r = sephyr.solve(
+            sephyr.load_config(ROOT / "examples" / "holonomic.toml", [f"hyperplanes.collision_free={table}"])
+        )
         assert r.success, (name, r.summary())
         objectives[name] = r.objective
     values = np.array(list(objectives.values()))
@@ -179,7 +217,10 @@ def test_every_qp_backend_solves_the_example():
         ('robot.name="holonomic"', "did you mean 'holonomic2d'?"),
         ("transcription.horizn=3", "did you mean 'horizon'?"),
         ("filtres.x=1", "did you mean 'filters'?"),
-        ('hyperplanes.collision_free={backend="qp", solver="proxqpp"}', "qpsolvers has no backend 'proxqpp'; did you mean 'proxqp'?"),
+        (
+            'hyperplanes.collision_free={backend="qp", solver="proxqpp"}',
+            "qpsolvers has no backend 'proxqpp'; did you mean 'proxqp'?",
+        ),
         ("transcription.N=30.5", "got 30.5 (float), not an integer; accepted: an integer (in [1, 10000])"),
     ],
 )
@@ -191,7 +232,7 @@ def test_bad_values_name_the_key(override, fragment):
 
 def test_start_inside_an_obstacle_is_bad_input():
     config = scene_config([{"shape": "box", "center": [0.5, 0.5], "size": [1, 1]}])
-    with pytest.raises(sephyr.ConfigError, match="scenario.start"):
+    with pytest.raises(sephyr.ConfigError, match=r"scenario\.start"):
         sephyr.solve(config)
 
 
@@ -246,7 +287,12 @@ def test_cli_check_prints_resolved_config():
     proc = run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=12")
     assert proc.returncode == 0
     assert tomllib.loads(proc.stdout)["transcription"]["N"] == 12
-    assert json.loads(run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=12", "--json").stdout)["transcription"]["N"] == 12
+    assert (
+        json.loads(run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=12", "--json").stdout)[
+            "transcription"
+        ]["N"]
+        == 12
+    )
 
 
 def test_cli_plugins_lists_every_kind():
@@ -306,7 +352,11 @@ def test_summary_names_the_backends_of_both_slots():
     """The summary counts per slot with the backends' own names, not the paper's (LS-SVM / QP-SVM)."""
     default = sephyr.solve(ROOT / "examples" / "holonomic.toml").summary()
     assert "in collision (lssvm," in default and "collision-free (closest_points," in default
-    qp = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['hyperplanes.collision_free={backend="qp", solver="daqp"}'])).summary()
+    qp = sephyr.solve(
+        sephyr.load_config(
+            ROOT / "examples" / "holonomic.toml", ['hyperplanes.collision_free={backend="qp", solver="daqp"}']
+        )
+    ).summary()
     assert "collision-free (qp: daqp," in qp
 
 
@@ -315,10 +365,16 @@ def test_result_reads_back_repr_is_short_and_arrays_are_numpy(tmp_path):
     path = tmp_path / "result.json"
     result.write(path)
     again = sephyr.Result.read(path)
-    assert again.trajectory == result.trajectory and again.objective == result.objective and again.config == result.config
+    assert (
+        again.trajectory == result.trajectory and again.objective == result.objective and again.config == result.config
+    )
     assert again.min_clearance_continuous == result.min_clearance_continuous and again.final_time_s is None
     assert len(repr(result)) < 250 and "Solve_Succeeded" in repr(result)
-    assert result.state_array.shape == (31, 2) and result.control_array.shape == (30, 2) and result.time_array.shape == (31,)
+    assert (
+        result.state_array.shape == (31, 2)
+        and result.control_array.shape == (30, 2)
+        and result.time_array.shape == (31,)
+    )
     np.testing.assert_array_equal(result.state_array[-1], result.scene["goal"])
     result.plot(tmp_path / "plot.png")
     assert (tmp_path / "plot.png").stat().st_size > 1000
@@ -334,7 +390,11 @@ def test_read_restores_non_finite_numbers(tmp_path):
 def test_an_absent_qp_backend_gets_no_suggestion():
     """'gurobi' is a real qpsolvers backend, just not installed: no 'did you mean'."""
     with pytest.raises(sephyr.ConfigError) as info:
-        sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ['hyperplanes.collision_free={backend="qp", solver="gurobi"}']))
+        sephyr.solve(
+            sephyr.load_config(
+                ROOT / "examples" / "holonomic.toml", ['hyperplanes.collision_free={backend="qp", solver="gurobi"}']
+            )
+        )
     assert "qpsolvers backend 'gurobi' is not installed" in str(info.value) and "did you mean" not in str(info.value)
 
 
@@ -348,9 +408,17 @@ def test_cli_version_verbose_and_check(tmp_path):
     assert checked.returncode == 0
     printed = tomllib.loads(checked.stdout)  # the TOML a user edits, every default filled in
     assert printed["transcription"]["N"] == 20 and printed["robot"]["max_speed"] == float("inf")
-    assert sephyr.load_config(printed).data == sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["transcription.N=20"]).data
+    assert (
+        sephyr.load_config(printed).data
+        == sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["transcription.N=20"]).data
+    )
     strict = run_cli("check", "examples/holonomic.toml", "--json")
-    assert json.loads(strict.stdout, parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))["robot"]["max_speed"] == "inf"
+    assert (
+        json.loads(strict.stdout, parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))["robot"][
+            "max_speed"
+        ]
+        == "inf"
+    )
     assert "path to the TOML config" in run_cli("check", "--help").stdout
 
 

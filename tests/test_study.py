@@ -11,9 +11,8 @@ import time
 
 import numpy as np
 import pytest
-from conftest import ROOT, scene_config
-
 import sephyr
+from conftest import ROOT, scene_config
 from sephyr.errors import ConfigError
 from sephyr.report import make_report, summarise
 from sephyr.results import ResultsTable
@@ -27,7 +26,15 @@ def tiny_study(**grid) -> dict:
 
     base = tomllib.loads((ROOT / "examples" / "holonomic.toml").read_text())
     base["transcription"]["N"] = 12
-    return {"base": base, "grid": grid or {"scenario.obstacles": [1, 2], "scenario.pair": {"range": [0, 3]}, "formulation.name": ["coupled", "decoupled"]}}
+    return {
+        "base": base,
+        "grid": grid
+        or {
+            "scenario.obstacles": [1, 2],
+            "scenario.pair": {"range": [0, 3]},
+            "formulation.name": ["coupled", "decoupled"],
+        },
+    }
 
 
 def test_grid_expansion_and_ids_are_stable():
@@ -37,7 +44,12 @@ def test_grid_expansion_and_ids_are_stable():
     again = list(load_study(SMOKE).cases())
     assert [c.case_id for c in cases] == [c.case_id for c in again]
     assert len({c.case_id for c in cases}) == len(cases)
-    assert cases[0].grid == {"scenario.obstacles": 1, "scenario.seed": 1, "scenario.pair": 1, "formulation.name": "coupled"}
+    assert cases[0].grid == {
+        "scenario.obstacles": 1,
+        "scenario.seed": 1,
+        "scenario.pair": 1,
+        "formulation.name": "coupled",
+    }
     assert cases[0].config["scenario"]["obstacles"] == 1 and cases[0].config["formulation"]["name"] == "coupled"
     # the id is the hash of the resolved config, not of its position
     assert cases[0].case_id == case_id(cases[0].config)
@@ -75,8 +87,26 @@ def test_study_runs_writes_table_and_resumes(tmp_path):
     rows = ResultsTable.read(tmp_path)
     assert {r["case_id"] for r in rows} == {c.case_id for c in study.cases()}
     columns = set(rows[0])
-    for col in ("case_id", "formulation", "scenario.obstacles", "scenario.pair", "formulation.name", "variant", "success", "status", "iterations",
-                "wall_time_s", "wall_per_iter_s", "objective", "n_ls", "n_qp", "t_ls_s", "t_qp_s", "min_clearance", "error"):  # fmt: skip
+    for col in (
+        "case_id",
+        "formulation",
+        "scenario.obstacles",
+        "scenario.pair",
+        "formulation.name",
+        "variant",
+        "success",
+        "status",
+        "iterations",
+        "wall_time_s",
+        "wall_per_iter_s",
+        "objective",
+        "n_ls",
+        "n_qp",
+        "t_ls_s",
+        "t_qp_s",
+        "min_clearance",
+        "error",
+    ):
         assert col in columns, col
     assert (tmp_path / "study.toml").exists() and (tmp_path / "environment.json").exists()
     with pytest.raises(ConfigError, match="--resume"):
@@ -92,7 +122,18 @@ def test_killed_study_resumes_with_one_row_per_case(tmp_path):
     path = tmp_path / "study.toml"
     path.write_text(tomli_w.dumps(spec))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "sephyr.cli", "study", str(path), "--out", str(out), "--flush-every", "4", "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sephyr.cli",
+        "study",
+        str(path),
+        "--out",
+        str(out),
+        "--flush-every",
+        "4",
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     import random
 
@@ -156,7 +197,9 @@ def test_report_numbers_are_recomputed_from_the_table(tmp_path):
     report = make_report(tmp_path)
     text = report.read_text()
     assert "Table I" in text and "decoupled/coupled median wall" in text
-    assert (tmp_path / "wall_time_vs_obstacles.png").exists() and (tmp_path / "success_and_iterations_vs_obstacles.png").exists()
+    assert (tmp_path / "wall_time_vs_obstacles.png").exists() and (
+        tmp_path / "success_and_iterations_vs_obstacles.png"
+    ).exists()
     assert "success_and_iterations_vs_obstacles.png" in text
     rows = ResultsTable.read(tmp_path)
     numbers = summarise(rows, list(study.grid), "coupled")
@@ -166,8 +209,16 @@ def test_report_numbers_are_recomputed_from_the_table(tmp_path):
     assert dec["mean_n_ls"] == pytest.approx(statistics.fmean(r["n_ls"] for r in mine))
     assert dec["median_iterations"] == pytest.approx(statistics.median(r["iterations"] for r in mine))
     assert dec["median_wall_per_iter_ms"] == pytest.approx(1e3 * statistics.median(r["wall_per_iter_s"] for r in mine))
-    base = {(r["scenario.obstacles"], r["scenario.pair"]): r["objective"] for r in rows if r["formulation"] == "coupled" and r["success"]}
-    opt = [100 * (r["objective"] / base[(r["scenario.obstacles"], r["scenario.pair"])] - 1) for r in mine if r["success"] and (r["scenario.obstacles"], r["scenario.pair"]) in base]
+    base = {
+        (r["scenario.obstacles"], r["scenario.pair"]): r["objective"]
+        for r in rows
+        if r["formulation"] == "coupled" and r["success"]
+    }
+    opt = [
+        100 * (r["objective"] / base[(r["scenario.obstacles"], r["scenario.pair"])] - 1)
+        for r in mine
+        if r["success"] and (r["scenario.obstacles"], r["scenario.pair"]) in base
+    ]
     assert dec["mean_opt_pct"] == pytest.approx(statistics.fmean(opt))
     for entry in numbers["by_obstacles"]:
         m = entry["obstacles"]
@@ -180,12 +231,18 @@ def test_report_numbers_are_recomputed_from_the_table(tmp_path):
 
 def test_cli_study_and_report(tmp_path):
     out = tmp_path / "smoke"
-    proc = subprocess.run([sys.executable, "-m", "sephyr.cli", "study", str(SMOKE), "--out", str(out), "--workers", "2"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sephyr.cli", "study", str(SMOKE), "--out", str(out), "--workers", "2"],
+        capture_output=True,
+        text=True,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "8 cases" in proc.stdout and "[8/8]" in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "sephyr.cli", "report", str(out)], capture_output=True, text=True)
     assert proc.returncode == 0 and (out / "report.md").exists()
-    missing = subprocess.run([sys.executable, "-m", "sephyr.cli", "report", str(tmp_path / "nothing")], capture_output=True, text=True)
+    missing = subprocess.run(
+        [sys.executable, "-m", "sephyr.cli", "report", str(tmp_path / "nothing")], capture_output=True, text=True
+    )
     assert missing.returncode == 2 and "no results.parquet" in missing.stderr  # bad input
 
 
@@ -246,7 +303,12 @@ def test_a_case_that_kills_its_worker_is_a_crashed_row(tmp_path):
     path.write_text(tomli_w.dumps(spec))
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": f"{tmp_path / 'site'}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    proc = subprocess.run([sys.executable, "-m", "sephyr.cli", "study", str(path), "--out", str(out), "--workers", "2", "--no-progress"], capture_output=True, text=True, env=env)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sephyr.cli", "study", str(path), "--out", str(out), "--workers", "2", "--no-progress"],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stderr
     rows = ResultsTable.read(out)
     assert len(rows) == 8 and len({r["case_id"] for r in rows}) == 8

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.shapes import Primitives
@@ -28,7 +27,9 @@ class AnalyticBroadPhase(BroadPhaseBackend):
         return pairwise_of(robot, obstacles, pairs, self._polygon_edges(robot, obstacles))
 
     def _polygon_edges(self, robot: Primitives, obstacles: Primitives) -> PolygonEdges | None:
-        if robot.dim == 2 and obstacles.n and obstacles is not self._obstacles:  # a new obstacle set (identity, never id())
+        if (
+            robot.dim == 2 and obstacles.n and obstacles is not self._obstacles
+        ):  # a new obstacle set (identity, never id())
             self._obstacles, self._edges = obstacles, PolygonEdges(obstacles)
         return self._edges if obstacles is self._obstacles else None
 

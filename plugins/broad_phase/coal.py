@@ -9,7 +9,6 @@ obstacle and once per robot primitive; only poses change between calls.
 from __future__ import annotations
 
 import numpy as np
-
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.options import Option, non_negative
@@ -25,7 +24,12 @@ class CoalBroadPhase(BroadPhaseBackend):
     install_hint = "pip install coal (or pip install 'sephyr[geometry]')"
     tolerance = 1e-8  # agreement with the exact distance (metres), for tests and comparisons
     options = {
-        "prism_half_height": Option(0.0, "float", "half height of the prisms that embed 2D polygons in 3D (0: twice the polygon's diameter + 1 m)", non_negative),
+        "prism_half_height": Option(
+            0.0,
+            "float",
+            "half height of the prisms that embed 2D polygons in 3D (0: twice the polygon's diameter + 1 m)",
+            non_negative,
+        ),
     }
 
     def __init__(self, prism_half_height: float = 0.0):
@@ -48,7 +52,9 @@ class CoalBroadPhase(BroadPhaseBackend):
         if self._obstacles is not obstacles:
             self._obstacles, self._obstacle_geometry = obstacles, {}
         if l not in self._obstacle_geometry:
-            self._obstacle_geometry[l] = self._geometry(obstacles.vertices[l][obstacles.mask[l]], float(obstacles.inflation[l]), obstacles.cores[l])
+            self._obstacle_geometry[l] = self._geometry(
+                obstacles.vertices[l][obstacles.mask[l]], float(obstacles.inflation[l]), obstacles.cores[l]
+            )
         return self._obstacle_geometry[l]
 
     def _geometry(self, vertices: np.ndarray, inflation: float, core: str):
@@ -80,7 +86,7 @@ class CoalBroadPhase(BroadPhaseBackend):
         out = np.empty(len(pairs[0]))
         result = coal.DistanceResult()
         posed = None
-        for i, (k, j, l) in enumerate(zip(*(a.tolist() for a in pairs))):
+        for i, (k, j, l) in enumerate(zip(*(a.tolist() for a in pairs), strict=True)):
             if posed is None or posed[0] != (k, j):  # pairs come in C order: one robot pose serves its run of obstacles
                 g_r, R_r, t_r = self._robot_geometry(robot, j, robot.vertices[k, j])
                 posed = ((k, j), g_r, coal.Transform3s(R_r, t_r))

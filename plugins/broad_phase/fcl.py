@@ -10,7 +10,6 @@ closed-form segment distance instead: python-fcl's signed distance hung
 from __future__ import annotations
 
 import numpy as np
-
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.shapes import Primitives
@@ -47,7 +46,11 @@ class FclBroadPhase(BroadPhaseBackend):
             if length < 1e-12:
                 geometry_key, R, t = ("sphere", inflation, key), np.eye(3), v[0]
             else:
-                geometry_key, R, t = ("capsule", inflation, round(length, 12), key), rotation_z_to(v[1] - v[0]), (v[0] + v[1]) / 2
+                geometry_key, R, t = (
+                    ("capsule", inflation, round(length, 12), key),
+                    rotation_z_to(v[1] - v[0]),
+                    (v[0] + v[1]) / 2,
+                )
         else:
             geometry_key, R, t = ("convex", key), np.eye(3), np.zeros(3)
         moving_hull = geometry_key[0] == "convex" and key[0] == "robot"  # built in world coordinates: never reused
@@ -76,19 +79,36 @@ class FclBroadPhase(BroadPhaseBackend):
             self._objects = {k: v for k, v in self._objects.items() if k[-1][0] != "obstacle"}
             self._obstacles = obstacles
         swept = ("point", "segment")
-        closed_form = [l for l, c in enumerate(obstacles.cores) if c in swept] if all(c in swept for c in robot.cores) else []
+        closed_form = (
+            [l for l, c in enumerate(obstacles.cores) if c in swept] if all(c in swept for c in robot.cores) else []
+        )
         if closed_form:
             from sephyr.shapes.distance import pairwise
 
-            subset = Primitives(obstacles.vertices[closed_form], obstacles.mask[closed_form], obstacles.inflation[closed_form], tuple(obstacles.cores[l] for l in closed_form))
+            subset = Primitives(
+                obstacles.vertices[closed_form],
+                obstacles.mask[closed_form],
+                obstacles.inflation[closed_form],
+                tuple(obstacles.cores[l] for l in closed_form),
+            )
             out[:, :, closed_form] = pairwise(robot.with_vertices(flat), subset)
         for l in range(obstacles.n):
             if l in closed_form:
                 continue
-            ob = self._object(obstacles.vertices[l][obstacles.mask[l]], float(obstacles.inflation[l]), obstacles.cores[l], ("obstacle", id(obstacles), l))
+            ob = self._object(
+                obstacles.vertices[l][obstacles.mask[l]],
+                float(obstacles.inflation[l]),
+                obstacles.cores[l],
+                ("obstacle", id(obstacles), l),
+            )
             for j in range(robot.n):
                 for k in range(flat.shape[0]):
-                    ro = self._object(flat[k, j][robot.mask[j]], float(robot.inflation[j]), robot.cores[j], ("robot", j) if robot.cores[j] in swept else ("robot", j, k))
+                    ro = self._object(
+                        flat[k, j][robot.mask[j]],
+                        float(robot.inflation[j]),
+                        robot.cores[j],
+                        ("robot", j) if robot.cores[j] in swept else ("robot", j, k),
+                    )
                     out[k, j, l] = fcl.distance(ro, ob, self._request, fcl.DistanceResult())
         return out.reshape(lead + (robot.n, obstacles.n))
 

@@ -35,7 +35,11 @@ class DaskExecutor(Executor):
         try:
             from distributed import Client, KilledWorker, LocalCluster, as_completed
         except ImportError:
-            raise ConfigError("executor.name", "'dask' needs dask.distributed, which is not installed", accepted="pip install 'sephyr[dask]', or executor 'local'") from None
+            raise ConfigError(
+                "executor.name",
+                "'dask' needs dask.distributed, which is not installed",
+                accepted="pip install 'sephyr[dask]', or executor 'local'",
+            ) from None
         from sephyr.study import crashed_row
 
         cluster = None
@@ -43,11 +47,20 @@ class DaskExecutor(Executor):
             try:
                 client = Client(self.scheduler, timeout="10s")
             except (OSError, TimeoutError) as exc:
-                raise ConfigError("executor.scheduler", f"cannot reach the Dask scheduler {self.scheduler!r}: {exc}", accepted="the address a `dask scheduler` prints, e.g. tcp://host:8786") from None
+                raise ConfigError(
+                    "executor.scheduler",
+                    f"cannot reach the Dask scheduler {self.scheduler!r}: {exc}",
+                    accepted="the address a `dask scheduler` prints, e.g. tcp://host:8786",
+                ) from None
         else:
             # loopback only: the scheduler, the workers and the dashboard
             cluster = LocalCluster(
-                n_workers=self.workers, threads_per_worker=1, processes=True, memory_limit=self.memory_limit, host="127.0.0.1", dashboard_address="127.0.0.1:0"
+                n_workers=self.workers,
+                threads_per_worker=1,
+                processes=True,
+                memory_limit=self.memory_limit,
+                host="127.0.0.1",
+                dashboard_address="127.0.0.1:0",
             )
             client = Client(cluster)
         try:

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-
 from sephyr.hookspecs import hookimpl
 from sephyr.hyperplanes import HyperplaneEngine
 from sephyr.interfaces import Formulation
@@ -26,8 +25,18 @@ class Coupled(Formulation):
     summary = "hyperplanes as NLP decision variables with bilinear separation constraints (the paper's baseline)"
     counts_initialisation = True  # n_ls/n_qp of a coupled solve are its initialisation
     options = {
-        "norm": Option("equality", "str", "normalisation of every normal: ‖w‖² = 1 or the convex ‖w‖² ≤ 1", choices=("equality", "ball")),
-        "initial_backend": Option("in_collision", "str", "classifier for the initial hyperplanes along the initial guess", choices=("in_collision", "collision_free")),
+        "norm": Option(
+            "equality",
+            "str",
+            "normalisation of every normal: ‖w‖² = 1 or the convex ‖w‖² ≤ 1",
+            choices=("equality", "ball"),
+        ),
+        "initial_backend": Option(
+            "in_collision",
+            "str",
+            "classifier for the initial hyperplanes along the initial guess",
+            choices=("in_collision", "collision_free"),
+        ),
     }
 
     def __init__(self, norm: str = "equality", initial_backend: str = "in_collision"):
@@ -73,7 +82,10 @@ class Coupled(Formulation):
         nlp, obstacles = ocp.nlp, engine.obstacles
         nlp.set_parameter("obstacle_vertices", obstacles.vertices.reshape(-1))
         nlp.set_parameter("obstacle_inflation", obstacles.inflation)
-        engine.initialise(ocp.initial_vertices(), engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free)
+        engine.initialise(
+            ocp.initial_vertices(),
+            engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free,
+        )
         n_pairs = engine.offset.size
         nlp.set_initial("W", engine.w.reshape(n_pairs, -1).T)
         nlp.set_initial("B", engine.offset.reshape(1, n_pairs))

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-
 from sephyr.hookspecs import hookimpl
 from sephyr.hyperplanes import HyperplaneEngine
 from sephyr.interfaces import Formulation
@@ -22,8 +21,17 @@ class Decoupled(Formulation):
     name = "decoupled"
     summary = "hyperplanes as NLP parameters, updated between iterations (LS-SVM / QP-SVM, filters)"
     options = {
-        "initial_backend": Option("in_collision", "str", "classifier for the initial hyperplanes along the initial guess", choices=("in_collision", "collision_free", "auto")),
-        "update": Option(True, "bool", "update the hyperplanes between iterations (false: keep the initial ones, an ablation baseline)"),
+        "initial_backend": Option(
+            "in_collision",
+            "str",
+            "classifier for the initial hyperplanes along the initial guess",
+            choices=("in_collision", "collision_free", "auto"),
+        ),
+        "update": Option(
+            True,
+            "bool",
+            "update the hyperplanes between iterations (false: keep the initial ones, an ablation baseline)",
+        ),
     }
 
     def __init__(self, initial_backend: str = "in_collision", update: bool = True):

@@ -13,7 +13,6 @@ engine takes the LS-SVM hyperplane for them, as it does for a failed QP.
 from __future__ import annotations
 
 import numpy as np
-
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
 from sephyr.options import Option, positive
@@ -25,7 +24,13 @@ class ClosestPoints(HyperplaneBackend):
     summary = "exact hard-margin hyperplanes from the closest points of the two hulls, vectorised (no QP)"
     allows_penetration = False
     options = {
-        "tolerance": Option(1e-9, "float", "gap (relative to the coordinates) below which a pair counts as touching, and the slack of the separation check", positive),
+        "tolerance": Option(
+            1e-9,
+            "float",
+            "gap (relative to the coordinates) below which a pair counts as touching, and the slack of the "
+            "separation check",
+            positive,
+        ),
     }
 
     def __init__(self, tolerance: float = 1e-9):
@@ -36,8 +41,13 @@ class ClosestPoints(HyperplaneBackend):
         if len(robot_vertices) == 0:
             d = robot_vertices.shape[-1]
             return HyperplaneBatch(np.zeros((0, d)), np.zeros(0), np.zeros(0, bool), [])
-        w, b, dist, ok = separating_direction(robot_vertices, robot_mask, obstacle_vertices, obstacle_mask, self.tolerance)
-        reasons = [f"closest_points: the hulls touch or overlap (closest-feature distance {dist[i]:.2e})" for i in np.nonzero(~ok)[0][:5]]
+        w, b, dist, ok = separating_direction(
+            robot_vertices, robot_mask, obstacle_vertices, obstacle_mask, self.tolerance
+        )
+        reasons = [
+            f"closest_points: the hulls touch or overlap (closest-feature distance {dist[i]:.2e})"
+            for i in np.nonzero(~ok)[0][:5]
+        ]
         return HyperplaneBatch(w, b, ok, reasons)
 
 

@@ -16,7 +16,6 @@ conditioning.
 from __future__ import annotations
 
 import numpy as np
-
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
 from sephyr.options import Option, positive
@@ -43,7 +42,13 @@ def lssvm_hyperplanes(
     """
     if len(robot_vertices) > CHUNK:  # stay in cache: a loop over chunks, not pairs
         parts = [
-            lssvm_hyperplanes(robot_vertices[i : i + CHUNK], robot_mask[i : i + CHUNK], obstacle_vertices[i : i + CHUNK], obstacle_mask[i : i + CHUNK], tau)
+            lssvm_hyperplanes(
+                robot_vertices[i : i + CHUNK],
+                robot_mask[i : i + CHUNK],
+                obstacle_vertices[i : i + CHUNK],
+                obstacle_mask[i : i + CHUNK],
+                tau,
+            )
             for i in range(0, len(robot_vertices), CHUNK)
         ]
         return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
@@ -99,7 +104,9 @@ def cholesky_solve(matrices: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return _cholesky_solve_last(np.ascontiguousarray(matrices.transpose(1, 2, 0)), np.ascontiguousarray(rhs.T)).T
 
 
-def lssvm_dense_reference(robot_vertices: np.ndarray, obstacle_vertices: np.ndarray, tau: float) -> tuple[np.ndarray, float]:
+def lssvm_dense_reference(
+    robot_vertices: np.ndarray, obstacle_vertices: np.ndarray, tau: float
+) -> tuple[np.ndarray, float]:
     """Eq. 6 as printed in the paper, one pair, solved densely (the test reference)."""
     y = np.vstack([robot_vertices, obstacle_vertices])
     labels = np.concatenate([np.ones(len(robot_vertices)), -np.ones(len(obstacle_vertices))])
@@ -119,7 +126,9 @@ class LSSVM(HyperplaneBackend):
     summary = "LS-SVM (paper Eq. 6): one batched Cholesky solve for all pairs; defined for penetrating pairs"
     allows_penetration = True
     options = {
-        "tau": Option(1000.0, "float", "misclassification penalty τ of Eq. 6 (larger: closer to hard margin)", positive),
+        "tau": Option(
+            1000.0, "float", "misclassification penalty τ of Eq. 6 (larger: closer to hard margin)", positive
+        ),
     }
 
     def __init__(self, tau: float = 1000.0):

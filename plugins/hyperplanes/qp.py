@@ -13,7 +13,6 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-
 from sephyr.errors import ConfigError, closest
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
@@ -34,7 +33,13 @@ QP_BACKENDS: dict[str, QPBackendInfo] = {
     # normals 15 degrees off, and without its duality-gap test its multipliers
     # leave complementarity gaps of 1e-5; osqp violated margins by 2e-3.
     "proxqp": QPBackendInfo(
-        {"eps_abs": 1e-9, "eps_rel": 0.0, "check_duality_gap": True, "eps_duality_gap_abs": 1e-10, "eps_duality_gap_rel": 0.0},
+        {
+            "eps_abs": 1e-9,
+            "eps_rel": 0.0,
+            "check_duality_gap": True,
+            "eps_duality_gap_abs": 1e-10,
+            "eps_duality_gap_rel": 0.0,
+        },
         angle_tolerance_deg=1e-2,
     ),
     "osqp": QPBackendInfo({"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 200000}),
@@ -60,7 +65,9 @@ def known_qp_backends() -> list[str]:
     return sorted(m.name[:-1] for m in pkgutil.iter_modules(qpsolvers.solvers.__path__) if m.name.endswith("_"))
 
 
-def verify_svm_batch(P: np.ndarray, G: np.ndarray, mask: np.ndarray, x: np.ndarray, z: np.ndarray, tol: float) -> list[str]:
+def verify_svm_batch(
+    P: np.ndarray, G: np.ndarray, mask: np.ndarray, x: np.ndarray, z: np.ndarray, tol: float
+) -> list[str]:
     """KKT check of ``min ½xᵀPx`` s.t. ``G x ≤ -1`` for a batch of answers, all at once.
 
     ``G`` (n, m, k) with ``mask`` (n, m) marking real rows, primal ``x`` (n, k),
@@ -118,11 +125,16 @@ class QPSVM(HyperplaneBackend):
         available = installed_qp_backends()
         if solver not in available:
             known = known_qp_backends()
-            problem = f"qpsolvers backend {solver!r} is not installed" if solver in known else f"qpsolvers has no backend {solver!r}"
+            problem = (
+                f"qpsolvers backend {solver!r} is not installed"
+                if solver in known
+                else f"qpsolvers has no backend {solver!r}"
+            )
             raise ConfigError(
                 "solver",
                 problem,
-                accepted=", ".join(repr(s) for s in available) + " (install others with pip, e.g. `pip install qpsolvers[open_source_solvers]`)",
+                accepted=", ".join(repr(s) for s in available)
+                + " (install others with pip, e.g. `pip install qpsolvers[open_source_solvers]`)",
                 suggestion=None if solver in known else closest(solver, known),
             )
         self.solver = solver
@@ -158,7 +170,9 @@ class QPSVM(HyperplaneBackend):
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    sol = qpsolvers.solve_problem(qpsolvers.Problem(P, q, G, -np.ones(len(G))), solver=self.solver, **self.settings)
+                    sol = qpsolvers.solve_problem(
+                        qpsolvers.Problem(P, q, G, -np.ones(len(G))), solver=self.solver, **self.settings
+                    )
             except Exception as exc:  # backends raise assorted errors on infeasible input
                 failed[i] = f"{type(exc).__name__}: {exc}"
                 continue

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot
@@ -18,7 +17,9 @@ class Holonomic2D(Robot):
     summary = "2D holonomic robot: state p, control v, ṗ = v, cost Σ‖v_k‖², circular footprint"
     options = {
         "radius": Option(0.2, "float", "footprint radius (the inflation D of its hyperplane constraints)", positive),
-        "max_speed": Option(float("inf"), "float", "bound on each velocity component |v_x|, |v_y| (inf: none)", positive, allow_inf=True),
+        "max_speed": Option(
+            float("inf"), "float", "bound on each velocity component |v_x|, |v_y| (inf: none)", positive, allow_inf=True
+        ),
     }
     dim = 2
     nx = 2
@@ -67,7 +68,11 @@ class Holonomic2D(Robot):
             if value.shape != (2,):
                 raise ConfigError(f"scenario.{key}", f"got {value.tolist()}", accepted="[x, y] for robot 'holonomic2d'")
         if scene.dim != 2:
-            raise ConfigError("scenario.obstacles", f"got {scene.dim}D obstacles", accepted="2D shapes (circle, box, polygon, capsule) for robot 'holonomic2d'")
+            raise ConfigError(
+                "scenario.obstacles",
+                f"got {scene.dim}D obstacles",
+                accepted="2D shapes (circle, box, polygon, capsule) for robot 'holonomic2d'",
+            )
 
 
 @hookimpl

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-
 from sephyr.errors import ConfigError
 
 _AXES = {"X": np.array([1.0, 0, 0]), "Y": np.array([0, 1.0, 0]), "Z": np.array([0, 0, 1.0])}
@@ -54,7 +53,11 @@ class JointSpec:
         elif name == "JointModelPrismaticUnaligned":
             self.kind, self.axis = "prismatic", np.array(joint.extract().axis, dtype=float)
         else:
-            raise ConfigError("robot.urdf", f"joint {self.name!r} is a {name}", accepted="revolute, continuous, prismatic and fixed joints")
+            raise ConfigError(
+                "robot.urdf",
+                f"joint {self.name!r} is a {name}",
+                accepted="revolute, continuous, prismatic and fixed joints",
+            )
 
 
 def joint_specs(model) -> list[JointSpec]:

@@ -18,11 +18,19 @@ def ur5_urdf() -> str:
     try:
         files = metadata.files("example-robot-data") or []
     except metadata.PackageNotFoundError:
-        raise ConfigError("robot.name", "'ur5' needs the example-robot-data package", accepted="pip install example-robot-data, or robot 'urdf' with your own file") from None
+        raise ConfigError(
+            "robot.name",
+            "'ur5' needs the example-robot-data package",
+            accepted="pip install example-robot-data, or robot 'urdf' with your own file",
+        ) from None
     for f in files:
         if str(f).endswith(URDF_NAME):
             return str(f.locate())
-    raise ConfigError("robot.name", f"example-robot-data has no {URDF_NAME}", accepted="an example-robot-data release that ships the UR5")
+    raise ConfigError(
+        "robot.name",
+        f"example-robot-data has no {URDF_NAME}",
+        accepted="an example-robot-data release that ships the UR5",
+    )
 
 
 class UR5(UrdfRobot):
@@ -31,9 +39,13 @@ class UR5(UrdfRobot):
     requires = ("pinocchio",)
     install_hint = "pip install pin example-robot-data"
     options = {k: v for k, v in UrdfRobot.options.items() if k not in ("urdf", "end_effector")}
-    options["urdf"] = Option("", "str", "URDF path; empty: the UR5 of example-robot-data (the result's config holds the resolved path)")
+    options["urdf"] = Option(
+        "", "str", "URDF path; empty: the UR5 of example-robot-data (the result's config holds the resolved path)"
+    )
     options["end_effector"] = Option("tool0", "str", "end-effector frame")
-    options["skeleton_radius"] = Option(0.05, "float", "radius of the default link capsules", UrdfRobot.options["skeleton_radius"].check)
+    options["skeleton_radius"] = Option(
+        0.05, "float", "radius of the default link capsules", UrdfRobot.options["skeleton_radius"].check
+    )
 
     def __init__(self, urdf: str = "", end_effector: str = "tool0", **options):
         super().__init__(urdf=urdf or ur5_urdf(), end_effector=end_effector, **options)

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot
@@ -44,9 +43,16 @@ class UrdfRobot(Robot):
     options = {
         "urdf": Option(type="str", doc="path to the URDF file (relative to the working directory)"),
         "end_effector": Option(type="str", doc="frame of the URDF whose origin must reach scenario.goal"),
-        "capsules": Option([], "list", "collision primitives: {link, a = [x,y,z], b = [x,y,z], radius} (capsule) or {link, center, radius} (sphere), link frame"),
+        "capsules": Option(
+            [],
+            "list",
+            "collision primitives: {link, a = [x,y,z], b = [x,y,z], radius} (capsule) or {link, center, radius} "
+            "(sphere), link frame",
+        ),
         "collision_links": Option("all", "any", "'all' or a list of link names that get collision primitives"),
-        "skeleton_radius": Option(0.05, "float", "radius of the skeleton capsules used when neither TOML nor URDF give primitives", positive),
+        "skeleton_radius": Option(
+            0.05, "float", "radius of the skeleton capsules used when neither TOML nor URDF give primitives", positive
+        ),
         "position_lower": Option([], "list", "lower joint limits overriding the URDF's (one value per joint)"),
         "position_upper": Option([], "list", "upper joint limits overriding the URDF's (one value per joint)"),
         "velocity_limit": Option([], "any", "|q̇| bound per joint (number or list); default: the URDF's"),
@@ -55,16 +61,38 @@ class UrdfRobot(Robot):
         "ik_tolerance": Option(1e-9, "float", "end-effector position error accepted by the IK", positive),
     }
 
-    def __init__(self, urdf: str, end_effector: str, capsules=(), collision_links="all", skeleton_radius=0.05, position_lower=(),
-                 position_upper=(), velocity_limit=(), acceleration_limit=10.0, acceleration_weight=0.01, ik_tolerance=1e-9):  # fmt: skip
+    def __init__(
+        self,
+        urdf: str,
+        end_effector: str,
+        capsules=(),
+        collision_links="all",
+        skeleton_radius=0.05,
+        position_lower=(),
+        position_upper=(),
+        velocity_limit=(),
+        acceleration_limit=10.0,
+        acceleration_weight=0.01,
+        ik_tolerance=1e-9,
+    ):
         import pinocchio as pin
 
         path = Path(urdf).expanduser()
         if not path.is_file():
             raise ConfigError("urdf", f"no file {str(path)!r}", accepted="the path of a URDF file")
-        super().__init__(urdf=str(path.resolve()), end_effector=end_effector, capsules=list(capsules), collision_links=collision_links,
-                         skeleton_radius=skeleton_radius, position_lower=list(position_lower), position_upper=list(position_upper), velocity_limit=velocity_limit, acceleration_limit=acceleration_limit,
-                         acceleration_weight=acceleration_weight, ik_tolerance=ik_tolerance)  # fmt: skip
+        super().__init__(
+            urdf=str(path.resolve()),
+            end_effector=end_effector,
+            capsules=list(capsules),
+            collision_links=collision_links,
+            skeleton_radius=skeleton_radius,
+            position_lower=list(position_lower),
+            position_upper=list(position_upper),
+            velocity_limit=velocity_limit,
+            acceleration_limit=acceleration_limit,
+            acceleration_weight=acceleration_weight,
+            ik_tolerance=ik_tolerance,
+        )
         self.pin = pin
         try:
             self.model = pin.buildModelFromUrdf(str(path))
@@ -75,19 +103,36 @@ class UrdfRobot(Robot):
         self.nv = self.model.nv
         self.nx, self.nu = 2 * self.nv, self.nv
         if not self.model.existFrame(end_effector):
-            raise ConfigError("end_effector", f"no frame {end_effector!r} in {path.name}", accepted=", ".join(f.name for f in self.model.frames if str(f.type) == "BODY"))
+            raise ConfigError(
+                "end_effector",
+                f"no frame {end_effector!r} in {path.name}",
+                accepted=", ".join(f.name for f in self.model.frames if str(f.type) == "BODY"),
+            )
         self.ee_frame = self.model.getFrameId(end_effector)
         self.acceleration_weight = acceleration_weight
         self.ik_tolerance = ik_tolerance
         self.qmin, self.qmax = self._position_limits()
-        for name, value, target in (("position_lower", position_lower, "qmin"), ("position_upper", position_upper, "qmax")):
+        for name, value, target in (
+            ("position_lower", position_lower, "qmin"),
+            ("position_upper", position_upper, "qmax"),
+        ):
             if len(value):
-                arr = np.asarray(value, dtype=float) if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value) else None
+                arr = (
+                    np.asarray(value, dtype=float)
+                    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+                    else None
+                )
                 if arr is None or arr.shape != (self.nv,) or not np.all(np.isfinite(arr)):
-                    raise ConfigError(name, f"got {list(value)!r}", accepted=f"{self.nv} finite numbers (radians or metres)")
+                    raise ConfigError(
+                        name, f"got {list(value)!r}", accepted=f"{self.nv} finite numbers (radians or metres)"
+                    )
                 setattr(self, target, arr)
         if np.any(self.qmin > self.qmax):
-            raise ConfigError("position_lower", f"{self.qmin.tolist()} exceeds position_upper {self.qmax.tolist()}", accepted="lower <= upper for every joint")
+            raise ConfigError(
+                "position_lower",
+                f"{self.qmin.tolist()} exceeds position_upper {self.qmax.tolist()}",
+                accepted="lower <= upper for every joint",
+            )
         self.vmax = _limit(velocity_limit, self.nv, "velocity_limit")
         if self.vmax is None:
             self.vmax = np.where(np.array(self.model.velocityLimit) > 0, np.array(self.model.velocityLimit), np.inf)
@@ -121,23 +166,34 @@ class UrdfRobot(Robot):
             if not isinstance(spec, dict) or "link" not in spec or "radius" not in spec:
                 raise ConfigError(key, f"got {spec!r}", accepted="{link, a, b, radius} or {link, center, radius}")
             frame = self.model.frames[self._frame(spec["link"], f"{key}.link")]
-            M = frame.placement
-            to_joint = lambda p: np.array(M.rotation) @ np.asarray(p, float) + np.array(M.translation)  # noqa: E731
+            R, t = np.array(frame.placement.rotation), np.array(frame.placement.translation)
+
+            def to_joint(p, R=R, t=t):  # the link frame's point in its joint's frame
+                return R @ np.asarray(p, float) + t
+
             if "center" in spec:
                 shape = Sphere(to_joint(spec["center"]), spec["radius"], key=key)
             else:
-                shape = Capsule(to_joint(spec.get("a", [0, 0, 0])), to_joint(spec.get("b", [0, 0, 0])), spec["radius"], key=key)
+                shape = Capsule(
+                    to_joint(spec.get("a", [0, 0, 0])), to_joint(spec.get("b", [0, 0, 0])), spec["radius"], key=key
+                )
             out.append((int(frame.parentJoint), spec["link"], shape))
         if not out:
             out = self._urdf_primitives() or self._skeleton(radius)
         if collision_links != "all":
             if not isinstance(collision_links, list) or not all(isinstance(n, str) for n in collision_links):
-                raise ConfigError("robot.collision_links", f"got {collision_links!r}", accepted="'all' or a list of link names")
+                raise ConfigError(
+                    "robot.collision_links", f"got {collision_links!r}", accepted="'all' or a list of link names"
+                )
             for name in collision_links:
                 self._frame(name, "robot.collision_links")
             out = [p for p in out if p[1] in collision_links]
         if not out:
-            raise ConfigError("robot.collision_links", f"no collision primitive on {collision_links!r}", accepted="links that carry primitives")
+            raise ConfigError(
+                "robot.collision_links",
+                f"no collision primitive on {collision_links!r}",
+                accepted="links that carry primitives",
+            )
         return out
 
     def _urdf_primitives(self) -> list:
@@ -168,7 +224,10 @@ class UrdfRobot(Robot):
         ee = self.model.frames[self.ee_frame]
         children.setdefault(int(ee.parentJoint), []).append(np.array(ee.placement.translation))
         for spec in self.specs:
-            link = next((f.name for f in self.model.frames if int(f.parentJoint) == spec.index and str(f.type) == "BODY"), spec.name)
+            link = next(
+                (f.name for f in self.model.frames if int(f.parentJoint) == spec.index and str(f.type) == "BODY"),
+                spec.name,
+            )
             for end in children.get(spec.index, []):
                 if np.linalg.norm(end) > 1e-6:
                     out.append((spec.index, link, Capsule([0, 0, 0], end, radius)))
@@ -236,13 +295,27 @@ class UrdfRobot(Robot):
     def check_scene(self, scene: Scene) -> None:
         start = np.asarray(scene.start, dtype=float)
         if start.shape != (self.nv,):
-            raise ConfigError("scenario.start", f"got {start.tolist()}", accepted=f"{self.nv} joint values for {self.urdf_path.name}")
+            raise ConfigError(
+                "scenario.start", f"got {start.tolist()}", accepted=f"{self.nv} joint values for {self.urdf_path.name}"
+            )
         if np.any(start < self.qmin - 1e-9) or np.any(start > self.qmax + 1e-9):
-            raise ConfigError("scenario.start", f"{start.tolist()} violates the joint limits", accepted=f"within {self.qmin.tolist()} .. {self.qmax.tolist()}")
+            raise ConfigError(
+                "scenario.start",
+                f"{start.tolist()} violates the joint limits",
+                accepted=f"within {self.qmin.tolist()} .. {self.qmax.tolist()}",
+            )
         if np.asarray(scene.goal, dtype=float).shape != (3,):
-            raise ConfigError("scenario.goal", f"got {np.asarray(scene.goal).tolist()}", accepted="[x, y, z] of the end effector in the URDF's base frame (metres)")
+            raise ConfigError(
+                "scenario.goal",
+                f"got {np.asarray(scene.goal).tolist()}",
+                accepted="[x, y, z] of the end effector in the URDF's base frame (metres)",
+            )
         if scene.dim != 3:
-            raise ConfigError("scenario.obstacles", f"got {scene.dim}D obstacles", accepted="3D shapes (box, sphere, capsule, polytope) for an arm")
+            raise ConfigError(
+                "scenario.obstacles",
+                f"got {scene.dim}D obstacles",
+                accepted="3D shapes (box, sphere, capsule, polytope) for an arm",
+            )
 
     # -- numeric kinematics (Pinocchio) ------------------------------------------------
     def pinocchio_q(self, q: np.ndarray) -> np.ndarray:
@@ -273,7 +346,12 @@ class UrdfRobot(Robot):
                 J = pin.computeFrameJacobian(self.model, data, pq, self.ee_frame, pin.LOCAL_WORLD_ALIGNED)[:3]
                 dq = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(3), err)
                 q = np.clip(q + dq, lo, hi)
-        raise ConfigError("scenario.goal", f"{goal.tolist()} is out of reach of {self.urdf_path.name} (IK did not converge from {restarts + 1} starts)", accepted="a point in the arm's workspace")
+        raise ConfigError(
+            "scenario.goal",
+            f"{goal.tolist()} is out of reach of {self.urdf_path.name} (IK did not converge from {restarts + 1} "
+            "starts)",
+            accepted="a point in the arm's workspace",
+        )
 
 
 @hookimpl

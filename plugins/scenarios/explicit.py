@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Scenario
@@ -18,7 +17,9 @@ class ExplicitScenario(Scenario):
     options = {
         "start": Option(type="vector", doc="start of the robot (for holonomic2d: [x, y])"),
         "goal": Option(type="vector", doc="goal of the robot (for holonomic2d: [x, y])"),
-        "obstacles": Option([], "list", "obstacle tables: {shape = 'box'|'circle'|'polygon'|'capsule'|'sphere'|'polytope', ...}"),
+        "obstacles": Option(
+            [], "list", "obstacle tables: {shape = 'box'|'circle'|'polygon'|'capsule'|'sphere'|'polytope', ...}"
+        ),
     }
 
     def __init__(self, start, goal, obstacles=()):
@@ -28,7 +29,9 @@ class ExplicitScenario(Scenario):
         self.shapes = [shape_from_config(t, f"scenario.obstacles[{i}]") for i, t in enumerate(obstacles)]
         dims = {s.dim for s in self.shapes}
         if len(dims) > 1:
-            raise ConfigError("scenario.obstacles", f"mixes {sorted(dims)}-dimensional shapes", accepted="shapes of one dimension")
+            raise ConfigError(
+                "scenario.obstacles", f"mixes {sorted(dims)}-dimensional shapes", accepted="shapes of one dimension"
+            )
 
     def build(self, robot: Robot) -> Scene:
         dim = self.shapes[0].dim if self.shapes else robot.dim

@@ -16,7 +16,6 @@ import math
 
 import casadi as ca
 import numpy as np
-
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Scenario
@@ -28,7 +27,9 @@ from sephyr.shapes.distance import pairwise
 
 class RandomCuboids(Scenario):
     name = "random_cuboids"
-    summary = "the paper's 6-DOF experiment: random boxes around an arm, seeded start configurations and reachable end points"
+    summary = (
+        "the paper's 6-DOF experiment: random boxes around an arm, seeded start configurations and reachable end points"
+    )
     options = {
         "obstacles": Option(5, "int", "number of boxes", in_range(0, 1000)),
         "seed": Option(0, "int", "environment seed", in_range(0, 2**63 - 1)),
@@ -36,24 +37,59 @@ class RandomCuboids(Scenario):
         "pairs": Option(20, "int", "start/end pairs per environment", in_range(1, 1000)),
         "size_min": Option(0.15, "float", "smallest box side (m)", positive),
         "size_max": Option(0.4, "float", "largest box side (m)", positive),
-        "inner_radius": Option(0.3, "float", "boxes' centres at least this far from the base's z axis (m)", non_negative),
+        "inner_radius": Option(
+            0.3, "float", "boxes' centres at least this far from the base's z axis (m)", non_negative
+        ),
         "outer_radius": Option(0.75, "float", "and at most this far (m)", positive),
         "z_min": Option(0.0, "float", "lowest box centre (m)"),
         "z_max": Option(0.8, "float", "highest box centre (m)"),
-        "q_low": Option([], "list", "lower corner of the configurations sampled for starts and ends (default: limits within ±π)"),
+        "q_low": Option(
+            [], "list", "lower corner of the configurations sampled for starts and ends (default: limits within ±π)"
+        ),
         "q_high": Option([], "list", "upper corner (default: limits within ±π)"),
         "margin": Option(0.02, "float", "clearance of the sampled start and end configurations (m)", non_negative),
         "max_tries": Option(20000, "int", "rejection-sampling budget per configuration", at_least(1)),
     }
 
-    def __init__(self, obstacles=5, seed=0, pair=0, pairs=20, size_min=0.15, size_max=0.4, inner_radius=0.3, outer_radius=0.75,
-                 z_min=0.0, z_max=0.8, q_low=(), q_high=(), margin=0.02, max_tries=20000):  # fmt: skip
-        super().__init__(obstacles=obstacles, seed=seed, pair=pair, pairs=pairs, size_min=size_min, size_max=size_max, inner_radius=inner_radius,
-                         outer_radius=outer_radius, z_min=z_min, z_max=z_max, q_low=list(q_low), q_high=list(q_high), margin=margin, max_tries=max_tries)  # fmt: skip
+    def __init__(
+        self,
+        obstacles=5,
+        seed=0,
+        pair=0,
+        pairs=20,
+        size_min=0.15,
+        size_max=0.4,
+        inner_radius=0.3,
+        outer_radius=0.75,
+        z_min=0.0,
+        z_max=0.8,
+        q_low=(),
+        q_high=(),
+        margin=0.02,
+        max_tries=20000,
+    ):
+        super().__init__(
+            obstacles=obstacles,
+            seed=seed,
+            pair=pair,
+            pairs=pairs,
+            size_min=size_min,
+            size_max=size_max,
+            inner_radius=inner_radius,
+            outer_radius=outer_radius,
+            z_min=z_min,
+            z_max=z_max,
+            q_low=list(q_low),
+            q_high=list(q_high),
+            margin=margin,
+            max_tries=max_tries,
+        )
         if pair >= pairs:
             raise ConfigError("pair", f"got {pair}", accepted=f"0 .. {pairs - 1} (pairs = {pairs})")
         if size_max < size_min or outer_radius < inner_radius or z_max < z_min:
-            raise ConfigError("size_max", "a range is empty (size, radius or z)", accepted="max >= min for size, radius and z")
+            raise ConfigError(
+                "size_max", "a range is empty (size, radius or z)", accepted="max >= min for size, radius and z"
+            )
         self.__dict__.update(self.config)
 
     def boxes(self) -> list[Box]:
@@ -63,7 +99,13 @@ class RandomCuboids(Scenario):
             r = rng.uniform(self.inner_radius, self.outer_radius)
             theta = rng.uniform(0, 2 * math.pi)
             centre = [r * math.cos(theta), r * math.sin(theta), rng.uniform(self.z_min, self.z_max)]
-            out.append(Box(centre, rng.uniform(self.size_min, self.size_max, 3), [0.0, 0.0, math.degrees(rng.uniform(0, 2 * math.pi))]))
+            out.append(
+                Box(
+                    centre,
+                    rng.uniform(self.size_min, self.size_max, 3),
+                    [0.0, 0.0, math.degrees(rng.uniform(0, 2 * math.pi))],
+                )
+            )
         return out
 
     def _sampler(self, robot: Robot):
@@ -75,12 +117,20 @@ class RandomCuboids(Scenario):
         if hi.size == 0:
             hi = np.minimum(qmax, math.pi)
         if lo.shape != (n,) or hi.shape != (n,) or np.any(hi < lo):
-            raise ConfigError("scenario.q_low", f"got q_low={self.q_low}, q_high={self.q_high}", accepted=f"{n} values each, q_low <= q_high")
+            raise ConfigError(
+                "scenario.q_low",
+                f"got q_low={self.q_low}, q_high={self.q_high}",
+                accepted=f"{n} values each, q_low <= q_high",
+            )
         return lo, hi
 
     def build(self, robot: Robot) -> Scene:
         if not hasattr(robot, "end_effector") or robot.dim != 3:
-            raise ConfigError("scenario.name", f"'random_cuboids' needs an arm, got robot {robot.name!r}", accepted="robot 'urdf' or 'ur5'")
+            raise ConfigError(
+                "scenario.name",
+                f"'random_cuboids' needs an arm, got robot {robot.name!r}",
+                accepted="robot 'urdf' or 'ur5'",
+            )
         boxes = self.boxes()
         obstacles = Primitives.from_shapes(boxes)
         layout = robot.primitive_layout()
@@ -92,10 +142,16 @@ class RandomCuboids(Scenario):
         def free_configuration(what: str) -> np.ndarray:
             for _ in range(self.max_tries):
                 q = rng.uniform(lo, hi)
-                v = np.asarray(vertex_fn(np.concatenate([q, np.zeros(robot.nu)]))).reshape(layout.n, layout.vertices.shape[-2], 3)
+                v = np.asarray(vertex_fn(np.concatenate([q, np.zeros(robot.nu)]))).reshape(
+                    layout.n, layout.vertices.shape[-2], 3
+                )
                 if obstacles.n == 0 or pairwise(layout.with_vertices(v), obstacles).min() >= self.margin:
                     return q
-            raise ConfigError("scenario.obstacles", f"found no collision-free {what} configuration in {self.max_tries} tries", accepted="fewer or smaller boxes")
+            raise ConfigError(
+                "scenario.obstacles",
+                f"found no collision-free {what} configuration in {self.max_tries} tries",
+                accepted="fewer or smaller boxes",
+            )
 
         pairs = []
         for _ in range(self.pair + 1):  # generated in order so a pair never depends on how many follow

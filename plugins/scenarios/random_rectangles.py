@@ -12,7 +12,6 @@ its end points.
 from __future__ import annotations
 
 import numpy as np
-
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Scenario
@@ -44,12 +43,25 @@ class RandomRectangles(Scenario):
         "max_tries": Option(100000, "int", "rejection-sampling budget", in_range(1, 10**7)),
     }
 
-    def __init__(self, obstacles=4, seed=0, pair=0, size_min=0.3, size_max=0.8, workspace=10.0, margin=0.05, max_tries=100000):
-        super().__init__(obstacles=obstacles, seed=seed, pair=pair, size_min=size_min, size_max=size_max, workspace=workspace, margin=margin, max_tries=max_tries)
+    def __init__(
+        self, obstacles=4, seed=0, pair=0, size_min=0.3, size_max=0.8, workspace=10.0, margin=0.05, max_tries=100000
+    ):
+        super().__init__(
+            obstacles=obstacles,
+            seed=seed,
+            pair=pair,
+            size_min=size_min,
+            size_max=size_max,
+            workspace=workspace,
+            margin=margin,
+            max_tries=max_tries,
+        )
         if size_max < size_min:
             raise ConfigError("size_max", f"got {size_max} < size_min = {size_min}", accepted="size_max >= size_min")
         if size_max >= workspace:
-            raise ConfigError("size_max", f"got {size_max} >= workspace = {workspace}", accepted="sides smaller than the workspace")
+            raise ConfigError(
+                "size_max", f"got {size_max} >= workspace = {workspace}", accepted="sides smaller than the workspace"
+            )
         self.m, self.seed, self.pair = obstacles, seed, pair
         self.size_min, self.size_max, self.size = size_min, size_max, workspace
         self.margin, self.max_tries = margin, max_tries
@@ -63,7 +75,11 @@ class RandomRectangles(Scenario):
         while len(boxes) < self.m:
             tries += 1
             if tries > self.max_tries:
-                raise ConfigError("scenario.obstacles", f"could not place {self.m} rectangles clear of the start/goal points in {self.max_tries} tries", accepted="fewer or smaller obstacles")
+                raise ConfigError(
+                    "scenario.obstacles",
+                    f"could not place {self.m} rectangles clear of the start/goal points in {self.max_tries} tries",
+                    accepted="fewer or smaller obstacles",
+                )
             side = rng.uniform(self.size_min, self.size_max, size=2)
             centre = rng.uniform(side / 2, self.size - side / 2)
             box = Box(centre, side)

@@ -7,7 +7,6 @@ import math
 import time
 
 import numpy as np
-
 from sephyr.casadi_bridge import BufferedSolve
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
@@ -42,16 +41,21 @@ class Ipopt(NLPSolver):
                 accepted="'mumps' (the default, bundled with CasADi), or install HSL and put it on LD_LIBRARY_PATH",
             )
         for key, value in options.items():
-            if not isinstance(value, (int, float, str)) or isinstance(value, float) and not math.isfinite(value):
-                raise ConfigError(f"options.{key}", f"got {value!r}", accepted="a finite number or a string (an Ipopt option value)")
+            if not isinstance(value, (int, float, str)) or (isinstance(value, float) and not math.isfinite(value)):
+                raise ConfigError(
+                    f"options.{key}", f"got {value!r}", accepted="a finite number or a string (an Ipopt option value)"
+                )
         self.ipopt_options = {"print_level": print_level, "sb": "yes", **options}
 
-    def build(self, nlp: NLP) -> "IpoptSolver":
+    def build(self, nlp: NLP) -> IpoptSolver:
         return IpoptSolver(nlp, self.ipopt_options)
 
 
 class IpoptSolver(BuiltSolver):
-    """One Ipopt ``nlpsol`` for one NLP structure, solved as often as asked (see :class:`~sephyr.casadi_bridge.BufferedSolve`)."""
+    """One Ipopt ``nlpsol`` for one NLP structure, solved as often as asked.
+
+    See :class:`~sephyr.casadi_bridge.BufferedSolve`.
+    """
 
     def __init__(self, nlp: NLP, ipopt_options: dict):
         self.nlp = nlp
@@ -60,7 +64,9 @@ class IpoptSolver(BuiltSolver):
         try:
             self.buffered = BufferedSolve(nlp, "ipopt", "sephyr_ipopt", opts)
         except RuntimeError as exc:
-            raise ConfigError("solver.options", f"Ipopt rejected the set-up: {_first_line(exc)}", accepted="valid Ipopt options") from None
+            raise ConfigError(
+                "solver.options", f"Ipopt rejected the set-up: {_first_line(exc)}", accepted="valid Ipopt options"
+            ) from None
 
     def solve(self) -> SolverOutput:
         nlp, iteration = self.nlp, self.buffered.iteration
@@ -68,7 +74,16 @@ class IpoptSolver(BuiltSolver):
         try:
             res, stats, elapsed = self.buffered.solve()
         except RuntimeError as exc:  # evaluation errors: a result, not a crash
-            return SolverOutput(nlp.bounds()["x0"], math.nan, np.full(nlp.n_constraints, np.nan), False, "exception", 0, time.perf_counter() - t0, _first_line(exc))
+            return SolverOutput(
+                nlp.bounds()["x0"],
+                math.nan,
+                np.full(nlp.n_constraints, np.nan),
+                False,
+                "exception",
+                0,
+                time.perf_counter() - t0,
+                _first_line(exc),
+            )
         status = str(stats.get("return_status", "unknown"))
         reason = ""
         if iteration is not None and iteration.error is not None:

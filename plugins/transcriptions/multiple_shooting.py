@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-
+from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Transcription
 from sephyr.nlp import NLP
 from sephyr.ocp import OCP, InitialGuess
-from sephyr.errors import ConfigError
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
 
@@ -47,13 +46,40 @@ class MultipleShooting(Transcription):
         "max_horizon": Option(1000.0, "float", "upper bound on T when free_time", positive),
     }
 
-    def __init__(self, N: int = 30, integrator: str = "rk4", steps: int = 1, horizon: float = 10.0, free_time: bool = False,
-                 time_weight: float = 1.0, min_horizon: float = 0.01, max_horizon: float = 1000.0):  # fmt: skip
-        super().__init__(N=N, integrator=integrator, steps=steps, horizon=horizon, free_time=free_time, time_weight=time_weight, min_horizon=min_horizon, max_horizon=max_horizon)
+    def __init__(
+        self,
+        N: int = 30,
+        integrator: str = "rk4",
+        steps: int = 1,
+        horizon: float = 10.0,
+        free_time: bool = False,
+        time_weight: float = 1.0,
+        min_horizon: float = 0.01,
+        max_horizon: float = 1000.0,
+    ):
+        super().__init__(
+            N=N,
+            integrator=integrator,
+            steps=steps,
+            horizon=horizon,
+            free_time=free_time,
+            time_weight=time_weight,
+            min_horizon=min_horizon,
+            max_horizon=max_horizon,
+        )
         if free_time and not min_horizon <= horizon <= max_horizon:
-            raise ConfigError("horizon", f"got {horizon}, outside [min_horizon, max_horizon] = [{min_horizon}, {max_horizon}]", accepted="an initial guess within the bounds")
+            raise ConfigError(
+                "horizon",
+                f"got {horizon}, outside [min_horizon, max_horizon] = [{min_horizon}, {max_horizon}]",
+                accepted="an initial guess within the bounds",
+            )
         self.N, self.integrator, self.steps, self.horizon = N, integrator, steps, horizon
-        self.free_time, self.time_weight, self.min_horizon, self.max_horizon = free_time, time_weight, min_horizon, max_horizon
+        self.free_time, self.time_weight, self.min_horizon, self.max_horizon = (
+            free_time,
+            time_weight,
+            min_horizon,
+            max_horizon,
+        )
 
     def transcribe(self, robot: Robot, scene: Scene) -> OCP:
         N = self.N
@@ -74,7 +100,17 @@ class MultipleShooting(Transcription):
         nlp.objective = sum(robot.stage_cost(X[:, k], U[:, k]) for k in range(N))
         if self.free_time:
             nlp.objective = nlp.objective + self.time_weight * T
-        ocp = OCP(nlp, robot, scene, N, X, U, self.horizon, time_block="T" if self.free_time else None, info={"integrator": self.integrator})
+        ocp = OCP(
+            nlp,
+            robot,
+            scene,
+            N,
+            X,
+            U,
+            self.horizon,
+            time_block="T" if self.free_time else None,
+            info={"integrator": self.integrator},
+        )
         ocp.interpolator = self._interpolator(ocp, robot)
         ocp.scene_loader = self._loader(nlp, robot)
         return ocp
@@ -93,12 +129,24 @@ class MultipleShooting(Transcription):
             else:
                 states = np.asarray(guess.states, dtype=float)
                 if states.shape != (robot.nx, self.N + 1):
-                    raise ConfigError("warm_start", f"states of shape {states.shape}", accepted=f"({robot.nx}, {self.N + 1}): one column per sample of this transcription")
+                    raise ConfigError(
+                        "warm_start",
+                        f"states of shape {states.shape}",
+                        accepted=f"({robot.nx}, {self.N + 1}): one column per sample of this transcription",
+                    )
                 if self.free_time and guess.final_time is not None:
                     T0 = float(np.clip(guess.final_time, self.min_horizon, self.max_horizon))
-                controls = robot.initial_controls(states, T0 / self.N) if guess.controls is None else np.asarray(guess.controls, dtype=float)
+                controls = (
+                    robot.initial_controls(states, T0 / self.N)
+                    if guess.controls is None
+                    else np.asarray(guess.controls, dtype=float)
+                )
                 if controls.shape != (robot.nu, self.N):
-                    raise ConfigError("warm_start", f"controls of shape {controls.shape}", accepted=f"({robot.nu}, {self.N}): one column per interval")
+                    raise ConfigError(
+                        "warm_start",
+                        f"controls of shape {controls.shape}",
+                        accepted=f"({robot.nu}, {self.N}): one column per interval",
+                    )
             nlp.set_initial("X", states)
             nlp.set_initial("U", controls)
             if self.free_time:
