@@ -49,3 +49,26 @@ def test_api_page_snippets_run(monkeypatch):
     assert len(blocks) >= 2
     for block in blocks:
         exec(compile(block, "docs/api.md", "exec"), {})
+
+
+def test_plugin_page_examples_run_and_solve():
+    """docs/plugins.md's backend and scenario examples, as written, registered at run time, solve the example."""
+    import types
+
+    import sephyr
+
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "plugins.md").read_text(), re.S)
+    examples = [b for b in blocks if "@hookimpl" in b and "register.add" in b]
+    assert len(examples) == 2
+    manager = PluginManager()
+    for i, code in enumerate(examples):
+        module = types.ModuleType(f"docs_example_{i}")
+        exec(compile(code, f"docs/plugins.md example {i}", "exec"), module.__dict__)
+        manager.register(module, name=module.__name__)
+    base = sephyr.load_config(ROOT / "examples" / "holonomic.toml", plugins=manager).to_dict()
+    centroid = {"backend": "centroid", "scale": 2.0}
+    with_backend = {**base, "hyperplanes": {**base["hyperplanes"], "in_collision": centroid}}
+    assert sephyr.solve(with_backend, plugins=manager).status
+    ring = {**base, "scenario": {"name": "ring", "goal": [9.0, 9.0]}}
+    result = sephyr.solve(ring, plugins=manager)
+    assert result.success and len(result.scene["obstacles"]) == 6
