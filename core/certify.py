@@ -34,9 +34,17 @@ class Certificate:
 
 
 def certification_backend(name: str, plugins) -> BroadPhaseBackend:
-    """``auto``: Coal where installed (exact GJK/EPA), else the analytic kernels."""
+    """``auto``: the installed broad-phase backend of highest ``certification_rank``.
+
+    That is Coal, else fcl, else sephyr's analytic kernels.
+    """
     if name == "auto":
-        name = "coal" if "coal" in plugins.registry("broad_phase") and importlib.util.find_spec("coal") else "analytic"
+        usable = [
+            (cls.certification_rank, candidate)
+            for candidate, cls in plugins.registry("broad_phase")
+            if all(importlib.util.find_spec(module) for module in cls.requires)
+        ]
+        name = max(usable)[1]
     return plugins.get("broad_phase", name, key="certify.backend")()
 
 

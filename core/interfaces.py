@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from functools import cached_property
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -34,6 +35,7 @@ class Plugin(ABC):
     install_hint: ClassVar[str] = ""
 
     def __init__(self, **options: Any):
+        #: the options as the plugin resolved them: results record these (e.g. the URDF file actually used)
         self.config = options
 
 
@@ -79,6 +81,9 @@ class BroadPhaseBackend(Plugin):
 
     #: how closely its distances agree with the exact ones (metres): backend metadata for tests
     tolerance: ClassVar[float] = 1e-6
+    #: preference of ``certify.backend = "auto"`` among the installed backends, highest first:
+    #: an independent geometry library ranks above sephyr's own kernels
+    certification_rank: ClassVar[int] = 0
 
     @abstractmethod
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
@@ -118,6 +123,14 @@ class Robot(Plugin):
     def vertices(self, x: ca.SX) -> ca.SX:
         """World positions of every robot primitive vertex, (Nr * v, d), padding included."""
 
+    @cached_property
+    def vertex_function(self) -> ca.Function:
+        """state -> :meth:`vertices` flattened row-major (vertex by vertex), compiled once per robot."""
+        import casadi as ca
+
+        x = ca.SX.sym("x", self.nx)
+        return ca.Function("robot_vertices", [x], [ca.vec(self.vertices(x).T)])
+
     @abstractmethod
     def initial_state(self, scene: Scene) -> np.ndarray: ...
 
@@ -147,6 +160,10 @@ class Robot(Plugin):
     def clearance_radius(self) -> float:
         """Radius of a ball around the start/goal reference point that holds the robot."""
         return 0.0
+
+    def tool_point(self, state: np.ndarray) -> np.ndarray | None:
+        """The point the goal refers to at ``state`` (an arm: its end effector), for plots; None if none."""
+        return None
 
     def check_scene(self, scene: Scene) -> None:
         """Raise ConfigError when the scene does not fit this robot (wrong dimension...)."""

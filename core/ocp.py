@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import cached_property
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -82,12 +81,10 @@ class OCP:
     def control_values(self, z: np.ndarray) -> np.ndarray:
         return self.nlp.value(z, self.control_block).reshape(self.robot.nu, self.N, order="F")
 
-    @cached_property
+    @property
     def vertex_function(self) -> ca.Function:
-        """x -> robot vertex positions, flattened row-major from (n_vertices, d)."""
-        x = ca.SX.sym("x", self.robot.nx)
-        v = self.robot.vertices(x)
-        return ca.Function("robot_vertices", [x], [ca.vec(v.T)])
+        """x -> robot vertex positions, flattened row-major from (n_vertices, d) (the robot's, compiled once)."""
+        return self.robot.vertex_function
 
     def _vertex_map(self, n: int) -> ca.Function:
         maps = self.__dict__.setdefault("_vertex_maps", {})

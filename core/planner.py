@@ -169,9 +169,8 @@ class Planner:
         self._resolved = self._recorded(self.config.to_dict())
 
     def _recorded(self, data: dict) -> dict:
-        """A resolved config as results record it: with the URDF file actually used, so the result reproduces."""
-        if getattr(self.robot, "urdf_path", None) is not None:
-            data["robot"]["urdf"] = str(self.robot.urdf_path)
+        """A resolved config as results record it: the robot's options as it resolved them (e.g. its URDF file)."""
+        data["robot"].update(self.robot.config)
         return data
 
     def scene_from(self, config: Config) -> Scene:

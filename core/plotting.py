@@ -20,14 +20,16 @@ def plot_result(result: Result, path: Path) -> None:
         raise SephyrError("--plot needs matplotlib: pip install 'sephyr[plot]'") from None
     from sephyr.shapes import shape_from_config
 
+    from .planner import build
+
+    robot = build(result.config).robot
     obstacles = [shape_from_config(t, f"scene.obstacles[{i}]") for i, t in enumerate(result.scene["obstacles"])]
-    if (obstacles and obstacles[0].dim == 3) or (
-        len(result.scene["goal"]) == 3 and result.config["robot"]["name"] != "holonomic2d"
-    ):
-        _plot_3d(result, obstacles, path, plt)
+    posed = _posed_vertices(robot, np.asarray(result.trajectory))  # (K, Nr, v, d)
+    if robot.dim == 3:
+        _plot_3d(result, robot, posed, obstacles, path, plt)
         return
-    traj = np.asarray(result.trajectory)[:, :2]
-    radius = float(result.config["robot"].get("radius", 0.0))
+    layout = robot.primitive_layout()
+    traj = posed[:, 0, 0, :]  # the path of the first primitive's first vertex (holonomic2d: its position)
     fig, ax = plt.subplots(figsize=(6, 6))
     for shape in obstacles:
         if shape.core == "point":
@@ -36,13 +38,19 @@ def plot_result(result: Result, path: Path) -> None:
             ax.plot(*shape.vertices.T, color="0.35", linewidth=2 * 72 * shape.inflation / 2, solid_capstyle="round")
         else:
             ax.add_patch(plt.Polygon(shape.vertices, color="0.35"))
-    for p in traj:
-        ax.add_patch(plt.Circle(p, radius, fill=False, color="tab:blue", alpha=0.35))
+    for sample in posed:  # the robot's footprint at every sample, from its own primitives
+        for j in range(layout.n):
+            v = sample[j][layout.mask[j]]
+            if layout.cores[j] in ("point", "segment"):
+                for p in v:
+                    ax.add_patch(plt.Circle(p, float(layout.inflation[j]), fill=False, color="tab:blue", alpha=0.35))
+            else:
+                ax.add_patch(plt.Polygon(v, fill=False, color="tab:blue", alpha=0.35))
     ax.plot(*traj.T, "-o", color="tab:blue", markersize=2, label="trajectory")
     span = np.ptp(np.vstack([traj] + [o.vertices for o in obstacles]), axis=0).max() if obstacles else 1.0
     for i, plane in enumerate(result.active_hyperplanes):
         w, b = np.asarray(plane["normal"]), plane["offset"]
-        centre = traj[plane["sample"]]
+        centre = posed[plane["sample"], plane["robot_primitive"], 0]
         foot = centre - (w @ centre + b) * w  # the robot's projection onto the plane w·p + b = 0
         tangent = np.array([-w[1], w[0]]) * 0.08 * span
         ax.plot(
@@ -65,15 +73,8 @@ def plot_result(result: Result, path: Path) -> None:
     _save(fig, path, plt, dpi=120)
 
 
-def _plot_3d(result: Result, obstacles, path: Path, plt) -> None:
-    """The arm's collision capsules along the trajectory, the boxes and the end-effector path."""
-    import casadi as ca
-
-    from .solve import build
-
-    robot = build(result.config).robot
-    x = ca.SX.sym("x", robot.nx)
-    vertex_fn = ca.Function("v", [x], [ca.vec(robot.vertices(x).T)])
+def _plot_3d(result: Result, robot, posed: np.ndarray, obstacles, path: Path, plt) -> None:
+    """The arm's collision capsules along the trajectory, the boxes and the path of its tool point."""
     layout = robot.primitive_layout()
     traj = np.asarray(result.trajectory)
     fig = plt.figure(figsize=(7, 7))
@@ -88,8 +89,7 @@ def _plot_3d(result: Result, obstacles, path: Path, plt) -> None:
         else:
             ax.scatter(*v.T, color="0.3", s=20)
     colours = plt.cm.viridis(np.linspace(0, 1, len(traj)))
-    for k, state in enumerate(traj):
-        v = np.asarray(vertex_fn(state)).reshape(layout.n, layout.vertices.shape[-2], 3)
+    for k, v in enumerate(posed):
         for j in range(layout.n):
             ax.plot(
                 *v[j, :2].T,
@@ -98,8 +98,15 @@ def _plot_3d(result: Result, obstacles, path: Path, plt) -> None:
                 alpha=0.35,
                 solid_capstyle="round",
             )
-    ee = np.array([robot.end_effector(state[: robot.nv]) for state in traj])
-    ax.plot(*ee.T, "-o", color="tab:red", markersize=2, label="end effector")
+    tool = [robot.tool_point(state) for state in traj]
+    ee = np.array(tool) if tool and tool[0] is not None else posed[:, -1, -1, :]  # no tool point: the last vertex
+    ax.plot(
+        *ee.T,
+        "-o",
+        color="tab:red",
+        markersize=2,
+        label="end effector" if tool and tool[0] is not None else "last vertex",
+    )
     ax.scatter(*np.asarray(result.scene["goal"]), marker="*", s=150, color="tab:orange", label="goal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -120,6 +127,13 @@ def _plot_3d(result: Result, obstacles, path: Path, plt) -> None:
     scale = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(times[0], times[-1]))
     fig.colorbar(scale, ax=ax, shrink=0.6, pad=0.1, label="time along the trajectory (s)")  # the capsules' colours
     _save(fig, path, plt, dpi=110)
+
+
+def _posed_vertices(robot, states: np.ndarray) -> np.ndarray:
+    """The robot's vertices (K, Nr, v, d) at every sample of a trajectory (states one row per sample)."""
+    layout = robot.primitive_layout()
+    flat = np.asarray(robot.vertex_function.map(len(states))(states.T)).T
+    return flat.reshape(len(states), layout.n, layout.vertices.shape[-2], layout.dim)
 
 
 def _save(fig, path: Path, plt, dpi: int) -> None:

@@ -170,3 +170,12 @@ def test_coal_pairs_equal_coal_all_pairs():
     full = backend.distances(posed, obstacles)
     pairs = np.nonzero(rng.uniform(size=full.shape) < 0.4)
     np.testing.assert_array_equal(backend.distances_of(posed, obstacles, pairs), full[pairs])
+
+
+def test_auto_certifier_is_the_installed_backend_of_highest_rank():
+    """No plugin named in the core: 'auto' ranks the registered broad-phase backends by certification_rank."""
+    from sephyr.certify import certification_backend
+
+    assert certification_backend("auto", PluginManager()).name == "coal"
+    assert certification_backend("auto", PluginManager(blocked=["coal"])).name == "fcl"
+    assert certification_backend("auto", PluginManager(blocked=["coal", "fcl"])).name == "analytic"

@@ -23,6 +23,7 @@ class CoalBroadPhase(BroadPhaseBackend):
     requires = ("coal",)
     install_hint = "pip install coal (or pip install 'sephyr[geometry]')"
     tolerance = 1e-8  # agreement with the exact distance (metres), for tests and comparisons
+    certification_rank = 20  # an independent library, GJK/EPA on every primitive: the preferred certifier
     options = {
         "prism_half_height": Option(
             0.0,

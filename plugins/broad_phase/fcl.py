@@ -23,6 +23,7 @@ class FclBroadPhase(BroadPhaseBackend):
     requires = ("fcl",)
     install_hint = "pip install python-fcl"
     tolerance = 1e-4  # agreement with the exact distance (metres), for tests and comparisons
+    certification_rank = 10  # independent, but its EPA is less accurate than Coal's (see tolerance)
     options = {}
 
     def __init__(self):

@@ -321,6 +321,9 @@ class UrdfRobot(Robot):
     def pinocchio_q(self, q: np.ndarray) -> np.ndarray:
         return to_pinocchio_q(self.model, self.specs, q)
 
+    def tool_point(self, state: np.ndarray) -> np.ndarray:
+        return self.end_effector(np.asarray(state)[: self.nv])
+
     def end_effector(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio's end-effector position (the reference for the symbolic FK)."""
         data = self.model.createData()

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 
-import casadi as ca
 import numpy as np
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
@@ -134,8 +133,7 @@ class RandomCuboids(Scenario):
         boxes = self.boxes()
         obstacles = Primitives.from_shapes(boxes)
         layout = robot.primitive_layout()
-        x = ca.SX.sym("x", robot.nx)
-        vertex_fn = ca.Function("v", [x], [ca.vec(robot.vertices(x).T)])
+        vertex_fn = robot.vertex_function
         lo, hi = self._sampler(robot)
         rng = np.random.default_rng([self.seed, 1])
 
