@@ -150,9 +150,9 @@ def _solve(args) -> int:
 
 def _plugins(args) -> int:
     from .interfaces import KINDS
-    from .manager import PluginManager
+    from .manager import default_manager
 
-    manager = PluginManager()
+    manager = default_manager()
     if args.options:
         from .reference import config_reference
 

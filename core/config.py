@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError, closest
-from .manager import PluginManager
+from .manager import PluginManager, default_manager
 from .options import Option, in_range, non_negative, resolve_options
 
 # section -> (plugin kind, key that names the plugin, default plugin name)
@@ -130,7 +130,7 @@ def load_config(
     overridden = tuple(apply_override(raw, item) for item in overrides)
     if isinstance(source, Config):
         overridden = source.overridden + overridden
-    manager = plugins or PluginManager()
+    manager = plugins or default_manager()
     try:
         data = resolve(raw, manager)
     except ConfigError as exc:

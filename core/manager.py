@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable
+from functools import lru_cache
 from importlib import metadata
 
 import pluggy
@@ -127,3 +128,13 @@ class PluginManager:
     @property
     def blocked(self) -> list[str]:
         return list(self._blocked)
+
+
+@lru_cache(maxsize=1)
+def default_manager() -> PluginManager:
+    """The manager every call without one uses: one per process, so entry points are read once.
+
+    ``SEPHYR_DISABLE_PLUGINS`` is read when it is first used; pass a
+    ``PluginManager(blocked=...)`` for per-call control.
+    """
+    return PluginManager()

@@ -37,7 +37,7 @@ from .interfaces import (
     Scenario,
     Transcription,
 )
-from .manager import PluginManager
+from .manager import PluginManager, default_manager
 from .ocp import InitialGuess
 from .result import Result
 from .scene import Scene
@@ -78,7 +78,7 @@ def instantiate(plugins: PluginManager, kind: str, section: str, table: Mapping[
 
 
 def build(config: Config | Mapping | str, plugins: PluginManager | None = None) -> Pipeline:
-    plugins = plugins or PluginManager()
+    plugins = plugins or default_manager()
     cfg = load_config(config, plugins=plugins)
     d = cfg.data
     make = lambda kind, section, selector="name": instantiate(plugins, kind, section, _section(d, section), selector)  # noqa: E731
@@ -145,7 +145,7 @@ class Planner:
 
     def __init__(self, config: Config | Mapping | str, *, plugins: PluginManager | None = None):
         t0 = time.perf_counter()
-        self.plugins = plugins or PluginManager()
+        self.plugins = plugins or default_manager()
         pipe = build(config, self.plugins)
         self.pipeline = pipe
         self.config = pipe.config
@@ -345,7 +345,7 @@ class PlannerCache:
     """
 
     def __init__(self, plugins: PluginManager | None = None, size: int = 8):
-        self.plugins = plugins or PluginManager()
+        self.plugins = plugins or default_manager()
         self.size = size
         self._planners: OrderedDict[tuple, Planner] = OrderedDict()
         self.builds = 0  # planners built: how well the cache serves

@@ -24,7 +24,7 @@ from typing import Any
 from .config import load_config, parse_toml, to_toml
 from .environment import describe_environment
 from .errors import ConfigError, SephyrError, closest
-from .manager import PluginManager
+from .manager import PluginManager, default_manager
 from .results import ResultsTable
 
 ROW_FIELDS = (
@@ -68,7 +68,7 @@ class Study:
 
     def cases(self, plugins: PluginManager | None = None) -> Iterator[Case]:
         """Every combination of grid values × variants, validated, in a stable order."""
-        plugins = plugins or PluginManager()
+        plugins = plugins or default_manager()
         keys = list(self.grid)
         for values in itertools.product(*(self.grid[k] for k in keys)):
             for variant, overrides in self.variants or [("default", {})]:
@@ -207,12 +207,6 @@ def load_study(source: str | Path | Mapping) -> Study:
 
 # -- running -----------------------------------------------------------------------
 @lru_cache(maxsize=1)
-def _process_plugins() -> PluginManager:
-    """One plugin manager per process (driver or worker): entry points are read once, not per case or per step."""
-    return PluginManager()
-
-
-@lru_cache(maxsize=1)
 def _worker_planners():
     """One planner cache per worker process: cases of one structure share a build.
 
@@ -221,7 +215,7 @@ def _worker_planners():
     """
     from .planner import PlannerCache
 
-    return PlannerCache(_process_plugins())
+    return PlannerCache(default_manager())
 
 
 def run_case(config: dict) -> dict:
@@ -294,7 +288,7 @@ def make_executor(
     """An executor plugin by name, its options validated like any config section."""
     from .options import resolve_options
 
-    plugins = plugins or PluginManager()
+    plugins = plugins or default_manager()
     cls = plugins.get("executor", name, key=f"{key}.name")
     return cls(**resolve_options(cls.options, dict(options or {}), key))
 
@@ -324,10 +318,10 @@ def run_study(
         raise ConfigError("--flush-every", f"got {flush_every}", accepted="an integer >= 1")
     if executor is None:
         settings = dict(study.executor or {"name": "local", "workers": workers})
-        executor = make_executor(settings.pop("name", "local"), settings, plugins=_process_plugins())
+        executor = make_executor(settings.pop("name", "local"), settings, plugins=default_manager())
     out.mkdir(parents=True, exist_ok=True)
     _write_study_files(study, out)
-    cases = {c.case_id: c for c in study.cases(_process_plugins())}
+    cases = {c.case_id: c for c in study.cases(default_manager())}
     table = ResultsTable(table_path, grid_keys=list(study.grid))
     done = table.case_ids()
     todo = [c for c in cases.values() if c.case_id not in done]
