@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from .errors import ConfigError, closest
@@ -183,21 +183,3 @@ def _copy_default(value: Any) -> Any:
     if isinstance(value, dict):
         return dict(value)
     return value
-
-
-@dataclass
-class OptionDoc:
-    """Documentation row for one option (used by ``docs`` and the docs test)."""
-
-    key: str
-    type: str
-    default: Any
-    doc: str
-    extra: dict = field(default_factory=dict)
-
-
-def document(schema: Mapping[str, Option], prefix: str) -> list[OptionDoc]:
-    return [
-        OptionDoc(f"{prefix}.{name}", opt.describe_type(), "required" if opt.required else opt.default, opt.doc)
-        for name, opt in schema.items()
-    ]

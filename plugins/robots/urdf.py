@@ -8,7 +8,6 @@ link's origin to each child joint, or to the end-effector frame).
 
 from __future__ import annotations
 
-from functools import cached_property
 from pathlib import Path
 
 import casadi as ca
@@ -243,12 +242,6 @@ class UrdfRobot(Robot):
     def primitive_layout(self) -> Primitives:
         return self._layout
 
-    @cached_property
-    def _joint_poses(self) -> ca.Function:
-        q = ca.SX.sym("q", self.nv)
-        poses = forward_kinematics(self.model, self.specs, q)
-        return ca.Function("joint_poses", [q], [ca.horzcat(*[ca.vertcat(ca.vec(R), p) for R, p in poses])])
-
     def vertices(self, x):
         q = x[: self.nv]
         poses = forward_kinematics(self.model, self.specs, q)
@@ -265,11 +258,6 @@ class UrdfRobot(Robot):
         frame = self.model.frames[self.ee_frame]
         R, p = poses[int(frame.parentJoint)]
         return p + R @ ca.DM(np.array(frame.placement.translation))
-
-    @cached_property
-    def _ee_function(self) -> ca.Function:
-        q = ca.SX.sym("q", self.nv)
-        return ca.Function("ee", [q], [self.end_effector_position(q)])
 
     def initial_state(self, scene: Scene) -> np.ndarray:
         return np.concatenate([np.asarray(scene.start, float), np.zeros(self.nv)])
