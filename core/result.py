@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
+
+from .files import write_text_atomically
 
 
 @dataclass
@@ -89,12 +89,7 @@ class Result:
 
     def write(self, path: str | Path) -> None:
         """Write atomically (temp file, then rename) so a crash never leaves half a file."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(self.to_json(indent=2))
-        os.replace(tmp, path)
+        write_text_atomically(path, self.to_json(indent=2))
 
     def summary(self) -> str:
         verdict = "success" if self.success else "FAILED"

@@ -11,10 +11,10 @@ journal line (killed mid-write) is ignored.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 from .errors import SephyrError
+from .files import write_atomically
 
 
 def _pyarrow():
@@ -85,9 +85,7 @@ class ResultsTable:
                 if key not in columns:
                     columns.append(key)
         table = pa.table({c: _column(pa, [r.get(c) for r in self.rows]) for c in columns})
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        pa.parquet.write_table(table, tmp)
-        os.replace(tmp, self.path)
+        write_atomically(self.path, lambda tmp: pa.parquet.write_table(table, tmp))
         # a crash between the rename and this truncation only leaves duplicates, merged on read
         with open(_journal(self.path), "w", encoding="utf-8"):
             pass

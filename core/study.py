@@ -11,7 +11,6 @@ import copy
 import hashlib
 import itertools
 import json
-import os
 import sys
 import time
 import tomllib
@@ -24,6 +23,7 @@ from typing import Any
 from .config import load_config, parse_toml, to_toml
 from .environment import describe_environment
 from .errors import ConfigError, SephyrError, closest
+from .files import write_text_atomically
 from .manager import PluginManager, default_manager
 from .results import ResultsTable
 
@@ -358,14 +358,8 @@ def _row(case: Case, row: dict) -> dict:
 
 
 def _write_study_files(study: Study, out: Path) -> None:
-    _atomic_write(out / "study.toml", to_toml(study.to_dict()))
-    _atomic_write(out / "environment.json", json.dumps(describe_environment(), indent=2))
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomically(out / "study.toml", to_toml(study.to_dict()))
+    write_text_atomically(out / "environment.json", json.dumps(describe_environment(), indent=2))
 
 
 def read_study_file(out: str | Path) -> dict:
