@@ -190,18 +190,27 @@ def apply_override(raw: dict, item: str) -> str:
         value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         value = text.strip()
+    set_dotted(raw, parts, value, origin="--set")
+    return ".".join(parts)
+
+
+def set_dotted(raw: dict, parts: list[str], value: Any, *, origin: str) -> None:
+    """``raw[a][b][c] = value`` for ``parts = [a, b, c]``, creating tables on the way.
+
+    ``origin`` names what set it in the error for a path through a value
+    (``--set``, a study's grid or variant).
+    """
     node = raw
     for i, part in enumerate(parts[:-1]):
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
             raise ConfigError(
                 ".".join(parts[: i + 1]),
-                f"is {child!r}, not a table, so --set cannot go inside it",
+                f"is {child!r}, not a table, so {origin} cannot go inside it",
                 accepted="a key path through tables",
             )
         node = child
-    node[parts[-1]] = value
-    return ".".join(parts)
+    node[parts[-1]] = copy.deepcopy(value)
 
 
 def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:

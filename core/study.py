@@ -20,7 +20,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from .config import load_config, parse_toml, to_toml
+from .config import load_config, parse_toml, set_dotted, to_toml
 from .environment import describe_environment
 from .errors import ConfigError, SephyrError, closest
 from .files import write_text_atomically
@@ -75,7 +75,7 @@ class Study:
                 raw = copy.deepcopy(self.base)
                 point = dict(zip(keys, values, strict=True))
                 for key, value in {**point, **overrides}.items():
-                    set_dotted(raw, key, value)
+                    set_dotted(raw, key.split("."), value, origin="the study key " + repr(key))
                 try:
                     config = load_config(raw, plugins=plugins).to_dict()
                 except ConfigError as exc:
@@ -98,17 +98,6 @@ def case_id(config: Mapping) -> str:
     """Stable hash of a resolved config (sorted-key JSON)."""
     text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def set_dotted(raw: dict, key: str, value: Any) -> None:
-    node = raw
-    parts = key.split(".")
-    for part in parts[:-1]:
-        child = node.setdefault(part, {})
-        if not isinstance(child, dict):
-            raise ConfigError(key, f"{part!r} is not a table in the base config", accepted="a key path through tables")
-        node = child
-    node[parts[-1]] = copy.deepcopy(value)
 
 
 def _grid_values(key: str, spec: Any) -> list:

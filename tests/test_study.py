@@ -325,3 +325,9 @@ def test_paper_studies_keep_the_papers_settings(name):
     assert case.config["hyperplanes"]["collision_free"]["backend"] == "qp"
     assert case.config["hyperplanes"]["collision_free"]["solver"] == "proxqp"
     assert case.config["solver"]["options"]["constr_mult_init_max"] == 1000.0
+
+
+def test_a_grid_key_through_a_value_names_the_study_key():
+    study = load_study({"base": {"robot": {"name": "holonomic2d", "radius": 0.2}}, "grid": {"robot.radius.x": [1]}})
+    with pytest.raises(ConfigError, match=r"robot\.radius: is 0\.2, not a table, so the study key 'robot\.radius\.x'"):
+        list(study.cases())
