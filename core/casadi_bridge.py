@@ -130,9 +130,9 @@ class BufferedSolve:
         opts = dict(options)
         if nlp.live and not parameters_read_through_buffer():
             raise SolverError(
-                f"this CasADi ({ca.__version__}) copies an nlpsol's parameters at the start of a solve, so the "
-                "hyperplanes cannot be "
-                "updated between iterations; sephyr needs CasADi >= 3.6, whose FunctionBuffer reads them in place"
+                f"this CasADi ({ca.__version__}) copies an nlpsol's parameters at the start of a solve, "
+                "so the hyperplanes cannot be updated between iterations; "
+                "sephyr needs CasADi >= 3.6, whose FunctionBuffer reads them in place"
             )
         if nlp.iteration_hooks:
             self.iteration = IterationCallback(

@@ -170,7 +170,7 @@ class Planner:
 
     def _recorded(self, data: dict) -> dict:
         """A resolved config as results record it: the robot's options as it resolved them (e.g. its URDF file)."""
-        data["robot"].update(self.robot.config)
+        data["robot"].update(copy.deepcopy(self.robot.config))  # results never share the robot's lists
         return data
 
     def scene_from(self, config: Config) -> Scene:
