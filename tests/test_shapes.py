@@ -25,21 +25,39 @@ def sd(a, b) -> float:
 
 
 def assert_matches_coal(a, b):
-    """Equal to Coal, except where Coal's sphere/capsule routines are not exact.
+    """Equal to Coal, except where Coal is not exact.
 
     For two sphere-swept shapes whose cores (points, segments) intersect,
     Coal reports -(r_a + r_b); the true penetration depth (shortest separating
     translation) is deeper by the depth of the cores, which is what sephyr
-    reports.  There sephyr must be at least that deep.
+    reports.  There sephyr must be at least that deep.  For two penetrating
+    polygons Coal's EPA (on their prisms) can overestimate the depth — a
+    triangle inside its double: 0.6294 against the true 0.5441 — so there the
+    reference is the brute-force minimum of the projections' overlap.
     """
     expected = coal_reference.shape_distance(a, b)
     got = sd(a, b)
     swept = a.core in ("point", "segment") and b.core in ("point", "segment")
     cores_touch = sd(_core(a), _core(b)) <= 1e-12
+    polygons = a.inflation == 0.0 and b.inflation == 0.0 and len(a.vertices) > 2 and len(b.vertices) > 2
     if swept and cores_touch:
         assert got <= expected + 1e-9, (a.to_config(), b.to_config())
+    elif polygons and expected < -1e-6:
+        assert got == pytest.approx(-_brute_force_depth(a.vertices, b.vertices), abs=1e-4), (
+            a.to_config(),
+            b.to_config(),
+        )
+        assert got >= expected - 1e-6  # never deeper than Coal's estimate
     else:
         assert got == pytest.approx(expected, abs=1e-6), (a.to_config(), b.to_config())
+
+
+def _brute_force_depth(a: np.ndarray, b: np.ndarray, directions: int = 200_000) -> float:
+    """Penetration depth of two convex polygons: the least overlap of their projections over many directions."""
+    theta = np.linspace(0.0, 2 * np.pi, directions, endpoint=False)
+    u = np.stack([np.cos(theta), np.sin(theta)])
+    pa, pb = a @ u, b @ u
+    return float(np.minimum(pa.max(0) - pb.min(0), pb.max(0) - pa.min(0)).min())
 
 
 def _core(shape):
@@ -226,3 +244,17 @@ def test_pairwise_of_listed_pairs_equals_the_grid(seed, dim):
     grid = pairwise(posed, obstacles)
     pairs = np.nonzero(rng.uniform(size=grid.shape) < 0.5)
     np.testing.assert_array_equal(pairwise_of(posed, obstacles, pairs), grid[pairs])
+
+
+def test_a_polygon_nested_in_another_has_the_exact_depth():
+    """The case hypothesis found: Coal's EPA says 0.6294; the least overlap over directions, and sephyr, say 0.5441."""
+    a = Polygon([[-0.46822834364539817, -0.17539161384480992], [0.5, 0.0], [0.2701511529340699, 0.4207354924039483]])
+    b = Polygon(
+        [
+            [-0.936456687, -0.350783228],
+            [0.9999999999999982, 5.960464477539059e-08],
+            [0.5403023058681398, 0.8414709848078965],
+        ]
+    )
+    assert sd(a, b) == pytest.approx(-_brute_force_depth(a.vertices, b.vertices), abs=1e-5)
+    assert coal_reference.shape_distance(a, b) < sd(a, b) - 0.05  # Coal overestimates here
