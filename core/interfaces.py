@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .options import Option
+from .options import Option, resolve_options
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import casadi as ca
@@ -35,8 +35,20 @@ class Plugin(ABC):
     install_hint: ClassVar[str] = ""
 
     def __init__(self, **options: Any):
+        """Validate ``options`` against :attr:`options` (defaults filled) and bind each as an attribute.
+
+        The schema is the one declaration of a plugin's options: a plugin
+        with no logic of its own needs no ``__init__``; one that has some
+        calls ``super().__init__(**options)`` first and reads the
+        attributes. An option named like a class attribute (e.g. Ipopt's
+        ``options`` table) is not bound; read it from :attr:`config`.
+        """
+        resolved = resolve_options(type(self).options, options, "")
         #: the options as the plugin resolved them: results record these (e.g. the URDF file actually used)
-        self.config = options
+        self.config = resolved
+        for name, value in resolved.items():
+            if not hasattr(type(self), name):
+                setattr(self, name, value)
 
 
 class HyperplaneBackend(Plugin):

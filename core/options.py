@@ -156,18 +156,23 @@ def coerce(option: Option, value: Any, key: str) -> Any:
 
 
 def resolve_options(schema: Mapping[str, Option], given: Mapping[str, Any], path: str) -> dict[str, Any]:
-    """Validate ``given`` against ``schema``; return a dict with every key filled."""
+    """Validate ``given`` against ``schema``; return a dict with every key filled.
+
+    Errors name ``path.key`` (just ``key`` for an empty ``path``: a plugin's
+    constructor, whose caller adds the section).
+    """
     if not isinstance(given, Mapping):
         raise ConfigError(path, f"got {given!r}", accepted="a table")
+    within = f"{path}." if path else ""
     unknown = sorted(set(given) - set(schema))
     if unknown:
         accepted = ", ".join(sorted(schema)) or "no options"
         raise ConfigError(
-            f"{path}.{unknown[0]}", "unknown key", accepted=accepted, suggestion=closest(unknown[0], schema)
+            f"{within}{unknown[0]}", "unknown key", accepted=accepted, suggestion=closest(unknown[0], schema)
         )
     resolved: dict[str, Any] = {}
     for name, option in schema.items():
-        key = f"{path}.{name}"
+        key = f"{within}{name}"
         if name in given:
             resolved[name] = coerce(option, given[name], key)
         elif option.required:

@@ -222,3 +222,26 @@ def test_every_hook_is_prefixed():
     for name, fn in inspect.getmembers(hookspecs, inspect.isfunction):
         if hasattr(fn, "sephyr_spec"):
             assert name.startswith("sephyr_register_")
+
+
+def test_the_base_class_binds_validated_options_once():
+    """options is the one declaration: defaults filled, values checked from Python too, methods never shadowed."""
+    from sephyr.interfaces import Scenario
+    from sephyr.options import Option, positive
+    from sephyr.plugins.hyperplanes.lssvm import LSSVM
+
+    assert LSSVM().tau == 1000.0 and LSSVM(tau=5.0).config == {"tau": 5.0}
+    with pytest.raises(sephyr.ConfigError, match="tau"):
+        LSSVM(tau=-1.0)
+    with pytest.raises(sephyr.ConfigError, match="did you mean 'tau'"):
+        LSSVM(tua=1.0)
+
+    class Named(Scenario):
+        name = "named"
+        options = {"build": Option(1.0, "float", "shares its name with the method", positive)}
+
+        def build(self, robot):
+            return None
+
+    plugin = Named(build=2.0)
+    assert callable(plugin.build) and plugin.config["build"] == 2.0

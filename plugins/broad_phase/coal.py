@@ -33,12 +33,11 @@ class CoalBroadPhase(BroadPhaseBackend):
         ),
     }
 
-    def __init__(self, prism_half_height: float = 0.0):
-        super().__init__(prism_half_height=prism_half_height)
+    def __init__(self, **options):
+        super().__init__(**options)
         import coal
 
         self._coal = coal
-        self.prism_half_height = prism_half_height
         self._cache: dict = {}  # robot geometry by shape
         self._obstacles: Primitives | None = None
         self._obstacle_geometry: dict = {}

@@ -27,10 +27,6 @@ class DaskExecutor(Executor):
         "memory_limit": Option("auto", "str", "LocalCluster memory limit per worker (dask syntax, e.g. '4GiB')"),
     }
 
-    def __init__(self, scheduler: str = "", workers: int = 2, memory_limit: str = "auto"):
-        super().__init__(scheduler=scheduler, workers=workers, memory_limit=memory_limit)
-        self.scheduler, self.workers, self.memory_limit = scheduler, workers, memory_limit
-
     def run(self, fn, payloads, record) -> None:
         try:
             from distributed import Client, KilledWorker, LocalCluster, as_completed

@@ -17,10 +17,6 @@ class LocalExecutor(Executor):
     summary = "a process pool on this machine (workers = 1: in the driver's own process)"
     options = {"workers": Option(1, "int", "worker processes; 1 runs the cases in the driver's process", at_least(1))}
 
-    def __init__(self, workers: int = 1):
-        super().__init__(workers=workers)
-        self.workers = workers
-
     def run(self, fn, payloads, record) -> None:
         if self.workers == 1:
             for key, config in payloads:

@@ -39,11 +39,6 @@ class Coupled(Formulation):
         ),
     }
 
-    def __init__(self, norm: str = "equality", initial_backend: str = "in_collision"):
-        super().__init__(norm=norm, initial_backend=initial_backend)
-        self.norm = norm
-        self.initial_backend = initial_backend
-
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         nlp = ocp.nlp
         K, Nr, No = engine.shape

@@ -34,11 +34,6 @@ class Decoupled(Formulation):
         ),
     }
 
-    def __init__(self, initial_backend: str = "in_collision", update: bool = True):
-        super().__init__(initial_backend=initial_backend, update=update)
-        self.initial_backend = initial_backend
-        self.update = update
-
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         nlp = ocp.nlp
         K, Nr, No = engine.shape

@@ -33,10 +33,6 @@ class ClosestPoints(HyperplaneBackend):
         ),
     }
 
-    def __init__(self, tolerance: float = 1e-9):
-        super().__init__(tolerance=tolerance)
-        self.tolerance = tolerance
-
     def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask) -> HyperplaneBatch:
         if len(robot_vertices) == 0:
             d = robot_vertices.shape[-1]

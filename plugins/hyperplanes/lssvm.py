@@ -131,10 +131,6 @@ class LSSVM(HyperplaneBackend):
         ),
     }
 
-    def __init__(self, tau: float = 1000.0):
-        super().__init__(tau=tau)
-        self.tau = tau
-
     def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask) -> HyperplaneBatch:
         w, b = lssvm_hyperplanes(robot_vertices, robot_mask, obstacle_vertices, obstacle_mask, self.tau)
         return HyperplaneBatch(w, b)

@@ -120,8 +120,9 @@ class QPSVM(HyperplaneBackend):
         "tolerance": Option(1e-6, "float", "KKT residual accepted when verifying each answer", positive),
     }
 
-    def __init__(self, solver: str = "proxqp", settings: dict | None = None, tolerance: float = 1e-6):
-        super().__init__(solver=solver, settings=settings or {}, tolerance=tolerance)
+    def __init__(self, **options):
+        super().__init__(**options)
+        solver = self.solver
         available = installed_qp_backends()
         if solver not in available:
             known = known_qp_backends()
@@ -137,11 +138,9 @@ class QPSVM(HyperplaneBackend):
                 + " (install others with pip, e.g. `pip install qpsolvers[open_source_solvers]`)",
                 suggestion=None if solver in known else closest(solver, known),
             )
-        self.solver = solver
         info = QP_BACKENDS.get(solver, QPBackendInfo())
         self.offset_weight = info.offset_weight
-        self.settings = {**info.settings, **(settings or {})}
-        self.tolerance = tolerance
+        self.settings = {**info.settings, **self.settings}  # sephyr's accuracy defaults, the user's on top
 
     def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask) -> HyperplaneBatch:
         import qpsolvers

@@ -25,11 +25,9 @@ class Holonomic2D(Robot):
     nx = 2
     nu = 2
 
-    def __init__(self, radius: float = 0.2, max_speed: float = float("inf")):
-        super().__init__(radius=radius, max_speed=max_speed)
-        self.radius = radius
-        self.max_speed = max_speed
-        self._layout = Primitives.from_shapes([Circle([0.0, 0.0], radius)])
+    def __init__(self, **options):
+        super().__init__(**options)
+        self._layout = Primitives.from_shapes([Circle([0.0, 0.0], self.radius)])
 
     def dynamics(self, x, u):
         return u

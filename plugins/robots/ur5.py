@@ -47,8 +47,8 @@ class UR5(UrdfRobot):
         0.05, "float", "radius of the default link capsules", UrdfRobot.options["skeleton_radius"].check
     )
 
-    def __init__(self, urdf: str = "", end_effector: str = "tool0", **options):
-        super().__init__(urdf=urdf or ur5_urdf(), end_effector=end_effector, **options)
+    def __init__(self, **options):
+        super().__init__(**{**options, "urdf": options.get("urdf") or ur5_urdf()})
 
 
 @hookimpl

@@ -60,38 +60,15 @@ class UrdfRobot(Robot):
         "ik_tolerance": Option(1e-9, "float", "end-effector position error accepted by the IK", positive),
     }
 
-    def __init__(
-        self,
-        urdf: str,
-        end_effector: str,
-        capsules=(),
-        collision_links="all",
-        skeleton_radius=0.05,
-        position_lower=(),
-        position_upper=(),
-        velocity_limit=(),
-        acceleration_limit=10.0,
-        acceleration_weight=0.01,
-        ik_tolerance=1e-9,
-    ):
+    def __init__(self, **options):
         import pinocchio as pin
 
-        path = Path(urdf).expanduser()
+        super().__init__(**options)
+        path = Path(self.urdf).expanduser()
         if not path.is_file():
             raise ConfigError("urdf", f"no file {str(path)!r}", accepted="the path of a URDF file")
-        super().__init__(
-            urdf=str(path.resolve()),
-            end_effector=end_effector,
-            capsules=list(capsules),
-            collision_links=collision_links,
-            skeleton_radius=skeleton_radius,
-            position_lower=list(position_lower),
-            position_upper=list(position_upper),
-            velocity_limit=velocity_limit,
-            acceleration_limit=acceleration_limit,
-            acceleration_weight=acceleration_weight,
-            ik_tolerance=ik_tolerance,
-        )
+        self.urdf = self.config["urdf"] = str(path.resolve())  # results record the file actually used
+        end_effector = self.config["end_effector"]  # not bound: end_effector() is the FK method
         self.pin = pin
         try:
             self.model = pin.buildModelFromUrdf(str(path))
@@ -108,12 +85,10 @@ class UrdfRobot(Robot):
                 accepted=", ".join(f.name for f in self.model.frames if str(f.type) == "BODY"),
             )
         self.ee_frame = self.model.getFrameId(end_effector)
-        self.acceleration_weight = acceleration_weight
-        self.ik_tolerance = ik_tolerance
         self.qmin, self.qmax = self._position_limits()
         for name, value, target in (
-            ("position_lower", position_lower, "qmin"),
-            ("position_upper", position_upper, "qmax"),
+            ("position_lower", self.position_lower, "qmin"),
+            ("position_upper", self.position_upper, "qmax"),
         ):
             if len(value):
                 arr = (
@@ -132,11 +107,11 @@ class UrdfRobot(Robot):
                 f"{self.qmin.tolist()} exceeds position_upper {self.qmax.tolist()}",
                 accepted="lower <= upper for every joint",
             )
-        self.vmax = _limit(velocity_limit, self.nv, "velocity_limit")
+        self.vmax = _limit(self.velocity_limit, self.nv, "velocity_limit")
         if self.vmax is None:
             self.vmax = np.where(np.array(self.model.velocityLimit) > 0, np.array(self.model.velocityLimit), np.inf)
-        self.amax = _limit(acceleration_limit, self.nv, "acceleration_limit")
-        self.primitives = self._collision_primitives(list(capsules), collision_links, skeleton_radius)
+        self.amax = _limit(self.acceleration_limit, self.nv, "acceleration_limit")
+        self.primitives = self._collision_primitives(list(self.capsules), self.collision_links, self.skeleton_radius)
         self._layout = Primitives.from_shapes([shape for _, _, shape in self.primitives]).pad_to(2)
 
     # -- model -------------------------------------------------------------------

@@ -22,11 +22,11 @@ class ExplicitScenario(Scenario):
         ),
     }
 
-    def __init__(self, start, goal, obstacles=()):
-        super().__init__(start=start, goal=goal, obstacles=list(obstacles))
-        self.start = np.asarray(start, dtype=float)
-        self.goal = np.asarray(goal, dtype=float)
-        self.shapes = [shape_from_config(t, f"scenario.obstacles[{i}]") for i, t in enumerate(obstacles)]
+    def __init__(self, **options):
+        super().__init__(**options)
+        self.start = np.asarray(self.start, dtype=float)
+        self.goal = np.asarray(self.goal, dtype=float)
+        self.shapes = [shape_from_config(t, f"scenario.obstacles[{i}]") for i, t in enumerate(self.obstacles)]
         dims = {s.dim for s in self.shapes}
         if len(dims) > 1:
             raise ConfigError(

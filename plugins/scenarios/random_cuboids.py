@@ -50,46 +50,14 @@ class RandomCuboids(Scenario):
         "max_tries": Option(20000, "int", "rejection-sampling budget per configuration", at_least(1)),
     }
 
-    def __init__(
-        self,
-        obstacles=5,
-        seed=0,
-        pair=0,
-        pairs=20,
-        size_min=0.15,
-        size_max=0.4,
-        inner_radius=0.3,
-        outer_radius=0.75,
-        z_min=0.0,
-        z_max=0.8,
-        q_low=(),
-        q_high=(),
-        margin=0.02,
-        max_tries=20000,
-    ):
-        super().__init__(
-            obstacles=obstacles,
-            seed=seed,
-            pair=pair,
-            pairs=pairs,
-            size_min=size_min,
-            size_max=size_max,
-            inner_radius=inner_radius,
-            outer_radius=outer_radius,
-            z_min=z_min,
-            z_max=z_max,
-            q_low=list(q_low),
-            q_high=list(q_high),
-            margin=margin,
-            max_tries=max_tries,
-        )
-        if pair >= pairs:
-            raise ConfigError("pair", f"got {pair}", accepted=f"0 .. {pairs - 1} (pairs = {pairs})")
-        if size_max < size_min or outer_radius < inner_radius or z_max < z_min:
+    def __init__(self, **options):
+        super().__init__(**options)
+        if self.pair >= self.pairs:
+            raise ConfigError("pair", f"got {self.pair}", accepted=f"0 .. {self.pairs - 1} (pairs = {self.pairs})")
+        if self.size_max < self.size_min or self.outer_radius < self.inner_radius or self.z_max < self.z_min:
             raise ConfigError(
                 "size_max", "a range is empty (size, radius or z)", accepted="max >= min for size, radius and z"
             )
-        self.__dict__.update(self.config)
 
     def boxes(self) -> list[Box]:
         rng = np.random.default_rng([self.seed, 0])

@@ -43,53 +43,44 @@ class RandomRectangles(Scenario):
         "max_tries": Option(100000, "int", "rejection-sampling budget", in_range(1, 10**7)),
     }
 
-    def __init__(
-        self, obstacles=4, seed=0, pair=0, size_min=0.3, size_max=0.8, workspace=10.0, margin=0.05, max_tries=100000
-    ):
-        super().__init__(
-            obstacles=obstacles,
-            seed=seed,
-            pair=pair,
-            size_min=size_min,
-            size_max=size_max,
-            workspace=workspace,
-            margin=margin,
-            max_tries=max_tries,
-        )
-        if size_max < size_min:
-            raise ConfigError("size_max", f"got {size_max} < size_min = {size_min}", accepted="size_max >= size_min")
-        if size_max >= workspace:
+    def __init__(self, **options):
+        super().__init__(**options)
+        if self.size_max < self.size_min:
             raise ConfigError(
-                "size_max", f"got {size_max} >= workspace = {workspace}", accepted="sides smaller than the workspace"
+                "size_max", f"got {self.size_max} < size_min = {self.size_min}", accepted="size_max >= size_min"
             )
-        self.m, self.seed, self.pair = obstacles, seed, pair
-        self.size_min, self.size_max, self.size = size_min, size_max, workspace
-        self.margin, self.max_tries = margin, max_tries
+        if self.size_max >= self.workspace:
+            raise ConfigError(
+                "size_max",
+                f"got {self.size_max} >= workspace = {self.workspace}",
+                accepted="sides smaller than the workspace",
+            )
 
     def rectangles(self, clearance: float) -> list[Box]:
         rng = np.random.default_rng(self.seed)
-        points = np.array([p for i in range(N_PAIRS) for p in start_goal(i, self.size)])
+        points = np.array([p for i in range(N_PAIRS) for p in start_goal(i, self.workspace)])
         keep_out = Primitives.from_shapes([Circle(p, clearance + self.margin) for p in points])
         boxes: list[Box] = []
         tries = 0
-        while len(boxes) < self.m:
+        while len(boxes) < self.obstacles:
             tries += 1
             if tries > self.max_tries:
                 raise ConfigError(
                     "scenario.obstacles",
-                    f"could not place {self.m} rectangles clear of the start/goal points in {self.max_tries} tries",
+                    f"could not place {self.obstacles} rectangles clear of the start/goal points "
+                    f"in {self.max_tries} tries",
                     accepted="fewer or smaller obstacles",
                 )
             side = rng.uniform(self.size_min, self.size_max, size=2)
-            centre = rng.uniform(side / 2, self.size - side / 2)
+            centre = rng.uniform(side / 2, self.workspace - side / 2)
             box = Box(centre, side)
             if pairwise(keep_out, Primitives.from_shapes([box])).min() > 0:
                 boxes.append(box)
         return boxes
 
     def build(self, robot: Robot) -> Scene:
-        start, goal = start_goal(self.pair, self.size)
-        info = {"seed": self.seed, "pair": self.pair, "n_obstacles": self.m}
+        start, goal = start_goal(self.pair, self.workspace)
+        info = {"seed": self.seed, "pair": self.pair, "n_obstacles": self.obstacles}
         return Scene(start, goal, self.rectangles(robot.clearance_radius()), 2, info)
 
 

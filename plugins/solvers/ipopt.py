@@ -30,9 +30,9 @@ class Ipopt(NLPSolver):
         "print_level": Option(0, "int", "Ipopt print_level (0 silent .. 12)", in_range(0, 12)),
     }
 
-    def __init__(self, options: dict | None = None, print_level: int = 0):
-        options = dict(options or {})
-        super().__init__(options=options, print_level=print_level)
+    def __init__(self, **config):
+        super().__init__(**config)
+        options = dict(self.config["options"])  # not bound as an attribute: ``options`` is the schema's name
         linear = options.get("linear_solver", "mumps")
         if isinstance(linear, str) and linear.lower() in HSL_SOLVERS and not hsl_available():
             raise ConfigError(
@@ -45,7 +45,7 @@ class Ipopt(NLPSolver):
                 raise ConfigError(
                     f"options.{key}", f"got {value!r}", accepted="a finite number or a string (an Ipopt option value)"
                 )
-        self.ipopt_options = {"print_level": print_level, "sb": "yes", **options}
+        self.ipopt_options = {"print_level": self.print_level, "sb": "yes", **options}
 
     def build(self, nlp: NLP) -> IpoptSolver:
         return IpoptSolver(nlp, self.ipopt_options)

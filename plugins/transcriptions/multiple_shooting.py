@@ -46,40 +46,14 @@ class MultipleShooting(Transcription):
         "max_horizon": Option(1000.0, "float", "upper bound on T when free_time", positive),
     }
 
-    def __init__(
-        self,
-        N: int = 30,
-        integrator: str = "rk4",
-        steps: int = 1,
-        horizon: float = 10.0,
-        free_time: bool = False,
-        time_weight: float = 1.0,
-        min_horizon: float = 0.01,
-        max_horizon: float = 1000.0,
-    ):
-        super().__init__(
-            N=N,
-            integrator=integrator,
-            steps=steps,
-            horizon=horizon,
-            free_time=free_time,
-            time_weight=time_weight,
-            min_horizon=min_horizon,
-            max_horizon=max_horizon,
-        )
-        if free_time and not min_horizon <= horizon <= max_horizon:
+    def __init__(self, **options):
+        super().__init__(**options)
+        if self.free_time and not self.min_horizon <= self.horizon <= self.max_horizon:
             raise ConfigError(
                 "horizon",
-                f"got {horizon}, outside [min_horizon, max_horizon] = [{min_horizon}, {max_horizon}]",
+                f"got {self.horizon}, outside [min_horizon, max_horizon] = [{self.min_horizon}, {self.max_horizon}]",
                 accepted="an initial guess within the bounds",
             )
-        self.N, self.integrator, self.steps, self.horizon = N, integrator, steps, horizon
-        self.free_time, self.time_weight, self.min_horizon, self.max_horizon = (
-            free_time,
-            time_weight,
-            min_horizon,
-            max_horizon,
-        )
 
     def transcribe(self, robot: Robot, scene: Scene) -> OCP:
         N = self.N
