@@ -237,13 +237,18 @@ class Executor(Plugin):
     are ``(key, config)`` with plain-dict configs.  ``record(key, row)`` must be
     called in the driver's process, once per payload, as each case finishes —
     the driver alone writes the results table.  A case that kills its worker
-    gets ``record(key, sephyr.study.crashed_row(reason))``.
+    gets ``record(key, crashed_row(reason))`` (:func:`crashed_row`, in this module).
     """
 
     @abstractmethod
     def run(
         self, fn: Callable[[dict], dict], payloads: list[tuple[str, dict]], record: Callable[[str, dict], None]
     ) -> None: ...
+
+
+def crashed_row(reason: str = "the worker process died while solving this case (segfault or out of memory)") -> dict:
+    """The row an executor records for a case that killed its worker: part of the executor contract."""
+    return {"success": False, "status": "crashed", "error": reason}
 
 
 KINDS: dict[str, tuple[str, type[Plugin]]] = {

@@ -267,10 +267,6 @@ class Progress:
         self.stream.flush()
 
 
-def crashed_row(reason: str = "the worker process died while solving this case (segfault or out of memory)") -> dict:
-    return {"success": False, "status": "crashed", "error": reason}
-
-
 def make_executor(
     name: str = "local", options: Mapping | None = None, plugins: PluginManager | None = None, key: str = "executor"
 ):

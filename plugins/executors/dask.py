@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
-from sephyr.interfaces import Executor
+from sephyr.interfaces import Executor, crashed_row
 from sephyr.options import Option, at_least
 
 
@@ -36,8 +36,6 @@ class DaskExecutor(Executor):
                 "'dask' needs dask.distributed, which is not installed",
                 accepted="pip install 'sephyr[dask]', or executor 'local'",
             ) from None
-        from sephyr.study import crashed_row
-
         cluster = None
         if self.scheduler:
             try:

@@ -8,7 +8,7 @@ from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 
 from sephyr.hookspecs import hookimpl
-from sephyr.interfaces import Executor
+from sephyr.interfaces import Executor, crashed_row
 from sephyr.options import Option, at_least
 
 
@@ -33,8 +33,6 @@ class LocalExecutor(Executor):
             # per fresh single-worker pool, so only the culprit is marked
             for payload in suspects:
                 for key, _ in _drain(fn, [payload], 1, context, record):
-                    from sephyr.study import crashed_row
-
                     record(key, crashed_row())
 
 
