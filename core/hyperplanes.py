@@ -127,8 +127,7 @@ class HyperplaneEngine:
         robot = self.robot.with_vertices(robot_vertices)
         if not (self.cull_in_3d and self.robot.dim == 3) or self.obstacles.n == 0:
             return self.broad_phase.distances(robot, self.obstacles)
-        mask = self.robot.mask.astype(float)
-        centre = np.einsum("jv,kjvd->kjd", mask, robot_vertices) / mask.sum(axis=1)[None, :, None]
+        centre = _centroids(robot)
         radius = _radii(robot_vertices, self.robot.mask, centre) + self.robot.inflation
         gap = centre[:, :, None, :] - self._obstacle_centroid[None, None]
         lower = np.sqrt((gap * gap).sum(axis=-1)) - radius[:, :, None] - self._obstacle_radius[None, None]
@@ -248,7 +247,8 @@ def _radii(vertices: np.ndarray, mask: np.ndarray, centre: np.ndarray) -> np.nda
 
 
 def _centroids(p: Primitives) -> np.ndarray:
+    """Mean of each primitive's real vertices: (..., n, d) from vertices (..., n, v, d)."""
     if p.n == 0:
-        return np.zeros((0, p.dim))
+        return np.zeros(p.vertices.shape[:-3] + (0, p.dim))
     m = p.mask.astype(float)
-    return np.einsum("nv,nvd->nd", m, p.vertices) / m.sum(axis=1)[:, None]
+    return np.einsum("nv,...nvd->...nd", m, p.vertices) / m.sum(axis=1)[:, None]

@@ -26,7 +26,7 @@ from itertools import combinations
 
 import numpy as np
 
-from .distance import segment_box_local_closest
+from .distance import _dot, segment_box_local_closest  # _dot: by components, cheaper than a reduction here
 from .shapes import box_frame
 
 _EPS = 1e-300  # guards divisions by squared lengths of degenerate features
@@ -48,14 +48,6 @@ def triangle_indices(v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.zeros(0, int), np.zeros(0, int), np.zeros(0, int)
     i, j, k = np.array(triples).T
     return i, j, k
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Sum over the last (2 or 3 long) axis, by components: a reduction costs several elementwise operations here."""
-    out = a[..., 0] * b[..., 0]
-    for i in range(1, a.shape[-1]):
-        out = out + a[..., i] * b[..., i]
-    return out
 
 
 def _unit_interval(t: np.ndarray) -> np.ndarray:

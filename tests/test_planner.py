@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sephyr
-from conftest import ROOT
+from conftest import ROOT, scene_config
 from sephyr.errors import ConfigError
 from sephyr.shapes import Box, Circle
 
@@ -57,28 +57,11 @@ def test_cache_builds_one_planner_per_obstacle_layout():
 def test_planner_scene_arguments_equal_an_explicit_config():
     """start/goal/obstacles handed to solve() == the same scene written as an explicit config."""
     obstacles = [Box([5.0, 5.0], [1.0, 2.0]), Circle([2.0, 6.0], 0.5)]
-    base = {
-        "robot": {"name": "holonomic2d", "radius": 0.2},
-        "scenario": {
-            "name": "explicit",
-            "start": [0.5, 0.5],
-            "goal": [9.5, 9.5],
-            "obstacles": [o.to_config() for o in obstacles],
-        },
-        "transcription": {"name": "multiple_shooting", "N": 30, "horizon": 10.0},
-    }
+    base = scene_config([o.to_config() for o in obstacles])
     planner = sephyr.Planner(base)
     moved = [Box([4.0, 5.0], [2.0, 1.0]), Circle([6.0, 3.0], 0.8)]
     reused = planner.solve(start=[0.5, 9.0], goal=[9.0, 0.5], obstacles=moved)
-    config = {
-        **base,
-        "scenario": {
-            "name": "explicit",
-            "start": [0.5, 9.0],
-            "goal": [9.0, 0.5],
-            "obstacles": [o.to_config() for o in moved],
-        },
-    }
+    config = scene_config([o.to_config() for o in moved], start=(0.5, 9.0), goal=(9.0, 0.5))
     fresh = sephyr.solve(config)
     same_solution(reused, fresh)
     assert reused.success and reused.scene == fresh.scene
