@@ -14,8 +14,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .errors import GeometryError
 from .interfaces import BroadPhaseBackend
+from .shapes import GeometryError
 from .shapes.distance import pairwise
 
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import ConfigError, PluginError, SephyrError
+from .errors import INPUT_ERRORS, ConfigError, PluginError, SephyrError, as_config_error
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "report":
             return _report(args)
         return _check(args)
-    except ConfigError as exc:
+    except INPUT_ERRORS as exc:
         print(f"sephyr: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except (PluginError, SephyrError) as exc:
@@ -133,8 +133,8 @@ def _solve(args) -> int:
         config = load_config(args.config, [*args.overrides, "solver.print_level=5"])
     try:
         result = solve(config)
-    except ConfigError as exc:  # raised while building plugins: point at its origin too
-        raise config.locate(exc) from None
+    except INPUT_ERRORS as exc:  # raised while building plugins: point at its origin too
+        raise config.locate(as_config_error(exc)) from None
     if args.out:
         result.write(args.out)
     if args.plot:

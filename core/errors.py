@@ -11,6 +11,8 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
+from .shapes import errors as shape_errors
+
 
 def closest(name: str, candidates: Iterable[str]) -> str | None:
     """The candidate a mistyped ``name`` most likely meant, if one is close."""
@@ -39,7 +41,8 @@ class ConfigError(SephyrError, ValueError):
         self.accepted = accepted
         self.line = line
         self.suggestion = suggestion  # the close name the user probably meant
-        super().__init__(self._format())
+        # not super(): GeometryError mixes in the geometry layer's error, whose __init__ takes (key, problem)
+        Exception.__init__(self, self._format())
 
     def _format(self) -> str:
         where = f"{self.key}" if self.line is None else f"{self.key} (line {self.line})"
@@ -64,8 +67,24 @@ class ConfigError(SephyrError, ValueError):
         return self._replace(key=key)
 
 
-class GeometryError(ConfigError):
-    """A shape that cannot be used: non-convex, degenerate, NaN, negative radius."""
+class GeometryError(ConfigError, shape_errors.GeometryError):
+    """A shape error met while reading a config or a scene: a ConfigError, so it reads and exits like one.
+
+    The geometry layer raises its own :class:`sephyr.shapes.GeometryError`
+    (which this class also is); :func:`as_config_error` turns it into this one
+    where sephyr reads user input.
+    """
+
+
+INPUT_ERRORS = (ConfigError, shape_errors.GeometryError)
+"""What bad input raises: sephyr's ConfigError and the geometry layer's own error."""
+
+
+def as_config_error(exc: ConfigError | shape_errors.GeometryError) -> ConfigError:
+    """``exc`` as a ConfigError (geometry errors become :class:`GeometryError`, key and message kept)."""
+    if isinstance(exc, ConfigError):
+        return exc
+    return GeometryError(exc.key, exc.problem, accepted=exc.accepted)
 
 
 class PluginError(SephyrError):

@@ -25,7 +25,7 @@ import numpy as np
 
 from .certify import certification_backend, certify, distances
 from .config import Config, load_config
-from .errors import ConfigError
+from .errors import INPUT_ERRORS, ConfigError, as_config_error
 from .hyperplanes import Filters, HyperplaneEngine
 from .interfaces import (
     BroadPhaseBackend,
@@ -66,13 +66,14 @@ def instantiate(plugins: PluginManager, kind: str, section: str, table: Mapping[
     options = {k: v for k, v in table.items() if k != selector}
     try:
         return cls(**options)
-    except ConfigError as exc:
+    except INPUT_ERRORS as error:
+        exc = as_config_error(error)
         if (
             exc.key == section
             or exc.key.startswith(section.split(".")[0] + ".")
             or exc.key.startswith(section.split(".")[0] + "[")
         ):
-            raise
+            raise exc from None
         # plugins name their own option; the full key path is added here
         raise exc.with_key(f"{section}.{exc.key}") from None
 
@@ -176,8 +177,11 @@ class Planner:
     def scene_from(self, config: Config) -> Scene:
         """The scene of ``config``'s scenario section, for this planner's robot."""
         scenario = instantiate(self.plugins, "scenario", "scenario", config.data["scenario"], "name")
-        scene = scenario.build(self.robot)
-        self.robot.check_scene(scene)
+        try:
+            scene = scenario.build(self.robot)
+            self.robot.check_scene(scene)
+        except INPUT_ERRORS as exc:
+            raise as_config_error(exc) from None
         return scene
 
     def accepts(self, scene: Scene) -> bool:

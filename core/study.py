@@ -22,7 +22,7 @@ from typing import Any
 
 from .config import load_config, parse_toml, set_dotted, to_toml
 from .environment import describe_environment
-from .errors import ConfigError, SephyrError, closest
+from .errors import INPUT_ERRORS, ConfigError, SephyrError, closest
 from .files import write_text_atomically
 from .manager import PluginManager, default_manager
 from .results import ResultsTable
@@ -212,7 +212,7 @@ def run_case(config: dict) -> dict:
     started = time.perf_counter()
     try:
         result = _worker_planners().solve(config)
-    except SephyrError as exc:
+    except (SephyrError, *INPUT_ERRORS) as exc:
         return {
             "success": False,
             "status": "invalid_input",

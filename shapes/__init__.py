@@ -1,5 +1,6 @@
 """Convex primitives (circles, spheres, capsules, boxes, polygons, polytopes) and exact distances."""
 
+from .errors import GeometryError
 from .primitives import Primitives
 from .shapes import (
     Box,
@@ -18,6 +19,7 @@ __all__ = [
     "Box",
     "Capsule",
     "Circle",
+    "GeometryError",
     "Polygon",
     "Polytope",
     "Primitives",

@@ -17,8 +17,8 @@ over its breakpoints).  General 3D polytopes need the ``coal`` backend.
 from __future__ import annotations
 
 import numpy as np
-from sephyr.errors import GeometryError
 
+from .errors import GeometryError
 from .primitives import Primitives
 from .shapes import box_frame
 

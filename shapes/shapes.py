@@ -14,7 +14,8 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from sephyr.errors import GeometryError
+
+from .errors import GeometryError
 
 MAX_COORDINATE = 1e6
 """Largest accepted coordinate, size or radius in metres. Beyond it geometry is

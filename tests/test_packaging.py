@@ -51,3 +51,18 @@ def test_wheel_contains_sephyr_plugins_and_shapes(tmp_path):
     text = zipfile.ZipFile(wheel).read(entry_points).decode()
     assert "[sephyr]" in text and "lssvm = sephyr.plugins.hyperplanes.lssvm" in text
     assert "[console_scripts]" in text and "sephyr = sephyr.cli:main" in text
+
+
+def test_import_sephyr_from_the_parent_of_a_clone_named_sephyr(tmp_path):
+    """The folder holding a clone named `sephyr` must not shadow the install with a namespace package."""
+    clone = tmp_path / "sephyr"
+    for folder in ("core", "plugins", "shapes"):
+        (clone / folder).mkdir(parents=True)
+    shutil.copy(ROOT / "pyproject.toml", clone / "pyproject.toml")
+    code = "import sephyr, sephyr.plugins, sephyr.shapes; print(sephyr.Planner.__name__, sephyr.shapes.Box.__name__)"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 0, (
+        "`import sephyr` from the parent of a clone named `sephyr` failed; "
+        "install as README says (editable_mode=strict):\n" + proc.stderr
+    )
+    assert proc.stdout.split() == ["Planner", "Box"]

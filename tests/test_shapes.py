@@ -2,14 +2,25 @@
 
 from __future__ import annotations
 
+import ast
 import math
 
 import numpy as np
 import pytest
+from conftest import ROOT
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-from sephyr.errors import GeometryError
-from sephyr.shapes import Box, Capsule, Circle, Polygon, Polytope, Primitives, Sphere, shape_from_config
+from sephyr.shapes import (
+    Box,
+    Capsule,
+    Circle,
+    GeometryError,
+    Polygon,
+    Polytope,
+    Primitives,
+    Sphere,
+    shape_from_config,
+)
 from sephyr.shapes.distance import pairwise, pairwise_of
 
 coal_reference = pytest.importorskip("coal_reference")
@@ -258,3 +269,13 @@ def test_a_polygon_nested_in_another_has_the_exact_depth():
     )
     assert sd(a, b) == pytest.approx(-_brute_force_depth(a.vertices, b.vertices), abs=1e-5)
     assert coal_reference.shape_distance(a, b) < sd(a, b) - 0.05  # Coal overestimates here
+
+
+def test_the_geometry_layer_imports_nothing_of_the_rest_of_sephyr():
+    for path in sorted((ROOT / "shapes").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                assert node.level <= 1, f"{path.name}: relative import above sephyr.shapes"
+                assert node.level == 1 or not (node.module or "").startswith("sephyr"), f"{path.name}: {node.module}"
+            elif isinstance(node, ast.Import):
+                assert not any(a.name.startswith("sephyr") for a in node.names), path.name

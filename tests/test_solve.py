@@ -448,3 +448,15 @@ def test_cli_stops_quietly_when_its_reader_goes_away(capsys, monkeypatch):
     monkeypatch.setattr(sys, "stdout", ClosedPipe())
     assert cli.main(["solve", str(ROOT / "examples" / "holonomic.toml")]) == 1
     assert "internal error" not in capsys.readouterr().err
+
+
+def test_cli_bad_obstacle_exits_2_with_key_and_line_and_python_gets_both_error_kinds(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT / "examples" / "explicit_shapes.toml").read_text().replace("radius = 0.4", "radius = -0.4"))
+    proc = run_cli("solve", str(bad))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert "scenario.obstacles[2].radius (line 24): negative radius -0.4" in proc.stderr
+    with pytest.raises(sephyr.GeometryError) as info:
+        sephyr.solve(sephyr.load_config(bad))
+    # one error, both kinds: sephyr's ConfigError and the geometry layer's own
+    assert isinstance(info.value, sephyr.ConfigError) and isinstance(info.value, sephyr.shapes.GeometryError)
