@@ -59,6 +59,17 @@ def _worst(dist: np.ndarray, times: np.ndarray) -> dict:
     }
 
 
+def _worst_between(ocp, fine: np.ndarray, fine_states: np.ndarray, fine_times: np.ndarray, refine: int) -> dict:
+    """The worst pair on the refined grid, with its interval and where the robot primitive is then (for plots)."""
+    worst = _worst(fine, fine_times)
+    k = worst["index"]
+    worst["interval"] = min(k // refine, ocp.N - 1)
+    posed = ocp.robot.primitive_layout().with_vertices(ocp.sample_vertices(fine_states[:, [k]]))
+    j = worst["robot_primitive"]
+    worst["position"] = posed.vertices[0, j][posed.mask[j]].mean(axis=0).tolist()
+    return worst
+
+
 def distances(ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float = math.inf) -> np.ndarray:
     """Exact signed distances (K, Nr, No) at the given states.
 
@@ -113,6 +124,6 @@ def certify(
         inter_sample_collision=bool(free and continuous < margin - tolerance),
         backend=backend.name,
         worst_pair={**_worst(dist, times), "sample": int(np.argmin(dist.min(axis=(1, 2))))},
-        worst_pair_continuous=_worst(fine, fine_times),
+        worst_pair_continuous=_worst_between(ocp, fine, fine_states, fine_times, refine),
     )
     return certificate, dist

@@ -69,6 +69,13 @@ CERTIFY_OPTIONS: dict[str, Option] = {
         "exact-geometry backend of the check: 'auto' (coal where installed, else analytic) or a broad-phase plugin "
         "name",
     ),
+    "between_samples": Option(
+        "fail",
+        "str",
+        "a trajectory clear at the samples that penetrates an obstacle between them (refined check): 'fail' "
+        "(status inter_sample_collision, not a success) or 'warn' (a success, flagged; the paper's sample-only view)",
+        choices=("fail", "warn"),
+    ),
     "screen": Option(
         0.25,
         "float",

@@ -1,6 +1,7 @@
 """The hyperplane update of Algorithms 1-3, vectorised over all pairs.
 
-State: for every sample ``k``, robot primitive ``j`` and obstacle primitive
+State: for every slot ``k`` (a sample, or an interval in swept mode: see
+:mod:`sephyr.slots`), robot primitive ``j`` and obstacle primitive
 ``l`` a unit normal ``w[k, j, l]`` and an offset ``offset[k, j, l]`` shifted to
 the obstacle's support point (Section V), so that the constraint on robot
 vertex ``p`` of primitive ``j`` is ``w·p + offset ≥ D_j``.
@@ -24,6 +25,7 @@ import numpy as np
 
 from .interfaces import BroadPhaseBackend, HyperplaneBackend
 from .shapes import Primitives
+from .slots import SampleSlots, Slots
 
 
 @dataclass(frozen=True)
@@ -80,14 +82,16 @@ class HyperplaneEngine:
         collision_free: HyperplaneBackend,
         broad_phase: BroadPhaseBackend,
         filters: Filters,
+        slots: Slots | None = None,
     ):
-        self.robot = robot
-        self.K = n_samples
+        self.slots = slots or SampleSlots()
+        self.robot = self.slots.layout(robot)  # the primitive each hyperplane separates (swept: a hull)
+        self.K = self.slots.count(n_samples)
         self.in_collision = in_collision
         self.collision_free = collision_free
         self.broad_phase = broad_phase
         self.filters = filters
-        self.shape = (n_samples, robot.n, obstacles.n)
+        self.shape = (self.K, robot.n, obstacles.n)
         self.obstacles = obstacles
         self.reset(obstacles)
 
@@ -118,12 +122,16 @@ class HyperplaneEngine:
     #: (UR5: 660 pairs, 1.1 ms per update); in 2D the whole grid costs no more than culling (30-45 µs)
     cull_in_3d: bool = True
 
-    def distances(self, robot_vertices: np.ndarray) -> np.ndarray:
-        """Signed distances (K, Nr, No): exact where a pair is within the filters' reach or colliding.
+    def distances(self, sample_vertices: np.ndarray) -> np.ndarray:
+        """Signed distances (slots, Nr, No) from robot vertices at every sample (K, Nr, v, d).
 
+        Exact where a pair is within the filters' reach or colliding.
         Elsewhere (3D, culled) the bounding spheres' lower bound, above the
         reach: it makes the same decisions, neither near nor colliding.
         """
+        return self._distances(self.slots.vertices(sample_vertices))
+
+    def _distances(self, robot_vertices: np.ndarray) -> np.ndarray:
         robot = self.robot.with_vertices(robot_vertices)
         if not (self.cull_in_3d and self.robot.dim == 3) or self.obstacles.n == 0:
             return self.broad_phase.distances(robot, self.obstacles)
@@ -137,41 +145,47 @@ class HyperplaneEngine:
         return lower
 
     # -- Algorithm 1, line 1 --------------------------------------------------------
-    def initialise(self, robot_vertices: np.ndarray, backend: HyperplaneBackend | None = None) -> None:
-        """Hyperplanes for every pair along the initial guess (no filter: nothing to keep)."""
+    def initialise(self, sample_vertices: np.ndarray, backend: HyperplaneBackend | None = None) -> None:
+        """Hyperplanes for every pair along the initial guess (no filter: nothing to keep).
+
+        ``sample_vertices``: robot vertices at every sample (K, Nr, v, d).
+        """
         t0 = time.perf_counter()
+        robot_vertices = self.slots.vertices(sample_vertices)
         backend = backend or self.in_collision
         every = np.nonzero(np.ones(self.shape, dtype=bool))
-        w, ok = self._classify(backend, every, robot_vertices, initial=True)
+        penetrating = (self._distances(robot_vertices) < 0)[every] if self.slots.swept else None
+        w, ok = self._classify(backend, every, robot_vertices, initial=True, penetrating=penetrating)
         w = np.where(ok[:, None], w, self._fallback_direction(every, robot_vertices))
         self._store(every, w)
-        self._last_vertices = robot_vertices.copy()
+        self._last_vertices = sample_vertices.copy()
         self.stats.t_init_s += time.perf_counter() - t0
 
     # -- Algorithms 2 and 3 -----------------------------------------------------------
-    def update(self, robot_vertices: np.ndarray) -> bool:
-        """One inter-iteration update; returns whether the trajectory was in collision.
+    def update(self, sample_vertices: np.ndarray) -> bool:
+        """One inter-iteration update from the robot vertices at every sample; returns whether they collide.
 
         Runs between every two solver iterations, on a few hundred pairs at
         most: it works on index arrays of the pairs that matter and avoids
         ``einsum``/``linalg.norm``, whose fixed cost per call dominates at
         these sizes.
         """
-        if self._last_vertices is not None and np.array_equal(robot_vertices, self._last_vertices):
+        if self._last_vertices is not None and np.array_equal(sample_vertices, self._last_vertices):
             return False  # same iterate (e.g. the callback at iteration 0): nothing can change
         t0 = time.perf_counter()
-        dist = self.distances(robot_vertices)
+        robot_vertices = self.slots.vertices(sample_vertices)
+        dist = self._distances(robot_vertices)
         in_collision = bool((dist < -self.filters.collision_tolerance).any())
         backend = self.in_collision if in_collision else self.collision_free
         threshold = self.filters.broad_phase_ls if in_collision else self.filters.broad_phase_qp
         near = np.nonzero(dist <= threshold)
         if len(near[0]):
-            w_new, ok = self._classify(backend, near, robot_vertices)
+            w_new, ok = self._classify(backend, near, robot_vertices, penetrating=dist[near] < 0)
             turned = np.degrees(np.arccos(np.clip((w_new * self.w[near]).sum(axis=1), -1.0, 1.0)))
             accept = ok & (turned > self.filters.trust_region_deg)
             self.stats.n_kept_trust_region += int(ok.sum() - accept.sum())
             self._store(tuple(a[accept] for a in near), w_new[accept])
-        self._last_vertices = robot_vertices.copy()
+        self._last_vertices = sample_vertices.copy()
         self.stats.n_updates += 1
         self.stats.n_updates_in_collision += int(in_collision)
         self.stats.t_update_s += time.perf_counter() - t0
@@ -182,9 +196,24 @@ class HyperplaneEngine:
         k, j, l = pairs
         return robot_vertices[k, j], self.robot.mask[j], self.obstacles.vertices[l], self.obstacles.mask[l]
 
-    def _classify(self, backend: HyperplaneBackend, pairs: tuple, robot_vertices: np.ndarray, *, initial: bool = False):
-        """Unit normals for the pairs; ok=False where none could be found."""
+    def _classify(
+        self,
+        backend: HyperplaneBackend,
+        pairs: tuple,
+        robot_vertices: np.ndarray,
+        *,
+        initial: bool = False,
+        penetrating: np.ndarray | None = None,
+    ):
+        """Unit normals for the pairs; ok=False where none could be found.
+
+        ``penetrating`` marks the pairs that overlap; where a slot's primitive
+        is a hull (swept), penetration-capable classifiers see
+        :meth:`~sephyr.slots.SweptSlots.penetration_vertices` for them.
+        """
         rv, rm, ov, om = self._pair_data(pairs, robot_vertices)
+        if penetrating is not None and penetrating.any():
+            rv = self._penetration_view(backend, pairs, rv, penetrating)
         n = len(rv)
         t0 = time.perf_counter()
         batch = backend.solve(rv, rm, ov, om)
@@ -197,6 +226,8 @@ class HyperplaneEngine:
             self.stats.qp_failures.extend(batch.reasons[: max(0, 5 - len(self.stats.qp_failures))])
             bad = ~ok
             t1 = time.perf_counter()
+            if penetrating is not None and penetrating.any():
+                rv = self._penetration_view(self.in_collision, pairs, rv, penetrating)
             fallback = self.in_collision.solve(rv[bad], rm[bad], ov[bad], om[bad])
             self._count(True, int(bad.sum()), time.perf_counter() - t1, initial)
             batch.w[bad] = fallback.w
@@ -205,6 +236,15 @@ class HyperplaneEngine:
         ok &= np.isfinite(norm) & (norm > 1e-12)
         w = batch.w / np.where(ok, norm, 1.0)[:, None]
         return w, ok
+
+    def _penetration_view(self, backend: HyperplaneBackend, pairs: tuple, rv: np.ndarray, penetrating: np.ndarray):
+        if not backend.allows_penetration:
+            return rv
+        rv = rv.copy()
+        rv[penetrating] = self.slots.penetration_vertices(
+            rv[penetrating], self._obstacle_centroid[pairs[2][penetrating]]
+        )
+        return rv
 
     def _count(self, ls: bool, n: int, seconds: float, initial: bool) -> None:
         s = self.stats
@@ -233,8 +273,9 @@ class HyperplaneEngine:
         return np.where((norm > 1e-12)[:, None], direction / np.where(norm > 1e-12, norm, 1.0)[:, None], unit)
 
     # -- diagnostics ------------------------------------------------------------------
-    def constraint_values(self, robot_vertices: np.ndarray) -> np.ndarray:
-        """``w·p + offset − D`` for every (k, j, vertex, l), NaN on padding vertices."""
+    def constraint_values(self, sample_vertices: np.ndarray) -> np.ndarray:
+        """``w·p + offset − D`` for every (slot, j, slot vertex, l), NaN on padding vertices."""
+        robot_vertices = self.slots.vertices(sample_vertices)
         vals = np.einsum("kjld,kjvd->kjvl", self.w, robot_vertices) + self.offset[:, :, None, :]
         vals = vals - self.robot.inflation[None, :, None, None]
         return np.where(self.robot.mask[None, :, :, None], vals, np.nan)

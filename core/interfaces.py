@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from .options import Option, resolve_options
+from .slots import SampleSlots, Slots
 
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import casadi as ca
@@ -118,6 +119,9 @@ class Robot(Plugin):
     dim: int  # workspace dimension (2 or 3)
     nx: int
     nu: int
+    #: True when, with a control held over an interval, every primitive moves along a straight line
+    #: (no rotation): the hull of its two ends then contains its whole motion (swept hyperplanes, sephyr.slots)
+    moves_straight: ClassVar[bool] = False
 
     @abstractmethod
     def dynamics(self, x: ca.SX, u: ca.SX) -> ca.SX:
@@ -204,6 +208,10 @@ class Formulation(Plugin):
 
     @abstractmethod
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None: ...
+
+    def slots(self, robot: Robot) -> Slots:
+        """Which samples each hyperplane constrains (:mod:`sephyr.slots`): by default one slot per sample."""
+        return SampleSlots()
 
 
 class NLPSolver(Plugin):

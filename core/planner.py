@@ -162,6 +162,7 @@ class Planner:
             pipe.collision_free,
             pipe.broad_phase,
             pipe.filters,
+            pipe.formulation.slots(robot),
         )
         pipe.formulation.apply(self.ocp, self.engine)
         self.solver = pipe.solver.build(self.ocp.nlp)
@@ -266,6 +267,15 @@ class Planner:
                 f"the solver converged ({out.status}) but the trajectory collides: "
                 f"clearance {cert.min_clearance:.3g} m at sample {w['sample']} (obstacle {w['obstacle']})"
             )
+        elif success and cert.inter_sample_collision and cert_options["between_samples"] == "fail":
+            success, status = False, "inter_sample_collision"
+            w = cert.worst_pair_continuous
+            reason = (
+                f"the solver converged ({out.status}) and the samples are clear, but between samples "
+                f"{w['interval']} and {w['interval'] + 1} (t = {w['time']:.3g} s) the robot penetrates obstacle "
+                f"{w['obstacle']} by {-w['distance']:.3g} m; formulation.between_samples = 'swept' keeps whole "
+                "intervals clear, certify.between_samples = 'warn' accepts it"
+            )
         s = engine.stats
         n_ls, n_qp = s.n_ls, s.n_qp
         if pipe.formulation.counts_initialisation:
@@ -300,7 +310,11 @@ class Planner:
             worst_pair=cert.worst_pair,
             certificate=cert.to_dict(),
             active_hyperplanes=active_hyperplanes(
-                engine, sample_distances, max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)
+                engine,
+                sample_distances
+                if not engine.slots.swept
+                else engine.distances(ocp.sample_vertices(ocp.state_values(out.x))),
+                max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp),
             ),
         )
 
@@ -329,7 +343,8 @@ def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: fl
     for k, j, l in zip(*np.nonzero(dist <= threshold), strict=True):
         rows.append(
             {
-                "sample": int(k),
+                "sample": int(k),  # the slot: its sample, or in swept mode the first of its interval's two
+                "samples": list(engine.slots.samples(int(k))),
                 "robot_primitive": int(j),
                 "obstacle": int(l),
                 "normal": engine.w[k, j, l].tolist(),

@@ -50,7 +50,8 @@ def plot_result(result: Result, path: Path) -> None:
     span = np.ptp(np.vstack([traj] + [o.vertices for o in obstacles]), axis=0).max() if obstacles else 1.0
     for i, plane in enumerate(result.active_hyperplanes):
         w, b = np.asarray(plane["normal"]), plane["offset"]
-        centre = posed[plane["sample"], plane["robot_primitive"], 0]
+        # the slot's robot position: its sample, or the middle of its interval (swept)
+        centre = posed[plane.get("samples", [plane["sample"]]), plane["robot_primitive"], 0].mean(axis=0)
         foot = centre - (w @ centre + b) * w  # the robot's projection onto the plane w·p + b = 0
         tangent = np.array([-w[1], w[0]]) * 0.08 * span
         ax.plot(
@@ -60,6 +61,7 @@ def plot_result(result: Result, path: Path) -> None:
             alpha=0.7,
             label="active hyperplanes" if i == 0 else None,
         )
+    _mark_inter_sample_collision(ax, result)
     ax.plot(*traj[0], "s", color="tab:green", label="start")
     ax.plot(*traj[-1], "*", color="tab:orange", markersize=12, label="goal")
     ax.set_aspect("equal")
@@ -122,11 +124,28 @@ def _plot_3d(result: Result, robot, posed: np.ndarray, obstacles, path: Path, pl
         else f"clearance {result.min_clearance:.3g} m"
     )
     ax.set_title(title)
+    _mark_inter_sample_collision(ax, result)
     ax.legend(loc="upper left")
     times = np.asarray(result.times)
     scale = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(times[0], times[-1]))
     fig.colorbar(scale, ax=ax, shrink=0.6, pad=0.1, label="time along the trajectory (s)")  # the capsules' colours
     _save(fig, path, plt, dpi=110)
+
+
+def _mark_inter_sample_collision(ax, result: Result) -> None:
+    """Where, and by how much, the trajectory penetrates an obstacle between two samples (the refined check)."""
+    worst = (result.certificate or {}).get("worst_pair_continuous", {})
+    if not result.inter_sample_collision or "position" not in worst:
+        return
+    k = worst["interval"]
+    ax.plot(
+        *np.asarray(worst["position"])[:, None],  # one point, each coordinate as an array (2D and 3D axes)
+        "X",
+        color="crimson",
+        markersize=11,
+        linestyle="none",
+        label=f"penetration {-worst['distance']:.3g} m between samples {k} and {k + 1}",
+    )
 
 
 def _posed_vertices(robot, states: np.ndarray) -> np.ndarray:

@@ -13,7 +13,8 @@ from sephyr.certify import certify
 from sephyr.interfaces import Formulation
 from sephyr.manager import PluginManager
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
-from sephyr.shapes import Box, Capsule, Circle, Polygon, Primitives, Sphere
+from sephyr.shapes import Box, Capsule, Circle, Polygon, Primitives, Sphere, shape_from_config
+from sephyr.shapes.distance import pairwise
 
 pytest.importorskip("coal")
 from sephyr.plugins.broad_phase.coal import CoalBroadPhase
@@ -47,20 +48,41 @@ def test_converged_but_colliding_is_not_success():
     assert result.worst_pair["distance"] == pytest.approx(result.min_clearance)
 
 
-def test_inter_sample_collision_is_flagged_but_keeps_success():
-    result = sephyr.solve(ROOT / "examples" / "holonomic.toml")
+SAMPLE_ONLY = ['formulation.between_samples="samples"', 'certify.between_samples="warn"']
+
+
+def test_inter_sample_collision_is_flagged_but_keeps_success_when_asked_to_warn():
+    result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", SAMPLE_ONLY))
     assert result.success and result.collision_free
-    # the example cuts a corner between two samples by ~1.6 cm: the gap the paper leaves open
+    # sample-only hyperplanes cut a corner between two samples by ~1.6 cm: the gap the paper leaves open
     assert result.inter_sample_collision and result.min_clearance_continuous < -1e-3
-    assert result.certificate["worst_pair_continuous"]["distance"] == pytest.approx(result.min_clearance_continuous)
+    worst = result.certificate["worst_pair_continuous"]
+    assert worst["distance"] == pytest.approx(result.min_clearance_continuous)
+    # where: the robot's centre at that time is within its radius plus the depth of the obstacle
+    obstacle = shape_from_config(result.scene["obstacles"][worst["obstacle"]], "obstacle")
+    gap = pairwise(Primitives.from_shapes([Circle(worst["position"], 0.2)]), Primitives.from_shapes([obstacle]))[0, 0]
+    assert gap == pytest.approx(worst["distance"], abs=1e-9)
+    k = worst["interval"]
+    assert result.times[k] <= worst["time"] <= result.times[k + 1]
+
+
+def test_inter_sample_collision_fails_by_default_and_swept_hyperplanes_avoid_it():
+    sample_only = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", SAMPLE_ONLY[:1]))
+    assert not sample_only.success and sample_only.status == "inter_sample_collision"
+    assert sample_only.solver_status == "Solve_Succeeded" and "between samples" in sample_only.reason
+    swept = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["certify.refine=50"]))
+    assert swept.config["formulation"]["between_samples"] == "auto"  # the example leaves it to the default
+    assert swept.success and not swept.inter_sample_collision and swept.min_clearance_continuous >= -1e-6
 
 
 def test_margin_is_required_clearance():
     obstacle = [{"shape": "box", "center": [5.0, 5.2], "size": [1.0, 1.0]}]
     filters = {"broad_phase_ls": 1.0, "broad_phase_qp": 1.0, "trust_region_deg": 0.0}
-    touching = sephyr.solve(scene_config(obstacle, filters=filters))
+    sample_only = {"formulation": {"name": "decoupled", "between_samples": "samples"}}
+    warn = {"between_samples": "warn"}
+    touching = sephyr.solve(scene_config(obstacle, filters=filters, certify=warn, **sample_only))
     assert touching.success and abs(touching.min_clearance) < 1e-6  # the optimum touches the box
-    result = sephyr.solve(scene_config(obstacle, filters=filters, certify={"margin": 0.05}))
+    result = sephyr.solve(scene_config(obstacle, filters=filters, certify={"margin": 0.05, **warn}, **sample_only))
     assert not result.success and result.status == "collision" and result.solver_status == "Solve_Succeeded"
 
 

@@ -92,7 +92,8 @@ def test_failing_qp_backend_from_the_registry_falls_back_to_lssvm():
     raw = sephyr.load_config(ROOT / "examples" / "holonomic.toml", plugins=manager).to_dict()
     raw["hyperplanes"]["collision_free"] = {"backend": "garbage-qp"}
     result = sephyr.solve(raw, plugins=manager)
-    assert result.success and result.n_qp > 0 and result.n_qp_fallback == result.n_qp
+    qp_solves = result.n_qp + result.hyperplanes["n_qp_init"]  # swept: the initial planes are collision-free ones
+    assert result.success and result.n_qp > 0 and result.n_qp_fallback == qp_solves
     assert result.hyperplanes["qp_failures"][0] == "garbage"
 
 
@@ -154,3 +155,17 @@ def test_a_box_side_that_vanishes_at_its_position_is_bad_input():
     """
     with pytest.raises(sephyr.ConfigError, match="vanishes"):
         sephyr.solve(scene_config([{"shape": "box", "center": [5.0, 2.0], "size": [3e-71, 1.0]}]))
+
+
+@pytest.mark.parametrize("formulation", ["decoupled", "coupled"])
+def test_an_obstacle_on_the_straight_line_is_not_tunnelled_through(formulation):
+    """A small circle centred on the straight start-goal line: samples jump over it, swept hyperplanes do not."""
+    obstacle = [{"shape": "circle", "center": [5.0, 0.0], "radius": 0.1}]
+    config = scene_config(obstacle, start=(0.0, 0.0), goal=(10.0, 0.0), formulation={"name": formulation})
+    config["certify"] = {"refine": 50}
+    swept = sephyr.solve(config)
+    assert swept.success and swept.min_clearance_continuous >= -1e-6
+    config["formulation"]["between_samples"] = "samples"
+    tunnelled = sephyr.solve(config)
+    assert not tunnelled.success and tunnelled.status == "inter_sample_collision"
+    assert tunnelled.min_clearance_continuous < -0.25  # straight through: robot radius 0.2 + obstacle 0.1

@@ -195,11 +195,13 @@ def test_ur5_limits_are_respected(ur5_result):
 
 
 def test_ur5_coupled_formulation_works_unchanged():
-    r = sephyr.solve(
-        sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=1", 'formulation.name="coupled"'])
-    )
-    d = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=1"]))
-    assert r.success and d.success
+    # arms keep sample-wise hyperplanes; this pair's coupled optimum cuts between two samples, which
+    # certify.between_samples = "fail" (the default) refuses and "warn" reports
+    warn = ["scenario.pair=1", 'certify.between_samples="warn"']
+    r = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", [*warn, 'formulation.name="coupled"']))
+    d = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", warn))
+    assert r.success and d.success and r.inter_sample_collision
+    assert r.config["formulation"]["between_samples"] == "auto" and r.collision_free  # clear at the samples
     assert d.final_time_s == pytest.approx(r.final_time_s, rel=0.05)
 
 

@@ -166,7 +166,15 @@ def test_parallel_workers_give_the_same_table(tmp_path):
         assert row["objective"] == pytest.approx(parallel[key]["objective"], abs=1e-9)
 
 
-def test_coupled_and_decoupled_reach_the_same_optimum_on_one_obstacle():
+@pytest.mark.parametrize(
+    "between_samples, tolerance",
+    [
+        ("samples", 1e-7),
+        # swept: measured 1.5e-5 (the decoupled fixed point stops where Ipopt's tolerance is met)
+        ("swept", 1e-4),
+    ],
+)
+def test_coupled_and_decoupled_reach_the_same_optimum_on_one_obstacle(between_samples, tolerance):
     """With filters that let every nearby plane move, the decoupled fixed point is the coupled optimum.
 
     (With the paper's 0.15 m broad phase, planes of samples that never come
@@ -174,13 +182,18 @@ def test_coupled_and_decoupled_reach_the_same_optimum_on_one_obstacle():
     costs 1.5 % — the conservativeness the paper's Table I measures.)
     """
     obstacle = [{"shape": "box", "center": [5.0, 5.2], "size": [1.0, 1.0]}]
-    coupled = sephyr.solve(scene_config(obstacle, formulation={"name": "coupled"}))
+    mode = {"between_samples": between_samples}
+    warn = {"between_samples": "warn"}  # sample-only optima touch the box between samples
+    coupled = sephyr.solve(scene_config(obstacle, formulation={"name": "coupled", **mode}, certify=warn))
     filters = {"broad_phase_ls": 1.0, "broad_phase_qp": 1.0, "trust_region_deg": 0.0}
-    decoupled = sephyr.solve(scene_config(obstacle, formulation={"name": "decoupled"}, filters=filters))
+    decoupled = sephyr.solve(
+        scene_config(obstacle, formulation={"name": "decoupled", **mode}, filters=filters, certify=warn)
+    )
     assert coupled.success and decoupled.success
-    assert decoupled.objective == pytest.approx(coupled.objective, rel=1e-7)
-    np.testing.assert_allclose(decoupled.trajectory, coupled.trajectory, atol=1e-4)
-    paper = sephyr.solve(scene_config(obstacle, formulation={"name": "decoupled"}))
+    assert decoupled.objective == pytest.approx(coupled.objective, rel=tolerance)
+    # swept: samples slide along the box's edge for a change of cost near 1e-5 (measured: 2 cm apart)
+    np.testing.assert_allclose(decoupled.trajectory, coupled.trajectory, atol=1e-4 if tolerance < 1e-6 else 0.03)
+    paper = sephyr.solve(scene_config(obstacle, formulation={"name": "decoupled", **mode}, certify=warn))
     assert coupled.objective <= paper.objective <= 1.05 * coupled.objective
     assert coupled.n_ls == coupled.hyperplanes["n_ls_init"] > 0 and coupled.n_qp == 0
 

@@ -1,7 +1,8 @@
 """The coupled formulation (Mercy et al. 2017; paper Eq. 2): hyperplanes are NLP variables.
 
-For every sample k and robot/obstacle primitive pair s: variables ``w_s``,
-``b_s`` with ``w_s·p_r + b_s ≥ D_r`` for every robot vertex,
+For every slot k (a sample, or in swept mode an interval whose robot
+vertices at both ends are constrained) and robot/obstacle primitive pair s:
+variables ``w_s``, ``b_s`` with ``w_s·p_r + b_s ≥ D_r`` for every robot vertex,
 ``w_s·v + b_s ≤ −D_o`` for every obstacle vertex and ``‖w_s‖² = 1``
 (``norm = "equality"``) or ``≤ 1`` (``norm = "ball"``, a convex relaxation
 that stays safe: a shorter normal only enlarges the implied clearance).
@@ -18,6 +19,7 @@ from sephyr.hyperplanes import HyperplaneEngine
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option
+from sephyr.slots import BETWEEN_SAMPLES, slots_for
 
 
 class Coupled(Formulation):
@@ -37,7 +39,11 @@ class Coupled(Formulation):
             "classifier for the initial hyperplanes along the initial guess",
             choices=("in_collision", "collision_free"),
         ),
+        "between_samples": BETWEEN_SAMPLES,
     }
+
+    def slots(self, robot):
+        return slots_for(self.between_samples, robot)
 
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         nlp = ocp.nlp
@@ -54,15 +60,18 @@ class Coupled(Formulation):
         obstacle_vertices = nlp.parameter("obstacle_vertices", No * vo * d)  # (l, v, coordinate), row-major
         obstacle_inflation = nlp.parameter("obstacle_inflation", No)
         robot_rows, obstacle_rows = [], []
-        v_per = layout.vertices.shape[-2]
-        for k in range(K):
-            V = ocp.symbolic_vertices(k)
+        sample_mask = ocp.robot.primitive_layout().mask
+        v_per = sample_mask.shape[-1]
+        vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]  # each (Nr * v, d)
+        for slot in range(K):
+            ends = [vertices[k] for k in engine.slots.samples(slot)]
             for j in range(Nr):
                 for l in range(No):
-                    pair = (k * Nr + j) * No + l
+                    pair = (slot * Nr + j) * No + l
                     w, b = W[:, pair], B[0, pair]
-                    for v in np.nonzero(layout.mask[j])[0]:
-                        robot_rows.append(ca.dot(V[j * v_per + v, :].T, w) + b - float(layout.inflation[j]))
+                    for V in ends:
+                        for v in np.nonzero(sample_mask[j])[0]:
+                            robot_rows.append(ca.dot(V[j * v_per + v, :].T, w) + b - float(layout.inflation[j]))
                     for v in np.nonzero(obstacles.mask[l])[0]:
                         at = (l * vo + v) * d
                         obstacle_rows.append(ca.dot(obstacle_vertices[at : at + d], w) + b + obstacle_inflation[l])

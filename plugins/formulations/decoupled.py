@@ -1,7 +1,8 @@
 """The decoupled formulation (paper Section V): hyperplanes are parameters.
 
-The NLP keeps only ``w·p_r(x_k) + w_b ≥ D`` per sample, robot vertex and
-obstacle primitive.  ``w`` and ``w_b`` are one live parameter vector, read
+The NLP keeps only ``w·p_r(x_k) + w_b ≥ D`` per slot (a sample, or in swept
+mode an interval, constrained at both ends), robot vertex and obstacle
+primitive.  ``w`` and ``w_b`` are one live parameter vector, read
 through a single zero-derivative callback, and are updated between solver
 iterations by the :class:`~sephyr.hyperplanes.HyperplaneEngine`.
 """
@@ -15,6 +16,7 @@ from sephyr.hyperplanes import HyperplaneEngine
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option
+from sephyr.slots import BETWEEN_SAMPLES, slots_for
 
 
 class Decoupled(Formulation):
@@ -22,17 +24,24 @@ class Decoupled(Formulation):
     summary = "hyperplanes as NLP parameters, updated between iterations (LS-SVM / QP-SVM, filters)"
     options = {
         "initial_backend": Option(
-            "in_collision",
+            "auto",
             "str",
-            "classifier for the initial hyperplanes along the initial guess",
-            choices=("in_collision", "collision_free", "auto"),
+            "classifier for the initial hyperplanes along the initial guess (penetrating pairs fall back to "
+            "in_collision): 'auto' is in_collision when the guess collides and the hyperplanes are sample-wise (the "
+            "paper), else collision_free (swept: an LS-SVM plane of a separated interval need not separate it, and "
+            "a far pair keeps its initial plane)",
+            choices=("auto", "in_collision", "collision_free"),
         ),
         "update": Option(
             True,
             "bool",
             "update the hyperplanes between iterations (false: keep the initial ones, an ablation baseline)",
         ),
+        "between_samples": BETWEEN_SAMPLES,
     }
+
+    def slots(self, robot):
+        return slots_for(self.between_samples, robot)
 
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         nlp = ocp.nlp
@@ -46,18 +55,23 @@ class Decoupled(Formulation):
         W = p[: K * Nr * No * d]
         B = p[K * Nr * No * d :]
         rows = []
-        for k in range(K):
-            V = ocp.symbolic_vertices(k)  # (Nr * v, d)
-            for j in range(Nr):
-                for v in np.nonzero(layout.mask[j])[0]:
-                    pv = V[j * layout.vertices.shape[-2] + v, :]
-                    for l in range(No):
-                        pair = (k * Nr + j) * No + l
-                        rows.append(ca.dot(pv.T, W[pair * d : (pair + 1) * d]) + B[pair] - float(layout.inflation[j]))
+        sample_mask = ocp.robot.primitive_layout().mask
+        v_per = sample_mask.shape[-1]
+        vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]  # each (Nr * v, d)
+        for slot in range(K):
+            for k in engine.slots.samples(slot):
+                V = vertices[k]
+                for j in range(Nr):
+                    for v in np.nonzero(sample_mask[j])[0]:
+                        pv = V[j * v_per + v, :]
+                        for l in range(No):
+                            pair = (slot * Nr + j) * No + l
+                            w, b = W[pair * d : (pair + 1) * d], B[pair]
+                            rows.append(ca.dot(pv.T, w) + b - float(layout.inflation[j]))
         nlp.constraint("collision", ca.vertcat(*rows), 0.0, np.inf)
         if self.update:
             vertices_at = ocp.vertex_evaluator()
-            nlp.on_iteration(lambda z: engine.update(vertices_at(z)))
+            nlp.on_iteration(lambda z: engine.update(vertices_at(z)))  # the engine maps samples to its slots
 
     def _initialise(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         """Hyperplanes along the initial guess of this solve."""
@@ -68,6 +82,8 @@ class Decoupled(Formulation):
         if self.initial_backend == "in_collision":
             return engine.in_collision
         if self.initial_backend == "collision_free":
+            return engine.collision_free
+        if engine.slots.swept:
             return engine.collision_free
         return engine.in_collision if (engine.distances(vertices0) < 0).any() else engine.collision_free
 

@@ -24,6 +24,7 @@ class Holonomic2D(Robot):
     dim = 2
     nx = 2
     nu = 2
+    moves_straight = True  # ṗ = v with v held over an interval
 
     def __init__(self, **options):
         super().__init__(**options)
