@@ -74,7 +74,11 @@ def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "co
                 "median_wall_ms": 1e3 * _median(r.get("wall_time_s") for r in rs),
                 "mean_opt_pct": _mean(opt) if formulation != baseline else (0.0 if opt else math.nan),
                 "paired": len(opt),
-                "inter_sample_collisions": sum(bool(r.get("inter_sample_collision")) for r in ok)
+                # converged cases clear at the samples that cut between them, whether certify failed them or warned
+                "inter_sample_collisions": sum(
+                    bool(r.get("inter_sample_collision")) and (r["success"] or r["status"] == "inter_sample_collision")
+                    for r in rs
+                )
                 if any("inter_sample_collision" in r for r in rs)
                 else None,
                 "mean_opt_final_time_pct": _mean(opt_t) if opt_t and formulation != baseline else math.nan,
@@ -156,6 +160,10 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
     return report
 
 
+def _count_and_share(count: int | None, cases: int) -> str:
+    return "–" if count is None else f"{count} ({100 * count / max(cases, 1):.1f} %)"
+
+
 def _fmt(value, digits=2) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "–"
@@ -180,9 +188,10 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
         "formulation; both successful). "
         "#LS and #QP are pair solves per trajectory during the iterations (for a formulation without "
         "updates, its initialisation). "
-        "Success = converged and collision-free at the samples by exact distances; inter-sample collisions "
-        "counts successful cases "
-        "that penetrate an obstacle between samples (refined check, `certify.refine`)."
+        "Success = converged and certified by exact distances: clear at the samples, and between them unless "
+        "`certify.between_samples = 'warn'`; inter-sample collisions counts the converged cases (and their "
+        "share of all cases) that are clear at the samples but penetrate an obstacle between them (refined check, "
+        "`certify.refine` sub-steps per interval)."
     )
     lines.append("")
     lines.append(
@@ -196,7 +205,7 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
             f"{_fmt(g['mean_n_ls'], 1)} | {_fmt(g['mean_n_qp'], 1)} "
             f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | "
             f"{_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} | "
-            f"{'–' if g['inter_sample_collisions'] is None else g['inter_sample_collisions']} |"
+            f"{_count_and_share(g['inter_sample_collisions'], g['cases'])} |"
         )
     lines.append("")
     lines.append("## Hyperplane solves (the paper's Tables II-III layout)")

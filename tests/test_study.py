@@ -205,7 +205,15 @@ def test_coupled_ball_norm_is_safe():
 
 
 def test_report_numbers_are_recomputed_from_the_table(tmp_path):
-    study = load_study(tiny_study())
+    spec = tiny_study(
+        **{
+            "scenario.obstacles": [1, 6],
+            "scenario.pair": {"range": [0, 3]},
+            "formulation.name": ["coupled", "decoupled"],
+        }
+    )
+    spec["base"]["formulation"] = {"between_samples": "samples"}  # sample-only planes: the 6-obstacle cases cut
+    study = load_study(spec)
     run_study(study, tmp_path, progress=False)
     report = make_report(tmp_path)
     text = report.read_text()
@@ -240,6 +248,10 @@ def test_report_numbers_are_recomputed_from_the_table(tmp_path):
         assert math.isfinite(entry["decoupled"]["wall_ratio_to_baseline"])
     # the markdown shows the same numbers
     assert f"{dec['median_wall_per_iter_ms']:.2f}" in text
+    # cuts between samples are counted whether certify failed the case or only warned
+    cuts = sum(r["status"] == "inter_sample_collision" for r in mine)
+    assert dec["inter_sample_collisions"] == cuts > 0
+    assert f"{cuts} ({100 * cuts / len(mine):.1f} %)" in text
 
 
 def test_cli_study_and_report(tmp_path):
