@@ -6,7 +6,9 @@ Sections (``--section``, default all):
   rectangles, seeds x start/goal pairs) for m = 1, 4, 10: coupled, decoupled
   with QP-SVM through ProxQP (the paper's backend) and decoupled with the
   ``closest_points`` backend (the shipped default), all on the example's
-  other settings.  Every variant solves
+  other settings with the paper's sample-only hyperplanes (the example's own
+  default for this robot is swept hyperplanes: the two ``swept`` rows, see
+  docs/between_samples.md).  Every variant solves
   through one built :class:`sephyr.Planner` per structure, so the build is
   out of the timing on both sides; each case is solved ``--repeats`` times,
   interleaved, and its median kept.  Prints median wall times, the ratio of
@@ -40,6 +42,8 @@ from sephyr.environment import describe_line
 
 ROOT = Path(__file__).resolve().parents[1]
 HOLONOMIC = ROOT / "examples" / "holonomic.toml"
+#: the paper's method: hyperplanes at the samples only, a cut between samples counted but not failed
+SAMPLE_ONLY = ['formulation.between_samples="samples"', 'certify.between_samples="warn"']
 VARIANTS = {
     "coupled": ['formulation.name="coupled"'],
     "decoupled (qp: proxqp)": [
@@ -49,6 +53,12 @@ VARIANTS = {
     "decoupled (closest_points)": [
         'formulation.name="decoupled"',
         'hyperplanes.collision_free={backend="closest_points"}',
+    ],
+    "coupled, swept": ['formulation.name="coupled"', 'formulation.between_samples="swept"'],
+    "decoupled, swept": [
+        'formulation.name="decoupled"',
+        'hyperplanes.collision_free={backend="closest_points"}',
+        'formulation.between_samples="swept"',
     ],
 }
 
@@ -101,7 +111,8 @@ def paper(args) -> None:
         configs = {
             name: [
                 sephyr.load_config(
-                    HOLONOMIC, [f"scenario.obstacles={m}", f"scenario.seed={seed}", f"scenario.pair={pair}", *extra]
+                    HOLONOMIC,
+                    [f"scenario.obstacles={m}", f"scenario.seed={seed}", f"scenario.pair={pair}", *SAMPLE_ONLY, *extra],
                 )
                 for seed in range(args.seeds)
                 for pair in range(10)
@@ -121,15 +132,18 @@ def paper(args) -> None:
         base = median(r["wall_ms"] for r in coupled)
         for name, cases in rows.items():
             wall = median(r["wall_ms"] for r in cases)
-            gap = 100 * statistics.mean(
-                (a["objective"] - c["objective"]) / abs(c["objective"]) for a, c in zip(cases, coupled, strict=True)
-            )
+            both = [(a, c) for a, c in zip(cases, coupled, strict=True) if a["success"] and c["success"]]
+            gap = 100 * statistics.mean((a["objective"] - c["objective"]) / abs(c["objective"]) for a, c in both)
             print(
                 f"  {name:<28}{wall:>9.2f}{wall / base:>7.2f}{median(r['iterations'] for r in cases):>6.1f}"
                 f"{median(r['ms_per_iter'] for r in cases):>9.3f}"
                 f"{median(r['outside_us_per_iter'] for r in cases):>17.0f}"
                 f"{median(r['update_us_per_iter'] for r in cases):>16.0f}"
-                + (f"{'–':>12}" if name == "coupled" else f"{median(r['pairs_per_iter'] for r in cases):>12.1f}")
+                + (
+                    f"{'–':>12}"
+                    if name.startswith("coupled")
+                    else f"{median(r['pairs_per_iter'] for r in cases):>12.1f}"
+                )
                 + f"{gap:>8.2f}{sum(r['success'] for r in cases):>6}/{len(cases)}",
                 flush=True,
             )
@@ -143,7 +157,9 @@ def fixed(args) -> None:
             ("constr_mult_init_max = 0", ["solver.options.constr_mult_init_max=0.0"]),
         ):
             planner = sephyr.Planner(
-                sephyr.load_config(HOLONOMIC, [f'formulation.name="{form}"', "solver.options.max_iter=0", *extra])
+                sephyr.load_config(
+                    HOLONOMIC, [f'formulation.name="{form}"', "solver.options.max_iter=0", *SAMPLE_ONLY, *extra]
+                )
             )
             times = []
             for _ in range(50):

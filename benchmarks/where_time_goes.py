@@ -42,10 +42,20 @@ def parts(r: sephyr.Result) -> dict[str, float]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", default=str(ROOT / "studies" / "bases" / "paper_holonomic.toml"))
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override for every solve, e.g. formulation.between_samples='\"swept\"'",
+    )
     args = parser.parse_args(argv)
     print(
         f"machine: {describe_line()}; base "
-        f"{Path(args.base).relative_to(ROOT) if Path(args.base).is_relative_to(ROOT) else args.base}\n"
+        f"{Path(args.base).relative_to(ROOT) if Path(args.base).is_relative_to(ROOT) else args.base}"
+        + "".join(f"; --set {o}" for o in args.overrides)
+        + "\n"
     )
     base = Path(args.base)
     for m in (1, 10):
@@ -62,6 +72,7 @@ def main(argv=None) -> int:
                         f"scenario.seed={seed}",
                         f"scenario.pair={pair}",
                         f'formulation.name="{formulation}"',
+                        *args.overrides,
                     ],
                 )
                 for seed in range(2)

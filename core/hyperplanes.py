@@ -118,22 +118,25 @@ class HyperplaneEngine:
             self._values = np.concatenate([self.w.reshape(-1), self.offset.reshape(-1)])
         return self._values
 
-    #: bounding-sphere culling before the exact distances: in 3D the exact kernels cost ~1.7 µs per pair
-    #: (UR5: 660 pairs, 1.1 ms per update); in 2D the whole grid costs no more than culling (30-45 µs)
-    cull_in_3d: bool = True
+    #: bounding-sphere culling before the exact distances, except for 2D circle robots, whose whole grid costs
+    #: no more than culling (30-45 µs): in 3D the exact kernels cost ~1.7 µs per pair (UR5: 660 pairs, 1.1 ms
+    #: per update), and swept 2D slots (segments) ~0.6 µs (300 pairs: 190 µs)
+    cull: bool = True
 
     def distances(self, sample_vertices: np.ndarray) -> np.ndarray:
         """Signed distances (slots, Nr, No) from robot vertices at every sample (K, Nr, v, d).
 
         Exact where a pair is within the filters' reach or colliding.
-        Elsewhere (3D, culled) the bounding spheres' lower bound, above the
-        reach: it makes the same decisions, neither near nor colliding.
+        Elsewhere (culled: see :attr:`cull`) the bounding spheres' lower
+        bound, above the reach: it makes the same decisions, neither near nor
+        colliding.
         """
         return self._distances(self.slots.vertices(sample_vertices))
 
     def _distances(self, robot_vertices: np.ndarray) -> np.ndarray:
         robot = self.robot.with_vertices(robot_vertices)
-        if not (self.cull_in_3d and self.robot.dim == 3) or self.obstacles.n == 0:
+        circles_2d = self.robot.dim == 2 and robot_vertices.shape[-2] == 1
+        if not self.cull or circles_2d or self.obstacles.n == 0:
             return self.broad_phase.distances(robot, self.obstacles)
         centre = _centroids(robot)
         radius = _radii(robot_vertices, self.robot.mask, centre) + self.robot.inflation

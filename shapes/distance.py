@@ -56,14 +56,31 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class PolygonEdges:
-    """What :func:`point_distance_2d` needs of the obstacles alone, computed once per obstacle set.
+    """What the 2D point and segment kernels need of the obstacles alone, computed once per obstacle set.
 
     Obstacles stay put during a solve while the robot moves: hoisting this
     out of the per-iteration call halves its cost (the arithmetic, and so
-    every result, is unchanged).
+    every result, is unchanged).  For :func:`segment_distance_2d`: each
+    edge's unit normal and direction (the obstacle's separating axes) and the
+    obstacle's extent along them.
     """
 
-    __slots__ = ("bx", "by", "ee_safe", "ex", "ey", "length_safe", "polygon", "valid")
+    __slots__ = (
+        "bx",
+        "by",
+        "d_max",
+        "d_min",
+        "ee_safe",
+        "ex",
+        "ey",
+        "length_safe",
+        "n_max",
+        "n_min",
+        "nx",
+        "ny",
+        "polygon",
+        "valid",
+    )
 
     def __init__(self, obstacles: Primitives):
         b = obstacles.vertices
@@ -76,6 +93,12 @@ class PolygonEdges:
         self.valid = length > 1e-12
         self.length_safe = np.where(self.valid, length, 1.0)
         self.bx, self.by = b[..., 0], b[..., 1]
+        # unit normal (ey, -ex) and direction (ex, ey) of every edge; the extent of the obstacle along each
+        self.nx, self.ny = self.ey / self.length_safe, -self.ex / self.length_safe
+        along_n = self.bx[..., None, :] * self.nx[..., :, None] + self.by[..., None, :] * self.ny[..., :, None]
+        along_d = self.bx[..., None, :] * -self.ny[..., :, None] + self.by[..., None, :] * self.nx[..., :, None]
+        self.n_max, self.n_min = along_n.max(axis=-1), along_n.min(axis=-1)
+        self.d_max, self.d_min = along_d.max(axis=-1), along_d.min(axis=-1)
 
 
 def pairwise(robot: Primitives, obstacles: Primitives, edges: PolygonEdges | None = None) -> np.ndarray:
@@ -90,6 +113,8 @@ def pairwise(robot: Primitives, obstacles: Primitives, edges: PolygonEdges | Non
     d = robot.dim
     if d == 2 and a.shape[-2] == 1:  # every robot primitive is a circle: the common, fast case
         core = point_distance_2d(a[..., 0, :], edges or PolygonEdges(obstacles))
+    elif d == 2 and a.shape[-2] == 2:  # circles and capsules (swept circles): segment cores
+        core = segment_distance_2d(a[..., 0, :], a[..., 1, :], edges or PolygonEdges(obstacles))
     elif d == 2:
         core = core_distance_2d(a, b)
     else:
@@ -115,12 +140,15 @@ def pairwise_of(
     if len(k) == 0:
         return out
     a = robot.vertices[k, j]  # (P, va, d)
-    if robot.dim == 2 and a.shape[-2] == 1:
+    if robot.dim == 2 and a.shape[-2] <= 2:
         e = edges or PolygonEdges(obstacles)
         picked = object.__new__(PolygonEdges)
         for name in PolygonEdges.__slots__:
             setattr(picked, name, getattr(e, name)[l])
-        core = point_distance_2d(a[:, 0, :], picked)
+        if a.shape[-2] == 1:
+            core = point_distance_2d(a[:, 0, :], picked)
+        else:
+            core = segment_distance_2d(a[:, 0, :], a[:, 1, :], picked)
     elif robot.dim == 2:
         core = core_distance_2d(a, obstacles.vertices[l])
     else:
@@ -153,6 +181,56 @@ def point_distance_2d(p: np.ndarray, edges: PolygonEdges) -> np.ndarray:
     inside_depth = _amax(side)
     inside = e.polygon & (inside_depth <= 0)
     return np.where(inside, inside_depth, dist)
+
+
+def segment_distance_2d(p0: np.ndarray, p1: np.ndarray, edges: PolygonEdges) -> np.ndarray:
+    """Signed distance from segments ``p0 → p1`` (..., 2) to the convex hulls behind ``edges``.
+
+    The same answer as :func:`core_distance_2d` for two-vertex robot cores
+    (tested against it): separated, the least endpoint-to-edge or
+    vertex-to-segment distance; overlapping, minus the least overlap over the
+    separating-axis candidates (the obstacle's edge normals and directions,
+    the segment's normal and direction).  Written out for two vertices with
+    the obstacles' axes precomputed: about ten times faster than the general
+    kernel on a swept trajectory.
+    """
+    e = edges
+    ax, ay = p0[..., 0], p0[..., 1]  # (..., 1): [..., None] broadcasts them against the obstacles' (No, vb)
+    bx_, by_ = p1[..., 0], p1[..., 1]
+    sx, sy = bx_ - ax, by_ - ay
+    # separated: endpoints to the obstacle's edges, the obstacle's vertices to the segment
+    sq = []
+    for px, py in ((ax, ay), (bx_, by_)):
+        rx, ry = px[..., None] - e.bx, py[..., None] - e.by
+        t = np.minimum(np.maximum((rx * e.ex + ry * e.ey) / e.ee_safe, 0.0), 1.0)
+        dx, dy = rx - t * e.ex, ry - t * e.ey
+        sq.append(_amin(dx * dx + dy * dy))
+    ss = sx * sx + sy * sy
+    rx, ry = e.bx - ax[..., None], e.by - ay[..., None]
+    t = np.minimum(np.maximum((rx * sx[..., None] + ry * sy[..., None]) / np.maximum(ss, _TINY)[..., None], 0.0), 1.0)
+    dx, dy = rx - t * sx[..., None], ry - t * sy[..., None]
+    sq.append(_amin(dx * dx + dy * dy))
+    dist = np.sqrt(np.minimum(np.minimum(sq[0], sq[1]), sq[2]))
+    # overlap along the obstacle's axes (normals, then directions)
+    overlap = np.full(dist.shape, np.inf)
+    for ux, uy, hi, lo in ((e.nx, e.ny, e.n_max, e.n_min), (-e.ny, e.nx, e.d_max, e.d_min)):
+        a0 = ax[..., None] * ux + ay[..., None] * uy
+        a1 = bx_[..., None] * ux + by_[..., None] * uy
+        o = np.minimum(np.maximum(a0, a1) - lo, hi - np.minimum(a0, a1))
+        overlap = np.minimum(overlap, _amin(np.where(e.valid, o, np.inf)))
+    # ... and along the segment's normal and direction
+    length = np.sqrt(ss)
+    moving = length > 1e-12
+    safe = np.where(moving, length, 1.0)
+    for ux, uy in ((-sy / safe, sx / safe), (sx / safe, sy / safe)):
+        proj = e.bx * ux[..., None] + e.by * uy[..., None]
+        a0 = ax * ux + ay * uy
+        a1 = bx_ * ux + by_ * uy
+        o = np.minimum(np.maximum(a0, a1) - _amin(proj), _amax(proj) - np.minimum(a0, a1))
+        overlap = np.minimum(overlap, np.where(moving, o, np.inf))
+    no_axis = np.isinf(overlap)  # two points: separated or coincident
+    separated = (overlap < 0) | (no_axis & (dist > 0))
+    return np.where(separated, dist, -np.where(no_axis, 0.0, overlap))
 
 
 def core_distance_2d(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -127,11 +127,15 @@ def test_collision_tolerance_ignores_solver_tolerance_penetration():
     assert strict.update(x)
 
 
-def test_culled_3d_update_decides_as_the_full_one(monkeypatch):
-    """Bounding-sphere culling only skips pairs beyond the filters' reach: the same solve, bit for bit."""
-    config = sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.obstacles=3"])
+@pytest.mark.parametrize(
+    "example, overrides",
+    [("ur5.toml", ["scenario.obstacles=3"]), ("holonomic.toml", ['formulation.between_samples="swept"'])],
+)
+def test_culled_update_decides_as_the_full_one(monkeypatch, example, overrides):
+    """Bounding-sphere culling (3D, swept 2D) only skips pairs beyond the filters' reach: the same solve."""
+    config = sephyr.load_config(ROOT / "examples" / example, overrides)
     culled = sephyr.solve(config)
-    monkeypatch.setattr(HyperplaneEngine, "cull_in_3d", False)
+    monkeypatch.setattr(HyperplaneEngine, "cull", False)
     full = sephyr.solve(config)
     assert culled.trajectory == full.trajectory and culled.objective == full.objective
     assert (culled.n_ls, culled.n_qp, culled.iterations) == (full.n_ls, full.n_qp, full.iterations)

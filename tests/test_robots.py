@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import sephyr
 from conftest import ROOT
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from sephyr.errors import ConfigError
 from sephyr.manager import PluginManager
@@ -134,6 +134,8 @@ def obstacle(draw):
 
 @settings(max_examples=120, deadline=None)
 @given(robot_primitive(), obstacle())
+# FCL: 0.03276 m where the distance is 0.03125 m (found by hypothesis on 2026-12-14)
+@example(Capsule([0.5, 0.0, 0.0], [0.25, 0.0, 0.0], 0.0625), Box([0.09375, 0.0, 0.0], [0.125, 1.0, 1.0], [0, 0, 0.25]))
 def test_coal_fcl_and_analytic_agree(a, b):
     registry = PluginManager(blocked=[]).registry("broad_phase")
     robot = Primitives.from_shapes([a]).pad_to(2)

@@ -21,7 +21,7 @@ from sephyr.shapes import (
     Sphere,
     shape_from_config,
 )
-from sephyr.shapes.distance import pairwise, pairwise_of
+from sephyr.shapes.distance import PolygonEdges, core_distance_2d, pairwise, pairwise_of, segment_distance_2d
 
 coal_reference = pytest.importorskip("coal_reference")
 
@@ -279,3 +279,15 @@ def test_the_geometry_layer_imports_nothing_of_the_rest_of_sephyr():
                 assert node.level == 1 or not (node.module or "").startswith("sephyr"), f"{path.name}: {node.module}"
             elif isinstance(node, ast.Import):
                 assert not any(a.name.startswith("sephyr") for a in node.names), path.name
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(shapes_2d(), points2, points2, st.booleans())
+def test_the_2d_segment_kernel_equals_the_general_one(obstacle, start, end, at_rest):
+    """Swept circles are segments: their kernel must give the general SAT kernel's answer, overlap included."""
+    p0 = np.array(start, float)
+    p1 = p0 if at_rest else np.array(end, float)
+    obstacles = Primitives.from_shapes([obstacle])
+    fast = segment_distance_2d(p0[None, None], p1[None, None], PolygonEdges(obstacles))
+    general = core_distance_2d(np.stack([p0, p1])[None, None], obstacles.vertices)
+    assert fast[0, 0] == pytest.approx(general[0, 0], abs=1e-9)

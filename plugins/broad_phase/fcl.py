@@ -22,7 +22,9 @@ class FclBroadPhase(BroadPhaseBackend):
     summary = "exact signed distances from python-fcl: spheres, capsules, boxes, convex polytopes, 2D and 3D"
     requires = ("fcl",)
     install_hint = "pip install python-fcl"
-    tolerance = 1e-4  # agreement with the exact distance (metres), for tests and comparisons
+    # agreement with the exact distance (metres), for tests and comparisons: FCL's GJK put a capsule 1.5 mm
+    # farther from a thin box than it is (tests/test_robots.py keeps that case), Coal and the analytic kernel agree
+    tolerance = 2e-3
     certification_rank = 10  # independent, but its EPA is less accurate than Coal's (see tolerance)
     options = {}
 
