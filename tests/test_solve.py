@@ -460,3 +460,33 @@ def test_cli_bad_obstacle_exits_2_with_key_and_line_and_python_gets_both_error_k
         sephyr.solve(sephyr.load_config(bad))
     # one error, both kinds: sephyr's ConfigError and the geometry layer's own
     assert isinstance(info.value, sephyr.ConfigError) and isinstance(info.value, sephyr.shapes.GeometryError)
+
+
+def test_cli_inter_sample_collision_exits_1_and_the_plot_marks_it(tmp_path):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from sephyr.plotting import _mark_inter_sample_collision
+
+    out = tmp_path / "result.json"
+    sample_only = ["--set", 'formulation.between_samples="samples"']
+    proc = run_cli(
+        "solve", "examples/holonomic.toml", *sample_only, "--out", str(out), "--plot", str(tmp_path / "p.png")
+    )
+    assert proc.returncode == 1 and "inter_sample_collision" in proc.stdout
+    result = sephyr.Result.read(out)
+    assert result.status == "inter_sample_collision" and not result.success
+    _, ax = plt.subplots()
+    _mark_inter_sample_collision(ax, result)
+    (label,) = ax.get_legend_handles_labels()[1]
+    k = result.certificate["worst_pair_continuous"]["interval"]
+    assert label == f"penetration {-result.min_clearance_continuous:.3g} m between samples {k} and {k + 1}"
+    plt.close("all")
+
+
+def test_swept_hyperplanes_are_refused_for_capsule_robots_with_the_key():
+    config = sephyr.load_config(ROOT / "examples" / "ur5.toml", ['formulation.between_samples="swept"'])
+    with pytest.raises(sephyr.ConfigError, match=r"formulation\.between_samples: robot 'ur5' has segment primitives"):
+        sephyr.Planner(config)
