@@ -40,7 +40,17 @@ def main(argv: list[str] | None = None) -> int:
     p_study.add_argument("--workers", type=int, help="worker processes (default: the study's [executor], else 1)")
     p_study.add_argument("--executor", help="where cases run: 'local' (default) or 'dask', or a third-party executor")
     p_study.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786 (executor 'dask')")
-    p_study.add_argument("--resume", action="store_true", help="skip the cases already in the results table")
+    p_study.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the same study: skip the cases in the results table, run crashed ones again",
+    )
+    p_study.add_argument(
+        "--extend",
+        action="store_true",
+        help="add the cases of a changed study definition to a folder that holds results (reports still compare "
+        "only cases of one base config)",
+    )
     p_study.add_argument("--no-progress", action="store_true", help="no progress line")
     p_study.add_argument(
         "--flush-every",
@@ -196,6 +206,7 @@ def _study(args) -> int:
         args.out,
         executor=executor,
         resume=args.resume,
+        extend=args.extend,
         progress=not args.no_progress,
         flush_every=args.flush_every,
     )

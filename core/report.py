@@ -11,7 +11,7 @@ from pathlib import Path
 from .errors import ConfigError, closest
 from .result import json_safe
 from .results import ResultsTable
-from .study import read_study_file
+from .study import grid_values, read_study_file
 
 OBSTACLES_KEY = "scenario.obstacles"
 
@@ -29,17 +29,27 @@ def _mean(values) -> float:
 def summarise(rows: list[dict], grid_keys: list[str], baseline: str | None = "coupled") -> dict:
     """Every number of the report, computed from the table rows alone."""
     pair_keys = [k for k in grid_keys if k != "formulation.name"]
+    baseline_variants = {r.get("variant") for r in rows if baseline and r["formulation"] == baseline}
 
-    def pair(r: dict) -> tuple:  # paired on everything but formulation/variant
-        return tuple(json.dumps(r.get(k), sort_keys=True, default=str) for k in pair_keys)
+    def scene(r: dict) -> tuple:  # the same study definition (an --extend-ed folder holds several), grid values
+        return (r.get("definition"), *(json.dumps(r.get(k), sort_keys=True, default=str) for k in pair_keys))
+
+    def pair(r: dict) -> tuple:
+        """The baseline case a row is compared with: same scene, and same variant where that variant has
+        baseline cases, else any variant's ("*": e.g. Table I's decoupled variants against its coupled one)."""
+        variant = r.get("variant")
+        return (variant if variant in baseline_variants else "*", *scene(r))
 
     base_objective: dict[tuple, float] = {}
     base_time: dict[tuple, float] = {}
     for r in rows:
-        if baseline and r["formulation"] == baseline and r.get("success") and pair(r) not in base_objective:
-            base_objective[pair(r)] = r["objective"]
-            if r.get("final_time_s") is not None:
-                base_time[pair(r)] = r["final_time_s"]
+        if not (baseline and r["formulation"] == baseline and r.get("success")):
+            continue
+        for key in (pair(r), ("*", *scene(r))):
+            if key not in base_objective:
+                base_objective[key] = r["objective"]
+                if r.get("final_time_s") is not None:
+                    base_time[key] = r["final_time_s"]
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in rows:
         groups[(r["formulation"], r.get("variant") or "default")].append(r)
@@ -136,7 +146,10 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
         raise ConfigError(
             str(out), "holds no results.parquet", accepted=f"a folder written by `sephyr study STUDY.toml --out {out}`"
         )
-    rows = ResultsTable.read(out)
+    table = ResultsTable(out / "results.parquet")
+    if table.recovered:
+        table.flush()  # the unreadable table, rebuilt from the journal
+    rows = table.rows
     study = read_study_file(out)
     env = json.loads((out / "environment.json").read_text()) if (out / "environment.json").exists() else {}
     grid_keys = list(study.get("grid", {}))
@@ -156,8 +169,29 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
         json.dumps(json_safe(numbers), indent=2, allow_nan=False)
     )  # strict JSON: NaN as "nan"
     report = out / "report.md"
-    report.write_text(_markdown(study, env, numbers, figures, len(rows)), encoding="utf-8")
+    notes = []
+    expected = expected_cases(study)
+    if expected is not None and len(rows) < expected:
+        notes.append(
+            f"**Partial study: {len(rows)} of its {expected} cases.** `sephyr study ... --resume` runs the rest; "
+            "the figures below cover the finished cases only."
+        )
+    crashed = sum(r.get("status") == "crashed" for r in rows)
+    if crashed:
+        notes.append(f"{crashed} cases crashed their worker; `--resume` runs them again.")
+    if table.recovered:
+        notes.append("`results.parquet` was unreadable and has been rebuilt from its journal.")
+    report.write_text(_markdown(study, env, numbers, figures, len(rows), notes), encoding="utf-8")
     return report
+
+
+def expected_cases(study: dict) -> int | None:
+    """How many cases the study file defines (grid sizes × variants), or None if it cannot be read."""
+    try:
+        sizes = [len(grid_values(key, spec)) for key, spec in study.get("grid", {}).items()]
+    except ConfigError:
+        return None
+    return math.prod(sizes) * max(1, len(study.get("variants", [])))
 
 
 def _count_and_share(count: int | None, cases: int) -> str:
@@ -170,7 +204,7 @@ def _fmt(value, digits=2) -> str:
     return f"{value:.{digits}f}"
 
 
-def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows: int) -> str:
+def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows: int, notes: list[str]) -> str:
     name = study.get("study", {}).get("name", "study")
     versions = ", ".join(f"{k} {v}" for k, v in env.get("versions", {}).items())
     lines = [f"# Study report: {name}", ""]
@@ -180,12 +214,14 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     )
     lines.append(f"Versions: {versions}.")
     lines.append("")
+    for note in notes:
+        lines += [note, ""]
     base = numbers["baseline"]
     lines.append("## Summary (the paper's Table I layout)")
     lines.append("")
     lines.append(
-        f"Opt. = objective / objective of the paired `{base}` case − 1 (paired on every grid key but the "
-        "formulation; both successful). "
+        f"Opt. = objective / objective of the paired `{base}` case − 1 (the same study definition and grid "
+        "values, and the same variant where it has such a case; both successful). "
         "#LS and #QP are pair solves per trajectory during the iterations (for a formulation without "
         "updates, its initialisation). "
         "Success = converged and certified by exact distances: clear at the samples, and between them unless "

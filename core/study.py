@@ -7,10 +7,13 @@ resumable by case id, the stable hash of the case's resolved config.
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import fcntl
 import hashlib
 import itertools
 import json
+import os
 import sys
 import time
 import tomllib
@@ -85,6 +88,11 @@ class Study:
                     ) from None
                 yield Case(case_id(config), config, point, variant)
 
+    def fingerprint(self) -> str:
+        """Hash of what decides the cases (name, base, grid, variants; not where or how they run)."""
+        definition = {k: v for k, v in self.to_dict().items() if k != "executor"}
+        return hashlib.sha256(json.dumps(definition, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
     def to_dict(self) -> dict:
         out: dict[str, Any] = {"study": {"name": self.name, **self.settings}, "base": self.base, "grid": self.grid}
         if self.variants:
@@ -100,7 +108,7 @@ def case_id(config: Mapping) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _grid_values(key: str, spec: Any) -> list:
+def grid_values(key: str, spec: Any) -> list:
     if isinstance(spec, list):
         if not spec:
             raise ConfigError(
@@ -174,7 +182,7 @@ def load_study(source: str | Path | Mapping) -> Study:
     grid_raw = raw.get("grid", {})
     if not isinstance(grid_raw, dict):
         raise ConfigError("grid", f"got {grid_raw!r}", accepted="a table of dotted keys")
-    grid = {key: _grid_values(key, spec) for key, spec in grid_raw.items()}
+    grid = {key: grid_values(key, spec) for key, spec in grid_raw.items()}
     variants = []
     for i, entry in enumerate(raw.get("variants", [])):
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
@@ -285,6 +293,7 @@ def run_study(
     executor=None,
     workers: int = 1,
     resume: bool = False,
+    extend: bool = False,
     progress: bool = True,
     flush_every: int = 20,
 ) -> ResultsTable:
@@ -292,23 +301,47 @@ def run_study(
 
     ``executor`` (an :class:`~sephyr.interfaces.Executor`) defaults to the
     study file's ``[executor]`` section, else ``local`` with ``workers``.
+    One study writes a folder at a time (a lock names the holder); a resume
+    must be of the same study definition unless ``extend`` adds the cases of
+    a changed one; cases that crashed are run again.
     """
     out = Path(out)
     table_path = out / "results.parquet"
-    if (table_path.exists() or table_path.with_name("results.parquet.journal").exists()) and not resume:
-        raise ConfigError(
-            "--out", f"{out} already holds results", accepted="--resume to continue it, or a new --out folder"
-        )
     if flush_every < 1:
         raise ConfigError("--flush-every", f"got {flush_every}", accepted="an integer >= 1")
-    if executor is None:
-        settings = dict(study.executor or {"name": "local", "workers": workers})
-        executor = make_executor(settings.pop("name", "local"), settings, plugins=default_manager())
-    out.mkdir(parents=True, exist_ok=True)
-    _write_study_files(study, out)
-    cases = {c.case_id: c for c in study.cases(default_manager())}
-    table = ResultsTable(table_path, grid_keys=list(study.grid))
-    done = table.case_ids()
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", f"{out} is a file", accepted="a folder (new, or one a study wrote)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(
+            "--out", f"cannot create {out}: {exc.strerror or exc}", accepted="a writable folder"
+        ) from None
+    with _folder_lock(out):
+        has_results = table_path.exists() or table_path.with_name("results.parquet.journal").exists()
+        if has_results and not (resume or extend):
+            raise ConfigError(
+                "--out", f"{out} already holds results", accepted="--resume to continue it, or a new --out folder"
+            )
+        if has_results:
+            _check_same_definition(study, out, extend)
+        if executor is None:
+            settings = dict(study.executor or {"name": "local", "workers": workers})
+            executor = make_executor(settings.pop("name", "local"), settings, plugins=default_manager())
+        cases = {c.case_id: c for c in study.cases(default_manager())}
+        _write_study_files(study, out)
+        table = ResultsTable(table_path, grid_keys=list(study.grid))
+        if table.recovered:
+            print(
+                f"sephyr: note: {table_path} was unreadable; its {len(table)} rows were rebuilt from the journal",
+                file=sys.stderr,
+            )
+        _run_cases(cases, table, executor, progress, flush_every, study.fingerprint())
+    return table
+
+
+def _run_cases(cases: dict, table: ResultsTable, executor, progress: bool, flush_every: int, definition: str) -> None:
+    done = {r["case_id"] for r in table.rows if r.get("status") != "crashed"}  # a crashed case runs again
     todo = [c for c in cases.values() if c.case_id not in done]
     bar = Progress(len(cases), len(cases) - len(todo), enabled=progress)
     rows_since_flush = 0
@@ -318,7 +351,7 @@ def run_study(
         if key in done:  # an executor that re-ran a case (lost worker) must not add a second row
             return
         done.add(key)
-        table.append(_row(cases[key], row))
+        table.append(_row(cases[key], row, definition))
         rows_since_flush += 1
         if rows_since_flush >= flush_every:
             table.flush()
@@ -329,11 +362,70 @@ def run_study(
         executor.run(run_case, [(c.case_id, c.config) for c in todo], record)
     finally:
         table.flush()
-    return table
 
 
-def _row(case: Case, row: dict) -> dict:
-    out = {"case_id": case.case_id, "formulation": case.config["formulation"]["name"]}
+LOCK_NAME = ".sephyr-study.lock"
+
+
+@contextlib.contextmanager
+def _folder_lock(out: Path):
+    """Hold the study folder's lock for the whole run: a second study into it is refused, naming the first."""
+    path = out / LOCK_NAME
+    try:
+        fh = open(path, "a+", encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(
+            "--out", f"cannot write in {out}: {exc.strerror or exc}", accepted="a writable folder"
+        ) from None
+    with fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "unknown"
+            raise ConfigError(
+                "--out",
+                f"{out} is being written by another sephyr study (pid {holder})",
+                accepted="wait for it to finish, or another --out folder",
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        try:
+            yield
+        finally:
+            fh.seek(0)
+            fh.truncate()  # released: no stale pid for the next reader
+
+
+FINGERPRINT_NAME = "study.fingerprint"
+
+
+def _check_same_definition(study: Study, out: Path, extend: bool) -> None:
+    """A resume continues the study that wrote ``out``; another definition needs ``extend``."""
+    stored = out / FINGERPRINT_NAME
+    if not stored.exists() or extend:  # a folder of an older sephyr has no fingerprint: nothing to compare
+        return
+    if stored.read_text(encoding="utf-8").strip() == study.fingerprint():
+        return
+    try:
+        before = _flatten(read_study_file(out))
+    except (OSError, tomllib.TOMLDecodeError):
+        before = {}
+    now = _flatten(json.loads(json.dumps(study.to_dict(), default=str)))
+    changed = sorted(k for k in set(before) | set(now) if k != "executor" and before.get(k) != now.get(k))
+    shown = ", ".join(changed[:4]) + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
+    raise ConfigError(
+        "--resume",
+        f"{out} holds the results of another definition of the study (changed: {shown or 'the definition'})",
+        accepted="the study file that wrote it, --extend to add this definition's cases to the folder "
+        "(reports compare only cases of one base config), or a new --out folder",
+    )
+
+
+def _row(case: Case, row: dict, definition: str) -> dict:
+    out = {"case_id": case.case_id, "definition": definition, "formulation": case.config["formulation"]["name"]}
     out.update({key: case.grid[key] for key in case.grid})
     out["variant"] = case.variant
     for key in ROW_FIELDS:
@@ -344,6 +436,7 @@ def _row(case: Case, row: dict) -> dict:
 
 def _write_study_files(study: Study, out: Path) -> None:
     write_text_atomically(out / "study.toml", to_toml(study.to_dict()))
+    write_text_atomically(out / FINGERPRINT_NAME, study.fingerprint() + "\n")
     write_text_atomically(out / "environment.json", json.dumps(describe_environment(), indent=2))
 
 

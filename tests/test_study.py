@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import signal
 import statistics
 import subprocess
@@ -12,6 +13,7 @@ import time
 import numpy as np
 import pytest
 import sephyr
+import tomli_w
 from conftest import ROOT, scene_config
 from sephyr.errors import ConfigError
 from sephyr.report import make_report, summarise
@@ -116,8 +118,6 @@ def test_study_runs_writes_table_and_resumes(tmp_path):
 
 
 def test_killed_study_resumes_with_one_row_per_case(tmp_path):
-    import tomli_w
-
     spec = tiny_study(**{"scenario.obstacles": [1, 2, 3], "scenario.pair": {"range": [0, 6]}})
     path = tmp_path / "study.toml"
     path.write_text(tomli_w.dumps(spec))
@@ -141,8 +141,8 @@ def test_killed_study_resumes_with_one_row_per_case(tmp_path):
     deadline = time.time() + 120
     while time.time() < deadline:
         journal = out / "results.parquet.journal"
-        if (out / "results.parquet").exists() and journal.exists() and journal.read_text().count("\n") >= 2:
-            break  # killed with rows both in the parquet file and only in the journal
+        if (out / "results.parquet").exists() and journal.exists() and journal.read_text().count("\n") >= 7:
+            break  # killed with six rows (header line + 6) or more, some flushed to the parquet file
         time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
@@ -313,8 +313,6 @@ def sephyr_register_robots(register):
 def test_a_case_that_kills_its_worker_is_a_crashed_row(tmp_path):
     import os
 
-    import tomli_w
-
     pkg = tmp_path / "site" / "sephyr_crash_plugin"
     pkg.mkdir(parents=True)
     (pkg / "__init__.py").write_text(CRASHING_PLUGIN)
@@ -356,3 +354,94 @@ def test_a_grid_key_through_a_value_names_the_study_key():
     study = load_study({"base": {"robot": {"name": "holonomic2d", "radius": 0.2}}, "grid": {"robot.radius.x": [1]}})
     with pytest.raises(ConfigError, match=r"robot\.radius: is 0\.2, not a table, so the study key 'robot\.radius\.x'"):
         list(study.cases())
+
+
+# -- a study folder has one writer, one definition, and loses no row ----------------------------------------
+def test_a_second_study_into_a_folder_in_use_is_refused_naming_the_holder(tmp_path):
+    from sephyr.study import _folder_lock
+
+    study = load_study(tiny_study())
+    with (
+        _folder_lock(tmp_path),
+        pytest.raises(sephyr.ConfigError, match=rf"another sephyr study \(pid {os.getpid()}\)"),
+    ):
+        run_study(study, tmp_path, progress=False)
+    run_study(study, tmp_path, progress=False)  # released: the folder is usable again
+    assert len(ResultsTable.read(tmp_path)) == 12
+
+
+def test_resume_with_another_definition_is_refused_unless_extended_and_never_paired_across(tmp_path):
+    run_study(load_study(tiny_study()), tmp_path, progress=False)
+    changed = tiny_study()
+    changed["base"]["transcription"]["N"] = 10
+    with pytest.raises(
+        sephyr.ConfigError, match=r"another definition of the study \(changed: base\.transcription\.N\)"
+    ):
+        run_study(load_study(changed), tmp_path, resume=True, progress=False)
+    run_study(load_study(changed), tmp_path, extend=True, progress=False)
+    rows = ResultsTable.read(tmp_path)
+    assert len(rows) == 24  # both definitions' cases, one row each
+    numbers = summarise(rows, ["scenario.obstacles", "scenario.pair", "formulation.name"], "coupled")
+    (dec,) = [g for g in numbers["groups"] if g["formulation"] == "decoupled"]
+    assert dec["paired"] == 12  # each decoupled case against the coupled case of its own N, not the other's
+    assert len({r["definition"] for r in rows}) == 2
+    key = lambda r: (r["definition"], r["scenario.obstacles"], r["scenario.pair"])  # noqa: E731
+    coupled = {key(r): r["objective"] for r in rows if r["formulation"] == "coupled"}
+    mine = [100 * (r["objective"] / coupled[key(r)] - 1) for r in rows if r["formulation"] == "decoupled"]
+    assert dec["mean_opt_pct"] == pytest.approx(statistics.fmean(mine))
+
+
+def test_variants_without_a_baseline_case_pair_with_the_variant_that_has_one():
+    """Table I: the decoupled threshold variants against the study's one coupled variant, same scene."""
+    rows = [
+        {"formulation": "coupled", "variant": "coupled", "scenario.seed": 1, "success": True, "objective": 10.0},
+        {"formulation": "coupled", "variant": "coupled", "scenario.seed": 2, "success": True, "objective": 20.0},
+        {"formulation": "decoupled", "variant": "[0, 0.15, 5]", "scenario.seed": 1, "success": True, "objective": 11.0},
+        {"formulation": "decoupled", "variant": "[0, 0.15, 5]", "scenario.seed": 2, "success": True, "objective": 21.0},
+    ]
+    (dec,) = [g for g in summarise(rows, ["scenario.seed"], "coupled")["groups"] if g["formulation"] == "decoupled"]
+    assert dec["paired"] == 2 and dec["mean_opt_pct"] == pytest.approx(100 * (0.1 + 0.05) / 2)
+
+
+def test_an_unreadable_table_is_rebuilt_from_the_journal_and_the_report_says_so(tmp_path):
+    run_study(load_study(tiny_study()), tmp_path, progress=False, flush_every=5)
+    rows = ResultsTable.read(tmp_path)
+    (tmp_path / "results.parquet").write_bytes(b"PAR1 this is not a parquet file")
+    assert ResultsTable.read(tmp_path) == rows
+    text = make_report(tmp_path).read_text()
+    assert "rebuilt from its journal" in text
+    assert len(ResultsTable.read(tmp_path)) == 12 and (tmp_path / "results.parquet").read_bytes()[:4] == b"PAR1"
+
+
+def test_resume_runs_crashed_cases_again_and_a_torn_line_loses_no_next_row(tmp_path):
+    study = load_study(tiny_study())
+    cases = list(study.cases())
+    table = ResultsTable(tmp_path / "results.parquet")
+    table.append({"case_id": cases[0].case_id, "formulation": "coupled", "success": False, "status": "crashed"})
+    with open(tmp_path / "results.parquet.journal", "a") as fh:
+        fh.write('{"case_id": "torn", "obj')  # the process died writing this line
+    (tmp_path / "study.toml").write_text(tomli_w.dumps(study.to_dict()))
+    run_study(study, tmp_path, resume=True, progress=False)
+    rows = {r["case_id"]: r for r in ResultsTable.read(tmp_path)}
+    assert len(rows) == 12 and rows[cases[0].case_id]["status"] != "crashed"
+    assert all(r["status"] != "crashed" for r in rows.values())
+
+
+def test_a_report_of_a_partial_study_says_so(tmp_path):
+    study = load_study(tiny_study())
+    table = ResultsTable(tmp_path / "results.parquet")
+    for case in list(study.cases())[:4]:
+        table.append(
+            {
+                "case_id": case.case_id,
+                "formulation": case.config["formulation"]["name"],
+                "success": False,
+                "status": "crashed",
+                **case.grid,
+                "variant": "default",
+            }
+        )
+    table.flush()
+    (tmp_path / "study.toml").write_text(tomli_w.dumps(study.to_dict()))
+    text = make_report(tmp_path).read_text()
+    assert "**Partial study: 4 of its 12 cases.**" in text and "4 cases crashed their worker" in text
