@@ -68,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
 
     p_check = sub.add_parser(
         "check",
-        help="validate a config and print it with every default filled in",
+        help="validate a config as a solve would (plugins, scene, start and goal, NLP and solver built, nothing "
+        "solved) and print it with every default filled in",
     )
     _config_arguments(p_check)
     p_check.add_argument("--json", action="store_true", help="print strict JSON instead of TOML")
@@ -230,9 +231,14 @@ def _check(args) -> int:
     import json
 
     from .config import load_config, to_toml
+    from .planner import Planner
     from .result import json_safe
 
     config = load_config(args.config, args.overrides)
+    try:  # every validation a solve runs before solving: plugins, scene, start and goal, the NLP and solver
+        Planner(config)
+    except INPUT_ERRORS as exc:
+        raise config.locate(as_config_error(exc)) from None
     if args.json:
         print(
             json.dumps(json_safe(config.to_dict()), indent=2, allow_nan=False)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError, closest
+from .errors import ConfigError, reject_unknown
 from .manager import PluginManager, default_manager
 from .options import Option, in_range, non_negative, resolve_options
 
@@ -146,8 +146,14 @@ def load_config(
 
 
 def locate(exc: ConfigError, text: str | None, overridden: tuple[str, ...] = ()) -> ConfigError:
-    """Mark an error whose key was set with --set, else attach the key's line in the TOML text."""
-    if any(exc.key == k or exc.key.startswith(k + ".") or exc.key.startswith(k + "[") for k in overridden):
+    """Mark an error whose key was set with --set, else attach the key's line in the TOML text.
+
+    A key is from --set when --set wrote it, a part of it (``--set a.b=…``, error on ``a.b.c``) or something
+    inside it (``--set a.b.c=…``, error on ``a.b``: ``b`` is no key of ``a``).
+    """
+    if "(from --set)" in exc.key:
+        return exc
+    if any(_within(exc.key, k) or _within(k, exc.key) for k in overridden):
         return exc.with_key(f"{exc.key} (from --set)")
     if exc.line is None and text is not None:
         line = find_line(text, exc.key)
@@ -173,14 +179,37 @@ def to_toml(data: Mapping) -> str:
     return tomli_w.dumps(drop_none(data))
 
 
+MAX_DEPTH = 32
+"""Deepest nesting of tables and arrays a config may have (sephyr's own configs need 5)."""
+
+
 def parse_toml(text: str, name: str = "<config>") -> dict:
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         message = str(exc)
         match = re.search(r"line (\d+)", message)
         line = int(match.group(1)) if match else None
         raise ConfigError(name, f"invalid TOML: {message}", accepted="TOML (https://toml.io)", line=line) from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ConfigError(
+            name, "nested too deeply for the TOML parser", accepted=f"at most {MAX_DEPTH} levels"
+        ) from None
+    check_depth(data, name)
+    return data
+
+
+def check_depth(value: Any, where: str) -> None:
+    """Refuse nesting deeper than :data:`MAX_DEPTH` (iteratively: the check itself must not recurse)."""
+    stack = [(value, where, 0)]
+    while stack:
+        node, key, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ConfigError(key, f"nested more than {MAX_DEPTH} levels deep", accepted=f"at most {MAX_DEPTH} levels")
+        if isinstance(node, Mapping):
+            stack.extend((v, f"{key}.{k}" if key else str(k), depth + 1) for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, f"{key}[{i}]", depth + 1) for i, v in enumerate(node))
 
 
 def apply_override(raw: dict, item: str) -> str:
@@ -194,40 +223,74 @@ def apply_override(raw: dict, item: str) -> str:
             "--set", f"key {key!r} has no section", accepted="section.key=value, e.g. solver.options.max_iter=100"
         )
     try:
-        value = tomllib.loads(f"v = {text}")["v"]
+        parsed = tomllib.loads(f"v = {text}")
     except tomllib.TOMLDecodeError:
-        value = text.strip()
-    set_dotted(raw, parts, value, origin="--set")
+        parsed = {"v": text.strip()}
+    except RecursionError:
+        raise ConfigError(
+            f"{key.strip()} (from --set)",
+            "nested too deeply for the TOML parser",
+            accepted=f"at most {MAX_DEPTH} levels",
+        ) from None
+    if set(parsed) != {"v"}:  # "N=40\n[certify]..." would set N and drop the rest without a word
+        raise ConfigError(
+            f"{key.strip()} (from --set)",
+            f"the value {text!r} holds more than one TOML value",
+            accepted="one value per --set (repeat --set for more keys)",
+        )
+    check_depth(parsed["v"], f"{key.strip()} (from --set)")
+    set_dotted(raw, parts, parsed["v"], origin="--set")
     return ".".join(parts)
+
+
+_INDEXED = re.compile(r"^(.+?)((?:\[\d+\])+)$")
 
 
 def set_dotted(raw: dict, parts: list[str], value: Any, *, origin: str) -> None:
     """``raw[a][b][c] = value`` for ``parts = [a, b, c]``, creating tables on the way.
 
-    ``origin`` names what set it in the error for a path through a value
-    (``--set``, a study's grid or variant).
+    A part may index an existing array: ``obstacles[0]`` (``--set
+    scenario.obstacles[0].radius=5``). ``origin`` names what set it in the
+    error for a path through a value (``--set``, a study's grid or variant).
     """
-    node = raw
-    for i, part in enumerate(parts[:-1]):
-        child = node.setdefault(part, {})
-        if not isinstance(child, dict):
+    steps: list[str | int] = []
+    for part in parts:
+        indexed = _INDEXED.match(part)
+        if indexed:
+            steps.append(indexed.group(1))
+            steps.extend(int(i) for i in re.findall(r"\d+", indexed.group(2)))
+        else:
+            steps.append(part)
+    node: Any = raw
+    path = ""
+    for i, step in enumerate(steps[:-1]):
+        path = f"{path}[{step}]" if isinstance(step, int) else (f"{path}.{step}" if path else step)
+        if isinstance(step, int):
+            if not isinstance(node, list) or step >= len(node):
+                size = len(node) if isinstance(node, list) else 0
+                raise ConfigError(path, f"{origin} indexes element {step} of {size}", accepted="an existing element")
+            child = node[step]
+        else:
+            child = node.setdefault(step, [] if isinstance(steps[i + 1], int) else {})
+        if not isinstance(child, (dict, list)) or (isinstance(child, list) and not isinstance(steps[i + 1], int)):
             raise ConfigError(
-                ".".join(parts[: i + 1]),
+                path,
                 f"is {child!r}, not a table, so {origin} cannot go inside it",
                 accepted="a key path through tables",
             )
         node = child
-    node[parts[-1]] = copy.deepcopy(value)
+    last = steps[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise ConfigError(f"{path}[{last}]", f"{origin} indexes a missing element", accepted="an existing element")
+    node[last] = copy.deepcopy(value)
 
 
 def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
     if not isinstance(raw, Mapping):
         raise ConfigError("<config>", f"got {type(raw).__name__}", accepted="a table of sections")
-    unknown = sorted(set(raw) - set(SECTIONS))
-    if unknown:
-        raise ConfigError(
-            unknown[0], "unknown section", accepted=", ".join(SECTIONS), suggestion=closest(unknown[0], SECTIONS)
-        )
+    reject_unknown(raw, SECTIONS, problem="unknown section")
+    check_depth(raw, "")  # before any recursive walk of a dict handed in from Python
     _reject_non_finite(raw, "")
     data: dict[str, Any] = {}
     for section, (kind, selector, default) in PLUGIN_SECTIONS.items():
@@ -235,14 +298,7 @@ def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
     hyper = raw.get("hyperplanes", {})
     if not isinstance(hyper, Mapping):
         raise ConfigError("hyperplanes", f"got {hyper!r}", accepted="a table with in_collision and collision_free")
-    extra = sorted(set(hyper) - set(HYPERPLANE_SLOTS))
-    if extra:
-        raise ConfigError(
-            f"hyperplanes.{extra[0]}",
-            "unknown key",
-            accepted=", ".join(HYPERPLANE_SLOTS),
-            suggestion=closest(extra[0], HYPERPLANE_SLOTS),
-        )
+    reject_unknown(hyper, HYPERPLANE_SLOTS, "hyperplanes.")
     data["hyperplanes"] = {
         slot: resolve_plugin_section(
             hyper.get(slot, {}), f"hyperplanes.{slot}", "hyperplane", "backend", default, plugins
@@ -289,8 +345,14 @@ def _reject_non_finite(node: Any, path: str) -> None:
             _reject_non_finite(value, f"{path}[{i}]")
 
 
-_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
-_ASSIGN = re.compile(r"^\s*([A-Za-z0-9_\-\"'.]+)\s*=")
+# Linear-time patterns (possessive quantifiers, no overlapping runs): a 10 MB line must not take minutes.
+def _within(key: str, prefix: str) -> bool:
+    return key == prefix or key.startswith(prefix + ".") or key.startswith(prefix + "[")
+
+
+_HEADER = re.compile(r"^\s*+(\[\[?+)([^\]]++)\]\]?+\s*+(?:#.*+)?$")
+_ASSIGN = re.compile(r"^\s*+([A-Za-z0-9_\-\"'.]++)\s*+=")
+_INNER_KEY = re.compile(r"(?<![A-Za-z0-9_])([A-Za-z0-9_]++)\s*+=")
 
 
 def find_line(text: str, key: str) -> int | None:
@@ -302,7 +364,7 @@ def find_line(text: str, key: str) -> int | None:
     for number, line in enumerate(text.splitlines(), start=1):
         header = _HEADER.match(line)
         if header:
-            name = header.group(2).replace('"', "")
+            name = header.group(2).strip().replace('"', "")
             if header.group(1) == "[[":
                 index = counts.get(name, 0)
                 counts[name] = index + 1
@@ -316,7 +378,7 @@ def find_line(text: str, key: str) -> int | None:
             k = assign.group(1).replace('"', "").replace("'", "")
             full = f"{table}.{k}" if table else k
             candidates.setdefault(full, number)
-            for inner in re.findall(r"([A-Za-z0-9_]+)\s*=", line[assign.end() :]):
+            for inner in _INNER_KEY.findall(line, assign.end()):
                 candidates.setdefault(f"{full}.{inner}", number)
     while wanted:
         if wanted in candidates:

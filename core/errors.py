@@ -20,6 +20,19 @@ def closest(name: str, candidates: Iterable[str]) -> str | None:
     return matches[0] if matches else None
 
 
+def reject_unknown(given: Iterable[str], accepted: Iterable[str], within: str = "", problem: str = "unknown key"):
+    """A ConfigError for the first of ``given`` that is not ``accepted`` (keyed ``within`` + it, with a suggestion)."""
+    accepted = list(accepted)
+    unknown = sorted(set(given) - set(accepted))
+    if unknown:
+        raise ConfigError(
+            f"{within}{unknown[0]}",
+            problem,
+            accepted=", ".join(accepted) or "none",
+            suggestion=closest(unknown[0], accepted),
+        )
+
+
 class SephyrError(Exception):
     """Base class of every error raised on purpose by sephyr."""
 

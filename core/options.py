@@ -12,7 +12,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .errors import ConfigError, closest
+from .errors import ConfigError, reject_unknown
+from .shapes.shapes import MAX_COORDINATE
 
 REQUIRED = object()
 """Marker default: the option has no default and must be given."""
@@ -74,6 +75,12 @@ def positive(value: float) -> str | None:
 @_accepts("a number >= 0")
 def non_negative(value: float) -> str | None:
     return None if value >= 0 else non_negative.accepted
+
+
+@_accepts(f"a length > 0 and <= {MAX_COORDINATE:g} m")
+def positive_length(value: float) -> str | None:
+    """Sizes in metres: beyond the geometry layer's largest coordinate the kernels' arithmetic degrades."""
+    return None if 0 < value <= MAX_COORDINATE else positive_length.accepted
 
 
 def at_least(bound: float) -> Callable[[Any], str | None]:
@@ -164,12 +171,7 @@ def resolve_options(schema: Mapping[str, Option], given: Mapping[str, Any], path
     if not isinstance(given, Mapping):
         raise ConfigError(path, f"got {given!r}", accepted="a table")
     within = f"{path}." if path else ""
-    unknown = sorted(set(given) - set(schema))
-    if unknown:
-        accepted = ", ".join(sorted(schema)) or "no options"
-        raise ConfigError(
-            f"{within}{unknown[0]}", "unknown key", accepted=accepted, suggestion=closest(unknown[0], schema)
-        )
+    reject_unknown(given, sorted(schema), within)
     resolved: dict[str, Any] = {}
     for name, option in schema.items():
         key = f"{within}{name}"

@@ -40,8 +40,9 @@ from .interfaces import (
 from .manager import PluginManager, default_manager
 from .ocp import InitialGuess
 from .result import Result
-from .scene import Scene
+from .scene import MAX_OBSTACLES, Scene
 from .shapes import Shape
+from .shapes.shapes import MAX_COORDINATE
 
 
 @dataclass
@@ -103,6 +104,22 @@ def _section(data: dict, dotted: str) -> dict:
     for part in dotted.split("."):
         node = node[part]
     return node
+
+
+def check_scene_limits(scene: Scene) -> None:
+    """Start and goal finite and within the geometry layer's range (±1e6), at most MAX_OBSTACLES obstacles."""
+    if len(scene.obstacles) > MAX_OBSTACLES:
+        raise ConfigError(
+            "scenario.obstacles", f"{len(scene.obstacles)} obstacles", accepted=f"at most {MAX_OBSTACLES} a scene"
+        )
+    for key in ("start", "goal"):
+        value = np.asarray(getattr(scene, key), dtype=float)
+        if not np.all(np.isfinite(value)) or np.abs(value).max(initial=0.0) > MAX_COORDINATE:
+            raise ConfigError(
+                f"scenario.{key}",
+                f"got {value.tolist()}",
+                accepted=f"finite numbers within ±{MAX_COORDINATE:g} (metres, or the robot's joint units)",
+            )
 
 
 def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float, screen: float) -> None:
@@ -180,6 +197,7 @@ class Planner:
         scenario = instantiate(self.plugins, "scenario", "scenario", config.data["scenario"], "name")
         try:
             scene = scenario.build(self.robot)
+            check_scene_limits(scene)
             self.robot.check_scene(scene)
         except INPUT_ERRORS as exc:
             raise as_config_error(exc) from None
@@ -216,6 +234,7 @@ class Planner:
                 {} if obstacles is not None else dict(scene.info),
             )
         if not own:
+            check_scene_limits(scene)
             self.robot.check_scene(scene)
             if not self.accepts(scene):
                 raise ConfigError(

@@ -8,6 +8,11 @@ from functools import cached_property
 import numpy as np
 from sephyr.shapes import Primitives, Shape
 
+MAX_OBSTACLES = 2000
+"""Most obstacles a scene may have. Building the NLP is linear in them (measured: 1 000 circles build in
+6 s with N = 30, 10 000 took 77 s); beyond this a solve is better served by a scenario that keeps only the
+obstacles near the path."""
+
 
 @dataclass
 class Scene:

@@ -13,6 +13,7 @@ import fcntl
 import hashlib
 import itertools
 import json
+import math
 import os
 import sys
 import time
@@ -25,7 +26,7 @@ from typing import Any
 
 from .config import load_config, parse_toml, set_dotted, to_toml
 from .environment import describe_environment
-from .errors import INPUT_ERRORS, ConfigError, SephyrError, closest
+from .errors import INPUT_ERRORS, ConfigError, SephyrError, reject_unknown
 from .files import write_text_atomically
 from .manager import PluginManager, default_manager
 from .results import ResultsTable
@@ -108,6 +109,11 @@ def case_id(config: Mapping) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+MAX_CASES = 100_000
+"""Most cases one study may define: each is validated before the first runs (about 1.3 ms a case), and a
+larger grid is more often a typo (a range of 10⁸ seeds) than a plan; split a larger one into several studies."""
+
+
 def grid_values(key: str, spec: Any) -> list:
     if isinstance(spec, list):
         if not spec:
@@ -125,10 +131,16 @@ def grid_values(key: str, spec: Any) -> list:
                 f"got {r!r}",
                 accepted="[start, stop] or [start, stop, step] integers (stop excluded)",
             )
-        values = list(range(*r))
-        if not values:
+        if len(r) == 3 and r[2] == 0:
+            raise ConfigError(f"grid.{key}.range", f"{r!r} has step 0", accepted="a step other than 0")
+        span = range(*r)
+        if not span:
             raise ConfigError(f"grid.{key}.range", f"{r!r} is empty", accepted="start < stop")
-        return values
+        if len(span) > MAX_CASES:  # counted before any list is made of it
+            raise ConfigError(
+                f"grid.{key}.range", f"{r!r} has {len(span):,} values", accepted=f"at most {MAX_CASES:,} cases a study"
+            )
+        return list(span)
     return [spec]
 
 
@@ -144,6 +156,10 @@ def _flatten(table: Mapping, prefix: str = "") -> dict:
     return out
 
 
+STUDY_KEYS = ("name", "description")
+"""The keys of a study file's [study] table."""
+
+
 def load_study(source: str | Path | Mapping) -> Study:
     """Read a study file: ``base`` (path or inline table), ``[grid]``, ``[[variants]]``, ``[study]``."""
     if isinstance(source, Mapping):
@@ -155,12 +171,7 @@ def load_study(source: str | Path | Mapping) -> Study:
         except OSError as exc:
             raise ConfigError(str(path), f"cannot read: {exc.strerror or exc}", accepted="a study TOML file") from None
         raw, where, folder = parse_toml(text, str(path)), str(path), path.parent
-    unknown = sorted(set(raw) - {"base", "grid", "variants", "study", "executor"})
-    if unknown:
-        keys = ("base", "grid", "variants", "study", "executor")
-        raise ConfigError(
-            unknown[0], "unknown study key", accepted=", ".join(keys), suggestion=closest(unknown[0], keys)
-        )
+    reject_unknown(raw, ("base", "grid", "variants", "study", "executor"), problem="unknown study key")
     executor = raw.get("executor")
     if executor is not None and not isinstance(executor, dict):
         raise ConfigError(
@@ -171,9 +182,9 @@ def load_study(source: str | Path | Mapping) -> Study:
         base_path = (folder / base).resolve()
         try:
             base = parse_toml(base_path.read_text(encoding="utf-8"), str(base_path))
-        except OSError:
+        except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(
-                "base", f"cannot read {base_path}", accepted="a config path relative to the study file"
+                "base", f"cannot read {base_path}: {exc}", accepted="a UTF-8 config file, relative to the study file"
             ) from None
     if not isinstance(base, dict):
         raise ConfigError(
@@ -183,8 +194,11 @@ def load_study(source: str | Path | Mapping) -> Study:
     if not isinstance(grid_raw, dict):
         raise ConfigError("grid", f"got {grid_raw!r}", accepted="a table of dotted keys")
     grid = {key: grid_values(key, spec) for key, spec in grid_raw.items()}
+    variants_raw = raw.get("variants", [])
+    if not isinstance(variants_raw, list):
+        raise ConfigError("variants", f"got {variants_raw!r}", accepted="[[variants]] tables, each with a name")
     variants = []
-    for i, entry in enumerate(raw.get("variants", [])):
+    for i, entry in enumerate(variants_raw):
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
             raise ConfigError(f"variants[{i}].name", "missing", accepted="every variant has a name")
         overrides = _flatten({k: v for k, v in entry.items() if k != "name"})
@@ -197,7 +211,14 @@ def load_study(source: str | Path | Mapping) -> Study:
     names = [n for n, _ in variants]
     if len(set(names)) != len(names):
         raise ConfigError("variants", f"duplicate names in {names}", accepted="unique variant names")
-    settings = dict(raw.get("study", {}))
+    count = math.prod(len(v) for v in grid.values()) * max(1, len(variants))
+    if count > MAX_CASES:
+        raise ConfigError("grid", f"defines {count:,} cases", accepted=f"at most {MAX_CASES:,} cases a study")
+    settings = raw.get("study", {})
+    if not isinstance(settings, dict):
+        raise ConfigError("study", f"got {settings!r}", accepted="a table: name = '...', description = '...'")
+    reject_unknown(settings, STUDY_KEYS, "study.")
+    settings = dict(settings)
     name = settings.pop("name", Path(where).stem if where else "study")
     return Study(str(name), base, grid, variants, where, settings, dict(executor) if executor else None)
 

@@ -140,7 +140,30 @@ class QPSVM(HyperplaneBackend):
             )
         info = QP_BACKENDS.get(solver, QPBackendInfo())
         self.offset_weight = info.offset_weight
+        user_settings = self.settings
         self.settings = {**info.settings, **self.settings}  # sephyr's accuracy defaults, the user's on top
+        if user_settings:
+            self._check_settings(user_settings)
+
+    def _check_settings(self, user_settings: dict) -> None:
+        """One tiny QP with the settings: a backend that rejects one (unknown name, wrong type) says so now.
+
+        Otherwise every pair solve would raise, each be counted as a failed
+        QP and replaced by the LS-SVM plane: a silently different method.
+        """
+        import qpsolvers
+
+        problem = qpsolvers.Problem(np.eye(2), np.zeros(2), np.array([[-1.0, -1.0]]), np.array([-1.0]))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                qpsolvers.solve_problem(problem, solver=self.solver, **self.settings)
+        except Exception as exc:  # each backend rejects settings with its own error type
+            raise ConfigError(
+                "settings",
+                f"{self.solver} rejects {sorted(user_settings)}: {type(exc).__name__}: {str(exc).splitlines()[0]}",
+                accepted=f"settings {self.solver} knows (see its documentation)",
+            ) from None
 
     def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask) -> HyperplaneBatch:
         import qpsolvers

@@ -7,7 +7,7 @@ import numpy as np
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot
-from sephyr.options import Option, positive
+from sephyr.options import Option, positive, positive_length
 from sephyr.scene import Scene
 from sephyr.shapes import Circle, Primitives
 
@@ -16,7 +16,9 @@ class Holonomic2D(Robot):
     name = "holonomic2d"
     summary = "2D holonomic robot: state p, control v, ṗ = v, cost Σ‖v_k‖², circular footprint"
     options = {
-        "radius": Option(0.2, "float", "footprint radius (the inflation D of its hyperplane constraints)", positive),
+        "radius": Option(
+            0.2, "float", "footprint radius (the inflation D of its hyperplane constraints)", positive_length
+        ),
         "max_speed": Option(
             float("inf"), "float", "bound on each velocity component |v_x|, |v_y| (inf: none)", positive, allow_inf=True
         ),

@@ -16,7 +16,7 @@ from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Scenario
 from sephyr.options import Option, in_range, non_negative, positive
-from sephyr.scene import Scene
+from sephyr.scene import MAX_OBSTACLES, Scene
 from sephyr.shapes import Box, Circle, Primitives
 from sephyr.shapes.distance import pairwise
 
@@ -33,7 +33,7 @@ class RandomRectangles(Scenario):
     name = "random_rectangles"
     summary = "the paper's random 2D environments: m rectangles, 10 start/goal pairs, seeded"
     options = {
-        "obstacles": Option(4, "int", "number of rectangles m", in_range(0, 10000)),
+        "obstacles": Option(4, "int", "number of rectangles m", in_range(0, MAX_OBSTACLES)),
         "seed": Option(0, "int", "environment seed (same seed and m: same rectangles)", in_range(0, 2**63 - 1)),
         "pair": Option(0, "int", "start/goal pair 0..9", in_range(0, N_PAIRS - 1)),
         "size_min": Option(0.3, "float", "smallest side length", positive),

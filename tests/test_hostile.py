@@ -1,0 +1,113 @@
+"""Hostile and careless input: each is exit code 2 with the key and a clear message, in seconds, never a traceback.
+
+The timeouts are liveness bounds (a hang fails the test), far above what each case takes; they time nothing.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import sephyr
+from conftest import ROOT
+
+EXPLICIT = "examples/explicit_shapes.toml"
+HOLONOMIC = "examples/holonomic.toml"
+
+
+def run_cli(*args, cwd=ROOT):
+    return subprocess.run(
+        [sys.executable, "-m", "sephyr.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=120
+    )
+
+
+def study_file(tmp_path, text: str):
+    path = tmp_path / "study.toml"
+    path.write_text(f'base = "{ROOT / HOLONOMIC}"\n' + text)
+    return path
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["check", EXPLICIT, "--set", "transcription.foo.bar=1"], "transcription.foo (from --set): unknown key"),
+        (["check", EXPLICIT, "--set", "scenario.obstacles[2].radius=-5"], "scenario.obstacles[2].radius (from --set)"),
+        (["check", EXPLICIT, "--set", "scenario.obstacles[7].radius=1"], "indexes element 7 of 3"),
+        (["check", HOLONOMIC, "--set", "transcription.N=40\n[certify]\nrefine=3"], "holds more than one TOML value"),
+        (["check", HOLONOMIC, "--set", "scenario.x=" + "[" * 5000 + "]" * 5000], "nested too deeply"),
+        (["check", EXPLICIT, "--set", "scenario.start=[1, 2, 3]"], "scenario.start (from --set)"),
+        (["check", EXPLICIT, "--set", "solver.options.bogus_opt=3"], "No such IPOPT option: bogus_opt"),
+        (["check", EXPLICIT, "--set", "robot.radius=1e7"], "robot.radius (from --set)"),
+        (["solve", EXPLICIT, "--set", "scenario.start=[1e300, 0.5]"], "scenario.start (from --set): got [1e+300"),
+        (
+            [
+                "check",
+                HOLONOMIC,
+                "--set",
+                "hyperplanes.collision_free={backend='qp', solver='osqp', settings={bogus=1}}",
+            ],
+            "osqp rejects ['bogus']",
+        ),
+    ],
+)
+def test_bad_input_exits_2_with_the_key(args, fragment):
+    proc = run_cli(*args)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert fragment in proc.stderr
+
+
+def test_a_10_mb_string_and_a_deeply_nested_file_fail_fast(tmp_path):
+    long = tmp_path / "long.toml"
+    long.write_text(
+        (ROOT / HOLONOMIC).read_text() + f'\n[certify]\nnote = "{"a" * 10_000_000}"\n'
+    )  # the error's line lookup was quadratic in the line length
+    proc = run_cli("check", str(long))
+    assert proc.returncode == 2 and "certify.note (line" in proc.stderr and "unknown key" in proc.stderr
+    deep = tmp_path / "deep.toml"
+    deep.write_text("[robot]\nname = 'holonomic2d'\n[scenario]\nx = " + "[" * 2000 + "]" * 2000 + "\n")
+    proc = run_cli("check", str(deep))
+    assert proc.returncode == 2 and "nested too deeply" in proc.stderr, proc.stderr
+
+
+def test_too_many_obstacles_are_refused_before_they_are_read(tmp_path):
+    many = tmp_path / "many.toml"
+    circle = '[[scenario.obstacles]]\nshape = "circle"\ncenter = [5.0, 5.0]\nradius = 0.1\n'
+    many.write_text((ROOT / EXPLICIT).read_text().split("[[scenario.obstacles]]")[0] + circle * 2001)
+    proc = run_cli("check", str(many))
+    assert proc.returncode == 2 and "2001 obstacles; accepted: at most 2000 a scene" in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize(
+    "text, fragment",
+    [
+        ('[study]\ncolour = "red"\n[grid]\n"scenario.pair" = [1]\n', "study.colour: unknown key"),
+        ('variants = 3\n[grid]\n"scenario.pair" = [1]\n', "variants: got 3"),
+        ('[grid]\n"scenario.seed" = { range = [0, 100000000] }\n', "has 100,000,000 values"),
+        (
+            '[grid]\n"scenario.seed" = { range = [0, 1000] }\n"scenario.pair" = { range = [0, 10] }\n'
+            '"scenario.obstacles" = { range = [0, 20] }\n',
+            "grid: defines 200,000 cases",
+        ),
+        ('[grid]\n"scenario.seed" = { range = [0, 10, 0] }\n', "has step 0"),
+    ],
+)
+def test_bad_study_files_exit_2(tmp_path, text, fragment):
+    proc = run_cli("study", str(study_file(tmp_path, text)), "--out", str(tmp_path / "out"), "--no-progress")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert fragment in proc.stderr
+
+
+def test_a_base_that_is_not_utf8_exits_2(tmp_path):
+    base = tmp_path / "base.toml"
+    base.write_bytes(b"[robot]\nname = '\xff\xfe'\n")
+    study = tmp_path / "study.toml"
+    study.write_text('base = "base.toml"\n[grid]\n"scenario.pair" = [1]\n')
+    proc = run_cli("study", str(study), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2 and "a UTF-8 config file" in proc.stderr, proc.stderr
+
+
+def test_set_indexes_an_array_element():
+    config = sephyr.load_config(ROOT / EXPLICIT, ["scenario.obstacles[2].radius=0.5"])
+    assert config["scenario"]["obstacles"][2]["radius"] == 0.5
+    assert config["scenario"]["obstacles"][0]["shape"] == "box"  # the other elements are untouched
