@@ -142,6 +142,7 @@ def _solve(args) -> int:
                 accepted=f"--set for its own log options ({', '.join(sorted(config['solver']))})",
             )
         config = load_config(args.config, [*args.overrides, "solver.print_level=5"])
+    _check_outputs(args)  # before solving: a bad path must not cost the solve
     try:
         result = solve(config)
     except INPUT_ERRORS as exc:  # raised while building plugins: point at its origin too
@@ -157,6 +158,29 @@ def _solve(args) -> int:
         if args.out:
             print(f"  result written to {args.out}")
     return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _check_outputs(args) -> None:
+    """--out and --plot are writable, distinct, and neither is the config file."""
+    from .files import check_output_path, is_special
+
+    if args.out:
+        check_output_path(args.out, "--out")
+    if args.plot:
+        from .plotting import check_plot_path
+
+        check_plot_path(args.plot)
+    named = [(k, Path(v)) for k, v in (("--out", args.out), ("--plot", args.plot)) if v]
+    config = Path(args.config)
+    for key, path in named:
+        if not is_special(path) and config.exists() and path.exists() and path.samefile(config):
+            raise ConfigError(
+                key, f"{path} is the config file itself", accepted="another path (it would be overwritten)"
+            )
+    if len(named) == 2 and not is_special(named[0][1]):
+        out, plot = named[0][1], named[1][1]
+        if os.path.realpath(out) == os.path.realpath(plot):
+            raise ConfigError("--plot", f"{plot} is also --out", accepted="another path for the figure")
 
 
 def _plugins(args) -> int:

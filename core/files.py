@@ -15,6 +15,8 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from .errors import ConfigError
+
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -23,8 +25,15 @@ def _umask() -> int:
 
 
 def write_atomically(path: str | Path, write: Callable[[Path], None]) -> None:
-    """``write(tmp)`` fills a temporary file beside ``path``, which then replaces ``path`` in one rename."""
-    path = Path(path)
+    """``write(tmp)`` fills a temporary file beside ``path``, which then replaces ``path`` in one rename.
+
+    A symlink is written through to its target (the link stays a link); a device or FIFO (``/dev/null``)
+    is written directly, never replaced by a regular file.
+    """
+    path = _target(Path(path))
+    if is_special(path):
+        write(path)
+        return
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
@@ -41,3 +50,31 @@ def write_atomically(path: str | Path, write: Callable[[Path], None]) -> None:
 
 def write_text_atomically(path: str | Path, text: str) -> None:
     write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def _target(path: Path) -> Path:
+    """Where writing ``path`` lands: a symlink is written through to its target (the link stays)."""
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
+
+
+def is_special(path: Path) -> bool:
+    """An existing path that is not a regular file (a device such as /dev/null, a FIFO, a socket)."""
+    target = _target(path)
+    return target.exists() and not target.is_file() and not target.is_dir()
+
+
+def check_output_path(path: str | Path, key: str) -> None:
+    """Refuse, before any work, an output path sephyr could not write: a folder, a missing or read-only parent.
+
+    Devices and FIFOs (``--out /dev/null``) are written through, not replaced.
+    """
+    target = _target(Path(path))
+    if target.is_dir():
+        raise ConfigError(key, f"{path} is a folder", accepted="a file path")
+    if is_special(target):
+        return
+    parent = target.parent
+    if not parent.is_dir():
+        raise ConfigError(key, f"the folder {parent} does not exist", accepted="a path in an existing folder")
+    if not os.access(parent, os.W_OK | os.X_OK) or (target.exists() and not os.access(target, os.W_OK)):
+        raise ConfigError(key, f"{path} is not writable", accepted="a path in a folder you can write")

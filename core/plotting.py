@@ -6,11 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SephyrError
+from .errors import ConfigError, SephyrError
+from .files import check_output_path, is_special
 from .result import Result
 
 
-def plot_result(result: Result, path: Path) -> None:
+def _pyplot():
     try:
         import matplotlib
 
@@ -18,6 +19,27 @@ def plot_result(result: Result, path: Path) -> None:
         import matplotlib.pyplot as plt
     except ImportError:
         raise SephyrError("--plot needs matplotlib: pip install 'sephyr[plot]'") from None
+    return plt
+
+
+def check_plot_path(path: str | Path, key: str = "--plot") -> None:
+    """Before any solving: matplotlib is there, it can write this format, and the path is writable."""
+    plt = _pyplot()
+    formats = plt.figure().canvas.get_supported_filetypes()
+    plt.close("all")
+    path = Path(path)
+    suffix = path.suffix.lstrip(".").lower()
+    if suffix and suffix not in formats:
+        raise ConfigError(
+            key, f"matplotlib cannot write .{suffix} files", accepted=", ".join(f".{f}" for f in sorted(formats))
+        )
+    if not suffix and not is_special(path):
+        raise ConfigError(key, f"{path} has no file extension", accepted="e.g. figure.png, figure.pdf, figure.svg")
+    check_output_path(path, key)
+
+
+def plot_result(result: Result, path: Path) -> None:
+    plt = _pyplot()
     from sephyr.shapes import shape_from_config
 
     from .planner import build
@@ -156,6 +178,10 @@ def _posed_vertices(robot, states: np.ndarray) -> np.ndarray:
 
 
 def _save(fig, path: Path, plt, dpi: int) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi, bbox_inches="tight", pad_inches=0.05)  # no wide white margins
+    path = Path(path)
+    if not is_special(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+    # a device (/dev/null) has no extension to name the format
+    fmt = path.suffix.lstrip(".").lower() or "png"
+    fig.savefig(path, dpi=dpi, format=fmt, bbox_inches="tight", pad_inches=0.05)  # no wide white margins
     plt.close(fig)

@@ -111,3 +111,75 @@ def test_set_indexes_an_array_element():
     config = sephyr.load_config(ROOT / EXPLICIT, ["scenario.obstacles[2].radius=0.5"])
     assert config["scenario"]["obstacles"][2]["radius"] == 0.5
     assert config["scenario"]["obstacles"][0]["shape"] == "box"  # the other elements are untouched
+
+
+# -- output files ------------------------------------------------------------------------------------------
+def test_out_writes_through_a_fifo_and_a_symlink_and_replaces_neither(tmp_path):
+    import os
+    import threading
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)  # stands in for /dev/null and other devices
+    received = []
+    reader = threading.Thread(target=lambda: received.append(fifo.read_text()))
+    reader.start()
+    proc = run_cli("solve", HOLONOMIC, "--out", str(fifo), "--quiet")
+    reader.join(timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert fifo.is_fifo() and '"success": true' in received[0]
+    target = tmp_path / "target.json"
+    target.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    assert run_cli("solve", HOLONOMIC, "--out", str(link), "--quiet").returncode == 0
+    assert link.is_symlink() and sephyr.Result.read(target).success
+    assert not [p for p in tmp_path.iterdir() if p.suffix == ".tmp"]
+
+
+@pytest.mark.parametrize(
+    "outputs, fragment",
+    [
+        (["--out", "{d}/same.png", "--plot", "{d}/same.png"], "--plot: {d}/same.png is also --out"),
+        (["--out", "{d}"], "--out: {d} is a folder"),
+        (["--out", "{d}/missing/result.json"], "the folder {d}/missing does not exist"),
+        (["--plot", "{d}/figure.bmpx"], "matplotlib cannot write .bmpx files"),
+        (["--plot", "{d}/figure"], "has no file extension"),
+    ],
+)
+def test_bad_output_paths_exit_2_before_solving(tmp_path, outputs, fragment):
+    pytest.importorskip("matplotlib")
+    args = [a.format(d=tmp_path) for a in outputs]
+    proc = run_cli("solve", HOLONOMIC, *args)
+    assert proc.returncode == 2 and fragment.format(d=tmp_path) in proc.stderr, proc.stderr
+    assert "success" not in proc.stdout  # nothing was solved
+
+
+def test_out_onto_the_config_and_an_existing_ipopt_log_are_refused(tmp_path):
+    config = tmp_path / "config.toml"
+    config.write_text((ROOT / HOLONOMIC).read_text())
+    proc = run_cli("solve", str(config), "--out", str(config))
+    assert proc.returncode == 2 and "is the config file itself" in proc.stderr
+    assert config.read_text() == (ROOT / HOLONOMIC).read_text()
+    log = tmp_path / "ipopt.log"
+    log.write_text("keep me")
+    proc = run_cli("solve", HOLONOMIC, "--set", f'solver.options.output_file="{log}"')
+    assert proc.returncode == 2 and "Ipopt would truncate it" in proc.stderr and log.read_text() == "keep me"
+
+
+def test_results_follow_the_umask(tmp_path):
+    import os
+    import stat
+
+    out = tmp_path / "result.json"
+    assert run_cli("solve", HOLONOMIC, "--out", str(out), "--quiet").returncode == 0
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask
+
+
+def test_a_study_out_that_is_a_file_exits_2(tmp_path):
+    study = study_file(tmp_path, '[grid]\n"scenario.pair" = [1]\n')
+    blocker = tmp_path / "out"
+    blocker.write_text("a file")
+    proc = run_cli("study", str(study), "--out", str(blocker))
+    assert proc.returncode == 2 and "is a file" in proc.stderr and blocker.read_text() == "a file"

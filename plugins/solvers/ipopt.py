@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes.util
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 from sephyr.casadi_bridge import BufferedSolve
@@ -45,6 +46,13 @@ class Ipopt(NLPSolver):
                 raise ConfigError(
                     f"options.{key}", f"got {value!r}", accepted="a finite number or a string (an Ipopt option value)"
                 )
+        log = options.get("output_file")
+        if isinstance(log, str) and Path(log).exists() and Path(log).is_file():
+            raise ConfigError(
+                "options.output_file",
+                f"{log} exists and Ipopt would truncate it",
+                accepted="a new file for Ipopt's log (or remove the old one first)",
+            )
         self.ipopt_options = {"print_level": self.print_level, "sb": "yes", **options}
 
     def build(self, nlp: NLP) -> IpoptSolver:
