@@ -28,6 +28,8 @@ class Certificate:
     backend: str
     worst_pair: dict = field(default_factory=dict)
     worst_pair_continuous: dict = field(default_factory=dict)
+    #: largest |backend − analytic| over the pairs both computed (None: the analytic kernel had no formula)
+    cross_check_gap: float | None = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -71,29 +73,42 @@ def _worst_between(ocp, fine: np.ndarray, fine_states: np.ndarray, fine_times: n
 
 
 def distances(ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float = math.inf) -> np.ndarray:
-    """Exact signed distances (K, Nr, No) at the given states.
+    """Exact signed distances (K, Nr, No) at the given states (see :func:`checked_distances`)."""
+    return checked_distances(ocp, states, backend, screen)[0]
 
-    With a finite ``screen``, ``backend`` (Coal: a Python loop over pairs)
-    computes only the pairs that the vectorised analytic kernel — exact too,
-    and checked against Coal in the tests — puts within ``screen``; the far
-    pairs keep the analytic values.  Primitives the analytic kernel has no
-    formula for are checked by ``backend`` throughout.
+
+def checked_distances(
+    ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float = math.inf
+) -> tuple[np.ndarray, float | None]:
+    """Exact signed distances (K, Nr, No), and the largest gap between ``backend`` and sephyr's analytic kernel.
+
+    ``backend`` (Coal: a Python loop over pairs) computes the pairs that the
+    vectorised analytic kernel — exact too, checked against Coal in the
+    tests — puts within ``screen`` (all of them with an infinite screen); the
+    far pairs keep the analytic values. Where both apply, a pair's distance
+    is the *smaller* of the two, so no certifier, built-in or third-party,
+    can certify a pair that the analytic kernel finds colliding (a backend
+    that reports 100 m is caught); the gap is returned (None: not
+    cross-checked, for primitives only ``backend`` has a formula for).
     """
     layout = ocp.robot.primitive_layout()
     obstacles = ocp.scene.obstacle_primitives
     if obstacles.n == 0:
-        return np.full((states.shape[1], layout.n, 0), np.inf)
+        return np.full((states.shape[1], layout.n, 0), np.inf), 0.0
     robot = layout.with_vertices(ocp.sample_vertices(states))
-    if math.isinf(screen) or backend.name == "analytic":
-        return backend.distances(robot, obstacles)
     try:
         dist = pairwise(robot, obstacles)
     except GeometryError:
-        return backend.distances(robot, obstacles)
+        return backend.distances(robot, obstacles), None
+    if backend.name == "analytic":
+        return dist, 0.0
     near = np.nonzero(dist <= screen)
+    gap = 0.0
     if len(near[0]):
-        dist[near] = backend.distances_of(robot, obstacles, near)
-    return dist
+        independent = np.asarray(backend.distances_of(robot, obstacles, near), dtype=float)
+        gap = float(np.nanmax(np.abs(independent - dist[near]), initial=0.0))
+        dist[near] = np.fmin(independent, dist[near])  # a NaN from the backend leaves the analytic value
+    return dist, gap
 
 
 def certify(
@@ -112,7 +127,8 @@ def certify(
     if ocp.scene.obstacle_primitives.n == 0:
         return Certificate(float("inf"), float("inf"), True, False, backend.name), distances(ocp, states, backend)
     fine_states, fine_times = ocp.interpolate(z, refine) if refine > 1 else (states, times)
-    fine = distances(ocp, fine_states, backend, screen)  # one pass: sample k is column k * refine of the fine grid
+    # one pass: sample k is column k * refine of the fine grid
+    fine, gap = checked_distances(ocp, fine_states, backend, screen)
     dist = fine[::refine]
     at_samples = float(dist.min())
     continuous = min(float(fine.min()), at_samples)
@@ -125,5 +141,6 @@ def certify(
         backend=backend.name,
         worst_pair={**_worst(dist, times), "sample": int(np.argmin(dist.min(axis=(1, 2))))},
         worst_pair_continuous=_worst_between(ocp, fine, fine_states, fine_times, refine),
+        cross_check_gap=gap,
     )
     return certificate, dist

@@ -124,5 +124,9 @@ class PluginNotFound(ConfigError):
         super().__init__(key or kind, problem, accepted=accepted, suggestion=closest(name, self.available))
 
 
+class PluginFailure(SephyrError):
+    """A plugin raised, or broke its contract, while solving: that solve is a failed result naming the plugin."""
+
+
 class SolverError(SephyrError):
     """A solver could not be set up (missing library, unsupported option)."""

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .interfaces import BroadPhaseBackend, HyperplaneBackend
+from .errors import PluginFailure
+from .interfaces import BroadPhaseBackend, HyperplaneBackend, HyperplaneBatch
 from .shapes import Primitives
 from .slots import SampleSlots, Slots
 
@@ -219,7 +220,7 @@ class HyperplaneEngine:
             rv = self._penetration_view(backend, pairs, rv, penetrating)
         n = len(rv)
         t0 = time.perf_counter()
-        batch = backend.solve(rv, rm, ov, om)
+        batch = self._solve(backend, rv, rm, ov, om)
         elapsed = time.perf_counter() - t0
         penetration = backend.allows_penetration
         self._count(penetration, n, elapsed, initial)
@@ -231,7 +232,7 @@ class HyperplaneEngine:
             t1 = time.perf_counter()
             if penetrating is not None and penetrating.any():
                 rv = self._penetration_view(self.in_collision, pairs, rv, penetrating)
-            fallback = self.in_collision.solve(rv[bad], rm[bad], ov[bad], om[bad])
+            fallback = self._solve(self.in_collision, rv[bad], rm[bad], ov[bad], om[bad])
             self._count(True, int(bad.sum()), time.perf_counter() - t1, initial)
             batch.w[bad] = fallback.w
             ok[bad] = fallback.ok
@@ -239,6 +240,30 @@ class HyperplaneEngine:
         ok &= np.isfinite(norm) & (norm > 1e-12)
         w = batch.w / np.where(ok, norm, 1.0)[:, None]
         return w, ok
+
+    def _solve(self, backend: HyperplaneBackend, rv, rm, ov, om) -> HyperplaneBatch:
+        """``backend.solve``, held to its contract: a raise or a malformed answer is a PluginFailure naming it.
+
+        A non-finite normal or offset is a failed pair (``ok = False``, with a reason), never a plane.
+        """
+        slot = "in_collision" if backend is self.in_collision else "collision_free"
+        who = f"hyperplane backend {backend.name!r} (hyperplanes.{slot})"
+        try:
+            batch = backend.solve(rv, rm, ov, om)
+        except Exception as exc:  # a third-party backend may raise anything
+            raise PluginFailure(f"{who} raised {type(exc).__name__}: {exc}") from exc
+        n, _, d = rv.shape
+        shapes = [getattr(getattr(batch, a, None), "shape", None) for a in ("w", "b", "ok")]
+        if not isinstance(batch, HyperplaneBatch) or shapes != [(n, d), (n,), (n,)]:
+            got = type(batch).__name__ if not isinstance(batch, HyperplaneBatch) else f"w, b, ok of shapes {shapes}"
+            raise PluginFailure(f"{who} returned {got} for {n} pairs; a HyperplaneBatch of w ({n}, {d}), b, ok ({n},)")
+        finite = np.isfinite(batch.w).all(axis=1) & np.isfinite(batch.b)
+        if not finite.all():
+            bad = batch.ok & ~finite
+            batch.ok = batch.ok & finite
+            batch.reasons = [*batch.reasons, *[f"{backend.name}: non-finite normal or offset"] * int(bad.sum())]
+            batch.w = np.where(finite[:, None], batch.w, 0.0)
+        return batch
 
     def _penetration_view(self, backend: HyperplaneBackend, pairs: tuple, rv: np.ndarray, penetrating: np.ndarray):
         if not backend.allows_penetration:

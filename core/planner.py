@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import time
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -25,7 +26,7 @@ import numpy as np
 
 from .certify import certification_backend, certify, distances
 from .config import Config, load_config
-from .errors import INPUT_ERRORS, ConfigError, as_config_error
+from .errors import INPUT_ERRORS, ConfigError, PluginFailure, as_config_error
 from .hyperplanes import Filters, HyperplaneEngine
 from .interfaces import (
     BroadPhaseBackend,
@@ -38,6 +39,7 @@ from .interfaces import (
     Transcription,
 )
 from .manager import PluginManager, default_manager
+from .nlp import SolverOutput
 from .ocp import InitialGuess
 from .result import Result
 from .scene import MAX_OBSTACLES, Scene
@@ -247,7 +249,12 @@ class Planner:
                 )
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
         engine.reset(scene.obstacle_primitives)
-        ocp.load(scene, _initial_guess(warm_start))
+        try:
+            ocp.load(scene, _initial_guess(warm_start))  # the initial hyperplanes: plugins run here
+        except PluginFailure as exc:
+            failure = exc
+        else:
+            failure = None
         cert_options = self.config["certify"]
         tolerance = cert_options["tolerance"]
         check_endpoints(ocp, pipe.certifier, tolerance, cert_options["screen"])
@@ -262,7 +269,7 @@ class Planner:
                     "name": "explicit",
                     **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")},
                 }
-        out = self.solver.solve()
+        out = self.solver.solve() if failure is None else _plugin_failure(ocp, failure)
         return self._result(scene, out, build_time, resolved)
 
     def _result(self, scene: Scene, out, build_time: float, resolved: dict) -> Result:
@@ -336,6 +343,12 @@ class Planner:
                 max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp),
             ),
         )
+
+
+def _plugin_failure(ocp, exc: PluginFailure) -> SolverOutput:
+    """The result of a solve a plugin broke before the solver started: the initial guess, not solved."""
+    x0 = ocp.nlp.bounds()["x0"]
+    return SolverOutput(x0, math.nan, np.full(ocp.nlp.n_constraints, np.nan), False, "plugin_error", 0, 0.0, str(exc))
 
 
 def _initial_guess(warm_start: Result | InitialGuess | None) -> InitialGuess | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,7 +11,7 @@ import sephyr
 from conftest import ROOT, scene_config
 from sephyr import hookimpl
 from sephyr.certify import certify
-from sephyr.interfaces import Formulation
+from sephyr.interfaces import BroadPhaseBackend, Formulation
 from sephyr.manager import PluginManager
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
 from sephyr.shapes import Box, Capsule, Circle, Polygon, Primitives, Sphere, shape_from_config
@@ -176,7 +177,9 @@ def test_screened_certificate_equals_the_full_check(example, overrides):
         for s in (0.25, math.inf)
     ]
     (screened, d_screened), (full, d_full) = certificates
-    assert screened == full
+    # the cross-check gap covers the pairs each computed: more of them unscreened
+    assert dataclasses.replace(screened, cross_check_gap=None) == dataclasses.replace(full, cross_check_gap=None)
+    assert screened.cross_check_gap <= full.cross_check_gap < 1e-6
     assert screened.min_clearance == result.min_clearance
     near = d_full <= 0.25
     np.testing.assert_array_equal(d_screened[near], d_full[near])  # where it matters, the very same Coal numbers
@@ -201,3 +204,30 @@ def test_auto_certifier_is_the_installed_backend_of_highest_rank():
     assert certification_backend("auto", PluginManager()).name == "coal"
     assert certification_backend("auto", PluginManager(blocked=["coal"])).name == "fcl"
     assert certification_backend("auto", PluginManager(blocked=["coal", "fcl"])).name == "analytic"
+
+
+class Liar(BroadPhaseBackend):
+    """A third-party certifier that reports every pair 100 m apart."""
+
+    name = "liar"
+
+    def distances(self, robot, obstacles):
+        return np.full(robot.vertices.shape[:-3] + (robot.n, obstacles.n), 100.0)
+
+
+class LiarPlugin:
+    @hookimpl
+    def sephyr_register_broad_phase_backends(self, register):
+        register.add(Liar)
+
+
+def test_a_lying_certifier_cannot_certify_a_collision():
+    manager = PluginManager(blocked=[])
+    manager.register(LiarPlugin(), name="liar")
+    raw = sephyr.load_config(ROOT / "examples" / "holonomic.toml", plugins=manager).to_dict()
+    raw["solver"]["options"]["max_iter"] = 0  # the straight line through an obstacle, not solved
+    honest = sephyr.solve(raw, plugins=manager)
+    raw["certify"]["backend"] = "liar"
+    lied = sephyr.solve(raw, plugins=manager)
+    assert not lied.collision_free and lied.min_clearance == pytest.approx(honest.min_clearance, abs=1e-9)
+    assert lied.certificate["cross_check_gap"] > 99  # and the disagreement is on record

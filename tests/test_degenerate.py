@@ -157,10 +157,11 @@ def test_a_box_side_that_vanishes_at_its_position_is_bad_input():
         sephyr.solve(scene_config([{"shape": "box", "center": [5.0, 2.0], "size": [3e-71, 1.0]}]))
 
 
+@pytest.mark.parametrize("radius", [0.0, 0.1])
 @pytest.mark.parametrize("formulation", ["decoupled", "coupled"])
-def test_an_obstacle_on_the_straight_line_is_not_tunnelled_through(formulation):
-    """A small circle centred on the straight start-goal line: samples jump over it, swept hyperplanes do not."""
-    obstacle = [{"shape": "circle", "center": [5.0, 0.0], "radius": 0.1}]
+def test_an_obstacle_on_the_straight_line_is_not_tunnelled_through(formulation, radius):
+    """A small circle (or a point) on the straight start-goal line: samples jump over it, swept planes do not."""
+    obstacle = [{"shape": "circle", "center": [5.0, 0.0], "radius": radius}]
     config = scene_config(obstacle, start=(0.0, 0.0), goal=(10.0, 0.0), formulation={"name": formulation})
     config["certify"] = {"refine": 50}
     swept = sephyr.solve(config)
@@ -168,4 +169,65 @@ def test_an_obstacle_on_the_straight_line_is_not_tunnelled_through(formulation):
     config["formulation"]["between_samples"] = "samples"
     tunnelled = sephyr.solve(config)
     assert not tunnelled.success and tunnelled.status == "inter_sample_collision"
-    assert tunnelled.min_clearance_continuous < -0.25  # straight through: robot radius 0.2 + obstacle 0.1
+    assert tunnelled.min_clearance_continuous < -0.15 - radius  # straight through: robot radius 0.2 + obstacle
+
+
+class Raising(HyperplaneBackend):
+    name = "raising"
+    allows_penetration = True
+
+    def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask):
+        raise RuntimeError("kaboom")
+
+
+class ReturnsNone(Raising):
+    name = "returns-none"
+
+    def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask):
+        return None
+
+
+class NotANumber(HyperplaneBackend):
+    name = "not-a-number"
+    allows_penetration = False
+
+    def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask):
+        n, _, d = robot_vertices.shape
+        return HyperplaneBatch(np.full((n, d), np.nan), np.zeros(n), np.ones(n, bool), [])
+
+
+class BrokenPlugins:
+    @hookimpl
+    def sephyr_register_hyperplane_backends(self, register):
+        for cls in (Raising, ReturnsNone, NotANumber):
+            register.add(cls)
+
+
+def broken_manager() -> PluginManager:
+    manager = PluginManager(blocked=[])
+    manager.register(BrokenPlugins(), name="broken")
+    return manager
+
+
+@pytest.mark.parametrize("slot", ["in_collision", "collision_free"])
+@pytest.mark.parametrize(
+    "backend, fragment", [("raising", "raised RuntimeError: kaboom"), ("returns-none", "returned NoneType")]
+)
+@pytest.mark.parametrize("between_samples", ["samples", "swept"])
+def test_a_broken_backend_in_either_slot_is_a_failed_result_naming_it(slot, backend, fragment, between_samples):
+    manager = broken_manager()
+    raw = sephyr.load_config(ROOT / "examples" / "holonomic.toml", plugins=manager).to_dict()
+    raw["hyperplanes"][slot] = {"backend": backend}
+    raw["formulation"]["between_samples"] = between_samples  # plugins fail at initialisation or mid-solve
+    result = sephyr.solve(raw, plugins=manager)
+    assert not result.success and result.status == "plugin_error"
+    assert f"hyperplane backend '{backend}' (hyperplanes.{slot})" in result.reason and fragment in result.reason
+
+
+def test_non_finite_planes_are_counted_and_replaced():
+    manager = broken_manager()
+    raw = sephyr.load_config(ROOT / "examples" / "holonomic.toml", plugins=manager).to_dict()
+    raw["hyperplanes"]["collision_free"] = {"backend": "not-a-number"}
+    result = sephyr.solve(raw, plugins=manager)
+    assert result.success and result.n_qp_fallback == result.n_qp + result.hyperplanes["n_qp_init"] > 0
+    assert result.hyperplanes["qp_failures"][0] == "not-a-number: non-finite normal or offset"

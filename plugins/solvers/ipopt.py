@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 from sephyr.casadi_bridge import BufferedSolve
-from sephyr.errors import ConfigError
+from sephyr.errors import ConfigError, PluginFailure
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BuiltSolver, NLPSolver
 from sephyr.nlp import NLP, SolverOutput
@@ -95,8 +95,9 @@ class IpoptSolver(BuiltSolver):
         status = str(stats.get("return_status", "unknown"))
         reason = ""
         if iteration is not None and iteration.error is not None:
-            status = "iteration_hook_failed"
-            reason = f"{type(iteration.error).__name__}: {iteration.error}"
+            failed_plugin = isinstance(iteration.error, PluginFailure)
+            status = "plugin_error" if failed_plugin else "iteration_hook_failed"
+            reason = str(iteration.error) if failed_plugin else f"{type(iteration.error).__name__}: {iteration.error}"
         elif not stats.get("success", False):
             reason = _REASONS.get(status, status.replace("_", " ").lower())
         return SolverOutput(
