@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 import sephyr
@@ -132,3 +135,45 @@ def test_executor_options_are_validated():
         make_executor("local", {"workers": 0})
     with pytest.raises(sephyr.ConfigError, match=r"executor\.colour"):
         make_executor("dask", {"colour": 1})
+
+
+def _descendants(pid: int) -> list[int]:
+    parents: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            parents.setdefault(ppid, []).append(int(entry.name))
+    found, todo = [], [pid]
+    while todo:
+        for child in parents.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="reads the process tree from /proc")
+def test_workers_die_with_a_killed_driver(tmp_path):
+    """SIGKILL leaves the driver no shutdown: its workers, forkserver and resource tracker must still go."""
+    from sephyr.plugins.executors.local import DRIVER_POLL_S, process_alive
+
+    study = tmp_path / "study.toml"
+    study.write_text(
+        f'base = "{ROOT / "examples" / "holonomic.toml"}"\n[grid]\n"scenario.seed" = {{ range = [0, 40] }}\n'
+        '"scenario.obstacles" = [10]\n'
+    )
+    cmd = [sys.executable, "-m", "sephyr.cli", "study", str(study), "--out", str(tmp_path / "out"), "--workers", "2"]
+    driver = subprocess.Popen([*cmd, "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(_descendants(driver.pid)) < 4:  # tracker, forkserver, 2 workers
+        time.sleep(0.05)
+    helpers = _descendants(driver.pid)
+    assert len(helpers) >= 3, helpers
+    driver.kill()
+    driver.wait()
+    deadline = time.time() + 30 * DRIVER_POLL_S
+    while time.time() < deadline and any(process_alive(p) for p in helpers):
+        time.sleep(0.1)
+    assert not [p for p in helpers if process_alive(p)]

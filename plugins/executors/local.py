@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import sys
+import threading
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
@@ -38,7 +41,9 @@ class LocalExecutor(Executor):
 
 def _drain(fn, queue: list, workers: int, context, record) -> list:
     """Run ``queue`` (popped from its end) through one pool; the payloads in flight if it broke."""
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=watch_driver, initargs=(os.getpid(),)
+    ) as pool:
         pending: dict = {}
 
         def submit() -> None:
@@ -63,6 +68,43 @@ def _drain(fn, queue: list, workers: int, context, record) -> list:
                 future.cancel()
             raise
     return []
+
+
+DRIVER_POLL_S = 0.5
+
+
+def watch_driver(driver: int) -> None:
+    """Worker initializer: end this worker once the driver is gone.
+
+    A driver killed with SIGKILL runs no shutdown, and its workers (children
+    of the forkserver, not of the driver) would solve on for minutes holding
+    the caller's pipes; measured before this: all four processes alive 6 s
+    after the kill. A daemon thread polls the driver and exits the worker.
+    """
+
+    def watch() -> None:
+        while process_alive(driver):
+            time.sleep(DRIVER_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="sephyr-driver-watch", daemon=True).start()
+
+
+def process_alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, dead but not yet reaped, counts as gone)."""
+    if os.path.isdir("/proc/self"):  # Linux: the state letter tells a zombie
+        try:
+            with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+                return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+    try:  # no /proc (macOS): ask the kernel
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by another user
+        return True
+    return True
 
 
 @hookimpl
