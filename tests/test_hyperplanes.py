@@ -325,3 +325,20 @@ def test_a_parallelepiped_is_not_taken_for_a_box():
     fast = closest.closest_points(robot, np.stack([box, sheared]))
     general = closest._general_closest_points(robot, np.stack([box, sheared]))
     np.testing.assert_allclose(fast[2], general[2], atol=1e-12)
+
+
+@pytest.mark.parametrize("solver", QP_SOLVERS)
+def test_the_qp_svm_normal_does_not_depend_on_the_scene_scale(solver):
+    """The QP is solved on centred, unit-size data: micrometre and kilometre scenes get the metre scene's normal."""
+    rng = np.random.default_rng(3)
+    robot = rng.uniform(-3, 3, size=(20, 1, 2)) + np.array([4.0, 0.0])
+    obstacle = np.broadcast_to(Polygon([[0, 0], [1, 0], [0.5, 1]]).vertices, (20, 3, 2))
+    masks = np.ones((20, 1), bool), np.ones((20, 3), bool)
+    normals = {}
+    for scale in (1e-6, 1.0, 1e3):
+        batch = QPSVM(solver=solver).solve(robot * scale, masks[0], obstacle * scale, masks[1])
+        assert batch.ok.all(), (scale, batch.reasons[:1])
+        normals[scale] = batch.w / np.linalg.norm(batch.w, axis=1, keepdims=True)
+    for scale in (1e-6, 1e3):
+        cos = np.clip((normals[scale] * normals[1.0]).sum(axis=1), -1.0, 1.0)
+        assert np.degrees(np.arccos(cos)).max() < 1e-3, scale

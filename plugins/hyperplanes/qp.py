@@ -180,7 +180,12 @@ class QPSVM(HyperplaneBackend):
         mask = np.concatenate([robot_mask, obstacle_mask], axis=1)
         labels = np.concatenate([np.ones(robot_mask.shape), -np.ones(obstacle_mask.shape)], axis=1)
         centre = (y * mask[..., None]).sum(axis=1) / mask.sum(axis=1)[:, None]
-        G_all = -labels[..., None] * np.concatenate([y - centre[:, None, :], np.ones(mask.shape + (1,))], axis=2)
+        # centred and scaled to unit size: the hard-margin SVM's normal does not depend on the scale
+        # (w of the scaled problem is scale × w), but QP tolerances do: a scene in micrometres made
+        # ProxQP fail 1 482 of 2 088 solves and take 40 s
+        rel = np.where(mask[..., None], y - centre[:, None, :], 0.0)
+        scale = np.maximum(np.abs(rel).max(axis=(1, 2)), 1e-300)
+        G_all = -labels[..., None] * np.concatenate([rel / scale[:, None, None], np.ones(mask.shape + (1,))], axis=2)
         P = np.eye(d + 1)
         P[d, d] = self.offset_weight
         q = np.zeros(d + 1)
@@ -211,8 +216,8 @@ class QPSVM(HyperplaneBackend):
                 reasons.append(f"{self.solver}: {reason}")
             else:
                 ok[i] = True
-        w[ok] = x[ok, :d]
-        b[ok] = x[ok, d] - (x[ok, :d] * centre[ok]).sum(axis=1)
+        w[ok] = x[ok, :d] / scale[ok, None]
+        b[ok] = x[ok, d] - (w[ok] * centre[ok]).sum(axis=1)
         return HyperplaneBatch(w, b, ok, reasons)
 
 
