@@ -51,6 +51,14 @@ FILTER_OPTIONS: dict[str, Option] = {
         "paper: 0; see docs/method.md)",
         non_negative,
     ),
+    "eligible": Option(
+        "distance_or_slack",
+        "str",
+        "which pairs an update may move: 'distance' (the paper: within the broad-phase threshold) or "
+        "'distance_or_slack' (also those whose current hyperplane constraint is within it: a plane that holds the "
+        "trajectory back while its obstacle is far; docs/clutter.md)",
+        choices=("distance", "distance_or_slack"),
+    ),
 }
 CERTIFY_OPTIONS: dict[str, Option] = {
     "tolerance": Option(

@@ -35,6 +35,8 @@ class Filters:
     broad_phase_qp: float = 0.15  # d_bp,2: same while QP-SVM is active
     trust_region_deg: float = 5.0  # θ_tr: smaller turns of a normal are ignored
     collision_tolerance: float = 1e-6  # the trajectory is "in collision" when a distance < -collision_tolerance
+    # "distance_or_slack": also the pairs whose plane's constraint is within the threshold; "distance": the paper
+    eligible: str = "distance_or_slack"
 
 
 @dataclass
@@ -103,6 +105,7 @@ class HyperplaneEngine:
                 f"obstacle layout {obstacles.vertices.shape} differs from the engine's {self.obstacles.vertices.shape}"
             )
         self.obstacles = obstacles
+        self.frozen = False  # True: updates do nothing (the planner's frozen finish)
         self.w = np.zeros(self.shape + (self.robot.dim,))
         self.offset = np.zeros(self.shape)
         self.stats = HyperplaneStats()
@@ -174,6 +177,8 @@ class HyperplaneEngine:
         ``einsum``/``linalg.norm``, whose fixed cost per call dominates at
         these sizes.
         """
+        if self.frozen:
+            return False  # a frozen finish: the planes stay as the last solve left them
         if self._last_vertices is not None and np.array_equal(sample_vertices, self._last_vertices):
             return False  # same iterate (e.g. the callback at iteration 0): nothing can change
         t0 = time.perf_counter()
@@ -182,7 +187,11 @@ class HyperplaneEngine:
         in_collision = bool((dist < -self.filters.collision_tolerance).any())
         backend = self.in_collision if in_collision else self.collision_free
         threshold = self.filters.broad_phase_ls if in_collision else self.filters.broad_phase_qp
-        near = np.nonzero(dist <= threshold)
+        eligible = dist <= threshold
+        if self.filters.eligible == "distance_or_slack":
+            # the slack never exceeds the distance: it adds the pairs whose plane binds though the obstacle is far
+            eligible |= self._slack(robot_vertices) <= threshold
+        near = np.nonzero(eligible)
         if len(near[0]):
             w_new, ok = self._classify(backend, near, robot_vertices, penetrating=dist[near] < 0)
             turned = np.degrees(np.arccos(np.clip((w_new * self.w[near]).sum(axis=1), -1.0, 1.0)))
@@ -194,6 +203,12 @@ class HyperplaneEngine:
         self.stats.n_updates_in_collision += int(in_collision)
         self.stats.t_update_s += time.perf_counter() - t0
         return in_collision
+
+    def _slack(self, robot_vertices: np.ndarray) -> np.ndarray:
+        """Least ``w·p + offset − D`` over each pair's real vertices (slots, Nr, No): its constraint's slack."""
+        values = (self.w[:, :, None, :, :] * robot_vertices[:, :, :, None, :]).sum(axis=-1)  # (S, Nr, v, No)
+        values = values + self.offset[:, :, None, :] - self.robot.inflation[None, :, None, None]
+        return np.where(self.robot.mask[None, :, :, None], values, np.inf).min(axis=2)
 
     # -- pieces: ``pairs`` are index arrays (k, j, l) ------------------------------------
     def _pair_data(self, pairs: tuple, robot_vertices: np.ndarray):

@@ -209,6 +209,15 @@ class Formulation(Plugin):
     @abstractmethod
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None: ...
 
+    def wants_frozen_finish(self, out: SolverOutput, engine: HyperplaneEngine) -> bool:
+        """Whether a failed solve is to be re-solved once, from its last iterate, with the hyperplanes frozen.
+
+        The planner then solves the NLP again with the engine's updates off
+        (a fixed problem with linear collision constraints) and reports both
+        statuses. Default: never.
+        """
+        return False
+
     def slots(self, robot: Robot) -> Slots:
         """Which samples each hyperplane constrains (:mod:`sephyr.slots`): by default one slot per sample."""
         return SampleSlots()

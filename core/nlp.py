@@ -68,6 +68,14 @@ class NLP:
         self._nx += n
         return sym
 
+    def set_initial_vector(self, x: np.ndarray) -> None:
+        """The whole initial guess at once, as the solver's primal vector (e.g. a previous solve's last iterate)."""
+        x = np.asarray(x, dtype=float)
+        start = 0
+        for i, block in enumerate(self.variable_blocks.values()):
+            self._x0[i] = x[start : start + block.size].copy()
+            start += block.size
+
     def set_initial(self, name: str, value) -> None:
         i = list(self.variable_blocks).index(name)
         block = self.variable_blocks[name]

@@ -14,6 +14,7 @@ one: same NLP, same numbers in, same result out.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import time
@@ -270,9 +271,33 @@ class Planner:
                     **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")},
                 }
         out = self.solver.solve() if failure is None else _plugin_failure(ocp, failure)
-        return self._result(scene, out, build_time, resolved)
+        finish: dict = {}
+        if failure is None and pipe.formulation.wants_frozen_finish(out, engine):
+            out, finish = self._frozen_finish(out)
+        return self._result(scene, out, build_time, resolved, finish)
 
-    def _result(self, scene: Scene, out, build_time: float, resolved: dict) -> Result:
+    def _frozen_finish(self, first: SolverOutput) -> tuple[SolverOutput, dict]:
+        """Solve again from ``first``'s last iterate with the hyperplanes frozen: a fixed, linearly constrained NLP."""
+        self.ocp.nlp.set_initial_vector(first.x)
+        self.engine.frozen = True
+        try:
+            second = self.solver.solve()
+        finally:
+            self.engine.frozen = False
+        reason = second.reason
+        if not second.success:
+            reason = f"{first.status}, then with the hyperplanes frozen {second.status}" + (
+                f" ({second.reason})" if second.reason else ""
+            )
+        out = dataclasses.replace(
+            second,
+            iterations=first.iterations + second.iterations,
+            wall_time_s=first.wall_time_s + second.wall_time_s,
+            reason=reason,
+        )
+        return out, {"first_status": first.status, "first_iterations": first.iterations, "second": second.status}
+
+    def _result(self, scene: Scene, out, build_time: float, resolved: dict, finish: dict) -> Result:
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
         cert_options = self.config["certify"]
         cert, sample_distances = certify(
@@ -335,6 +360,7 @@ class Planner:
             solver_stats=out.stats,
             worst_pair=cert.worst_pair,
             certificate=cert.to_dict(),
+            finish=finish,
             active_hyperplanes=active_hyperplanes(
                 engine,
                 sample_distances

@@ -43,6 +43,13 @@ class Result:
     worst_pair: dict = field(default_factory=dict)
     certificate: dict = field(default_factory=dict)
     active_hyperplanes: list = field(default_factory=list)  # final planes of pairs within the broad-phase threshold
+    #: a frozen finish (the formulation's ``wants_frozen_finish``): the first solve's status and iterations
+    finish: dict = field(default_factory=dict)
+
+    @property
+    def first_solver_status(self) -> str | None:
+        """The status of the solve before a frozen finish, or None when there was none."""
+        return self.finish.get("first_status")
 
     def __repr__(self) -> str:  # the dataclass repr would print the whole trajectory
         return (

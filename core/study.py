@@ -49,6 +49,7 @@ ROW_FIELDS = (
     "inter_sample_collision",
     "solver_status",
     "final_time_s",
+    "first_solver_status",  # before a frozen finish, else None
 )
 
 

@@ -139,3 +139,18 @@ def test_culled_update_decides_as_the_full_one(monkeypatch, example, overrides):
     full = sephyr.solve(config)
     assert culled.trajectory == full.trajectory and culled.objective == full.objective
     assert (culled.n_ls, culled.n_qp, culled.iterations) == (full.n_ls, full.n_qp, full.iterations)
+
+
+@pytest.mark.parametrize("eligible, moved", [("distance", False), ("distance_or_slack", True)])
+def test_a_plane_that_binds_while_its_obstacle_is_far_moves_only_with_the_slack_rule(eligible, moved):
+    """A sample 2 m from the box, held by a plane tilted through its own position (slack 0, distance 2)."""
+    engine = make_engine(Filters(0.15, 0.15, 0.0, eligible=eligible), samples=1)
+    x = positions([2.7, 0.0])
+    engine.initialise(x)
+    tilted = np.array([np.cos(1.0), np.sin(1.0)])
+    engine.w[0, 0, 0] = tilted
+    engine.offset[0, 0, 0] = 0.2 - tilted @ x[0, 0, 0]  # w·p + offset - D = 0: the constraint binds
+    engine._values = None
+    assert engine.distances(x)[0, 0, 0] > 1.5
+    engine.update(x + 1e-3)
+    assert (not np.allclose(engine.w[0, 0, 0], tilted)) is moved

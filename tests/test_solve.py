@@ -88,6 +88,7 @@ def test_result_has_the_contract_fields():
         "broad_phase_qp": 0.15,
         "trust_region_deg": 5.0,
         "collision_tolerance": 1e-6,
+        "eligible": "distance_or_slack",
     }
     assert cfg["hyperplanes"]["collision_free"] == {"backend": "closest_points", "tolerance": 1e-9}
     assert cfg["certify"]["tolerance"] == 1e-6
@@ -312,10 +313,27 @@ def test_velocity_bound_is_respected():
 
 
 def test_solver_failure_is_a_result_not_an_exception():
-    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["solver.options.max_iter=1"])
+    no_finish = ["solver.options.max_iter=1", "formulation.frozen_finish=false"]
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", no_finish)
     result = sephyr.solve(config)
     assert not result.success and result.status == "Maximum_Iterations_Exceeded"
-    assert result.reason and result.iterations == 1
+    assert result.reason and result.iterations == 1 and result.finish == {}
+
+
+def test_a_failed_decoupled_solve_gets_one_frozen_finish_and_reports_both_statuses():
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["solver.options.max_iter=3"])
+    result = sephyr.solve(config)
+    assert result.finish["first_status"] == "Maximum_Iterations_Exceeded" and result.finish["first_iterations"] == 3
+    assert result.iterations > 3  # both solves counted
+    assert result.first_solver_status == "Maximum_Iterations_Exceeded"
+    if not result.success:
+        assert "then with the hyperplanes frozen" in result.reason
+    coupled = sephyr.solve(
+        sephyr.load_config(
+            ROOT / "examples" / "holonomic.toml", ["solver.options.max_iter=3", 'formulation.name="coupled"']
+        )
+    )
+    assert coupled.finish == {}  # planes that are variables never move between iterations: nothing to freeze
 
 
 def test_strict_collision_test_flip_flop_regression():

@@ -445,3 +445,23 @@ def test_a_report_of_a_partial_study_says_so(tmp_path):
     (tmp_path / "study.toml").write_text(tomli_w.dumps(study.to_dict()))
     text = make_report(tmp_path).read_text()
     assert "**Partial study: 4 of its 12 cases.**" in text and "4 cases crashed their worker" in text
+
+
+def test_cluttered_scenes_cross_the_straight_line_and_keep_the_endpoints_clear():
+    from sephyr.plugins.robots.holonomic2d import Holonomic2D
+    from sephyr.plugins.scenarios.cluttered_rectangles import ClutteredRectangles
+    from sephyr.shapes import Circle, Primitives
+    from sephyr.shapes.distance import PolygonEdges, segment_distance_2d
+
+    robot = Holonomic2D()
+    for seed in range(5):
+        scene = ClutteredRectangles(obstacles=8, crossing=3, seed=seed, pair=seed).build(robot)
+        again = ClutteredRectangles(obstacles=8, crossing=3, seed=seed, pair=seed).build(robot)
+        assert [o.to_config() for o in scene.obstacles] == [o.to_config() for o in again.obstacles]  # seeded
+        obstacles = scene.obstacle_primitives
+        line = segment_distance_2d(scene.start[None], scene.goal[None], PolygonEdges(obstacles))
+        assert len(scene.obstacles) == 8 and (line < 0).sum() >= 3
+        ends = Primitives.from_shapes([Circle(p, robot.radius) for p in (scene.start, scene.goal)])
+        assert sephyr.shapes.distance.pairwise(ends, obstacles).min() > 0
+    with pytest.raises(sephyr.ConfigError, match="crossing"):
+        ClutteredRectangles(obstacles=2, crossing=3)

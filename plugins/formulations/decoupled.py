@@ -38,7 +38,25 @@ class Decoupled(Formulation):
             "update the hyperplanes between iterations (false: keep the initial ones, an ablation baseline)",
         ),
         "between_samples": BETWEEN_SAMPLES,
+        "frozen_finish": Option(
+            True,
+            "bool",
+            "when Ipopt ends in Error_In_Step_Computation, Restoration_Failed, Infeasible_Problem_Detected or the "
+            "iteration limit after the hyperplanes moved, solve once more from its last iterate with them frozen "
+            "(both statuses are reported; docs/clutter.md)",
+        ),
     }
+
+    #: the solver statuses after which a frozen finish is tried (Ipopt's; other solvers' never match)
+    FINISH_AFTER = (
+        "Error_In_Step_Computation",
+        "Restoration_Failed",
+        "Infeasible_Problem_Detected",
+        "Maximum_Iterations_Exceeded",
+    )
+
+    def wants_frozen_finish(self, out, engine: HyperplaneEngine) -> bool:
+        return self.frozen_finish and self.update and engine.stats.n_updates > 0 and out.status in self.FINISH_AFTER
 
     def slots(self, robot):
         return slots_for(self.between_samples, robot)

@@ -11,6 +11,8 @@ its end points.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
@@ -21,6 +23,26 @@ from sephyr.shapes import Box, Circle, Primitives
 from sephyr.shapes.distance import pairwise
 
 N_PAIRS = 10
+
+
+def place_clear(
+    count: int, propose: Callable[[int], Box], keep_out: Primitives, max_tries: int, clear_of: str
+) -> list[Box]:
+    """``count`` boxes from ``propose(number placed so far)``, each clear of ``keep_out``, in ``max_tries`` tries."""
+    boxes: list[Box] = []
+    for _ in range(max_tries):
+        if len(boxes) == count:
+            break
+        box = propose(len(boxes))
+        if pairwise(keep_out, Primitives.from_shapes([box])).min() > 0:
+            boxes.append(box)
+    if len(boxes) < count:
+        raise ConfigError(
+            "scenario.obstacles",
+            f"could not place {count} rectangles clear of {clear_of} in {max_tries} tries",
+            accepted="fewer or smaller obstacles",
+        )
+    return boxes
 
 
 def start_goal(pair: int, size: float) -> tuple[np.ndarray, np.ndarray]:
@@ -60,23 +82,12 @@ class RandomRectangles(Scenario):
         rng = np.random.default_rng(self.seed)
         points = np.array([p for i in range(N_PAIRS) for p in start_goal(i, self.workspace)])
         keep_out = Primitives.from_shapes([Circle(p, clearance + self.margin) for p in points])
-        boxes: list[Box] = []
-        tries = 0
-        while len(boxes) < self.obstacles:
-            tries += 1
-            if tries > self.max_tries:
-                raise ConfigError(
-                    "scenario.obstacles",
-                    f"could not place {self.obstacles} rectangles clear of the start/goal points "
-                    f"in {self.max_tries} tries",
-                    accepted="fewer or smaller obstacles",
-                )
+
+        def propose(_placed: int) -> Box:
             side = rng.uniform(self.size_min, self.size_max, size=2)
-            centre = rng.uniform(side / 2, self.workspace - side / 2)
-            box = Box(centre, side)
-            if pairwise(keep_out, Primitives.from_shapes([box])).min() > 0:
-                boxes.append(box)
-        return boxes
+            return Box(rng.uniform(side / 2, self.workspace - side / 2), side)
+
+        return place_clear(self.obstacles, propose, keep_out, self.max_tries, "the start/goal points")
 
     def build(self, robot: Robot) -> Scene:
         start, goal = start_goal(self.pair, self.workspace)
