@@ -313,16 +313,15 @@ def test_velocity_bound_is_respected():
 
 
 def test_solver_failure_is_a_result_not_an_exception():
-    no_finish = ["solver.options.max_iter=1", "formulation.frozen_finish=false"]
-    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", no_finish)
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["solver.options.max_iter=1"])
     result = sephyr.solve(config)
     assert not result.success and result.status == "Maximum_Iterations_Exceeded"
     assert result.reason and result.iterations == 1 and result.finish == {}
 
 
 def test_a_failed_decoupled_solve_gets_one_frozen_finish_and_reports_both_statuses():
-    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["solver.options.max_iter=3"])
-    result = sephyr.solve(config)
+    finish = ["solver.options.max_iter=3", "formulation.frozen_finish=true"]
+    result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", finish))
     assert result.finish["first_status"] == "Maximum_Iterations_Exceeded" and result.finish["first_iterations"] == 3
     assert result.iterations > 3  # both solves counted
     assert result.first_solver_status == "Maximum_Iterations_Exceeded"

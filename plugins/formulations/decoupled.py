@@ -39,11 +39,11 @@ class Decoupled(Formulation):
         ),
         "between_samples": BETWEEN_SAMPLES,
         "frozen_finish": Option(
-            True,
+            False,
             "bool",
             "when Ipopt ends in Error_In_Step_Computation, Restoration_Failed, Infeasible_Problem_Detected or the "
             "iteration limit after the hyperplanes moved, solve once more from its last iterate with them frozen "
-            "(both statuses are reported; docs/clutter.md)",
+            "(both statuses are reported; off by default: it rescued 1 of 57 failures in docs/clutter.md)",
         ),
     }
 
