@@ -18,6 +18,7 @@ from typing import Any
 from .errors import ConfigError, reject_unknown
 from .manager import PluginManager, default_manager
 from .options import Option, in_range, non_negative, resolve_options
+from .scene import MAX_OBSTACLES
 
 # section -> (plugin kind, key that names the plugin, default plugin name)
 PLUGIN_SECTIONS: dict[str, tuple[str, str, str | None]] = {
@@ -191,7 +192,18 @@ MAX_DEPTH = 32
 """Deepest nesting of tables and arrays a config may have (sephyr's own configs need 5)."""
 
 
+MAX_CONFIG_CHARS = 4_000_000
+"""Largest config or study file: 2 000 obstacles take about 0.2 MB; parsing 10 MB took 6-12 s before the
+obstacle limit could even be checked."""
+
+
 def parse_toml(text: str, name: str = "<config>") -> dict:
+    if len(text) > MAX_CONFIG_CHARS:
+        raise ConfigError(
+            name,
+            f"is {len(text) / 1e6:.1f} million characters long",
+            accepted=f"files up to {MAX_CONFIG_CHARS / 1e6:g} million characters (at most {MAX_OBSTACLES} obstacles)",
+        )
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -57,17 +57,24 @@ def test_bad_input_exits_2_with_the_key(args, fragment):
     assert fragment in proc.stderr
 
 
-def test_a_10_mb_string_and_a_deeply_nested_file_fail_fast(tmp_path):
+def test_a_3_mb_string_and_a_deeply_nested_file_fail_fast(tmp_path):
     long = tmp_path / "long.toml"
     long.write_text(
-        (ROOT / HOLONOMIC).read_text() + f'\n[certify]\nnote = "{"a" * 10_000_000}"\n'
-    )  # the error's line lookup was quadratic in the line length
+        (ROOT / HOLONOMIC).read_text() + f'\n[certify]\nnote = "{"a" * 3_000_000}"\n'
+    )  # the error's line lookup was quadratic in the line length (13 s for 40 kB)
     proc = run_cli("check", str(long))
     assert proc.returncode == 2 and "certify.note (line" in proc.stderr and "unknown key" in proc.stderr
     deep = tmp_path / "deep.toml"
     deep.write_text("[robot]\nname = 'holonomic2d'\n[scenario]\nx = " + "[" * 2000 + "]" * 2000 + "\n")
     proc = run_cli("check", str(deep))
     assert proc.returncode == 2 and "nested too deeply" in proc.stderr, proc.stderr
+
+
+def test_a_10_mb_config_is_refused_before_it_is_parsed(tmp_path):
+    big = tmp_path / "big.toml"
+    big.write_text((ROOT / EXPLICIT).read_text() + "\n# " + "x" * 10_000_000 + "\n")
+    proc = run_cli("check", str(big))
+    assert proc.returncode == 2 and "is 10.0 million characters long" in proc.stderr, proc.stderr
 
 
 def test_too_many_obstacles_are_refused_before_they_are_read(tmp_path):
