@@ -342,3 +342,28 @@ def test_the_qp_svm_normal_does_not_depend_on_the_scene_scale(solver):
     for scale in (1e-6, 1e3):
         cos = np.clip((normals[scale] * normals[1.0]).sum(axis=1), -1.0, 1.0)
         assert np.degrees(np.arccos(cos)).max() < 1e-3, scale
+
+
+@pytest.mark.parametrize("robot_vertices", [[[3.0, 0.7]], [[2.6, -0.4], [3.0, 0.7]]])  # the first vertex binds
+def test_the_first_order_term_of_a_max_margin_plane_vanishes(robot_vertices):
+    """Issue 10's "first-order hyperplanes": the constraint w(p)·p + b(p) − D of the max-margin plane (offset at
+    the obstacle's support, as the engine stores it) has the gradient w(p₀) at its binding vertex — the
+    sensitivity of w and b adds nothing to first order (envelope theorem: the margin is the distance)."""
+    box = Box([0.0, 0.0], [1.0, 1.0], 20.0).vertices
+    backend = ClosestPoints()
+
+    def binding_constraint(p: np.ndarray) -> tuple[float, np.ndarray]:
+        vertices = np.array(robot_vertices, float)
+        vertices[0] = p
+        batch = backend.solve(vertices[None], np.ones((1, len(vertices)), bool), box[None], np.ones((1, 4), bool))
+        w = batch.w[0] / np.linalg.norm(batch.w[0])
+        offset = -(box @ w).max()
+        return float(min(vertices @ w + offset)), w
+
+    p0 = np.array(robot_vertices[0], float)
+    _, w0 = binding_constraint(p0)
+    h = 1e-6
+    gradient = np.array(
+        [(binding_constraint(p0 + h * e)[0] - binding_constraint(p0 - h * e)[0]) / (2 * h) for e in np.eye(2)]
+    )
+    np.testing.assert_allclose(gradient, w0, atol=1e-6)
