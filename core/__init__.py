@@ -7,7 +7,15 @@
 from __future__ import annotations
 
 from .config import Config, load_config
-from .errors import ConfigError, GeometryError, PluginError, PluginNotFound, SephyrError, SolverError
+from .errors import (
+    ConfigError,
+    GeometryError,
+    PluginError,
+    PluginFailure,
+    PluginNotFound,
+    SephyrError,
+    SolverError,
+)
 from .hookspecs import hookimpl
 from .manager import PluginManager
 from .ocp import InitialGuess
@@ -25,6 +33,7 @@ __all__ = [
     "Planner",
     "PlannerCache",
     "PluginError",
+    "PluginFailure",
     "PluginManager",
     "PluginNotFound",
     "Result",
