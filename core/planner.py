@@ -295,7 +295,7 @@ class Planner:
             wall_time_s=first.wall_time_s + second.wall_time_s,
             reason=reason,
         )
-        return out, {"first_status": first.status, "first_iterations": first.iterations, "second": second.status}
+        return out, {"first_status": first.status, "first_iterations": first.iterations}  # the second: solver_status
 
     def _result(self, scene: Scene, out, build_time: float, resolved: dict, finish: dict) -> Result:
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine

@@ -10,8 +10,8 @@ from pathlib import Path
 
 from .errors import ConfigError, closest
 from .result import json_safe
-from .results import ResultsTable
-from .study import grid_values, read_study_file
+from .results import ResultsTable, table_exists
+from .study import load_study, read_study_file
 
 OBSTACLES_KEY = "scenario.obstacles"
 
@@ -142,7 +142,7 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
     a baseline the study does not have is bad input.
     """
     out = Path(out)
-    if not (out / "results.parquet").exists() and not (out / "results.parquet.journal").exists():
+    if not table_exists(out):
         raise ConfigError(
             str(out), "holds no results.parquet", accepted=f"a folder written by `sephyr study STUDY.toml --out {out}`"
         )
@@ -188,10 +188,9 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
 def expected_cases(study: dict) -> int | None:
     """How many cases the study file defines (grid sizes × variants), or None if it cannot be read."""
     try:
-        sizes = [len(grid_values(key, spec)) for key, spec in study.get("grid", {}).items()]
+        return load_study(study).n_cases
     except ConfigError:
         return None
-    return math.prod(sizes) * max(1, len(study.get("variants", [])))
 
 
 def _count_and_share(count: int | None, cases: int) -> str:

@@ -43,9 +43,8 @@ class ResultsTable:
     def __init__(self, path: str | Path, grid_keys: list[str] | None = None):
         self.path = Path(path)
         self.grid_keys = list(grid_keys or [])
-        exists = self.path.exists() or _journal(self.path).exists()
-        self.recovered = False  # True when the parquet file was unreadable and the journal rebuilt it
-        rows, self.recovered = _read(self.path) if exists else ([], False)
+        # recovered: the parquet file was unreadable and the journal rebuilt it
+        rows, self.recovered = _read(self.path) if table_exists(self.path) else ([], False)
         self._rows: dict[str, dict] = {r["case_id"]: r for r in rows}
         self._dirty = self.recovered
 
@@ -66,12 +65,13 @@ class ResultsTable:
         """Record ``row`` in memory (replacing an earlier row of its case, in its place) and at once in the journal."""
         self._rows[row["case_id"]] = row
         self._dirty = True
-        journal = _journal(self.path)
-        with open(journal, "ab") as fh:
-            if fh.tell() == 0:
+        with open(_journal(self.path), "a+b") as fh:  # appends always go to the end; reading is allowed
+            if fh.seek(0, os.SEEK_END) == 0:
                 fh.write((json.dumps(JOURNAL_HEADER) + "\n").encode())
-            elif not _ends_with_newline(journal):  # a torn line: start this row on a line of its own
-                fh.write(b"\n")
+            else:
+                fh.seek(-1, os.SEEK_END)
+                if fh.read(1) != b"\n":  # a torn line: start this row on a line of its own
+                    fh.write(b"\n")
             fh.write((json.dumps(row, default=str) + "\n").encode())
 
     def flush(self) -> None:
@@ -93,10 +93,11 @@ class ResultsTable:
         return len(self._rows)
 
 
-def _ends_with_newline(path: Path) -> bool:
-    with open(path, "rb") as fh:
-        fh.seek(-1, os.SEEK_END)
-        return fh.read(1) == b"\n"
+def table_exists(path: str | Path) -> bool:
+    """Whether a results table (its parquet file or its journal) is at ``path`` (a folder: its results.parquet)."""
+    path = Path(path)
+    path = path / "results.parquet" if path.is_dir() else path
+    return path.exists() or _journal(path).exists()
 
 
 def _read(path: Path) -> tuple[list[dict], bool]:

@@ -29,7 +29,7 @@ from .environment import describe_environment
 from .errors import INPUT_ERRORS, ConfigError, SephyrError, reject_unknown
 from .files import write_text_atomically
 from .manager import PluginManager, default_manager
-from .results import ResultsTable
+from .results import ResultsTable, table_exists
 
 ROW_FIELDS = (
     "success",
@@ -90,6 +90,11 @@ class Study:
                     ) from None
                 yield Case(case_id(config), config, point, variant)
 
+    @property
+    def n_cases(self) -> int:
+        """How many cases the study defines: grid sizes × variants."""
+        return math.prod(len(v) for v in self.grid.values()) * max(1, len(self.variants))
+
     def fingerprint(self) -> str:
         """Hash of what decides the cases (name, base, grid, variants; not where or how they run)."""
         definition = {k: v for k, v in self.to_dict().items() if k != "executor"}
@@ -115,7 +120,7 @@ MAX_CASES = 100_000
 larger grid is more often a typo (a range of 10⁸ seeds) than a plan; split a larger one into several studies."""
 
 
-def grid_values(key: str, spec: Any) -> list:
+def _grid_values(key: str, spec: Any) -> list:
     if isinstance(spec, list):
         if not spec:
             raise ConfigError(
@@ -194,7 +199,7 @@ def load_study(source: str | Path | Mapping) -> Study:
     grid_raw = raw.get("grid", {})
     if not isinstance(grid_raw, dict):
         raise ConfigError("grid", f"got {grid_raw!r}", accepted="a table of dotted keys")
-    grid = {key: grid_values(key, spec) for key, spec in grid_raw.items()}
+    grid = {key: _grid_values(key, spec) for key, spec in grid_raw.items()}
     variants_raw = raw.get("variants", [])
     if not isinstance(variants_raw, list):
         raise ConfigError("variants", f"got {variants_raw!r}", accepted="[[variants]] tables, each with a name")
@@ -212,16 +217,16 @@ def load_study(source: str | Path | Mapping) -> Study:
     names = [n for n, _ in variants]
     if len(set(names)) != len(names):
         raise ConfigError("variants", f"duplicate names in {names}", accepted="unique variant names")
-    count = math.prod(len(v) for v in grid.values()) * max(1, len(variants))
-    if count > MAX_CASES:
-        raise ConfigError("grid", f"defines {count:,} cases", accepted=f"at most {MAX_CASES:,} cases a study")
     settings = raw.get("study", {})
     if not isinstance(settings, dict):
         raise ConfigError("study", f"got {settings!r}", accepted="a table: name = '...', description = '...'")
     reject_unknown(settings, STUDY_KEYS, "study.")
     settings = dict(settings)
     name = settings.pop("name", Path(where).stem if where else "study")
-    return Study(str(name), base, grid, variants, where, settings, dict(executor) if executor else None)
+    study = Study(str(name), base, grid, variants, where, settings, dict(executor) if executor else None)
+    if study.n_cases > MAX_CASES:
+        raise ConfigError("grid", f"defines {study.n_cases:,} cases", accepted=f"at most {MAX_CASES:,} cases a study")
+    return study
 
 
 # -- running -----------------------------------------------------------------------
@@ -339,26 +344,27 @@ def run_study(
         raise ConfigError(
             "--out", f"cannot create {out}: {exc.strerror or exc}", accepted="a writable folder"
         ) from None
+    definition = study.fingerprint()
     with _folder_lock(out):
-        has_results = table_path.exists() or table_path.with_name("results.parquet.journal").exists()
+        has_results = table_exists(table_path)
         if has_results and not (resume or extend):
             raise ConfigError(
                 "--out", f"{out} already holds results", accepted="--resume to continue it, or a new --out folder"
             )
         if has_results:
-            _check_same_definition(study, out, extend)
+            _check_same_definition(study, definition, out, extend)
         if executor is None:
             settings = dict(study.executor or {"name": "local", "workers": workers})
             executor = make_executor(settings.pop("name", "local"), settings, plugins=default_manager())
         cases = {c.case_id: c for c in study.cases(default_manager())}
-        _write_study_files(study, out)
+        _write_study_files(study, definition, out)
         table = ResultsTable(table_path, grid_keys=list(study.grid))
         if table.recovered:
             print(
                 f"sephyr: note: {table_path} was unreadable; its {len(table)} rows were rebuilt from the journal",
                 file=sys.stderr,
             )
-        _run_cases(cases, table, executor, progress, flush_every, study.fingerprint())
+        _run_cases(cases, table, executor, progress, flush_every, definition)
     return table
 
 
@@ -424,12 +430,12 @@ def _folder_lock(out: Path):
 FINGERPRINT_NAME = "study.fingerprint"
 
 
-def _check_same_definition(study: Study, out: Path, extend: bool) -> None:
+def _check_same_definition(study: Study, definition: str, out: Path, extend: bool) -> None:
     """A resume continues the study that wrote ``out``; another definition needs ``extend``."""
     stored = out / FINGERPRINT_NAME
     if not stored.exists() or extend:  # a folder of an older sephyr has no fingerprint: nothing to compare
         return
-    if stored.read_text(encoding="utf-8").strip() == study.fingerprint():
+    if stored.read_text(encoding="utf-8").strip() == definition:
         return
     try:
         before = _flatten(read_study_file(out))
@@ -456,9 +462,9 @@ def _row(case: Case, row: dict, definition: str) -> dict:
     return out
 
 
-def _write_study_files(study: Study, out: Path) -> None:
+def _write_study_files(study: Study, definition: str, out: Path) -> None:
     write_text_atomically(out / "study.toml", to_toml(study.to_dict()))
-    write_text_atomically(out / FINGERPRINT_NAME, study.fingerprint() + "\n")
+    write_text_atomically(out / FINGERPRINT_NAME, definition + "\n")
     write_text_atomically(out / "environment.json", json.dumps(describe_environment(), indent=2))
 
 
