@@ -43,7 +43,7 @@ from .manager import PluginManager, default_manager
 from .nlp import SolverOutput
 from .ocp import InitialGuess
 from .result import Result
-from .scene import MAX_OBSTACLES, Scene
+from .scene import Scene, check_obstacle_count
 from .shapes import Shape
 from .shapes.shapes import MAX_COORDINATE
 
@@ -111,10 +111,7 @@ def _section(data: dict, dotted: str) -> dict:
 
 def check_scene_limits(scene: Scene) -> None:
     """Start and goal finite and within the geometry layer's range (±1e6), at most MAX_OBSTACLES obstacles."""
-    if len(scene.obstacles) > MAX_OBSTACLES:
-        raise ConfigError(
-            "scenario.obstacles", f"{len(scene.obstacles)} obstacles", accepted=f"at most {MAX_OBSTACLES} a scene"
-        )
+    check_obstacle_count(len(scene.obstacles))
     for key in ("start", "goal"):
         value = np.asarray(getattr(scene, key), dtype=float)
         if not np.all(np.isfinite(value)) or np.abs(value).max(initial=0.0) > MAX_COORDINATE:

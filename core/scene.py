@@ -8,10 +8,18 @@ from functools import cached_property
 import numpy as np
 from sephyr.shapes import Primitives, Shape
 
+from .errors import ConfigError
+
 MAX_OBSTACLES = 2000
 """Most obstacles a scene may have. Building the NLP is linear in them (measured: 1 000 circles build in
 6 s with N = 30, 10 000 took 77 s); beyond this a solve is better served by a scenario that keeps only the
 obstacles near the path."""
+
+
+def check_obstacle_count(n: int) -> None:
+    """A ConfigError when a scene would have more than :data:`MAX_OBSTACLES` obstacles."""
+    if n > MAX_OBSTACLES:
+        raise ConfigError("scenario.obstacles", f"{n} obstacles", accepted=f"at most {MAX_OBSTACLES} a scene")
 
 
 @dataclass

@@ -7,7 +7,7 @@ from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Scenario
 from sephyr.options import Option
-from sephyr.scene import MAX_OBSTACLES, Scene
+from sephyr.scene import Scene, check_obstacle_count
 from sephyr.shapes import shape_from_config
 
 
@@ -26,10 +26,7 @@ class ExplicitScenario(Scenario):
         super().__init__(**options)
         self.start = np.asarray(self.start, dtype=float)
         self.goal = np.asarray(self.goal, dtype=float)
-        if len(self.obstacles) > MAX_OBSTACLES:  # before reading them: a huge list must fail at once
-            raise ConfigError(
-                "scenario.obstacles", f"{len(self.obstacles)} obstacles", accepted=f"at most {MAX_OBSTACLES} a scene"
-            )
+        check_obstacle_count(len(self.obstacles))  # before reading them: a huge list must fail at once
         self.shapes = [shape_from_config(t, f"scenario.obstacles[{i}]") for i, t in enumerate(self.obstacles)]
         dims = {s.dim for s in self.shapes}
         if len(dims) > 1:
