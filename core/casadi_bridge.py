@@ -15,7 +15,13 @@
   that way.
 * :class:`IterationCallback` — ``nlpsol``'s ``iteration_callback``: runs the
   NLP's iteration hooks with the current primal iterate, then refreshes the
-  live values.  It uses ``eval_buffer``: with ``eval`` SWIG wraps its seven
+  live values.
+* :class:`ProblemView` — how a solver sees the NLP: as built (the identity),
+  or reordered and lifted stage by stage (``sephyr.stages``, for Fatrop).
+* :func:`solve_in_rounds` — for solvers whose iterations cannot see the
+  hyperplanes move (no callback, or a convergence test on stale constraint
+  values): solve, update the hyperplanes at the solution, solve again from
+  there, until they stop moving.  It uses ``eval_buffer``: with ``eval`` SWIG wraps its seven
   inputs in ``DM`` objects first, 85 µs per iteration against 16 µs
   (measured, holonomic example, N = 30).
 
@@ -27,7 +33,11 @@ the MX call cost 4-5x the SX ones on the UR5.
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import math
+import os
+import sys
 import time
 from collections.abc import Callable
 from functools import lru_cache
@@ -35,8 +45,9 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from .errors import SolverError
-from .nlp import NLP
+from .errors import ConfigError, PluginFailure, SolverError
+from .interfaces import BuiltSolver
+from .nlp import NLP, SolverOutput
 
 
 def casadi_problem(nlp: NLP) -> dict:
@@ -71,12 +82,39 @@ def live_values(nlp: NLP) -> Callable[[], np.ndarray]:
     return value
 
 
+class ProblemView:
+    """The NLP as the solver sees it: here exactly as built.
+
+    A subclass (:class:`sephyr.stages.StagewiseView`) reorders and lifts it;
+    every conversion between the two goes through these methods.
+    """
+
+    def __init__(self, nlp: NLP):
+        self.nlp = nlp
+
+    def problem(self) -> dict:
+        return casadi_problem(self.nlp)
+
+    def inputs(self, bounds: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """x0, lbx, ubx, lbg, ubg in the solver's order, from the NLP's."""
+        return bounds
+
+    def nlp_x(self, z: np.ndarray) -> np.ndarray:
+        """The NLP's primal vector from the solver's."""
+        return z
+
+    def nlp_g(self, gz: np.ndarray) -> np.ndarray:
+        """The NLP's constraint values from the solver's."""
+        return gz
+
+
 class IterationCallback(ca.Callback):
-    def __init__(self, nx: int, ng: int, np_: int, hooks, after: Callable[[], None]):
+    def __init__(self, nx: int, ng: int, np_: int, hooks, after: Callable[[], None], to_nlp=None):
         ca.Callback.__init__(self)
         self._dims = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1, "p": np_, "lam_p": np_}
         self._hooks = hooks
         self._after = after
+        self._to_nlp = to_nlp or (lambda z: z)  # the solver's primal vector to the NLP's
         self.error: BaseException | None = None
         self.construct("sephyr_iteration", {})
 
@@ -100,7 +138,7 @@ class IterationCallback(ca.Callback):
         return True
 
     def eval_buffer(self, arg, res):
-        x = np.frombuffer(arg[0], dtype=float).copy()  # CasADi's memory: valid during this call only
+        x = self._to_nlp(np.frombuffer(arg[0], dtype=float).copy())  # CasADi's memory: valid during this call only
         status = 0
         try:
             for hook in self._hooks:
@@ -118,12 +156,26 @@ class BufferedSolve:
 
     ``solve()`` copies the NLP's current initial guess, bounds, parameters
     and live values into the bound arrays, runs the solver and returns its
-    outputs (copies) and this solve's statistics: the buffer's CasADi timers
-    add up over its solves, so each solve reports the difference.
+    outputs (copies, in the NLP's order) and this solve's statistics: the
+    buffer's CasADi timers add up over its solves, so each solve reports the
+    difference.  ``view`` is how the solver sees the NLP (default: as built);
+    ``callback=False`` leaves the iteration hooks to the caller (a solver that
+    never calls back, e.g. Fatrop).  ``solve(duals=...)`` starts from given
+    multipliers (an active-set SQP's warm start).
     """
 
-    def __init__(self, nlp: NLP, plugin: str, name: str, options: dict):
+    def __init__(
+        self,
+        nlp: NLP,
+        plugin: str,
+        name: str,
+        options: dict,
+        *,
+        view: ProblemView | None = None,
+        callback: bool = True,
+    ):
         self.nlp = nlp
+        self.view = view or ProblemView(nlp)
         self.live = live_values(nlp) if nlp.live else None
         self.n_static = nlp.n_parameters
         self.iteration = None
@@ -134,16 +186,18 @@ class BufferedSolve:
                 "so the hyperplanes cannot be updated between iterations; "
                 "sephyr needs CasADi >= 3.6, whose FunctionBuffer reads them in place"
             )
-        if nlp.iteration_hooks:
+        problem = self.view.problem()
+        if nlp.iteration_hooks and callback:
             self.iteration = IterationCallback(
-                nlp.n_variables,
-                nlp.n_constraints,
-                self.n_static + sum(lp.symbol.numel() for lp in nlp.live),
+                problem["x"].numel(),
+                problem["g"].numel(),
+                problem["p"].numel(),
                 nlp.iteration_hooks,
                 self._write_live,
+                self.view.nlp_x,
             )
             opts["iteration_callback"] = self.iteration
-        self.solver = ca.nlpsol(name, plugin, casadi_problem(nlp), opts)
+        self.solver = ca.nlpsol(name, plugin, problem, opts)
         s = self.solver
         self._in = {s.name_in(i): np.zeros(s.size1_in(i) * s.size2_in(i)) for i in range(s.n_in())}
         self._out = {s.name_out(i): np.zeros(s.size1_out(i) * s.size2_out(i)) for i in range(s.n_out())}
@@ -153,19 +207,33 @@ class BufferedSolve:
         for i in range(s.n_out()):
             self._buffer.set_res(i, memoryview(self._out[s.name_out(i)]))
         self._timers: dict[str, float] = {}
+        self._live_written = self._live_at_start = None
 
     def _write_live(self) -> None:
         if self.live is not None:
-            self._in["p"][self.n_static :] = self.live()
+            values = self.live()
+            self._in["p"][self.n_static :] = values
+            self._live_written = values  # providers hand back a new array only when the values change
 
-    def solve(self) -> tuple[dict[str, np.ndarray], dict, float]:
-        """(outputs, statistics of this solve, wall time); evaluation errors raise RuntimeError."""
+    def live_moved(self) -> bool:
+        """Whether the live values changed since the last solve started (hooks the caller ran included)."""
+        self._write_live()
+        return self._live_written is not self._live_at_start
+
+    def solve(self, duals: dict[str, np.ndarray] | None = None) -> tuple[dict[str, np.ndarray], dict, float]:
+        """(outputs, statistics of this solve, wall time); evaluation errors raise RuntimeError.
+
+        ``duals``: ``lam_x0``/``lam_g0`` to start from, in the solver's order (a previous solve's raw
+        ``lam_x``/``lam_g`` outputs); default zero.  ``x`` and ``g`` come back in the NLP's order.
+        """
         nlp = self.nlp
-        bounds = nlp.bounds()
-        for name in ("x0", "lbx", "ubx", "lbg", "ubg"):
-            self._in[name][:] = bounds[name]
+        for name, value in self.view.inputs(nlp.bounds()).items():
+            self._in[name][:] = value
+        for name in ("lam_x0", "lam_g0"):
+            self._in[name][:] = 0.0 if duals is None else duals[name]
         self._in["p"][: self.n_static] = nlp.parameter_values()
         self._write_live()
+        self._live_at_start = self._live_written
         if self.iteration is not None:
             self.iteration.error = None
         t0 = time.perf_counter()
@@ -177,7 +245,9 @@ class BufferedSolve:
             totals = {k: float(v) for k, v in stats.items() if k.startswith(("t_wall_", "t_proc_", "n_call_"))}
             stats.update({k: v - self._timers.get(k, 0.0) for k, v in totals.items()})  # this solve's share
             self._timers = totals
-        return {k: v.copy() for k, v in self._out.items()}, stats, elapsed
+        out = {k: v.copy() for k, v in self._out.items()}
+        out["x"], out["g"] = self.view.nlp_x(out["x"]), self.view.nlp_g(out["g"])
+        return out, stats, elapsed
 
 
 @lru_cache(maxsize=1)
@@ -227,3 +297,208 @@ def parameters_read_through_buffer() -> bool:
         buffer.set_res(i, memoryview(outputs[solver.name_out(i)]))
     call()
     return abs(outputs["x"][0] - 5.0) < 1e-4
+
+
+@contextlib.contextmanager
+def quiet_stdout():
+    """File descriptor 1 to /dev/null for a while: for banners C++ libraries print as they load.
+
+    ``sephyr solve --json`` writes its answer to stdout, which must stay JSON.
+    """
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def pass_through(options: dict, key: str = "options") -> dict:
+    """A solver plugin's table of options for CasADi, checked: each a finite number, a boolean or a string."""
+    for name, value in options.items():
+        if not isinstance(value, (bool, int, float, str)) or (isinstance(value, float) and not math.isfinite(value)):
+            raise ConfigError(
+                f"{key}.{name}", f"got {value!r}", accepted="a finite number, a boolean or a string (a solver option)"
+            )
+    return dict(options)
+
+
+def first_line(exc: BaseException) -> str:
+    """The line of a CasADi error that says what went wrong: an unknown option's, else the last."""
+    text = [line for line in str(exc).strip().splitlines() if line.strip()]
+    unknown = [line for line in text if "Unknown option" in line]
+    if unknown:
+        return unknown[0].split(": ", 1)[-1] + " (CasADi's print_options() lists the accepted ones)"
+    return text[-1] if text else type(exc).__name__
+
+
+class NlpsolSolver(BuiltSolver):
+    """A built ``nlpsol`` solver plugin: one :class:`BufferedSolve`, its outputs as a :class:`SolverOutput`.
+
+    Subclasses say how to read their solver's statistics (:meth:`status_of`).
+    With ``rounds > 1`` a solve is :func:`solve_in_rounds`: for solvers whose
+    iterations do not see the hyperplanes move.
+    """
+
+    #: statuses explained in words in ``SolverOutput.reason``
+    reasons: dict[str, str] = {}
+
+    def __init__(
+        self,
+        nlp: NLP,
+        plugin: str,
+        options: dict,
+        *,
+        view: ProblemView | None = None,
+        callback: bool = True,
+        rounds: int = 1,
+        round_tolerance: float = 1e-9,
+        warm_duals: bool = False,
+    ):
+        self.nlp = nlp
+        self.rounds, self.round_tolerance, self.warm_duals = rounds, round_tolerance, warm_duals
+        self.callback = callback
+        try:
+            with quiet_stdout():  # a plugin library may print a banner as it loads (qpOASES does)
+                self.buffered = BufferedSolve(nlp, plugin, f"sephyr_{plugin}", options, view=view, callback=callback)
+        except RuntimeError as exc:
+            raise ConfigError(
+                "solver.options",
+                f"{plugin} rejected the set-up: {first_line(exc)}",
+                accepted=f"valid {plugin} options",
+            ) from None
+
+    def status_of(self, stats: dict) -> tuple[str, bool, int]:
+        """(status, converged, iterations) from this solve's CasADi statistics."""
+        return (
+            str(stats.get("return_status", "unknown")),
+            bool(stats.get("success", False)),
+            int(stats.get("iter_count", 0)),
+        )
+
+    def solve(self) -> SolverOutput:
+        if self.rounds > 1:
+            return solve_in_rounds(self)
+        return self.solve_once()[0]
+
+    def solve_once(self, duals: dict | None = None) -> tuple[SolverOutput, dict | None]:
+        """One solver run from the NLP's current initial guess; (output, its raw multipliers for a warm start)."""
+        nlp, iteration = self.nlp, self.buffered.iteration
+        t0 = time.perf_counter()
+        try:
+            res, stats, elapsed = self.buffered.solve(duals)
+        except RuntimeError as exc:  # evaluation errors: a result, not a crash
+            failed = SolverOutput(
+                nlp.bounds()["x0"],
+                math.nan,
+                np.full(nlp.n_constraints, np.nan),
+                False,
+                "exception",
+                0,
+                time.perf_counter() - t0,
+                first_line(exc),
+            )
+            return failed, None
+        status, success, iterations = self.status_of(stats)
+        reason = ""
+        if iteration is not None and iteration.error is not None:
+            failed_plugin = isinstance(iteration.error, PluginFailure)
+            status = "plugin_error" if failed_plugin else "iteration_hook_failed"
+            reason = str(iteration.error) if failed_plugin else f"{type(iteration.error).__name__}: {iteration.error}"
+            success = False
+        elif not success:
+            reason = self.reasons.get(status, status.replace("_", " ").lower())
+        out = SolverOutput(
+            x=res["x"],
+            objective=float(res["f"][0]),
+            g=res["g"],
+            success=success,
+            status=status,
+            iterations=iterations,
+            wall_time_s=elapsed,
+            reason=reason,
+            stats={
+                "t_wall_nlp_f": _t(stats, "nlp_f"),
+                "t_wall_nlp_g": _t(stats, "nlp_g"),
+                "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"),
+                "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"),
+                "t_wall_callback": _t(stats, "callback_fun"),  # the iteration callback: hyperplane updates included
+            },
+        )
+        return out, {"lam_x0": res["lam_x"], "lam_g0": res["lam_g"]}
+
+
+def _t(stats: dict, name: str) -> float:
+    return float(stats.get(f"t_wall_{name}", 0.0) or 0.0)
+
+
+def solve_in_rounds(solver: NlpsolSolver) -> SolverOutput:
+    """Solve until the hyperplanes stop moving: Algorithm 1 with updates between solves, not only iterations.
+
+    A round solves the NLP from the last round's solution with the
+    hyperplanes as they stand.  After it, the NLP's iteration hooks run at
+    its solution (unless the solver already called them after its last
+    iteration).  The rounds stop when a round left the hyperplanes where it
+    found them, or when its solution moved by at most ``round_tolerance``
+    (relative, infinity norm) from the previous round's, so that planes which
+    still flicker cannot change it; else after ``rounds`` rounds, status
+    ``Maximum_Rounds_Exceeded``.  Iterations and wall time add up over the
+    rounds; ``stats["rounds"]`` counts them.
+    """
+    nlp, buffered = solver.nlp, solver.buffered
+    guess = nlp.bounds()["x0"]
+    outputs: list[SolverOutput] = []
+    duals = None
+    t_hooks = 0.0
+    try:
+        for _ in range(solver.rounds):
+            out, raw = solver.solve_once(duals if solver.warm_duals else None)
+            outputs.append(out)
+            if out.status in ("exception", "plugin_error", "iteration_hook_failed") or not nlp.live:
+                break
+            t0 = time.perf_counter()
+            if not solver.callback or buffered.iteration is None:
+                try:
+                    for hook in nlp.iteration_hooks:
+                        hook(out.x)
+                except PluginFailure as exc:
+                    outputs[-1] = _with(out, success=False, status="plugin_error", reason=str(exc))
+                    break
+            moved = buffered.live_moved()
+            t_hooks += time.perf_counter() - t0
+            if not moved:
+                break
+            if len(outputs) > 1 and out.success:
+                step = np.abs(out.x - outputs[-2].x).max(initial=0.0)
+                if step <= solver.round_tolerance * (1.0 + np.abs(out.x).max(initial=0.0)):
+                    break
+            nlp.set_initial_vector(out.x)
+            duals = raw
+        else:
+            last = outputs[-1]
+            outputs[-1] = _with(
+                last,
+                success=False,
+                status="Maximum_Rounds_Exceeded",
+                reason=f"the hyperplanes still moved after {solver.rounds} rounds (last round: {last.status})",
+            )
+    finally:
+        nlp.set_initial_vector(guess)  # the NLP's initial guess stays the caller's
+    last = outputs[-1]
+    stats = dict(last.stats)
+    stats["rounds"] = len(outputs)
+    stats["round_statuses"] = [o.status for o in outputs]
+    stats["t_wall_between_rounds"] = t_hooks
+    return dataclasses.replace(
+        last,
+        iterations=sum(o.iterations for o in outputs),
+        wall_time_s=sum(o.wall_time_s for o in outputs) + t_hooks,
+        stats=stats,
+    )
+
+
+def _with(out: SolverOutput, **changes) -> SolverOutput:
+    return dataclasses.replace(out, **changes)

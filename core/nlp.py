@@ -52,6 +52,8 @@ class NLP:
         self.iteration_hooks: list[Callable[[np.ndarray], None]] = []
         self._nx = 0
         self._ng = 0
+        #: the stages of an OCP's NLP (a :class:`sephyr.stages.StageLayout`), set by the transcription; None: unknown
+        self.stages = None
 
     # -- building ----------------------------------------------------------------
     def variable(self, name: str, rows: int, cols: int = 1, *, lb=-np.inf, ub=np.inf, init=0.0) -> ca.SX:

@@ -11,6 +11,7 @@ from sephyr.nlp import NLP
 from sephyr.ocp import OCP, InitialGuess
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
+from sephyr.stages import StageLayout
 
 
 def integrator_step(robot: Robot, method: str, steps: int) -> ca.Function:
@@ -85,9 +86,22 @@ class MultipleShooting(Transcription):
             time_block="T" if self.free_time else None,
             info={"integrator": self.integrator},
         )
+        nlp.stages = self._stages(nlp, robot)
         ocp.interpolator = self._interpolator(ocp, robot)
         ocp.scene_loader = self._loader(nlp, robot)
         return ocp
+
+    def _stages(self, nlp: NLP, robot: Robot) -> StageLayout:
+        """Stage k: the states X[:, k] and controls U[:, k]; gap k: the dynamics rows of interval k; T: global."""
+        nx, nu, N = robot.nx, robot.nu, self.N
+        X, U, gaps = nlp.variable_blocks["X"], nlp.variable_blocks["U"], nlp.constraint_blocks["dynamics"]
+        return StageLayout(
+            N=N,
+            states=[X.start + k * nx + np.arange(nx) for k in range(N + 1)],
+            controls=[U.start + k * nu + np.arange(nu) for k in range(N)],
+            gaps=[gaps.start + k * nx + np.arange(nx) for k in range(N)],
+            globals=np.array([nlp.variable_blocks["T"].start]) if self.free_time else np.zeros(0, dtype=int),
+        )
 
     def _loader(self, nlp: NLP, robot: Robot):
         """Per solve: start and goal parameters, and the initial guess (straight line, or a warm start)."""

@@ -1,0 +1,121 @@
+"""Every NLP solver plugin on the examples, certified by exact geometry; the stage-wise view Fatrop is fed."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import sephyr
+from conftest import ROOT
+from sephyr.casadi_bridge import casadi_problem
+from sephyr.manager import default_manager
+from sephyr.stages import StagewiseView
+
+HOLONOMIC = ROOT / "examples" / "holonomic.toml"
+UR5 = ROOT / "examples" / "ur5.toml"
+SOLVERS = [name for name, _ in default_manager().registry("nlp_solver")]
+
+
+def solve(config, solver: str, *sets: str) -> sephyr.Result:
+    return sephyr.Planner(sephyr.load_config(config, [f'solver.name="{solver}"', "solver.options={}", *sets])).solve()
+
+
+def test_the_built_in_solver_plugins_are_registered():
+    assert {"ipopt", "sqpmethod", "fatrop"} <= set(SOLVERS)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_every_solver_solves_the_decoupled_holonomic_example_to_a_certified_optimum(solver):
+    reference = solve(HOLONOMIC, "ipopt")
+    result = solve(HOLONOMIC, solver)
+    assert result.success, result.summary()
+    assert result.collision_free and not result.inter_sample_collision  # exact distances, samples and between
+    assert result.min_clearance_continuous >= -1e-6
+    assert result.objective == pytest.approx(reference.objective, rel=0.01)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_every_solver_runs_the_coupled_formulation_and_reports_honestly(solver):
+    """The bilinear coupled NLP: Ipopt solves it; a failure of another solver is a result, never a false success."""
+    sets = ['formulation.name="coupled"', 'formulation.between_samples="samples"', 'certify.between_samples="warn"']
+    if solver == "sqpmethod":
+        sets.append("solver.options.max_iter=15")  # it does not converge here: fail fast (50 iterations take 16 s)
+    result = solve(HOLONOMIC, solver, *sets)
+    if solver == "ipopt":
+        assert result.success, result.summary()
+    assert result.success == (result.solver_status == "Solve_Succeeded" and result.collision_free)
+    assert result.status  # a named status either way
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
+def test_the_ur5_example_solves_with_ipopt_and_fatrop_and_is_certified(solver):
+    result = solve(UR5, solver)
+    assert result.success, result.summary()
+    assert result.collision_free
+    assert result.final_time_s > 0
+
+
+def test_rounds_are_reported_for_solvers_that_update_between_solves():
+    result = solve(HOLONOMIC, "fatrop")
+    stats = result.solver_stats
+    assert stats["rounds"] == len(stats["round_statuses"]) >= 2  # the planes moved after the first solve
+    assert stats["round_statuses"][-1] == "Solve_Succeeded"
+
+
+def test_a_single_round_leaves_the_decoupled_planes_of_the_straight_line():
+    """With rounds = 1 Fatrop never sees the planes move: the answer is the fixed-plane optimum, not the method's."""
+    one = solve(HOLONOMIC, "fatrop", "solver.rounds=1")
+    many = solve(HOLONOMIC, "fatrop")
+    assert one.objective > many.objective + 0.1
+
+
+def planner(config, *sets):
+    return sephyr.Planner(sephyr.load_config(config, ["solver.options={}", *sets]))
+
+
+@pytest.mark.parametrize(
+    "config, sets",
+    [
+        (HOLONOMIC, []),
+        (HOLONOMIC, ['formulation.name="coupled"', 'formulation.between_samples="samples"']),
+        (UR5, []),  # a free final time: lifted to a state per stage
+    ],
+    ids=["holonomic", "holonomic-coupled", "ur5-free-time"],
+)
+def test_the_stagewise_view_is_a_permutation_of_the_nlp(config, sets):
+    p = planner(config, *sets)
+    nlp = p.ocp.nlp
+    view = StagewiseView(nlp, nlp.stages)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=nlp.n_variables)
+    bounds = {**nlp.bounds(), "x0": x}
+    z = view.inputs(bounds)["x0"]
+    assert np.array_equal(view.nlp_x(z), x)
+    problem, original = view.problem(), casadi_problem(nlp)
+    params = rng.normal(size=original["p"].numel())
+    g_view = ca.Function("g", [problem["x"], problem["p"]], [problem["g"]])(z, params)
+    g_nlp = ca.Function("g", [original["x"], original["p"]], [original["g"]])(x, params)
+    assert np.allclose(view.nlp_g(np.asarray(g_view).ravel()), np.asarray(g_nlp).ravel())
+    f_view = ca.Function("f", [problem["x"], problem["p"]], [problem["f"]])(z, params)
+    f_nlp = ca.Function("f", [original["x"], original["p"]], [original["f"]])(x, params)
+    assert float(f_view) == pytest.approx(float(f_nlp))
+    assert sum(view.nx) + sum(view.nu) == problem["x"].numel()
+
+
+def test_fatrop_refuses_a_coupled_nlp_in_swept_mode_with_the_key_and_a_way_out():
+    with pytest.raises(sephyr.ConfigError) as info:
+        planner(HOLONOMIC, 'solver.name="fatrop"', 'formulation.name="coupled"')
+    assert info.value.key == "solver.name"
+    assert "between_samples" in str(info.value) and "stage-wise" in str(info.value)
+
+
+def test_an_unknown_qp_solver_gets_a_suggestion():
+    with pytest.raises(sephyr.ConfigError) as info:
+        planner(HOLONOMIC, 'solver.name="sqpmethod"', 'solver.qpsol="qpoasis"')
+    assert info.value.key == "solver.qpsol" and info.value.suggestion == "qpoases"
+
+
+def test_an_unknown_solver_option_names_itself():
+    with pytest.raises(sephyr.ConfigError) as info:
+        planner(HOLONOMIC, 'solver.name="sqpmethod"', "solver.options.bogus_option=1")
+    assert "bogus_option" in str(info.value)
