@@ -15,8 +15,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .interfaces import BroadPhaseBackend
-from .shapes import GeometryError
-from .shapes.distance import pairwise
+from .shapes import GeometryError, Primitives
+from .shapes.distance import pairwise, pairwise_of
 
 
 @dataclass
@@ -72,13 +72,15 @@ def _worst_between(ocp, fine: np.ndarray, fine_states: np.ndarray, fine_times: n
     return worst
 
 
-def distances(ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float = math.inf) -> np.ndarray:
+def distances(
+    ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float = math.inf, times: np.ndarray | None = None
+) -> np.ndarray:
     """Exact signed distances (K, Nr, No) at the given states (see :func:`checked_distances`)."""
-    return checked_distances(ocp, states, backend, screen)[0]
+    return checked_distances(ocp, states, backend, screen, times)[0]
 
 
 def checked_distances(
-    ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float = math.inf
+    ocp, states: np.ndarray, backend: BroadPhaseBackend, screen: float = math.inf, times: np.ndarray | None = None
 ) -> tuple[np.ndarray, float | None]:
     """Exact signed distances (K, Nr, No), and the largest gap between ``backend`` and sephyr's analytic kernel.
 
@@ -90,22 +92,46 @@ def checked_distances(
     can certify a pair that the analytic kernel finds colliding (a backend
     that reports 100 m is caught); the gap is returned (None: not
     cross-checked, for primitives only ``backend`` has a formula for).
+
+    ``times`` (K,): the states' trajectory times, which a scene with moving
+    obstacles needs: each state is checked against the obstacles where they
+    are then (as one set of K * No primitives, state k against its own No).
     """
     layout = ocp.robot.primitive_layout()
-    obstacles = ocp.scene.obstacle_primitives
+    scene = ocp.scene
+    obstacles = scene.obstacle_primitives
+    K = states.shape[1]
     if obstacles.n == 0:
-        return np.full((states.shape[1], layout.n, 0), np.inf), 0.0
+        return np.full((K, layout.n, 0), np.inf), 0.0
     robot = layout.with_vertices(ocp.sample_vertices(states))
+    every, index = None, None
+    if scene.moving:
+        if times is None:
+            raise ValueError("a scene with moving obstacles is certified at given times")
+        at = scene.obstacle_vertices_at(times)
+        obstacles = Primitives(
+            at.reshape(K * obstacles.n, *at.shape[2:]),
+            np.tile(obstacles.mask, (K, 1)),
+            np.tile(obstacles.inflation, K),
+            tuple(obstacles.cores) * K,
+        )
+        every = np.nonzero(np.ones((K, layout.n, scene.obstacle_primitives.n), dtype=bool))
+        index = lambda pairs: (pairs[0], pairs[1], pairs[0] * scene.obstacle_primitives.n + pairs[2])  # noqa: E731
     try:
-        dist = pairwise(robot, obstacles)
+        if every is None:
+            dist = pairwise(robot, obstacles)
+        else:
+            dist = pairwise_of(robot, obstacles, index(every)).reshape(K, layout.n, -1)
     except GeometryError:
-        return backend.distances(robot, obstacles), None
+        if every is None:
+            return backend.distances(robot, obstacles), None
+        return backend.distances_of(robot, obstacles, index(every)).reshape(K, layout.n, -1), None
     if backend.name == "analytic":
         return dist, 0.0
     near = np.nonzero(dist <= screen)
     gap = 0.0
     if len(near[0]):
-        independent = np.asarray(backend.distances_of(robot, obstacles, near), dtype=float)
+        independent = np.asarray(backend.distances_of(robot, obstacles, index(near) if index else near), dtype=float)
         gap = float(np.nanmax(np.abs(independent - dist[near]), initial=0.0))
         dist[near] = np.fmin(independent, dist[near])  # a NaN from the backend leaves the analytic value
     return dist, gap
@@ -128,7 +154,7 @@ def certify(
         return Certificate(float("inf"), float("inf"), True, False, backend.name), distances(ocp, states, backend)
     fine_states, fine_times = ocp.interpolate(z, refine) if refine > 1 else (states, times)
     # one pass: sample k is column k * refine of the fine grid
-    fine, gap = checked_distances(ocp, fine_states, backend, screen)
+    fine, gap = checked_distances(ocp, fine_states, backend, screen, fine_times)
     dist = fine[::refine]
     at_samples = float(dist.min())
     continuous = min(float(fine.min()), at_samples)

@@ -86,8 +86,11 @@ class HyperplaneEngine:
         broad_phase: BroadPhaseBackend,
         filters: Filters,
         slots: Slots | None = None,
+        slot_obstacles: Primitives | None = None,
     ):
         self.slots = slots or SampleSlots()
+        #: the obstacles move: each slot has its own obstacle primitives (:meth:`reset`'s ``slot_obstacles``)
+        self.moving = slot_obstacles is not None
         self.robot = self.slots.layout(robot)  # the primitive each hyperplane separates (swept: a hull)
         self.K = self.slots.count(n_samples)
         self.in_collision = in_collision
@@ -96,25 +99,33 @@ class HyperplaneEngine:
         self.filters = filters
         self.shape = (self.K, robot.n, obstacles.n)
         self.obstacles = obstacles
-        self.reset(obstacles)
+        self.reset(obstacles, slot_obstacles)
 
-    def reset(self, obstacles: Primitives) -> None:
-        """Start afresh for a new scene: its obstacles (same count and vertex layout), no hyperplanes, no statistics."""
+    def reset(self, obstacles: Primitives, slot_obstacles: Primitives | None = None) -> None:
+        """Start afresh for a new scene: its obstacles (same count and vertex layout), no hyperplanes, no statistics.
+
+        ``slot_obstacles``: for moving obstacles, each slot's (slots, No, v, d),
+        e.g. :meth:`~sephyr.slots.SampleSlots.moving_obstacles`.  The pair
+        (k, j, l) then separates from obstacle primitive ``k * No + l`` of
+        :attr:`slot_primitives`, one static set every kernel takes as it is.
+        """
         if obstacles.vertices.shape != self.obstacles.vertices.shape:
             raise ValueError(
                 f"obstacle layout {obstacles.vertices.shape} differs from the engine's {self.obstacles.vertices.shape}"
             )
+        if (slot_obstacles is not None) != self.moving:
+            raise ValueError("moving obstacles need slot_obstacles, and only they" if self.moving else "static scene")
         self.obstacles = obstacles
+        self.slot_primitives = obstacles if slot_obstacles is None else _flatten_slots(slot_obstacles)
         self.frozen = False  # True: updates do nothing (the planner's frozen finish)
         self.w = np.zeros(self.shape + (self.robot.dim,))
         self.offset = np.zeros(self.shape)
         self.stats = HyperplaneStats()
         self._last_vertices: np.ndarray | None = None
         self._values: np.ndarray | None = None  # cache: read at every constraint evaluation
-        self._obstacle_centroid = _centroids(obstacles)
-        self._obstacle_radius = (
-            _radii(obstacles.vertices, obstacles.mask, self._obstacle_centroid) + obstacles.inflation
-        )
+        o = self.slot_primitives
+        self._obstacle_centroid = _centroids(o)
+        self._obstacle_radius = _radii(o.vertices, o.mask, self._obstacle_centroid) + o.inflation
 
     def values(self) -> np.ndarray:
         """Live-parameter vector: all normals (row-major) then all offsets."""
@@ -140,16 +151,29 @@ class HyperplaneEngine:
     def _distances(self, robot_vertices: np.ndarray) -> np.ndarray:
         robot = self.robot.with_vertices(robot_vertices)
         circles_2d = self.robot.dim == 2 and robot_vertices.shape[-2] == 1
-        if not self.cull or circles_2d or self.obstacles.n == 0:
+        if self.obstacles.n == 0 or ((not self.cull or circles_2d) and not self.moving):
             return self.broad_phase.distances(robot, self.obstacles)
+        if not self.cull or circles_2d:
+            every = np.nonzero(np.ones(self.shape, dtype=bool))
+            return self.broad_phase.distances_of(robot, self.slot_primitives, self._indexed(every)).reshape(self.shape)
         centre = _centroids(robot)
         radius = _radii(robot_vertices, self.robot.mask, centre) + self.robot.inflation
-        gap = centre[:, :, None, :] - self._obstacle_centroid[None, None]
-        lower = np.sqrt((gap * gap).sum(axis=-1)) - radius[:, :, None] - self._obstacle_radius[None, None]
+        No = self.obstacles.n
+        o_centre = self._obstacle_centroid.reshape(-1, No, self.robot.dim)[:, None]  # (1 or slots, 1, No, d)
+        o_radius = self._obstacle_radius.reshape(-1, No)[:, None]
+        gap = centre[:, :, None, :] - o_centre
+        lower = np.sqrt((gap * gap).sum(axis=-1)) - radius[:, :, None] - o_radius
         candidates = np.nonzero(lower <= max(self.filters.broad_phase_ls, self.filters.broad_phase_qp))
         if len(candidates[0]):
-            lower[candidates] = self.broad_phase.distances_of(robot, self.obstacles, candidates)
+            lower[candidates] = self.broad_phase.distances_of(robot, self.slot_primitives, self._indexed(candidates))
         return lower
+
+    def _indexed(self, pairs: tuple) -> tuple:
+        """Pairs (k, j, l) as indices into :attr:`slot_primitives`: (k, j, k * No + l) when the obstacles move."""
+        return pairs if not self.moving else (pairs[0], pairs[1], self._obstacle_index(pairs))
+
+    def _obstacle_index(self, pairs: tuple) -> np.ndarray:
+        return pairs[2] if not self.moving else pairs[0] * self.obstacles.n + pairs[2]
 
     # -- Algorithm 1, line 1 --------------------------------------------------------
     def initialise(self, sample_vertices: np.ndarray, backend: HyperplaneBackend | None = None) -> None:
@@ -212,8 +236,9 @@ class HyperplaneEngine:
 
     # -- pieces: ``pairs`` are index arrays (k, j, l) ------------------------------------
     def _pair_data(self, pairs: tuple, robot_vertices: np.ndarray):
-        k, j, l = pairs
-        return robot_vertices[k, j], self.robot.mask[j], self.obstacles.vertices[l], self.obstacles.mask[l]
+        k, j, _ = pairs
+        o, i = self.slot_primitives, self._obstacle_index(pairs)
+        return robot_vertices[k, j], self.robot.mask[j], o.vertices[i], o.mask[i]
 
     def _classify(
         self,
@@ -285,7 +310,7 @@ class HyperplaneEngine:
             return rv
         rv = rv.copy()
         rv[penetrating] = self.slots.penetration_vertices(
-            rv[penetrating], self._obstacle_centroid[pairs[2][penetrating]]
+            rv[penetrating], self._obstacle_centroid[self._obstacle_index(pairs)[penetrating]]
         )
         return rv
 
@@ -299,17 +324,17 @@ class HyperplaneEngine:
         setattr(s, f"t_{kind}_s", getattr(s, f"t_{kind}_s") + seconds)
 
     def _store(self, pairs: tuple, w: np.ndarray) -> None:
-        l_idx = pairs[2]
-        support = (w[:, None, :] * self.obstacles.vertices[l_idx]).sum(axis=-1).max(axis=1)
+        o, i = self.slot_primitives, self._obstacle_index(pairs)
+        support = (w[:, None, :] * o.vertices[i]).sum(axis=-1).max(axis=1)  # padding repeats a real vertex
         self.w[pairs] = w
-        self.offset[pairs] = -(support + self.obstacles.inflation[l_idx])
+        self.offset[pairs] = -(support + o.inflation[i])
         self._values = None
 
     def _fallback_direction(self, pairs: tuple, robot_vertices: np.ndarray) -> np.ndarray:
         """Obstacle-to-robot centroid direction: used only where a classifier gave no normal."""
         rv, rm, _, _ = self._pair_data(pairs, robot_vertices)
         rc = np.einsum("pv,pvd->pd", rm.astype(float), rv) / rm.sum(axis=1)[:, None]
-        direction = rc - self._obstacle_centroid[pairs[2]]
+        direction = rc - self._obstacle_centroid[self._obstacle_index(pairs)]
         norm = np.linalg.norm(direction, axis=1)
         unit = np.zeros_like(direction)
         unit[:, 0] = 1.0
@@ -322,6 +347,18 @@ class HyperplaneEngine:
         vals = np.einsum("kjld,kjvd->kjvl", self.w, robot_vertices) + self.offset[:, :, None, :]
         vals = vals - self.robot.inflation[None, :, None, None]
         return np.where(self.robot.mask[None, :, :, None], vals, np.nan)
+
+
+def _flatten_slots(slot_obstacles: Primitives) -> Primitives:
+    """Per-slot obstacles (S, No, v, d) as one set of S * No primitives, slot-major."""
+    S, No, v, d = slot_obstacles.vertices.shape
+    mask = np.broadcast_to(slot_obstacles.mask, (S, No, v)).reshape(S * No, v)
+    return Primitives(
+        slot_obstacles.vertices.reshape(S * No, v, d),
+        mask,
+        np.tile(slot_obstacles.inflation, S),
+        tuple(slot_obstacles.cores) * S,
+    )
 
 
 def _radii(vertices: np.ndarray, mask: np.ndarray, centre: np.ndarray) -> np.ndarray:

@@ -125,7 +125,7 @@ def check_scene_limits(scene: Scene) -> None:
 def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float, screen: float) -> None:
     """Start or goal inside an obstacle is bad input, not a solver failure (exact distances, screened as certified)."""
     states = ocp.state_values(ocp.nlp.bounds()["x0"])
-    dist = distances(ocp, states[:, [0, -1]], backend, screen)
+    dist = distances(ocp, states[:, [0, -1]], backend, screen, np.array([0.0, ocp.horizon]))
     for key, row in (("scenario.start", dist[0]), ("scenario.goal", dist[-1])):
         if row.size and row.min() < -tolerance:
             j, l = np.unravel_index(int(np.argmin(row)), row.shape)
@@ -146,6 +146,7 @@ def scene_signature(scene: Scene) -> tuple:
         o.vertices.shape,
         o.mask.tobytes(),
         o.cores,
+        tuple(m is not None for m in scene.motions) if scene.moving else (),  # which obstacles move
     )
 
 
@@ -171,6 +172,8 @@ class Planner:
         self.robot = robot
         self.scene = self.scene_from(self.config)
         self.ocp = pipe.transcription.transcribe(robot, self.scene)
+        check_moving(self.scene, self.ocp)
+        slots = pipe.formulation.slots(robot)
         self.engine = HyperplaneEngine(
             robot.primitive_layout(),
             self.scene.obstacle_primitives,
@@ -179,7 +182,8 @@ class Planner:
             pipe.collision_free,
             pipe.broad_phase,
             pipe.filters,
-            pipe.formulation.slots(robot),
+            slots,
+            slot_obstacles(slots, self.ocp) if self.scene.moving else None,
         )
         pipe.formulation.apply(self.ocp, self.engine)
         self.solver = pipe.solver.build(self.ocp.nlp)
@@ -232,6 +236,8 @@ class Planner:
                 list(scene.obstacles if obstacles is None else obstacles),
                 scene.dim if obstacles is None or not obstacles else obstacles[0].dim,
                 {} if obstacles is not None else dict(scene.info),
+                list(scene.motions) if obstacles is None else [],  # new obstacles: standing still
+                scene.time,
             )
         if not own:
             check_scene_limits(scene)
@@ -246,7 +252,11 @@ class Planner:
                     accepted="the same number of obstacles, each with the same vertex count and kind, or a new Planner",
                 )
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
-        engine.reset(scene.obstacle_primitives)
+        ocp.scene = scene  # the slots' obstacles below are this scene's, at its sample times
+        try:
+            engine.reset(scene.obstacle_primitives, slot_obstacles(engine.slots, ocp) if scene.moving else None)
+        except INPUT_ERRORS as exc:
+            raise as_config_error(exc) from None
         try:
             ocp.load(scene, _initial_guess(warm_start))  # the initial hyperplanes: plugins run here
         except PluginFailure as exc:
@@ -266,6 +276,7 @@ class Planner:
                 resolved["scenario"] = {
                     "name": "explicit",
                     **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")},
+                    "time": float(scene.time),
                 }
         out = self.solver.solve() if failure is None else _plugin_failure(ocp, failure)
         finish: dict = {}
@@ -366,6 +377,24 @@ class Planner:
                 max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp),
             ),
         )
+
+
+def check_moving(scene: Scene, ocp) -> None:
+    """Moving obstacles are placed at the samples' times, which a free final time would make unknown."""
+    if scene.moving and ocp.time_block:
+        raise ConfigError(
+            "transcription.free_time",
+            "moving obstacles need the samples' times, and a free final time leaves them open",
+            accepted="free_time = false (a fixed horizon) with moving obstacles",
+        )
+
+
+def slot_obstacles(slots, ocp):
+    """Each slot's obstacles, for a scene whose obstacles move (fixed horizon: the sample times are known)."""
+    try:
+        return slots.moving_obstacles(ocp.scene, np.linspace(0.0, ocp.horizon, ocp.n_samples))
+    except INPUT_ERRORS as exc:
+        raise as_config_error(exc) from None
 
 
 def _plugin_failure(ocp, exc: PluginFailure) -> SolverOutput:

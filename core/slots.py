@@ -61,6 +61,18 @@ class SampleSlots:
         """What the in-collision classifier separates for penetrating pairs (P, v, d): the primitive itself."""
         return vertices
 
+    def moving_obstacles(self, scene, sample_times: np.ndarray) -> Primitives:
+        """Each slot's obstacles, (K, No, v, d): where they are at the sample's time."""
+        o = scene.obstacle_primitives
+        K = len(sample_times)
+        return Primitives(
+            scene.obstacle_vertices_at(sample_times), np.broadcast_to(o.mask, (K,) + o.mask.shape), o.inflation, o.cores
+        )
+
+    def obstacle_points(self, scene, sample_times: np.ndarray) -> np.ndarray:
+        """Each slot's obstacle points for constraints (K, No, v, d): the vertices at the sample's time."""
+        return scene.obstacle_vertices_at(sample_times)
+
 
 @dataclass(frozen=True)
 class SweptSlots:
@@ -86,6 +98,43 @@ class SweptSlots:
     def samples(self, slot: int) -> tuple[int, ...]:
         return (slot, slot + 1)
 
+    def moving_obstacles(self, scene, sample_times: np.ndarray) -> Primitives:
+        """Each interval's obstacles, (K − 1, No, 2v, d): the hull of each at both ends of the interval.
+
+        An obstacle that translates linearly over the interval stays in that
+        hull, and the robot in its own (:meth:`layout`): a plane between the
+        two keeps them apart at every instant, not only at the samples.  A
+        circle's hull is a capsule (core ``segment``), a polygon's the polygon
+        swept along the displacement (the Minkowski sum with a segment, in
+        counter-clockwise order; vertices repeated where the sweep adds none
+        are masked).  2D circles and polygons only, and motions whose velocity
+        is constant within every interval.
+        """
+        o = scene.obstacle_primitives
+        check_sweepable(scene, sample_times)
+        at = scene.obstacle_vertices_at(sample_times)  # (K, No, v, d)
+        start, delta = at[:-1], at[1:, :, :1] - at[:-1, :, :1]  # a translation: one displacement per obstacle
+        S, No, v, d = start.shape
+        vertices = np.empty((S, No, 2 * v, d))
+        mask = np.zeros((S, No, 2 * v), dtype=bool)
+        cores = []
+        for l, core in enumerate(o.cores):
+            if core == "point":
+                vertices[:, l, :2] = np.concatenate([start[:, l, :1], start[:, l, :1] + delta[:, l]], axis=1)
+                vertices[:, l, 2:] = vertices[:, l, 1:2]
+                mask[:, l, :2] = True
+                cores.append("segment")
+            else:
+                vertices[:, l], mask[:, l] = _swept_polygon(start[:, l], o.mask[l], delta[:, l, 0])
+                cores.append("polygon")
+        return Primitives(vertices, mask, o.inflation, tuple(cores))
+
+    def obstacle_points(self, scene, sample_times: np.ndarray) -> np.ndarray:
+        """Each interval's obstacle points for constraints (K − 1, No, 2v, d): the vertices at both ends."""
+        check_sweepable(scene, sample_times)
+        at = scene.obstacle_vertices_at(sample_times)
+        return np.concatenate([at[:-1], at[1:]], axis=2)
+
     def penetration_vertices(self, vertices: np.ndarray, obstacle_centroids: np.ndarray) -> np.ndarray:
         """For penetrating pairs: the point of each interval's segment nearest the obstacle's centroid, twice.
 
@@ -108,6 +157,66 @@ class SweptSlots:
         if centred.any():
             deepest[centred] += 1e-3 * _left_of(along[centred])
         return np.repeat(deepest[:, None, :], vertices.shape[1], axis=1)
+
+
+def check_sweepable(scene, sample_times: np.ndarray) -> None:
+    """Swept slots of moving obstacles: 2D circles or polygons, each moving linearly within every interval."""
+    if scene.dim != 2:
+        raise ConfigError(
+            "formulation.between_samples",
+            "swept hyperplanes with moving obstacles are 2D only",
+            accepted="'samples' for 3D scenes with moving obstacles",
+        )
+    bad = sorted(
+        {c for c, m in zip(scene.obstacle_primitives.cores, scene.motions, strict=False) if m and c == "segment"}
+    )
+    if bad:
+        raise ConfigError(
+            "formulation.between_samples",
+            "a moving capsule's hull over an interval is no primitive sephyr classifies",
+            accepted="'samples', or circles and polygons for the moving obstacles",
+        )
+    t = scene.time + np.asarray(sample_times, dtype=float)
+    for l, motion in enumerate(scene.motions):
+        inside = [b for b in (motion.breakpoints() if motion else ()) if np.any((t[:-1] < b) & (b < t[1:]))]
+        if inside:
+            raise ConfigError(
+                f"scenario.obstacles[{l}].waypoints",
+                f"the velocity changes at t = {inside[0]:g} s, inside a sample interval: its hull over the interval "
+                "would not hold the obstacle",
+                accepted="waypoint times on the sample grid, or formulation.between_samples = 'samples'",
+            )
+
+
+def _swept_polygon(vertices: np.ndarray, mask: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A convex polygon (S, v, 2), counter-clockwise, swept by ``delta`` (S, 2): (S, 2v, 2) and its mask.
+
+    Walking the polygon, vertex i is followed by itself moved by ``delta``
+    where its outgoing edge faces the motion and was not facing it before,
+    and preceded by the moved copy where it stops facing it: the hull's
+    boundary in order.  Copies the sweep does not add are masked (and keep
+    the previous vertex, so they make zero-length edges the kernels skip).
+    """
+    v = vertices.shape[1]
+    r = int(mask.sum())
+    i = np.arange(v)
+    nxt = np.where(i + 1 < r, i + 1, 0)
+    prv = np.where(i > 0, i - 1, r - 1)
+    e_next = vertices[:, nxt] - vertices
+    e_prev = vertices - vertices[:, prv]
+
+    def facing(e):  # the outward normal (ey, −ex) of a counter-clockwise edge points along the motion
+        return e[..., 1] * delta[:, None, 0] - e[..., 0] * delta[:, None, 1] > 0
+
+    f_prev, f_next = facing(e_prev), facing(e_next)
+    moved = vertices + delta[:, None, :]
+    first = np.where(f_prev[..., None], moved, vertices)
+    second = np.where(f_next[..., None], moved, vertices)
+    out = np.stack([first, second], axis=2).reshape(vertices.shape[0], 2 * v, 2)
+    keep = np.stack([np.ones_like(f_prev), f_prev != f_next], axis=2).reshape(vertices.shape[0], 2 * v)
+    keep[:, 2 * r :] = False
+    out[:, 2 * r :] = out[:, 2 * r - 1 : 2 * r]  # padding repeats the last vertex
+    return out, keep  # an unmasked pair's second copy equals its first: the zero-length edge is skipped
 
 
 def _left_of(direction: np.ndarray) -> np.ndarray:

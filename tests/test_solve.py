@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import sephyr
 from conftest import ROOT, scene_config
+from sephyr.motion import MOTION_KEYS, motion_from_config
 from sephyr.shapes import shape_from_config
 from sephyr.solve import build
 
@@ -19,16 +20,18 @@ EXAMPLES = sorted((ROOT / "examples").glob("*.toml"))
 
 
 def exact_min_clearance(result: sephyr.Result) -> float:
-    """Clearance of the holonomic robot's circle along the trajectory, from Coal."""
+    """Clearance of the holonomic robot's circle at the samples, from Coal (moving obstacles where they are then)."""
     radius = result.config["robot"]["radius"]
     best = np.inf
-    for state in result.trajectory:
+    for state, t in zip(result.trajectory, result.times, strict=True):
         for table in result.scene["obstacles"]:
-            ob = shape_from_config(table, "obstacle")
+            ob = shape_from_config({k: v for k, v in table.items() if k not in MOTION_KEYS}, "obstacle")
+            motion = motion_from_config(table, "obstacle", ob.dim)
+            shift = motion.displacement(t + result.scene.get("time", 0.0))[0] if motion else 0.0
             best = min(
                 best,
                 coal_reference.signed_distance(
-                    np.array([state[:2]]), radius, "point", ob.vertices, ob.inflation, ob.core
+                    np.array([state[:2]]), radius, "point", ob.vertices + shift, ob.inflation, ob.core
                 ),
             )
     return best

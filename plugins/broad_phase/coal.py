@@ -79,10 +79,10 @@ class CoalBroadPhase(BroadPhaseBackend):
 
     def distances_of(self, robot: Primitives, obstacles: Primitives, pairs) -> np.ndarray:
         coal = self._coal
-        placed = []  # (geometry, transform) per obstacle, built once per call
-        for l in range(obstacles.n):
+        placed = {}  # (geometry, transform) of each obstacle the pairs name, built once per call
+        for l in np.unique(pairs[2]).tolist():
             g_o, R_o, t_o = self._obstacle(obstacles, l)
-            placed.append((g_o, coal.Transform3s(R_o, t_o)))
+            placed[l] = (g_o, coal.Transform3s(R_o, t_o))
         out = np.empty(len(pairs[0]))
         result = coal.DistanceResult()
         posed = None

@@ -55,9 +55,12 @@ class Coupled(Formulation):
         n_pairs = K * Nr * No
         W = nlp.variable("W", d, n_pairs)
         B = nlp.variable("B", 1, n_pairs)
-        # obstacles are parameters, so one NLP serves every scene of this structure
-        vo = obstacles.vertices.shape[-2]
-        obstacle_vertices = nlp.parameter("obstacle_vertices", No * vo * d)  # (l, v, coordinate), row-major
+        # obstacles are parameters, so one NLP serves every scene of this structure; moving ones have their
+        # points per slot (at the sample's time, or in swept mode at both ends of the interval)
+        points = self._obstacle_points(ocp, engine)  # (1 or slots, No, v, d)
+        n_sets, _, vo, _ = points.shape
+        point_mask = np.tile(obstacles.mask, (1, vo // obstacles.mask.shape[1]))
+        obstacle_vertices = nlp.parameter("obstacle_vertices", n_sets * No * vo * d)  # (set, l, v, coordinate)
         obstacle_inflation = nlp.parameter("obstacle_inflation", No)
         robot_rows, obstacle_rows = [], []
         sample_mask = ocp.robot.primitive_layout().mask
@@ -72,8 +75,8 @@ class Coupled(Formulation):
                     for V in ends:
                         for v in np.nonzero(sample_mask[j])[0]:
                             robot_rows.append(ca.dot(V[j * v_per + v, :].T, w) + b - float(layout.inflation[j]))
-                    for v in np.nonzero(obstacles.mask[l])[0]:
-                        at = (l * vo + v) * d
+                    for v in np.nonzero(point_mask[l])[0]:
+                        at = (((slot if n_sets > 1 else 0) * No + l) * vo + v) * d
                         obstacle_rows.append(ca.dot(obstacle_vertices[at : at + d], w) + b + obstacle_inflation[l])
         nlp.constraint("collision_robot", ca.vertcat(*robot_rows), 0.0, np.inf)
         nlp.constraint("collision_obstacle", ca.vertcat(*obstacle_rows), -np.inf, 0.0)
@@ -81,10 +84,17 @@ class Coupled(Formulation):
         nlp.constraint("hyperplane_norm", norms, -np.inf if self.norm == "ball" else 1.0, 1.0)
         ocp.on_load(lambda scene: self._load(ocp, engine))
 
+    @staticmethod
+    def _obstacle_points(ocp: OCP, engine: HyperplaneEngine) -> np.ndarray:
+        """The obstacle points the constraints hold: static (1, No, v, d), moving one set per slot."""
+        if not engine.moving:
+            return engine.obstacles.vertices[None]
+        return engine.slots.obstacle_points(ocp.scene, np.linspace(0.0, ocp.horizon, ocp.n_samples))
+
     def _load(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         """This solve's obstacles, and its initial hyperplanes along the initial guess."""
         nlp, obstacles = ocp.nlp, engine.obstacles
-        nlp.set_parameter("obstacle_vertices", obstacles.vertices.reshape(-1))
+        nlp.set_parameter("obstacle_vertices", self._obstacle_points(ocp, engine).reshape(-1))
         nlp.set_parameter("obstacle_inflation", obstacles.inflation)
         engine.initialise(
             ocp.initial_vertices(),

@@ -6,6 +6,7 @@ import numpy as np
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Scenario
+from sephyr.motion import MOTION_KEYS, motion_from_config
 from sephyr.options import Option
 from sephyr.scene import Scene, check_obstacle_count
 from sephyr.shapes import shape_from_config
@@ -18,8 +19,13 @@ class ExplicitScenario(Scenario):
         "start": Option(type="vector", doc="start of the robot (for holonomic2d: [x, y])"),
         "goal": Option(type="vector", doc="goal of the robot (for holonomic2d: [x, y])"),
         "obstacles": Option(
-            [], "list", "obstacle tables: {shape = 'box'|'circle'|'polygon'|'capsule'|'sphere'|'polytope', ...}"
+            [],
+            "list",
+            "obstacle tables: {shape = 'box'|'circle'|'polygon'|'capsule'|'sphere'|'polytope', ...}, where they are "
+            "at time 0; a moving one adds velocity = [vx, vy] (m/s) or waypoints = [[t, dx, dy], ...] "
+            "(displacements, linear between the times: docs/moving.md)",
         ),
+        "time": Option(0.0, "float", "the clock at the trajectory's first sample (a re-plan's: where obstacles are)"),
     }
 
     def __init__(self, **options):
@@ -27,7 +33,13 @@ class ExplicitScenario(Scenario):
         self.start = np.asarray(self.start, dtype=float)
         self.goal = np.asarray(self.goal, dtype=float)
         check_obstacle_count(len(self.obstacles))  # before reading them: a huge list must fail at once
-        self.shapes = [shape_from_config(t, f"scenario.obstacles[{i}]") for i, t in enumerate(self.obstacles)]
+        self.shapes, self.motions = [], []
+        for i, table in enumerate(self.obstacles):
+            key = f"scenario.obstacles[{i}]"
+            shape_table = {k: v for k, v in table.items() if k not in MOTION_KEYS} if isinstance(table, dict) else table
+            shape = shape_from_config(shape_table, key)
+            self.shapes.append(shape)
+            self.motions.append(motion_from_config(table, key, shape.dim))
         dims = {s.dim for s in self.shapes}
         if len(dims) > 1:
             raise ConfigError(
@@ -36,7 +48,8 @@ class ExplicitScenario(Scenario):
 
     def build(self, robot: Robot) -> Scene:
         dim = self.shapes[0].dim if self.shapes else robot.dim
-        return Scene(self.start, self.goal, list(self.shapes), dim)
+        motions = list(self.motions) if any(m is not None for m in self.motions) else []
+        return Scene(self.start, self.goal, list(self.shapes), dim, motions=motions, time=self.time)
 
 
 @hookimpl
