@@ -30,6 +30,16 @@ def main(argv: list[str] | None = None) -> int:
         "-v", "--verbose", action="store_true", help="show the NLP solver's own log (Ipopt: print_level 5)"
     )
 
+    p_mpc = sub.add_parser(
+        "mpc",
+        help="re-plan in a closed loop (receding horizon): solve, apply the first control(s), advance robot and "
+        "obstacles, solve again, until the goal ([mpc] section: docs/moving.md)",
+    )
+    _config_arguments(p_mpc)
+    p_mpc.add_argument("--out", help="write the closed loop as JSON here, rewritten after every step")
+    p_mpc.add_argument("--plot", help="write a figure of the executed motion (needs matplotlib)")
+    p_mpc.add_argument("--quiet", action="store_true", help="no line per step, no summary")
+
     p_plugins = sub.add_parser("plugins", help="list every plugin kind with its registered names and providers")
     p_plugins.add_argument("--kind", help="only this kind")
     p_plugins.add_argument("--options", action="store_true", help="print every config key of every plugin (Markdown)")
@@ -81,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "solve":
             return _solve(args)
+        if args.command == "mpc":
+            return _mpc(args)
         if args.command == "plugins":
             return _plugins(args)
         if args.command == "study":
@@ -157,6 +169,28 @@ def _solve(args) -> int:
         print(result.summary())
         if args.out:
             print(f"  result written to {args.out}")
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _mpc(args) -> int:
+    from .config import load_config
+    from .mpc import RecedingHorizon, print_progress
+
+    config = load_config(args.config, args.overrides)
+    _check_outputs(args)
+    try:
+        loop = RecedingHorizon(config)
+    except INPUT_ERRORS as exc:
+        raise config.locate(as_config_error(exc)) from None
+    result = loop.run(out=args.out, progress=None if args.quiet else print_progress)
+    if args.plot:
+        result.plot(args.plot)
+    if not args.quiet:
+        print(result.summary())
+        if args.out:
+            print(f"  closed loop written to {args.out}")
+    if result.status == "interrupted":
+        return 130
     return EXIT_OK if result.success else EXIT_FAILED
 
 

@@ -94,7 +94,21 @@ CERTIFY_OPTIONS: dict[str, Option] = {
         allow_inf=True,
     ),
 }
-SECTIONS = (*PLUGIN_SECTIONS, "hyperplanes", "filters", "certify")
+MPC_OPTIONS: dict[str, Option] = {
+    "steps": Option(200, "int", "most re-plans of `sephyr mpc` (the step budget)", in_range(1, 100000)),
+    "apply": Option(1, "int", "intervals of each plan the robot executes before the next re-plan", in_range(1, 10000)),
+    "goal_tolerance": Option(
+        0.05, "float", "the loop ends when the robot's terminal-constraint residual is at most this (m)", non_negative
+    ),
+    "warm_start": Option(
+        True, "bool", "start each re-plan from the previous plan and its hyperplanes, shifted by the steps applied"
+    ),
+    "refine": Option(
+        10, "int", "sub-steps per executed interval at which the executed motion is checked", in_range(1, 1000)
+    ),
+}
+"""The ``[mpc]`` section: read by ``sephyr mpc`` (:mod:`sephyr.mpc`) only, and recorded only when given."""
+SECTIONS = (*PLUGIN_SECTIONS, "hyperplanes", "filters", "certify", "mpc")
 
 
 @dataclass
@@ -334,6 +348,8 @@ def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
         )
     data["filters"] = resolve_options(FILTER_OPTIONS, raw.get("filters", {}), "filters")
     data["certify"] = resolve_options(CERTIFY_OPTIONS, raw.get("certify", {}), "certify")
+    if "mpc" in raw:  # only then: every other config (and study fingerprint) stays as it was
+        data["mpc"] = resolve_options(MPC_OPTIONS, raw["mpc"], "mpc")
     return data
 
 

@@ -192,6 +192,27 @@ class HyperplaneEngine:
         self._last_vertices = sample_vertices.copy()
         self.stats.t_init_s += time.perf_counter() - t0
 
+    def seed(self, sample_vertices: np.ndarray, normals: np.ndarray) -> None:
+        """Start from given normals (a warm start, e.g. the previous solve's shifted) instead of classifying.
+
+        The offsets are put at the obstacles' support as they are now; a zero
+        or non-finite normal gets the centroid direction, as a pair no
+        classifier could separate.
+        """
+        t0 = time.perf_counter()
+        if normals.shape != self.w.shape:
+            raise ValueError(f"normals of shape {normals.shape}, the engine holds {self.w.shape}")
+        every = np.nonzero(np.ones(self.shape, dtype=bool))
+        w = normals[every]
+        norm = np.sqrt((w * w).sum(axis=1))
+        ok = np.isfinite(norm) & (norm > 1e-12)
+        w = np.where(ok[:, None], w / np.where(ok, norm, 1.0)[:, None], 0.0)
+        if not ok.all():
+            w = np.where(ok[:, None], w, self._fallback_direction(every, self.slots.vertices(sample_vertices)))
+        self._store(every, w)
+        self._last_vertices = sample_vertices.copy()
+        self.stats.t_init_s += time.perf_counter() - t0
+
     # -- Algorithms 2 and 3 -----------------------------------------------------------
     def update(self, sample_vertices: np.ndarray) -> bool:
         """One inter-iteration update from the robot vertices at every sample; returns whether they collide.

@@ -218,6 +218,14 @@ class Formulation(Plugin):
         """
         return False
 
+    def final_normals(self, ocp: OCP, engine: HyperplaneEngine, x: np.ndarray) -> np.ndarray:
+        """The hyperplane normals (slots, Nr, No, d) a solve ended with, for a warm start of the next.
+
+        Default: the engine's (a formulation that keeps them as parameters);
+        one that makes them NLP variables reads them from ``x``.
+        """
+        return engine.w.copy()
+
     def slots(self, robot: Robot) -> Slots:
         """Which samples each hyperplane constrains (:mod:`sephyr.slots`): by default one slot per sample."""
         return SampleSlots()

@@ -18,11 +18,17 @@ if TYPE_CHECKING:  # pragma: no cover
 
 @dataclass
 class InitialGuess:
-    """A warm start: states (nx, N + 1), optionally controls (nu, N) and the final time."""
+    """A warm start: states (nx, N + 1), optionally controls (nu, N), the final time and hyperplane normals.
+
+    ``normals`` (slots, Nr, No, d): the hyperplanes to start from (e.g. a
+    previous solve's, shifted) instead of classifying the initial guess; the
+    offsets follow from the obstacles as they are in the scene solved.
+    """
 
     states: np.ndarray
     controls: np.ndarray | None = None
     final_time: float | None = None
+    normals: np.ndarray | None = None
 
 
 @dataclass
@@ -38,6 +44,7 @@ class OCP:
     control_block: str = "U"
     time_block: str | None = None  # the variable holding T when the final time is free
     info: dict = field(default_factory=dict)
+    guess: InitialGuess | None = None  # the warm start of the current solve, if any
     #: (z, refine) -> (states (nx, N*refine + 1), times): the trajectory between
     #: samples as the transcription defines it, sample k exactly at column
     #: k * refine (certification reads the samples from it); set by the transcription.
@@ -50,6 +57,7 @@ class OCP:
     def load(self, scene: Scene, guess: InitialGuess | None = None) -> None:
         """Make the NLP describe ``scene`` (same structure as the one it was built for), optionally warm-started."""
         self.scene = scene
+        self.guess = guess  # read by the formulations' hooks (warm-start hyperplanes)
         if self.scene_loader is not None:
             self.scene_loader(scene, guess)
         for hook in self.scene_hooks:

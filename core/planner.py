@@ -282,6 +282,9 @@ class Planner:
         finish: dict = {}
         if failure is None and pipe.formulation.wants_frozen_finish(out, engine):
             out, finish = self._frozen_finish(out)
+        #: the primal vector and the normals (slots, Nr, No, d) this solve ended with: a re-plan's (sephyr.mpc)
+        self.final_x = out.x
+        self.final_normals = pipe.formulation.final_normals(ocp, engine, out.x)
         return self._result(scene, out, build_time, resolved, finish)
 
     def _frozen_finish(self, first: SolverOutput) -> tuple[SolverOutput, dict]:

@@ -40,34 +40,18 @@ def check_plot_path(path: str | Path, key: str = "--plot") -> None:
 
 def plot_result(result: Result, path: Path) -> None:
     plt = _pyplot()
-    from sephyr.shapes import shape_from_config
-
     from .planner import build
 
     robot = build(result.config).robot
-    obstacles = [shape_from_config(t, f"scene.obstacles[{i}]") for i, t in enumerate(result.scene["obstacles"])]
+    obstacles, motions = scene_obstacles(result.scene)
     posed = _posed_vertices(robot, np.asarray(result.trajectory))  # (K, Nr, v, d)
     if robot.dim == 3:
         _plot_3d(result, robot, posed, obstacles, path, plt)
         return
-    layout = robot.primitive_layout()
     traj = posed[:, 0, 0, :]  # the path of the first primitive's first vertex (holonomic2d: its position)
     fig, ax = plt.subplots(figsize=(6, 6))
-    for shape in obstacles:
-        if shape.core == "point":
-            ax.add_patch(plt.Circle(shape.vertices[0], shape.inflation, color="0.35"))
-        elif shape.core == "segment":
-            ax.plot(*shape.vertices.T, color="0.35", linewidth=2 * 72 * shape.inflation / 2, solid_capstyle="round")
-        else:
-            ax.add_patch(plt.Polygon(shape.vertices, color="0.35"))
-    for sample in posed:  # the robot's footprint at every sample, from its own primitives
-        for j in range(layout.n):
-            v = sample[j][layout.mask[j]]
-            if layout.cores[j] in ("point", "segment"):
-                for p in v:
-                    ax.add_patch(plt.Circle(p, float(layout.inflation[j]), fill=False, color="tab:blue", alpha=0.35))
-            else:
-                ax.add_patch(plt.Polygon(v, fill=False, color="tab:blue", alpha=0.35))
+    times = np.asarray(result.times) + float(result.scene.get("time", 0.0))
+    draw_2d(ax, plt, robot, posed, times, obstacles, motions)
     ax.plot(*traj.T, "-o", color="tab:blue", markersize=2, label="trajectory")
     span = np.ptp(np.vstack([traj] + [o.vertices for o in obstacles]), axis=0).max() if obstacles else 1.0
     for i, plane in enumerate(result.active_hyperplanes):
@@ -95,6 +79,67 @@ def plot_result(result: Result, path: Path) -> None:
     )
     ax.legend(loc="best", fontsize="small")
     _save(fig, path, plt, dpi=120)
+
+
+def scene_obstacles(scene: dict) -> tuple[list, list]:
+    """The obstacle shapes of a recorded scene (where they are at time 0) and their motions (None: static)."""
+    from sephyr.shapes import shape_from_config
+
+    from .motion import MOTION_KEYS, motion_from_config
+
+    shapes, motions = [], []
+    for i, table in enumerate(scene["obstacles"]):
+        shape = shape_from_config({k: v for k, v in table.items() if k not in MOTION_KEYS}, f"scene.obstacles[{i}]")
+        shapes.append(shape)
+        motions.append(motion_from_config(table, f"scene.obstacles[{i}]", shape.dim))
+    return shapes, motions
+
+
+def draw_2d(ax, plt, robot, posed: np.ndarray, times: np.ndarray, obstacles, motions) -> None:
+    """Obstacles and the robot's footprint at every sample; a moving obstacle where it passes closest.
+
+    With moving obstacles the footprints take the colour of their time; each
+    moving obstacle is drawn at the sample where it comes closest to the robot,
+    in that sample's colour (a footprint and an obstacle of one colour are one
+    instant), with its track over the trajectory dotted and its pose at the
+    first sample in outline.
+    """
+    layout = robot.primitive_layout()
+    moving = any(m is not None for m in motions)
+    cmap = plt.cm.viridis
+    norm = plt.Normalize(times[0], times[-1] if times[-1] > times[0] else times[0] + 1.0)
+    centre = posed[:, 0][:, layout.mask[0]].mean(axis=1)  # the first primitive's centre at every sample
+    for shape, motion in zip(obstacles, motions, strict=True):
+        if motion is None:
+            _patch(ax, plt, shape.vertices, shape, color="0.35")
+            continue
+        shifts = motion.displacement(times)  # (K, d)
+        track = shape.vertices.mean(axis=0) + shifts
+        k = int(np.argmin(np.linalg.norm(track - centre, axis=1)))
+        ax.plot(*track.T, ":", color="0.5", linewidth=0.8)
+        _patch(ax, plt, shape.vertices + shifts[0], shape, color="0.5", alpha=0.6, fill=False)
+        _patch(ax, plt, shape.vertices + shifts[k], shape, color=cmap(norm(times[k])), alpha=0.8)
+    for k, sample in enumerate(posed):  # the robot's footprint at every sample, from its own primitives
+        colour = cmap(norm(times[k])) if moving else "tab:blue"
+        for j in range(layout.n):
+            v = sample[j][layout.mask[j]]
+            if layout.cores[j] in ("point", "segment"):
+                for p in v:
+                    ax.add_patch(plt.Circle(p, float(layout.inflation[j]), fill=False, color=colour, alpha=0.45))
+            else:
+                ax.add_patch(plt.Polygon(v, fill=False, color=colour, alpha=0.45))
+    if moving:
+        scale = plt.cm.ScalarMappable(cmap=cmap, norm=norm)
+        ax.figure.colorbar(scale, ax=ax, shrink=0.7, label="time (s): footprints, moving obstacles at closest")
+
+
+def _patch(ax, plt, vertices: np.ndarray, shape, color, alpha: float = 1.0, fill: bool = True) -> None:
+    if shape.core == "point":
+        ax.add_patch(plt.Circle(vertices[0], shape.inflation, color=color, alpha=alpha, fill=fill))
+    elif shape.core == "segment":
+        ax.plot(*vertices.T, color=color, alpha=alpha, linewidth=72 * shape.inflation, solid_capstyle="round")
+    else:
+        ax.add_patch(plt.Polygon(vertices, color=color, alpha=alpha, fill=fill))
 
 
 def _plot_3d(result: Result, robot, posed: np.ndarray, obstacles, path: Path, plt) -> None:
@@ -152,6 +197,39 @@ def _plot_3d(result: Result, robot, posed: np.ndarray, obstacles, path: Path, pl
     scale = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(times[0], times[-1]))
     fig.colorbar(scale, ax=ax, shrink=0.6, pad=0.1, label="time along the trajectory (s)")  # the capsules' colours
     _save(fig, path, plt, dpi=110)
+
+
+def plot_mpc(result, path: Path) -> None:
+    """The executed closed-loop motion (``sephyr mpc --plot``): footprints and moving obstacles coloured by time."""
+    plt = _pyplot()
+    from .planner import build
+
+    robot = build(result.config).robot
+    obstacles, motions = scene_obstacles(result.scene)
+    states = np.asarray(result.states)
+    posed = _posed_vertices(robot, states)
+    fig, ax = plt.subplots(figsize=(7, 6))
+    draw_2d(ax, plt, robot, posed, np.asarray(result.times), obstacles, motions)
+    path_xy = posed[:, 0, 0, :]
+    ax.plot(*path_xy.T, "-", color="tab:blue", linewidth=1, label="executed")
+    ax.plot(*path_xy[0], "s", color="tab:green", label="start")
+    ax.plot(*np.asarray(result.scene["goal"]), "*", color="tab:orange", markersize=12, label="goal")
+    timing = result.timing()
+    # the executed path and the obstacles where they start: moving ones may leave far behind
+    frame = np.vstack([path_xy, np.asarray(result.scene["goal"])[None]] + [o.vertices for o in obstacles])
+    low, high = frame.min(axis=0), frame.max(axis=0)
+    pad = 0.1 * float((high - low).max()) + 0.5
+    ax.set_xlim(low[0] - pad, high[0] + pad)
+    ax.set_ylim(low[1] - pad, high[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(
+        f"{result.status}: {len(result.steps)} plans, clearance {result.min_clearance:.3g} m"
+        + (f", re-solve median {timing['median_solve_ms']:.2f} ms" if timing else "")
+    )
+    ax.legend(loc="best", fontsize="small")
+    _save(fig, path, plt, dpi=120)
 
 
 def _mark_inter_sample_collision(ax, result: Result) -> None:

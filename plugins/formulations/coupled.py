@@ -91,15 +91,24 @@ class Coupled(Formulation):
             return engine.obstacles.vertices[None]
         return engine.slots.obstacle_points(ocp.scene, np.linspace(0.0, ocp.horizon, ocp.n_samples))
 
+    def final_normals(self, ocp: OCP, engine: HyperplaneEngine, x: np.ndarray) -> np.ndarray:
+        """The solution's hyperplane variables W, as (slots, Nr, No, d)."""
+        if engine.offset.size == 0:
+            return engine.w.copy()
+        return ocp.nlp.value(x, "W").reshape(engine.w.shape)  # W is (d, pairs) column-major: pair-major rows
+
     def _load(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         """This solve's obstacles, and its initial hyperplanes along the initial guess."""
         nlp, obstacles = ocp.nlp, engine.obstacles
         nlp.set_parameter("obstacle_vertices", self._obstacle_points(ocp, engine).reshape(-1))
         nlp.set_parameter("obstacle_inflation", obstacles.inflation)
-        engine.initialise(
-            ocp.initial_vertices(),
-            engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free,
-        )
+        if ocp.guess is not None and ocp.guess.normals is not None:  # a warm start's hyperplanes
+            engine.seed(ocp.initial_vertices(), ocp.guess.normals)
+        else:
+            engine.initialise(
+                ocp.initial_vertices(),
+                engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free,
+            )
         n_pairs = engine.offset.size
         nlp.set_initial("W", engine.w.reshape(n_pairs, -1).T)
         nlp.set_initial("B", engine.offset.reshape(1, n_pairs))

@@ -92,9 +92,12 @@ class Decoupled(Formulation):
             nlp.on_iteration(lambda z: engine.update(vertices_at(z)))  # the engine maps samples to its slots
 
     def _initialise(self, ocp: OCP, engine: HyperplaneEngine) -> None:
-        """Hyperplanes along the initial guess of this solve."""
+        """Hyperplanes along the initial guess of this solve (a warm start's own, when it brings them)."""
         vertices0 = ocp.initial_vertices()
-        engine.initialise(vertices0, self._initial(engine, vertices0))
+        if ocp.guess is not None and ocp.guess.normals is not None:
+            engine.seed(vertices0, ocp.guess.normals)
+        else:
+            engine.initialise(vertices0, self._initial(engine, vertices0))
 
     def _initial(self, engine: HyperplaneEngine, vertices0: np.ndarray):
         if self.initial_backend == "in_collision":

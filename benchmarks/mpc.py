@@ -1,0 +1,62 @@
+"""The closed loop per solver plugin, warm- and cold-started, side by side (run: python benchmarks/mpc.py).
+
+``examples/moving.toml`` (four rectangles crossing the path; the robot must
+dodge) run to the goal with every solver plugin, each loop ``--repeats``
+times, interleaved.  Per row: the re-solves' solver time (median and 99th
+percentile over all re-solves of all repeats; the first, cold solve of a loop
+is left out), their median iterations, the median whole step (loading, solve,
+certification of the plan and of the executed motion), plans that failed,
+the executed motion's exact clearance and whether the goal was reached.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import sephyr
+from sephyr.environment import describe_line
+from sephyr.mpc import run_mpc
+from speed import ROOT
+
+MOVING = ROOT / "examples" / "moving.toml"
+VARIANTS = {
+    "fatrop": ['solver.name="fatrop"'],
+    "sqpmethod (hpipm)": ['solver.name="sqpmethod"', 'solver.qpsol="hpipm"'],
+    "sqpmethod (qpoases)": ['solver.name="sqpmethod"', 'solver.qpsol="qpoases"'],
+    "ipopt": ['solver.name="ipopt"'],
+}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    print(describe_line())
+    print(f"{MOVING.relative_to(ROOT)}: re-solve solver time median / p99 (ms), median iterations, median step (ms)")
+    rows = {(name, warm): [] for name in VARIANTS for warm in (True, False)}
+    t0 = time.perf_counter()
+    for _ in range(args.repeats):
+        for (name, warm), runs in rows.items():
+            sets = [*VARIANTS[name], f"mpc.warm_start={'true' if warm else 'false'}"]
+            runs.append(run_mpc(sephyr.load_config(MOVING, sets)))
+    for (name, warm), runs in rows.items():
+        resolves = [s for r in runs for s in r.steps[1:]]
+        wall = np.array([s["solve_time_s"] for s in resolves]) * 1e3
+        print(
+            f"  {name:20s} {'warm' if warm else 'cold'}  {np.median(wall):6.2f} / {np.percentile(wall, 99):6.2f} ms  "
+            f"it {statistics.median(s['iterations'] for s in resolves):4.1f}  "
+            f"step {1e3 * statistics.median(s['step_time_s'] for s in resolves):6.2f} ms  "
+            f"plans failed {sum(not s['success'] for r in runs for s in r.steps)}  "
+            f"clearance {min(r.min_clearance for r in runs):.3f} m  "
+            f"goal {sum(r.success for r in runs)}/{len(runs)}  steps {statistics.median(len(r.steps) for r in runs):g}",
+            flush=True,
+        )
+    print(f"total {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,287 @@
+"""Receding-horizon re-planning: solve, apply the first control(s), advance robot and obstacles, solve again.
+
+:class:`RecedingHorizon` runs the closed loop on one built
+:class:`~sephyr.planner.Planner`: every re-solve changes data only (the
+start, the scene's clock, the warm start).  A step:
+
+1. solve the scene as it stands at time t (moving obstacles where their
+   motion puts them), warm-started from the previous plan and its
+   hyperplanes shifted by the steps applied (``mpc.warm_start``);
+2. if the plan is a success (certified collision-free by exact geometry),
+   follow it; if not, keep following the last successful plan, which was
+   certified against the same, known obstacle motion; with none left, stop;
+3. apply ``mpc.apply`` intervals of the plan: the robot moves as the
+   transcription integrates it, and that executed motion is checked again,
+   on ``mpc.refine`` sub-steps per interval, against the obstacles where they
+   are at each instant;
+4. stop at the goal (within ``mpc.goal_tolerance``), or after ``mpc.steps``.
+
+The robot's ``start`` must be its whole state (the holonomic robot): an arm
+in motion has a velocity that a scene's start cannot express.  The horizon
+is fixed and recedes: each plan reaches the goal a full horizon later, so
+the robot slows as it nears the goal.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import statistics
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .certify import checked_distances
+from .config import MPC_OPTIONS, Config, load_config
+from .errors import ConfigError
+from .files import write_text_atomically
+from .manager import PluginManager
+from .ocp import InitialGuess
+from .options import resolve_options
+from .planner import Planner
+from .result import Result, json_safe
+
+
+@dataclass
+class MPCResult:
+    """The closed loop: what the robot did, step by step, and whether it reached the goal safely."""
+
+    success: bool  # goal reached, every executed step collision-free by exact geometry
+    status: str  # goal_reached | step_budget_exhausted | no_safe_plan | collision | interrupted
+    reason: str
+    states: list  # executed states, one row per executed sample (the start first)
+    times: list  # their times (s)
+    controls: list  # the controls applied, one row per executed interval
+    min_clearance: float  # exact, over the executed motion (sub-steps included)
+    steps: list = field(default_factory=list)  # one dict per re-plan (see RecedingHorizon.run)
+    config: dict = field(default_factory=dict)
+    scene: dict = field(default_factory=dict)  # the scene at time 0
+
+    def to_dict(self) -> dict:
+        return json_safe({**dataclasses.asdict(self), "timing": self.timing()})
+
+    def write(self, path: str | Path) -> None:
+        write_text_atomically(path, self.to_json())
+
+    def to_json(self) -> str:
+        import json
+
+        return json.dumps(self.to_dict(), indent=2)
+
+    def timing(self) -> dict:
+        """Median and 99th percentile of the re-solves' solver time, and their median iterations."""
+        solves = [s for s in self.steps if s["index"] > 0]  # the first solve starts cold
+        if not solves:
+            return {}
+        wall = np.array([s["solve_time_s"] for s in solves])
+        return {
+            "resolves": len(solves),
+            "median_solve_ms": 1e3 * float(np.median(wall)),
+            "p99_solve_ms": 1e3 * float(np.percentile(wall, 99)),
+            "max_solve_ms": 1e3 * float(wall.max()),
+            "median_iterations": float(statistics.median(s["iterations"] for s in solves)),
+            "median_step_ms": 1e3 * float(np.median([s["step_time_s"] for s in solves])),
+            "plans_failed": sum(not s["success"] for s in self.steps),
+        }
+
+    def summary(self) -> str:
+        t = self.timing()
+        lines = [
+            f"{'success' if self.success else 'FAILED'}: {self.status}" + (f" ({self.reason})" if self.reason else ""),
+            f"  {len(self.steps)} plans, {len(self.controls)} intervals executed, t = {self.times[-1]:.3g} s",
+            f"  executed motion: min clearance {self.min_clearance:.4g} m (exact, between samples too)",
+        ]
+        if t:
+            lines.append(
+                f"  re-solves: median {t['median_solve_ms']:.2f} ms, p99 {t['p99_solve_ms']:.2f} ms, "
+                f"median {t['median_iterations']:g} iterations; {t['plans_failed']} plans failed"
+            )
+        return "\n".join(lines)
+
+    def plot(self, path: str | Path) -> None:
+        from .plotting import plot_mpc
+
+        plot_mpc(self, Path(path))
+
+
+class RecedingHorizon:
+    """The closed loop of a config (its ``[mpc]`` section; defaults in :data:`sephyr.config.MPC_OPTIONS`)."""
+
+    def __init__(self, config: Config | Mapping | str, *, plugins: PluginManager | None = None):
+        self.planner = Planner(config, plugins=plugins)
+        cfg = self.planner.config
+        self.options = resolve_options(MPC_OPTIONS, cfg.data.get("mpc", {}), "mpc")
+        self.config = cfg
+        robot, scene, ocp = self.planner.robot, self.planner.scene, self.planner.ocp
+        if np.asarray(scene.start).size != robot.nx or not np.allclose(robot.initial_state(scene), scene.start):
+            raise ConfigError(
+                "mpc",
+                f"robot {robot.name!r} has a state of {robot.nx} entries, its start {np.asarray(scene.start).size}: "
+                "a re-plan could not start from where the robot is, moving",
+                accepted="a robot whose start is its whole state (holonomic2d)",
+            )
+        if ocp.time_block:
+            raise ConfigError(
+                "transcription.free_time", "a receding horizon is a fixed one", accepted="free_time = false with mpc"
+            )
+        if self.options["apply"] > ocp.N:
+            raise ConfigError(
+                "mpc.apply", f"got {self.options['apply']} > N = {ocp.N}", accepted="at most the horizon's intervals"
+            )
+        x, goal = ca.SX.sym("x", robot.nx), ca.SX.sym("goal", np.asarray(scene.goal).size)
+        self._goal_error = ca.Function("goal_error", [x, goal], [robot.terminal_constraint(x, goal)])
+
+    def run(self, *, out: str | Path | None = None, progress: Callable[[dict], None] | None = None) -> MPCResult:
+        """Run the loop; with ``out``, the result so far is written after every step (an interrupt loses nothing).
+
+        Each step's record: ``index``, ``time``, ``status`` and ``success`` of
+        its solve, ``iterations``, ``rounds``, ``solve_time_s`` (the solver
+        call), ``step_time_s`` (the whole re-plan: loading, solve,
+        certification), ``objective``, ``followed`` ("new plan" or "previous
+        plan") and ``clearance`` (exact, over the motion it executed).
+        """
+        planner, opts = self.planner, self.options
+        ocp, certifier = planner.ocp, planner.pipeline.certifier
+        scene0 = planner.scene
+        N, a, refine = ocp.N, opts["apply"], opts["refine"]
+        dt = ocp.horizon / N
+        state = np.asarray(scene0.start, dtype=float)
+        states, times, controls, steps = [state.tolist()], [0.0], [], []
+        plan: Result | None = None
+        plan_x = plan_normals = None
+        offset = 0  # intervals of the current plan already executed
+        clearance = math.inf
+        status, reason = "step_budget_exhausted", f"the goal was not reached in {opts['steps']} steps"
+        tolerance = self.config["certify"]["tolerance"]
+        t = 0.0
+        result = None
+        try:
+            for index in range(opts["steps"]):
+                scene = dataclasses.replace(scene0, start=state, time=t, info=dict(scene0.info))
+                guess = self._shifted(plan, plan_normals, offset) if opts["warm_start"] and plan else None
+                t0 = time.perf_counter()
+                solved = planner.solve(scene, warm_start=guess)
+                step_time = time.perf_counter() - t0
+                if solved.success:
+                    plan, plan_x, plan_normals, offset, followed = (
+                        solved,
+                        planner.final_x,
+                        planner.final_normals,
+                        0,
+                        "new plan",
+                    )
+                    plan_time = t
+                elif plan is not None and offset + a <= N:
+                    followed = "previous plan"
+                else:
+                    status, reason = (
+                        "no_safe_plan",
+                        f"step {index}: {solved.status} ({solved.reason}), no plan left to follow",
+                    )
+                    steps.append(self._record(index, t, solved, step_time, "none", math.nan))
+                    break
+                fine, fine_t = ocp.interpolate(plan_x, refine)
+                segment = slice(offset * refine, (offset + a) * refine + 1)
+                executed_t = plan_time + fine_t[segment]
+                ocp.scene = scene0  # the obstacles' motion from time 0: absolute times
+                dist, _ = checked_distances(
+                    ocp, fine[:, segment], certifier, self.config["certify"]["screen"], executed_t
+                )
+                seg_clearance = float(dist.min()) if dist.size else math.inf
+                clearance = min(clearance, seg_clearance)
+                plan_states, plan_controls = np.asarray(plan.trajectory), np.asarray(plan.controls)
+                for k in range(offset, offset + a):
+                    controls.append(plan_controls[k].tolist())
+                    states.append(plan_states[k + 1].tolist())
+                    times.append(t + (k - offset + 1) * dt)
+                state = plan_states[offset + a]
+                offset += a
+                t += a * dt
+                record = self._record(index, times[-1] - a * dt, solved, step_time, followed, seg_clearance)
+                steps.append(record)
+                if progress:
+                    progress(record)
+                if seg_clearance < -tolerance:
+                    status, reason = (
+                        "collision",
+                        f"step {index}: the executed motion penetrates by {-seg_clearance:.3g} m",
+                    )
+                    break
+                error = float(np.linalg.norm(np.asarray(self._goal_error(state, scene0.goal)).ravel()))
+                if error <= opts["goal_tolerance"]:
+                    status, reason = "goal_reached", ""
+                    break
+                if out is not None:
+                    self._result(status, reason, states, times, controls, clearance, steps).write(out)
+        except KeyboardInterrupt:
+            status, reason = "interrupted", f"interrupted after {len(steps)} steps"
+        result = self._result(status, reason, states, times, controls, clearance, steps)
+        if out is not None:
+            result.write(out)
+        return result
+
+    def _result(self, status, reason, states, times, controls, clearance, steps) -> MPCResult:
+        return MPCResult(
+            success=status == "goal_reached",
+            status=status,
+            reason=reason,
+            states=list(states),
+            times=list(times),
+            controls=list(controls),
+            min_clearance=clearance,
+            steps=list(steps),
+            config=self.config.to_dict(),
+            scene=self.planner.scene.to_dict(),
+        )
+
+    @staticmethod
+    def _record(index: int, t: float, solved: Result, step_time: float, followed: str, clearance: float) -> dict:
+        return {
+            "index": index,
+            "time": t,
+            "status": solved.status,
+            "success": solved.success,
+            "iterations": solved.iterations,
+            "rounds": solved.solver_stats.get("rounds", 1),
+            "solve_time_s": solved.wall_time_s,
+            "step_time_s": step_time,
+            "objective": solved.objective,
+            "followed": followed,
+            "clearance": clearance,
+        }
+
+    def _shifted(self, plan: Result, normals: np.ndarray | None, offset: int) -> InitialGuess:
+        """The plan from where the robot will be, and its hyperplanes, shifted; the tail holds at the goal."""
+        a = self.options["apply"]
+        shift = offset + a
+        states = np.asarray(plan.trajectory, dtype=float).T
+        controls = np.asarray(plan.controls, dtype=float).T
+        states = np.concatenate([states[:, shift:], np.repeat(states[:, -1:], shift, axis=1)], axis=1)
+        controls = np.concatenate([controls[:, shift:], np.zeros((controls.shape[0], shift))], axis=1)
+        if normals is not None:
+            index = np.minimum(np.arange(normals.shape[0]) + shift, normals.shape[0] - 1)
+            normals = normals[index]
+        return InitialGuess(states, controls, None, normals)
+
+
+def run_mpc(config: Config | Mapping | str, **kwargs) -> MPCResult:
+    """Build the loop of ``config`` and run it (keywords: :meth:`RecedingHorizon.run`'s)."""
+    return RecedingHorizon(load_config(config) if not isinstance(config, Config) else config).run(**kwargs)
+
+
+def print_progress(record: dict, stream=sys.stderr) -> None:
+    print(
+        f"step {record['index']:3d}  t = {record['time']:6.2f} s  {record['status']:24s} "
+        f"{record['iterations']:3d} it  {1e3 * record['solve_time_s']:7.2f} ms  {record['followed']:13s} "
+        f"clearance {record['clearance']:.3g} m",
+        file=stream,
+        flush=True,
+    )
+
+
+__all__ = ["MPCResult", "RecedingHorizon", "run_mpc"]

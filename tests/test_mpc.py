@@ -1,0 +1,128 @@
+"""The closed loop (`sephyr mpc`): goal reached, every executed motion clear of the moving obstacles by Coal."""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import sephyr
+from conftest import ROOT
+from sephyr.motion import MOTION_KEYS, motion_from_config
+from sephyr.mpc import MPCResult, RecedingHorizon, run_mpc
+from sephyr.shapes import shape_from_config
+
+coal_reference = pytest.importorskip("coal_reference")
+MOVING = ROOT / "examples" / "moving.toml"
+
+
+def executed_clearance(result: MPCResult, refine: int = 10) -> float:
+    """Coal's distance of the executed motion (straight within an interval: ṗ = v) to the obstacles where they are."""
+    radius = result.config["robot"]["radius"]
+    states, times = np.asarray(result.states), np.asarray(result.times)
+    fine_t = np.linspace(times[0], times[-1], (len(times) - 1) * refine + 1)
+    fine = np.column_stack([np.interp(fine_t, times, states[:, i]) for i in range(2)])
+    best = np.inf
+    for i, table in enumerate(result.scene["obstacles"]):
+        shape = shape_from_config({k: v for k, v in table.items() if k not in MOTION_KEYS}, f"o{i}")
+        motion = motion_from_config(table, f"o{i}", 2)
+        shifts = motion.displacement(fine_t) if motion else np.zeros_like(fine)
+        for p, s in zip(fine, shifts, strict=True):
+            moved = shape.vertices + s
+            best = min(
+                best, coal_reference.signed_distance(p[None], radius, "point", moved, shape.inflation, shape.core)
+            )
+    return best
+
+
+@pytest.fixture(scope="module")
+def loop() -> MPCResult:
+    return run_mpc(sephyr.load_config(MOVING))
+
+
+def test_the_closed_loop_reaches_the_goal_without_ever_touching_an_obstacle(loop):
+    assert loop.success and loop.status == "goal_reached", loop.summary()
+    assert np.linalg.norm(np.asarray(loop.states[-1]) - np.asarray(loop.scene["goal"])) <= 0.05
+    assert loop.min_clearance > 0
+    assert executed_clearance(loop) >= -1e-6  # independent of sephyr's own check, between samples too
+    assert len(loop.controls) == len(loop.states) - 1 == len(loop.steps)  # apply = 1: one interval per plan
+
+
+def test_the_robot_dodges_where_the_straight_line_would_be_hit(loop):
+    y = np.asarray(loop.states)[:, 1]
+    assert np.abs(y - y[0]).max() > 0.3
+
+
+def test_every_step_is_recorded_with_its_solve_and_clearance(loop):
+    step = loop.steps[3]
+    assert set(step) >= {"index", "time", "status", "iterations", "rounds", "solve_time_s", "step_time_s", "clearance"}
+    assert step["time"] == pytest.approx(3 * 0.5)
+    timing = loop.timing()
+    assert timing["resolves"] == len(loop.steps) - 1
+    assert timing["p99_solve_ms"] >= timing["median_solve_ms"] > 0
+
+
+def test_warm_starts_cut_the_sqp_iterations():
+    sets = ['solver.name="sqpmethod"', 'solver.qpsol="hpipm"', "mpc.steps=30"]
+    warm = run_mpc(sephyr.load_config(MOVING, sets))
+    cold = run_mpc(sephyr.load_config(MOVING, [*sets, "mpc.warm_start=false"]))
+    median = lambda r: statistics.median(s["iterations"] for s in r.steps[1:])  # noqa: E731
+    assert median(warm) <= 3
+    assert median(warm) < median(cold)
+
+
+def test_two_intervals_per_plan():
+    result = run_mpc(sephyr.load_config(MOVING, ["mpc.apply=2", "mpc.steps=5"]))
+    assert result.status == "step_budget_exhausted"
+    assert len(result.controls) == 2 * len(result.steps) == 10
+    assert result.times[-1] == pytest.approx(5.0)
+
+
+def test_a_first_plan_that_fails_stops_the_loop_with_no_safe_plan():
+    result = run_mpc(sephyr.load_config(MOVING, ['solver.name="ipopt"', "solver.options.max_iter=1"]))
+    assert result.status == "no_safe_plan" and not result.success
+    assert len(result.steps) == 1 and result.controls == []
+
+
+def test_an_interrupt_keeps_the_steps_run_so_far(tmp_path):
+    out = tmp_path / "loop.json"
+    loop = RecedingHorizon(sephyr.load_config(MOVING))
+
+    def stop_after_three(record):
+        if record["index"] == 2:
+            raise KeyboardInterrupt
+
+    result = loop.run(out=out, progress=stop_after_three)
+    assert result.status == "interrupted"
+    written = json.loads(out.read_text())
+    assert written["status"] == "interrupted" and len(written["steps"]) == 3
+
+
+def test_an_arm_is_refused_with_the_reason():
+    with pytest.raises(sephyr.ConfigError) as info:
+        RecedingHorizon(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["transcription.free_time=false"]))
+    assert info.value.key == "mpc" and "state" in str(info.value)
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "sephyr.cli", *args], capture_output=True, text=True, cwd=ROOT)
+
+
+def test_the_cli_runs_the_loop_writes_it_and_plots_it(tmp_path):
+    pytest.importorskip("matplotlib")
+    out, plot = tmp_path / "loop.json", tmp_path / "loop.png"
+    proc = run_cli("mpc", str(MOVING), "--set", "mpc.steps=4", "--out", str(out), "--plot", str(plot))
+    assert proc.returncode == 1, proc.stderr  # the budget of 4 steps ends before the goal
+    assert "step_budget_exhausted" in proc.stdout
+    assert proc.stderr.count("step ") == 4  # one progress line per step
+    assert json.loads(out.read_text())["status"] == "step_budget_exhausted"
+    assert plot.stat().st_size > 0
+
+
+def test_a_mistyped_mpc_key_exits_2_with_a_suggestion():
+    proc = run_cli("mpc", str(MOVING), "--set", "mpc.aply=2")
+    assert proc.returncode == 2
+    assert "mpc.aply" in proc.stderr and "apply" in proc.stderr
