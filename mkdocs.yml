@@ -13,6 +13,10 @@ nav:
   - Robots and arms: robots.md
   - Studies: studies.md
   - Scaling studies: scaling.md
+  - In clutter: clutter.md
+  - Between samples: between_samples.md
+  - Solvers: solvers.md
+  - Moving obstacles and re-planning: moving.md
   - Reproduction of the paper: reproduction.md
   - Reliability: reliability.md
   - Python API and CLI: api.md

@@ -111,7 +111,8 @@ def main(argv=None) -> int:
             ]
             # sqpmethod on the coupled NLP does not converge within its 50 iterations here: 30 keep the run short
             limits = {"sqpmethod (qpoases)": ["solver.options.max_iter=30"]}
-            skip = {("coupled", "sqpmethod (qpoases)"): "no success at m = 1, 4 and seconds a case"} if m == 10 else {}
+            # measured: 1/10 and 3/10 successes at m = 1 and 4, 0.25 s a case at m = 4 and seconds beyond
+            skip = {("coupled", "sqpmethod (qpoases)"): "rarely converges, seconds a case"} if m == 10 else {}
             run_rows(HOLONOMIC, scenes, SAMPLE_ONLY, limits, skip)
     if args.section in ("arm", "all"):
         print(f"UR5 (examples/ur5.toml), pairs 0..{args.arm_pairs - 1}:")

@@ -18,6 +18,7 @@ from .errors import (
 )
 from .hookspecs import hookimpl
 from .manager import PluginManager
+from .mpc import MPCResult, RecedingHorizon, run_mpc
 from .ocp import InitialGuess
 from .planner import Planner, PlannerCache
 from .result import Result
@@ -30,12 +31,14 @@ __all__ = [
     "ConfigError",
     "GeometryError",
     "InitialGuess",
+    "MPCResult",
     "Planner",
     "PlannerCache",
     "PluginError",
     "PluginFailure",
     "PluginManager",
     "PluginNotFound",
+    "RecedingHorizon",
     "Result",
     "SephyrError",
     "SolverError",
@@ -43,5 +46,6 @@ __all__ = [
     "build",
     "hookimpl",
     "load_config",
+    "run_mpc",
     "solve",
 ]

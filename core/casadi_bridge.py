@@ -37,6 +37,7 @@ import contextlib
 import dataclasses
 import math
 import os
+import re
 import sys
 import time
 from collections.abc import Callable
@@ -328,10 +329,10 @@ def pass_through(options: dict, key: str = "options") -> dict:
 
 def first_line(exc: BaseException) -> str:
     """The line of a CasADi error that says what went wrong: an unknown option's, else the last."""
-    text = [line for line in str(exc).strip().splitlines() if line.strip()]
+    text = [re.sub(r"^.*?\.[ch]pp:\d+: ", "", line) for line in str(exc).strip().splitlines() if line.strip()]
     unknown = [line for line in text if "Unknown option" in line]
     if unknown:
-        return unknown[0].split(": ", 1)[-1] + " (CasADi's print_options() lists the accepted ones)"
+        return unknown[0] + " (CasADi's print_options() lists the accepted ones)"
     return text[-1] if text else type(exc).__name__
 
 

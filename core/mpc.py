@@ -146,74 +146,39 @@ class RecedingHorizon:
         plan") and ``clearance`` (exact, over the motion it executed).
         """
         planner, opts = self.planner, self.options
-        ocp, certifier = planner.ocp, planner.pipeline.certifier
-        scene0 = planner.scene
-        N, a, refine = ocp.N, opts["apply"], opts["refine"]
-        dt = ocp.horizon / N
+        scene0, a = planner.scene, opts["apply"]
+        tolerance = self.config["certify"]["tolerance"]
         state = np.asarray(scene0.start, dtype=float)
         states, times, controls, steps = [state.tolist()], [0.0], [], []
-        plan: Result | None = None
-        plan_x = plan_normals = None
-        offset = 0  # intervals of the current plan already executed
-        clearance = math.inf
+        plan: _Plan | None = None
+        clearance, t = math.inf, 0.0
         status, reason = "step_budget_exhausted", f"the goal was not reached in {opts['steps']} steps"
-        tolerance = self.config["certify"]["tolerance"]
-        t = 0.0
-        result = None
         try:
             for index in range(opts["steps"]):
                 scene = dataclasses.replace(scene0, start=state, time=t, info=dict(scene0.info))
-                guess = self._shifted(plan, plan_normals, offset) if opts["warm_start"] and plan else None
+                guess = self._shifted(plan) if opts["warm_start"] and plan else None
                 t0 = time.perf_counter()
                 solved = planner.solve(scene, warm_start=guess)
                 step_time = time.perf_counter() - t0
                 if solved.success:
-                    plan, plan_x, plan_normals, offset, followed = (
-                        solved,
-                        planner.final_x,
-                        planner.final_normals,
-                        0,
-                        "new plan",
-                    )
-                    plan_time = t
-                elif plan is not None and offset + a <= N:
-                    followed = "previous plan"
+                    plan, followed = _Plan(solved, planner.final_x, planner.final_normals, t), "new plan"
+                elif plan is not None and plan.offset + a <= planner.ocp.N:
+                    followed = "previous plan"  # certified against the same, known motion of the obstacles
                 else:
-                    status, reason = (
-                        "no_safe_plan",
-                        f"step {index}: {solved.status} ({solved.reason}), no plan left to follow",
-                    )
+                    status, reason = "no_safe_plan", f"step {index}: {solved.status} ({solved.reason}), none to follow"
                     steps.append(self._record(index, t, solved, step_time, "none", math.nan))
                     break
-                fine, fine_t = ocp.interpolate(plan_x, refine)
-                segment = slice(offset * refine, (offset + a) * refine + 1)
-                executed_t = plan_time + fine_t[segment]
-                ocp.scene = scene0  # the obstacles' motion from time 0: absolute times
-                dist, _ = checked_distances(
-                    ocp, fine[:, segment], certifier, self.config["certify"]["screen"], executed_t
-                )
-                seg_clearance = float(dist.min()) if dist.size else math.inf
+                seg_clearance = self._execute(plan, states, times, controls)
                 clearance = min(clearance, seg_clearance)
-                plan_states, plan_controls = np.asarray(plan.trajectory), np.asarray(plan.controls)
-                for k in range(offset, offset + a):
-                    controls.append(plan_controls[k].tolist())
-                    states.append(plan_states[k + 1].tolist())
-                    times.append(t + (k - offset + 1) * dt)
-                state = plan_states[offset + a]
-                offset += a
-                t += a * dt
-                record = self._record(index, times[-1] - a * dt, solved, step_time, followed, seg_clearance)
+                state, t = np.asarray(states[-1]), times[-1]
+                record = self._record(index, scene.time, solved, step_time, followed, seg_clearance)
                 steps.append(record)
                 if progress:
                     progress(record)
                 if seg_clearance < -tolerance:
-                    status, reason = (
-                        "collision",
-                        f"step {index}: the executed motion penetrates by {-seg_clearance:.3g} m",
-                    )
+                    status, reason = "collision", f"step {index}: the motion executed penetrates {-seg_clearance:.3g} m"
                     break
-                error = float(np.linalg.norm(np.asarray(self._goal_error(state, scene0.goal)).ravel()))
-                if error <= opts["goal_tolerance"]:
+                if np.linalg.norm(np.asarray(self._goal_error(state, scene0.goal)).ravel()) <= opts["goal_tolerance"]:
                     status, reason = "goal_reached", ""
                     break
                 if out is not None:
@@ -224,6 +189,28 @@ class RecedingHorizon:
         if out is not None:
             result.write(out)
         return result
+
+    def _execute(self, plan: _Plan, states: list, times: list, controls: list) -> float:
+        """Apply ``mpc.apply`` intervals of ``plan`` (appended to the lists); the exact clearance of that motion.
+
+        The motion is the transcription's own between samples (``OCP.interpolate``),
+        checked on ``mpc.refine`` sub-steps against the obstacles where they are then.
+        """
+        ocp, a, refine = self.planner.ocp, self.options["apply"], self.options["refine"]
+        fine, fine_t = ocp.interpolate(plan.x, refine)
+        segment = slice(plan.offset * refine, (plan.offset + a) * refine + 1)
+        ocp.scene = self.planner.scene  # its clock at 0: the times below are absolute
+        screen = self.config["certify"]["screen"]
+        dist, _ = checked_distances(
+            ocp, fine[:, segment], self.planner.pipeline.certifier, screen, plan.start_time + fine_t[segment]
+        )
+        plan_states, plan_controls = np.asarray(plan.result.trajectory), np.asarray(plan.result.controls)
+        for k in range(plan.offset, plan.offset + a):
+            controls.append(plan_controls[k].tolist())
+            states.append(plan_states[k + 1].tolist())
+            times.append(plan.start_time + float(plan.result.times[k + 1]))
+        plan.offset += a
+        return float(dist.min()) if dist.size else math.inf
 
     def _result(self, status, reason, states, times, controls, clearance, steps) -> MPCResult:
         return MPCResult(
@@ -255,18 +242,28 @@ class RecedingHorizon:
             "clearance": clearance,
         }
 
-    def _shifted(self, plan: Result, normals: np.ndarray | None, offset: int) -> InitialGuess:
+    def _shifted(self, plan: _Plan) -> InitialGuess:
         """The plan from where the robot will be, and its hyperplanes, shifted; the tail holds at the goal."""
-        a = self.options["apply"]
-        shift = offset + a
-        states = np.asarray(plan.trajectory, dtype=float).T
-        controls = np.asarray(plan.controls, dtype=float).T
+        shift = plan.offset
+        states = np.asarray(plan.result.trajectory, dtype=float).T
+        controls = np.asarray(plan.result.controls, dtype=float).T
         states = np.concatenate([states[:, shift:], np.repeat(states[:, -1:], shift, axis=1)], axis=1)
         controls = np.concatenate([controls[:, shift:], np.zeros((controls.shape[0], shift))], axis=1)
+        normals = plan.normals
         if normals is not None:
-            index = np.minimum(np.arange(normals.shape[0]) + shift, normals.shape[0] - 1)
-            normals = normals[index]
+            normals = normals[np.minimum(np.arange(normals.shape[0]) + shift, normals.shape[0] - 1)]
         return InitialGuess(states, controls, None, normals)
+
+
+@dataclass
+class _Plan:
+    """The plan being followed: its result, primal vector, final normals, start time, intervals executed."""
+
+    result: Result
+    x: np.ndarray
+    normals: np.ndarray | None
+    start_time: float
+    offset: int = 0
 
 
 def run_mpc(config: Config | Mapping | str, **kwargs) -> MPCResult:

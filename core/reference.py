@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from .config import CERTIFY_OPTIONS, FILTER_OPTIONS, HYPERPLANE_SLOTS, PLUGIN_SECTIONS
+from .config import CERTIFY_OPTIONS, FILTER_OPTIONS, HYPERPLANE_SLOTS, MPC_OPTIONS, PLUGIN_SECTIONS
 from .interfaces import KINDS
 from .manager import PluginManager
 from .options import Option
@@ -99,6 +99,9 @@ def config_reference(plugins: PluginManager | None = None, distribution: str | N
     lines.append("### `[certify]`")
     lines.append("")
     lines.extend(_table([(f"certify.{k}", o) for k, o in CERTIFY_OPTIONS.items()]))
+    lines.append("### `[mpc]` (read by `sephyr mpc` only: docs/moving.md)")
+    lines.append("")
+    lines.extend(_table([(f"mpc.{k}", o) for k, o in MPC_OPTIONS.items()]))
     lines.append(END)
     return "\n".join(lines) + "\n"
 

@@ -151,11 +151,15 @@ def _grid_values(key: str, spec: Any) -> list:
 
 
 def _flatten(table: Mapping, prefix: str = "") -> dict:
-    """Nested tables to dotted keys: a variant's tables merge into the base config."""
+    """Nested tables to dotted keys: a variant's tables merge into the base config.
+
+    An empty table is kept as a value: it *replaces* the base's table there
+    (``"solver.options" = {}`` when a variant switches solvers).
+    """
     out = {}
     for key, value in table.items():
         full = f"{prefix}.{key}" if prefix else key
-        if isinstance(value, dict):
+        if isinstance(value, dict) and value:
             out.update(_flatten(value, full))
         else:
             out[full] = value

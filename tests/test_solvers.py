@@ -55,6 +55,19 @@ def test_the_ur5_example_solves_with_ipopt_and_fatrop_and_is_certified(solver):
     assert result.final_time_s > 0
 
 
+@pytest.mark.parametrize("config", [HOLONOMIC, UR5], ids=["holonomic", "ur5"])
+def test_a_fatrop_solution_mapped_back_satisfies_the_nlp_as_built(config):
+    """Checked on the NLP sephyr built, not on the stage-wise one Fatrop saw (a lifted T must be one T)."""
+    p = planner(config, 'solver.name="fatrop"')
+    assert p.solve().success
+    nlp, problem = p.ocp.nlp, casadi_problem(p.ocp.nlp)
+    params = np.concatenate([nlp.parameter_values(), p.solver.buffered.live()])
+    g = np.asarray(ca.Function("g", [problem["x"], problem["p"]], [problem["g"]])(p.final_x, params)).ravel()
+    bounds = nlp.bounds()
+    assert np.all(g >= bounds["lbg"] - 1e-6) and np.all(g <= bounds["ubg"] + 1e-6)
+    assert np.all(p.final_x >= bounds["lbx"] - 1e-6) and np.all(p.final_x <= bounds["ubx"] + 1e-6)
+
+
 def test_rounds_are_reported_for_solvers_that_update_between_solves():
     result = solve(HOLONOMIC, "fatrop")
     stats = result.solver_stats
@@ -119,3 +132,9 @@ def test_an_unknown_solver_option_names_itself():
     with pytest.raises(sephyr.ConfigError) as info:
         planner(HOLONOMIC, 'solver.name="sqpmethod"', "solver.options.bogus_option=1")
     assert "bogus_option" in str(info.value)
+
+
+def test_a_bad_fatrop_option_is_refused_at_build_not_at_every_solve():
+    with pytest.raises(sephyr.ConfigError) as info:
+        planner(HOLONOMIC, 'solver.name="fatrop"', "solver.options.bogus=1")
+    assert info.value.key == "solver.options" and "bogus" in str(info.value) and ".cpp" not in str(info.value)

@@ -68,6 +68,14 @@ def test_variants_cross_the_grid_and_reject_clashes():
         load_study(raw)
 
 
+def test_an_empty_table_in_a_variant_replaces_the_base_table():
+    """A variant that switches solvers clears the base's Ipopt options (merging would keep them)."""
+    study = load_study(ROOT / "studies" / "solvers.toml")
+    cases = {c.variant: c.config for c in study.cases()}
+    assert cases["decoupled, fatrop"]["solver"] == {**cases["decoupled, fatrop"]["solver"], "options": {}}
+    assert cases["decoupled, ipopt"]["solver"]["options"]["constr_mult_init_max"] == 1000.0
+
+
 @pytest.mark.parametrize(
     "grid, fragment",
     [

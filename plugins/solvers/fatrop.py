@@ -16,13 +16,38 @@ moving.  The coupled formulation needs no updates and solves in one round.
 
 from __future__ import annotations
 
-from sephyr.casadi_bridge import NlpsolSolver, pass_through
+import casadi as ca
+from sephyr.casadi_bridge import NlpsolSolver, first_line, pass_through
 from sephyr.errors import ConfigError, SolverError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import NLPSolver
 from sephyr.nlp import NLP
 from sephyr.options import Option, in_range, positive
 from sephyr.stages import StagewiseView
+
+
+def check_options(options: dict) -> None:
+    """Fatrop reads its options only when it solves: one tiny OCP solved with them, so a bad one fails here."""
+    x0, u0, x1 = ca.SX.sym("x0"), ca.SX.sym("u0"), ca.SX.sym("x1")
+    probe = ca.nlpsol(
+        "sephyr_fatrop_probe",
+        "fatrop",
+        {"x": ca.vertcat(x0, u0, x1), "f": u0 * u0 + x1 * x1, "g": ca.vertcat(x1 - x0 - u0, x0 - 1)},
+        {
+            "structure_detection": "manual",
+            "N": 1,
+            "nx": [1, 1],
+            "nu": [1, 0],
+            "ng": [1, 0],
+            "fatrop": {**options, "print_level": 0},
+            "print_time": False,
+            "error_on_fail": False,
+        },
+    )
+    try:
+        probe(x0=0, lbg=0, ubg=0)
+    except RuntimeError as exc:
+        raise ConfigError("options", f"Fatrop rejected them: {first_line(exc)}", accepted="Fatrop options") from None
 
 
 class Fatrop(NLPSolver):
@@ -53,6 +78,7 @@ class Fatrop(NLPSolver):
         super().__init__(**config)
         options = pass_through(self.config["options"])
         self.fatrop_options = {"print_level": self.print_level, "tol": 1e-6, "mu_init": 1e-3, **options}
+        check_options(self.fatrop_options)
 
     def build(self, nlp: NLP) -> FatropSolver:
         if nlp.stages is None:
