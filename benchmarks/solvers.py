@@ -6,7 +6,9 @@ Sections (``--section``, default both):
   0..4 x pairs 0..1 by default) on ``examples/holonomic.toml``'s settings
   with the paper's sample-wise hyperplanes (so that every solver can take the
   coupled NLP: in swept mode it is not stage-wise, and Fatrop refuses it).
-* ``arm`` — ``examples/ur5.toml`` on the paper's manipulator pairs.
+* ``arm`` — the UR5 study (``studies/paper_manipulator.toml``: the paper's
+  pinned base, the last link avoiding five random boxes), its first
+  ``--arm-pairs`` start/goal pairs (all 20 by default).
 
 Every (solver, formulation, m) builds one :class:`sephyr.Planner` and
 solves one warm-up scene first, so construction is out of the timings.
@@ -26,7 +28,8 @@ from sephyr.environment import describe_line
 from sephyr.errors import ConfigError
 from speed import HOLONOMIC, ROOT, SAMPLE_ONLY
 
-UR5 = ROOT / "examples" / "ur5.toml"
+UR5_BASE = ROOT / "studies" / "bases" / "paper_ur5.toml"
+UR5_STUDY = ['robot.collision_links=["wrist_3_link"]']  # the study's variant: the paper's last link
 SOLVERS = {
     "ipopt": [],
     "fatrop": ['solver.name="fatrop"', "solver.options={}"],
@@ -95,7 +98,7 @@ def main(argv=None) -> int:
     parser.add_argument("--section", choices=("paper", "arm", "all"), default="all")
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--pairs", type=int, default=2)
-    parser.add_argument("--arm-pairs", type=int, default=5)
+    parser.add_argument("--arm-pairs", type=int, default=20)
     args = parser.parse_args(argv)
     print(describe_line())
     print("columns: successes, median wall of a solve, ratio to ipopt (same formulation), median iterations,")
@@ -115,15 +118,17 @@ def main(argv=None) -> int:
             skip = {("coupled", "sqpmethod (qpoases)"): "rarely converges, seconds a case"} if m == 10 else {}
             run_rows(HOLONOMIC, scenes, SAMPLE_ONLY, limits, skip)
     if args.section in ("arm", "all"):
-        print(f"UR5 (examples/ur5.toml), pairs 0..{args.arm_pairs - 1}:")
+        print(f"UR5 study (studies/paper_manipulator.toml), pairs 0..{args.arm_pairs - 1}:")
         scenes = [[f"scenario.pair={pair}"] for pair in range(args.arm_pairs)]
-        # sqpmethod: measured 102 s and no convergence on the example with its defaults; capped to stay short
+        # sqpmethod: measured 102 s and no convergence on examples/ur5.toml with its defaults; capped to stay short
+        # fatrop: 1 000 iterations (45 s a case) on the coupled arm without converging; 300 keep it shorter
         limits = {
+            "fatrop": ["solver.options.max_iter=300"],
             "sqpmethod (qpoases)": ["solver.options.max_iter=30", "solver.rounds=2"],
             "sqpmethod (hpipm)": ["solver.options.max_iter=30", "solver.rounds=2"],
         }
         skip = {("coupled", s): "not run: minutes a case" for s in SOLVERS if s.startswith("sqpmethod")}
-        run_rows(UR5, scenes, ['certify.between_samples="warn"'], limits, skip)
+        run_rows(UR5_BASE, scenes, UR5_STUDY, limits, skip)
     print(f"total {time.perf_counter() - t0:.0f} s")
     return 0
 

@@ -15,15 +15,17 @@
   that way.
 * :class:`IterationCallback` — ``nlpsol``'s ``iteration_callback``: runs the
   NLP's iteration hooks with the current primal iterate, then refreshes the
-  live values.
+  live values.  It uses ``eval_buffer``: with ``eval`` SWIG wraps its seven
+  inputs in ``DM`` objects first, 85 µs per iteration against 16 µs
+  (measured, holonomic example, N = 30).
 * :class:`ProblemView` — how a solver sees the NLP: as built (the identity),
   or reordered and lifted stage by stage (``sephyr.stages``, for Fatrop).
+* :class:`NlpsolSolver` — the built solver the nlpsol plugins share: a
+  :class:`BufferedSolve` whose outputs become a ``SolverOutput``.
 * :func:`solve_in_rounds` — for solvers whose iterations cannot see the
   hyperplanes move (no callback, or a convergence test on stale constraint
   values): solve, update the hyperplanes at the solution, solve again from
-  there, until they stop moving.  It uses ``eval_buffer``: with ``eval`` SWIG wraps its seven
-  inputs in ``DM`` objects first, 85 µs per iteration against 16 µs
-  (measured, holonomic example, N = 30).
+  there, until they stop moving.
 
 Measured against the previous design (a zero-derivative Python ``Callback``
 returning the live values inside every function evaluation, wrapped in MX):
@@ -304,7 +306,7 @@ def parameters_read_through_buffer() -> bool:
 def quiet_stdout():
     """File descriptor 1 to /dev/null for a while: for banners C++ libraries print as they load.
 
-    ``sephyr solve --json`` writes its answer to stdout, which must stay JSON.
+    ``sephyr check --json`` and ``sephyr solve`` write to stdout, which must stay theirs.
     """
     sys.stdout.flush()
     saved = os.dup(1)
@@ -466,7 +468,7 @@ def solve_in_rounds(solver: NlpsolSolver) -> SolverOutput:
                     for hook in nlp.iteration_hooks:
                         hook(out.x)
                 except PluginFailure as exc:
-                    outputs[-1] = _with(out, success=False, status="plugin_error", reason=str(exc))
+                    outputs[-1] = dataclasses.replace(out, success=False, status="plugin_error", reason=str(exc))
                     break
             moved = buffered.live_moved()
             t_hooks += time.perf_counter() - t0
@@ -480,7 +482,7 @@ def solve_in_rounds(solver: NlpsolSolver) -> SolverOutput:
             duals = raw
         else:
             last = outputs[-1]
-            outputs[-1] = _with(
+            outputs[-1] = dataclasses.replace(
                 last,
                 success=False,
                 status="Maximum_Rounds_Exceeded",
@@ -499,7 +501,3 @@ def solve_in_rounds(solver: NlpsolSolver) -> SolverOutput:
         wall_time_s=sum(o.wall_time_s for o in outputs) + t_hooks,
         stats=stats,
     )
-
-
-def _with(out: SolverOutput, **changes) -> SolverOutput:
-    return dataclasses.replace(out, **changes)

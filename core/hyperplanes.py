@@ -114,7 +114,11 @@ class HyperplaneEngine:
                 f"obstacle layout {obstacles.vertices.shape} differs from the engine's {self.obstacles.vertices.shape}"
             )
         if (slot_obstacles is not None) != self.moving:
-            raise ValueError("moving obstacles need slot_obstacles, and only they" if self.moving else "static scene")
+            raise ValueError(
+                "an engine built for moving obstacles needs each slot's obstacles"
+                if self.moving
+                else "an engine built for static obstacles takes no slot obstacles"
+            )
         self.obstacles = obstacles
         self.slot_primitives = obstacles if slot_obstacles is None else _flatten_slots(slot_obstacles)
         self.frozen = False  # True: updates do nothing (the planner's frozen finish)

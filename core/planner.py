@@ -188,6 +188,9 @@ class Planner:
         pipe.formulation.apply(self.ocp, self.engine)
         self.solver = pipe.solver.build(self.ocp.nlp)
         self.signature = scene_signature(self.scene)
+        #: the primal vector and the normals (slots, Nr, No, d) the last solve ended with: a re-plan's (sephyr.mpc)
+        self.final_x: np.ndarray | None = None
+        self.final_normals: np.ndarray | None = None
         self._build_time = time.perf_counter() - t0  # charged to the first solve
         self._resolved = self._recorded(self.config.to_dict())
 
@@ -253,10 +256,7 @@ class Planner:
                 )
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
         ocp.scene = scene  # the slots' obstacles below are this scene's, at its sample times
-        try:
-            engine.reset(scene.obstacle_primitives, slot_obstacles(engine.slots, ocp) if scene.moving else None)
-        except INPUT_ERRORS as exc:
-            raise as_config_error(exc) from None
+        engine.reset(scene.obstacle_primitives, slot_obstacles(engine.slots, ocp) if scene.moving else None)
         try:
             ocp.load(scene, _initial_guess(warm_start))  # the initial hyperplanes: plugins run here
         except PluginFailure as exc:
@@ -282,7 +282,6 @@ class Planner:
         finish: dict = {}
         if failure is None and pipe.formulation.wants_frozen_finish(out, engine):
             out, finish = self._frozen_finish(out)
-        #: the primal vector and the normals (slots, Nr, No, d) this solve ended with: a re-plan's (sephyr.mpc)
         self.final_x = out.x
         self.final_normals = pipe.formulation.final_normals(ocp, engine, out.x)
         return self._result(scene, out, build_time, resolved, finish)

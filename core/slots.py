@@ -167,10 +167,9 @@ def check_sweepable(scene, sample_times: np.ndarray) -> None:
             "swept hyperplanes with moving obstacles are 2D only",
             accepted="'samples' for 3D scenes with moving obstacles",
         )
-    bad = sorted(
-        {c for c, m in zip(scene.obstacle_primitives.cores, scene.motions, strict=False) if m and c == "segment"}
-    )
-    if bad:
+    if any(
+        m is not None and c == "segment" for c, m in zip(scene.obstacle_primitives.cores, scene.motions, strict=False)
+    ):
         raise ConfigError(
             "formulation.between_samples",
             "a moving capsule's hull over an interval is no primitive sephyr classifies",
@@ -216,7 +215,7 @@ def _swept_polygon(vertices: np.ndarray, mask: np.ndarray, delta: np.ndarray) ->
     keep = np.stack([np.ones_like(f_prev), f_prev != f_next], axis=2).reshape(vertices.shape[0], 2 * v)
     keep[:, 2 * r :] = False
     out[:, 2 * r :] = out[:, 2 * r - 1 : 2 * r]  # padding repeats the last vertex
-    return out, keep  # an unmasked pair's second copy equals its first: the zero-length edge is skipped
+    return out, keep  # a masked copy equals the vertex before it: a zero-length edge, which the kernels skip
 
 
 def _left_of(direction: np.ndarray) -> np.ndarray:

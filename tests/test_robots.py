@@ -234,3 +234,40 @@ def test_limits_from_the_urdf_are_overridable():
         UR5(position_lower=[0] * 5)
     with pytest.raises(ConfigError, match="exceeds"):
         UR5(position_lower=[2] * 6, position_upper=[1] * 6)
+
+
+def test_ur5_among_moving_boxes_is_clear_of_each_where_it_is_then_by_pinocchio_and_coal():
+    """3D moving obstacles (sample-wise planes): every sample against the boxes displaced to its time."""
+    from sephyr.motion import MOTION_KEYS, motion_from_config
+    from sephyr.shapes import shape_from_config
+
+    config = sephyr.load_config(ROOT / "examples" / "ur5.toml", ["transcription.free_time=false"])
+    planner = sephyr.Planner(config)
+    scene = planner.scene
+    obstacles = [o.to_config() for o in scene.obstacles]
+    obstacles[0]["velocity"] = [0.0, 0.1, 0.0]
+    obstacles[1]["waypoints"] = [[0.0, 0.0, 0.0, 0.0], [1.5, 0.0, 0.0, 0.2]]
+    data = config.to_dict()
+    data["scenario"] = {
+        "name": "explicit",
+        "start": scene.start.tolist(),
+        "goal": scene.goal.tolist(),
+        "obstacles": obstacles,
+    }
+    r = sephyr.solve(data)
+    assert r.success, r.summary()
+    ur5 = UR5()
+    pin_data = ur5.model.createData()
+    worst = np.inf
+    for row, t in zip(r.trajectory, r.times, strict=True):
+        pin.forwardKinematics(ur5.model, pin_data, ur5.pinocchio_q(np.array(row[:6])))
+        for joint, _, shape in ur5.primitives:
+            posed = shape.transformed(pin_data.oMi[joint].rotation, pin_data.oMi[joint].translation)
+            for table in r.scene["obstacles"]:
+                box = shape_from_config({k: v for k, v in table.items() if k not in MOTION_KEYS}, "o")
+                motion = motion_from_config(table, "o", 3)
+                if motion is not None:
+                    box = box.transformed(np.eye(3), motion.displacement(t)[0])
+                worst = min(worst, coal_reference.shape_distance(posed, box))
+    assert worst >= -1e-6
+    assert worst == pytest.approx(r.min_clearance, abs=1e-6)

@@ -55,6 +55,14 @@ def test_the_ur5_example_solves_with_ipopt_and_fatrop_and_is_certified(solver):
     assert result.final_time_s > 0
 
 
+def test_sqpmethod_on_the_ur5_reports_what_it_reached_and_certifies_it():
+    """It does not converge on the arm (docs/solvers.md: 102 s uncapped); capped, it is a certified failure."""
+    result = solve(UR5, "sqpmethod", "solver.options.max_iter=3", "solver.rounds=1")
+    assert not result.success and result.status != "Solve_Succeeded"
+    assert result.certificate["backend"] and result.iterations <= 3
+    assert np.isfinite(result.min_clearance)
+
+
 @pytest.mark.parametrize("config", [HOLONOMIC, UR5], ids=["holonomic", "ur5"])
 def test_a_fatrop_solution_mapped_back_satisfies_the_nlp_as_built(config):
     """Checked on the NLP sephyr built, not on the stage-wise one Fatrop saw (a lifted T must be one T)."""
