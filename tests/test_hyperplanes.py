@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from sephyr.manager import PluginManager
 from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
@@ -290,6 +290,7 @@ def test_closest_points_ignores_padding_vertices():
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.sampled_from([1, 2]))
+@example(seed=3646270, va=2)  # daqp's plane 1.1e-5 rad off for a pair 4.2 m apart (proxqp, quadprog: 1e-7)
 def test_box_fast_path_equals_the_general_kernel(seed, va):
     """3D points/segments against rotated boxes: the box-frame minimiser == the all-features kernel == daqp."""
     from sephyr.shapes import closest
@@ -312,7 +313,8 @@ def test_box_fast_path_equals_the_general_kernel(seed, va):
         qp = QPSVM(solver="daqp").solve(robots, np.ones((n, va), bool), boxes, np.ones((n, 8), bool))
         both = ok & qp.ok & (general[2] > 0.05)
         qw = qp.w[both] / np.linalg.norm(qp.w[both], axis=1, keepdims=True)
-        assert np.arccos(np.clip(np.einsum("pd,pd->p", w[both], qw), -1, 1)).max(initial=0.0) <= 1e-6
+        # the QP's own accuracy bounds the agreement: daqp's active-set answer drifts by ~1e-5 rad on far pairs
+        assert np.arccos(np.clip(np.einsum("pd,pd->p", w[both], qw), -1, 1)).max(initial=0.0) <= 1e-4
 
 
 def test_a_parallelepiped_is_not_taken_for_a_box():
