@@ -4,8 +4,8 @@ Sections (``--section``, default both):
 
 * ``paper`` — the paper's 2D scenes (random rectangles, m = 1, 4, 10; seeds
   0..4 x pairs 0..1 by default) on ``examples/holonomic.toml``'s settings
-  with the paper's sample-wise hyperplanes (so that every solver can take the
-  coupled NLP: in swept mode it is not stage-wise, and Fatrop refuses it).
+  with the paper's sample-wise hyperplanes (the paper's method; Fatrop also
+  takes the swept coupled NLP, docs/solvers.md).
 * ``arm`` — the UR5 study (``studies/paper_manipulator.toml``: the paper's
   pinned base, the last link avoiding five random boxes), its first
   ``--arm-pairs`` start/goal pairs (all 20 by default).

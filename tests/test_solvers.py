@@ -8,8 +8,10 @@ import pytest
 import sephyr
 from conftest import ROOT
 from sephyr.casadi_bridge import casadi_problem
+from sephyr.errors import SolverError
 from sephyr.manager import default_manager
-from sephyr.stages import StagewiseView
+from sephyr.nlp import NLP
+from sephyr.stages import StageLayout, StagewiseView
 
 HOLONOMIC = ROOT / "examples" / "holonomic.toml"
 UR5 = ROOT / "examples" / "ur5.toml"
@@ -99,9 +101,11 @@ def planner(config, *sets):
     [
         (HOLONOMIC, []),
         (HOLONOMIC, ['formulation.name="coupled"', 'formulation.between_samples="samples"']),
+        (HOLONOMIC, ['formulation.name="coupled"']),  # swept: the planes carried to the next stage
         (UR5, []),  # a free final time: lifted to a state per stage
+        (UR5, ['formulation.name="coupled"']),
     ],
-    ids=["holonomic", "holonomic-coupled", "ur5-free-time"],
+    ids=["holonomic", "holonomic-coupled", "holonomic-coupled-swept", "ur5-free-time", "ur5-coupled"],
 )
 def test_the_stagewise_view_is_a_permutation_of_the_nlp(config, sets):
     p = planner(config, *sets)
@@ -123,11 +127,34 @@ def test_the_stagewise_view_is_a_permutation_of_the_nlp(config, sets):
     assert sum(view.nx) + sum(view.nu) == problem["x"].numel()
 
 
-def test_fatrop_refuses_a_coupled_nlp_in_swept_mode_with_the_key_and_a_way_out():
-    with pytest.raises(sephyr.ConfigError) as info:
-        planner(HOLONOMIC, 'solver.name="fatrop"', 'formulation.name="coupled"')
-    assert info.value.key == "solver.name"
-    assert "between_samples" in str(info.value) and "stage-wise" in str(info.value)
+def test_fatrop_solves_the_coupled_formulation_in_swept_mode_by_carrying_the_planes():
+    """A swept plane constrains the robot at both ends of its interval: a control of stage k, carried to k + 1."""
+    p = planner(HOLONOMIC, 'solver.name="fatrop"', 'formulation.name="coupled"')
+    view = p.solver.buffered.view
+    n_pairs_per_slot = p.engine.shape[2] * (p.engine.robot.dim + 1)  # No planes of (w, b)
+    assert view.nx[1] == p.robot.nx + n_pairs_per_slot and view.nx[0] == p.robot.nx
+    result = p.solve()
+    assert result.success and not result.inter_sample_collision, result.summary()
+    reference = solve(HOLONOMIC, "ipopt", 'formulation.name="coupled"')
+    assert result.objective == pytest.approx(reference.objective, rel=1e-3)
+
+
+def test_a_variable_that_ties_two_distant_stages_is_refused_by_name():
+    nlp = NLP()
+    X = nlp.variable("X", 1, 4)
+    U = nlp.variable("U", 1, 3)
+    v = nlp.variable("V", 1, 1)
+    nlp.constraint("dynamics", X[:, 1:] - X[:, :-1] - U)
+    nlp.constraint("tie", ca.vertcat(X[0, 0] + v, X[0, 3] - v), 0.0, ca.inf)
+    layout = StageLayout(
+        N=3,
+        states=[np.array([k]) for k in range(4)],
+        controls=[np.array([4 + k]) for k in range(3)],
+        gaps=[np.array([k]) for k in range(3)],
+        globals=np.zeros(0, dtype=int),
+    )
+    with pytest.raises(SolverError, match=r"variable 7 \(block 'V'\) appears at stages \[0, 3\]"):
+        StagewiseView(nlp, layout)
 
 
 def test_an_unknown_qp_solver_gets_a_suggestion():

@@ -4,7 +4,8 @@ Fatrop factorises the KKT system stage by stage (a Riccati recursion) and
 so needs the NLP ordered stage by stage: :class:`sephyr.stages.StagewiseView`
 builds that order from the transcription's :class:`~sephyr.stages.StageLayout`
 (a free final time becomes a state with a copy per stage, the coupled
-formulation's hyperplane variables become controls of their stage).
+formulation's hyperplane variables become controls of their stage, carried
+to the next as states where a swept plane constrains both).
 
 Fatrop through CasADi never calls the iteration callback (measured: zero
 calls on a solved OCP), so the hyperplanes cannot move between its
@@ -93,8 +94,8 @@ class Fatrop(NLPSolver):
             raise ConfigError(
                 "solver.name",
                 f"fatrop cannot take this NLP: {exc}",
-                accepted="a stage-wise NLP (the coupled formulation is one with formulation.between_samples = "
-                "'samples'), or the solvers ipopt and sqpmethod",
+                accepted="an NLP whose rows use one stage, or two adjacent ones (docs/solvers.md), or the solvers "
+                "ipopt and sqpmethod",
             ) from None
         return FatropSolver(nlp, view, self)
 
