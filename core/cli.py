@@ -38,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     _config_arguments(p_mpc)
     p_mpc.add_argument("--out", help="write the closed loop as JSON here, rewritten after every step")
     p_mpc.add_argument("--plot", help="write a figure of the executed motion (needs matplotlib)")
+    p_mpc.add_argument("--animate", metavar="FILE.gif", help="write a GIF of the loop, one frame per plan")
     p_mpc.add_argument("--quiet", action="store_true", help="no line per step, no summary")
 
     p_plugins = sub.add_parser("plugins", help="list every plugin kind with its registered names and providers")
@@ -178,6 +179,10 @@ def _mpc(args) -> int:
 
     config = load_config(args.config, args.overrides)
     _check_outputs(args)
+    if args.animate:
+        from .plotting import check_animation_path
+
+        check_animation_path(args.animate)
     try:
         loop = RecedingHorizon(config)
     except INPUT_ERRORS as exc:
@@ -185,6 +190,8 @@ def _mpc(args) -> int:
     result = loop.run(out=args.out, progress=None if args.quiet else print_progress)
     if args.plot:
         result.plot(args.plot)
+    if args.animate:
+        result.animate(args.animate)
     if not args.quiet:
         print(result.summary())
         if args.out:

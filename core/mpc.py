@@ -104,9 +104,16 @@ class MPCResult:
         return "\n".join(lines)
 
     def plot(self, path: str | Path) -> None:
+        """The executed motion, footprints and moving obstacles coloured by time (``sephyr mpc --plot``)."""
         from .plotting import plot_mpc
 
         plot_mpc(self, Path(path))
+
+    def animate(self, path: str | Path, fps: int = 10) -> None:
+        """A GIF of the loop, one frame per plan: the robot, the obstacles then, the plan it follows."""
+        from .plotting import animate_mpc
+
+        animate_mpc(self, Path(path), fps)
 
 
 class RecedingHorizon:
@@ -143,7 +150,8 @@ class RecedingHorizon:
         its solve, ``iterations``, ``rounds``, ``solve_time_s`` (the solver
         call), ``step_time_s`` (the whole re-plan: loading, solve,
         certification), ``objective``, ``followed`` ("new plan" or "previous
-        plan") and ``clearance`` (exact, over the motion it executed).
+        plan"), ``clearance`` (exact, over the motion it executed) and
+        ``plan`` (the states of the plan followed, from where the robot was).
         """
         planner, opts = self.planner, self.options
         scene0, a = planner.scene, opts["apply"]
@@ -168,10 +176,12 @@ class RecedingHorizon:
                     status, reason = "no_safe_plan", f"step {index}: {solved.status} ({solved.reason}), none to follow"
                     steps.append(self._record(index, t, solved, step_time, "none", math.nan))
                     break
+                followed_plan = np.asarray(plan.result.trajectory)[plan.offset :].tolist()  # from where the robot is
                 seg_clearance = self._execute(plan, states, times, controls)
                 clearance = min(clearance, seg_clearance)
                 state, t = np.asarray(states[-1]), times[-1]
                 record = self._record(index, scene.time, solved, step_time, followed, seg_clearance)
+                record["plan"] = followed_plan
                 steps.append(record)
                 if progress:
                     progress(record)

@@ -215,8 +215,18 @@ def plot_mpc(result, path: Path) -> None:
     ax.plot(*path_xy[0], "s", color="tab:green", label="start")
     ax.plot(*np.asarray(result.scene["goal"]), "*", color="tab:orange", markersize=12, label="goal")
     timing = result.timing()
-    # the executed path and the obstacles where they start: moving ones may leave far behind
-    frame = np.vstack([path_xy, np.asarray(result.scene["goal"])[None]] + [o.vertices for o in obstacles])
+    _frame_loop(ax, path_xy, result.scene["goal"], obstacles)
+    ax.set_title(
+        f"{result.status}: {len(result.steps)} plans, clearance {result.min_clearance:.3g} m"
+        + (f", re-solve median {timing['median_solve_ms']:.2f} ms" if timing else "")
+    )
+    ax.legend(loc="best", fontsize="small")
+    _save(fig, path, plt, dpi=120)
+
+
+def _frame_loop(ax, path_xy: np.ndarray, goal, obstacles) -> None:
+    """Limits around the executed path, the goal and the obstacles where they start (moving ones may leave)."""
+    frame = np.vstack([path_xy, np.asarray(goal)[None]] + [o.vertices for o in obstacles])
     low, high = frame.min(axis=0), frame.max(axis=0)
     pad = 0.1 * float((high - low).max()) + 0.5
     ax.set_xlim(low[0] - pad, high[0] + pad)
@@ -224,12 +234,86 @@ def plot_mpc(result, path: Path) -> None:
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(
-        f"{result.status}: {len(result.steps)} plans, clearance {result.min_clearance:.3g} m"
-        + (f", re-solve median {timing['median_solve_ms']:.2f} ms" if timing else "")
-    )
-    ax.legend(loc="best", fontsize="small")
-    _save(fig, path, plt, dpi=120)
+
+
+def _movable(ax, plt, shape):
+    """An obstacle's artist and the function that redraws it displaced by a shift (returns the artist)."""
+    v = shape.vertices
+    if shape.core == "point":
+        patch = ax.add_patch(plt.Circle(v[0], shape.inflation, color="0.35"))
+
+        def move(shift):
+            patch.center = tuple(v[0] + shift)
+            return patch
+    elif shape.core == "segment":
+        (line,) = ax.plot(*v.T, color="0.35", linewidth=72 * shape.inflation, solid_capstyle="round")
+
+        def move(shift):
+            line.set_data(*(v + shift).T)
+            return line
+    else:
+        patch = ax.add_patch(plt.Polygon(v, color="0.35"))
+
+        def move(shift):
+            patch.set_xy(v + shift)
+            return patch
+
+    return move
+
+
+def check_animation_path(path: str | Path, key: str = "--animate") -> None:
+    """Before the loop runs: a .gif path that can be written, and matplotlib's Pillow writer."""
+    plt = _pyplot()
+    plt.close("all")
+    from matplotlib import animation
+
+    if Path(path).suffix.lower() != ".gif" and not is_special(Path(path)):
+        raise ConfigError(key, f"{path} is not a .gif", accepted="a path ending in .gif")
+    if not animation.writers.is_available("pillow"):
+        raise ConfigError(key, "matplotlib's Pillow writer is not available", accepted="pip install pillow")
+    check_output_path(path, key)
+
+
+def animate_mpc(result, path: Path, fps: int = 10) -> None:
+    """One frame per plan: the executed path so far, the robot, every obstacle where it is then, the plan followed."""
+    plt = _pyplot()
+    from matplotlib import animation
+
+    from .planner import build
+
+    robot = build(result.config).robot
+    layout = robot.primitive_layout()
+    obstacles, motions = scene_obstacles(result.scene)
+    states = np.asarray(result.states)
+    posed = _posed_vertices(robot, states)
+    path_xy = posed[:, 0, 0, :]
+    fig, ax = plt.subplots(figsize=(7, 5))
+    _frame_loop(ax, path_xy, result.scene["goal"], obstacles)
+    ax.plot(*np.asarray(result.scene["goal"]), "*", color="tab:orange", markersize=12, label="goal")
+    movers = [_movable(ax, plt, shape) for shape in obstacles]  # each: shift -> the obstacle redrawn there
+    footprint = ax.add_patch(plt.Circle(path_xy[0], float(layout.inflation[0]), fill=False, color="tab:blue"))
+    (executed,) = ax.plot([], [], "-", color="tab:blue", linewidth=1.2, label="executed")
+    (planned,) = ax.plot([], [], "--", color="tab:green", linewidth=1, label="plan followed")
+    title = ax.set_title("")
+    ax.legend(loc="upper right", fontsize="small")
+
+    def draw(i: int):
+        step = result.steps[i]
+        t = step["time"]
+        artists = [
+            move(motion.displacement(t)[0] if motion else 0.0) for move, motion in zip(movers, motions, strict=True)
+        ]
+        footprint.center = tuple(path_xy[i])
+        executed.set_data(path_xy[: i + 1, 0], path_xy[: i + 1, 1])
+        plan = np.asarray(step.get("plan") or [states[i]])
+        plan_xy = _posed_vertices(robot, plan)[:, 0, 0, :]
+        planned.set_data(plan_xy[:, 0], plan_xy[:, 1])
+        title.set_text(f"t = {t:.1f} s, plan {i}: {step['status']}, {1e3 * step['solve_time_s']:.2f} ms")
+        return [*artists, footprint, executed, planned, title]
+
+    movie = animation.FuncAnimation(fig, draw, frames=len(result.steps), blit=False)
+    movie.save(str(path), writer=animation.PillowWriter(fps=fps))
+    plt.close(fig)
 
 
 def _mark_inter_sample_collision(ax, result: Result) -> None:

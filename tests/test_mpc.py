@@ -122,6 +122,23 @@ def test_the_cli_runs_the_loop_writes_it_and_plots_it(tmp_path):
     assert plot.stat().st_size > 0
 
 
+def test_the_loop_animates_one_frame_per_plan(tmp_path):
+    pytest.importorskip("matplotlib")
+    from PIL import Image
+
+    gif = tmp_path / "loop.gif"
+    proc = run_cli("mpc", str(MOVING), "--set", "mpc.steps=3", "--animate", str(gif), "--quiet")
+    assert proc.returncode == 1, proc.stderr
+    with Image.open(gif) as movie:
+        assert movie.format == "GIF" and movie.n_frames == 3
+
+
+def test_an_animation_path_that_is_no_gif_exits_2_before_the_loop(tmp_path):
+    proc = run_cli("mpc", str(MOVING), "--animate", str(tmp_path / "loop.mp4"))
+    assert proc.returncode == 2 and "--animate" in proc.stderr and ".gif" in proc.stderr
+    assert "step " not in proc.stderr
+
+
 def test_a_mistyped_mpc_key_exits_2_with_a_suggestion():
     proc = run_cli("mpc", str(MOVING), "--set", "mpc.aply=2")
     assert proc.returncode == 2
