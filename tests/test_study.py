@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import signal
@@ -356,6 +357,13 @@ def test_paper_studies_keep_the_papers_settings(name):
     assert case.config["hyperplanes"]["collision_free"]["backend"] == "qp"
     assert case.config["hyperplanes"]["collision_free"]["solver"] == "proxqp"
     assert case.config["solver"]["options"]["constr_mult_init_max"] == 1000.0
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "studies").glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_study_loads_and_its_first_cases_validate(path):
+    study = load_study(path)
+    cases = list(itertools.islice(study.cases(), 12))
+    assert cases and study.n_cases >= len(cases)
 
 
 def test_a_grid_key_through_a_value_names_the_study_key():
