@@ -253,7 +253,7 @@ class RecedingHorizon:
         }
 
     def _shifted(self, plan: _Plan) -> InitialGuess:
-        """The plan from where the robot will be, and its hyperplanes, shifted; the tail holds at the goal."""
+        """The plan from where the robot is now, and its hyperplanes, shifted; the tail holds at the goal."""
         shift = plan.offset
         states = np.asarray(plan.result.trajectory, dtype=float).T
         controls = np.asarray(plan.result.controls, dtype=float).T

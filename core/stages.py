@@ -80,7 +80,11 @@ class StagewiseView(ProblemView):
         np.minimum.at(low, rows[anchored], anchor[cols[anchored]])
         mixed = path[(row_stage[path] >= 0) & (low[path] != row_stage[path])]
         if mixed.size:
-            self._refuse_row(int(mixed[0]), low, row_stage)
+            r = int(mixed[0])
+            raise SolverError(
+                f"constraint row {r} ({_block_of(nlp.constraint_blocks, r)}) ties stages {low[r]} and "
+                f"{row_stage[r]}: the NLP is not stage-wise"
+            )
         # a formulation's own variables: at home in the stage of the anchored rows they appear in, or carried
         # from stage k to k + 1 when they appear in both (a swept coupled plane constrains both ends)
         home, carried = anchor.copy(), np.zeros(n_x, dtype=bool)
@@ -158,12 +162,6 @@ class StagewiseView(ProblemView):
         self.nx = [len(states[k]) for k in range(N + 1)]
         self.nu = [len(controls[k]) for k in range(N + 1)]
         self.ng = [int((row_stage[path] == k).sum()) for k in range(N + 1)]
-
-    def _refuse_row(self, r: int, low: np.ndarray, high: np.ndarray) -> None:
-        raise SolverError(
-            f"constraint row {r} ({_block_of(self.nlp.constraint_blocks, r)}) ties stages {low[r]} and {high[r]}: "
-            "the NLP is not stage-wise"
-        )
 
     def problem(self) -> dict:
         return self._problem

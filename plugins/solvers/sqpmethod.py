@@ -3,9 +3,10 @@
 Each SQP iteration solves one QP through one of CasADi's conic interfaces
 (``qpoases`` by default; ``hpipm``, ``qrqp``, ``osqp``, ``proxqp``, ``daqp``).
 ``highs`` is left out: it crashed the process ("corrupted double-linked
-list") on the coupled holonomic NLP.  ``hpipm`` needs a stage-wise NLP and
-refuses the coupled formulation's; on the decoupled one it is the fastest
-(docs/solvers.md).
+list") on the coupled holonomic NLP.  ``hpipm`` detects a stage structure
+of its own and refuses the coupled formulation's NLP and the UR5's; on the
+holonomic decoupled one, warm-started in a re-planning loop, it needs one
+iteration a re-solve (docs/solvers.md, docs/moving.md).
 
 ``sqpmethod`` calls the iteration callback, so the hyperplanes move between
 its iterations as with Ipopt.  But it evaluates the constraints *before* the
