@@ -7,7 +7,9 @@ changes data: the start (where the robot got to) and the obstacles (moved),
 and with ``--warm`` the initial guess (the previous plan, shifted).  Each
 plan is certified collision-free by exact geometry before the robot follows
 it.  (With Ipopt a primal warm start did not save iterations here: its
-barrier restarts at mu_init; see docs/api.md.)
+barrier restarts at mu_init; see docs/api.md.)  For obstacles that move by a
+known motion and a loop that also warm-starts the hyperplanes, see
+``sephyr mpc examples/moving.toml`` (docs/moving.md).
 """
 
 from __future__ import annotations
