@@ -7,6 +7,11 @@ percentile over all re-solves of all repeats; the first, cold solve of a loop
 is left out), their median iterations, the median whole step (loading, solve,
 certification of the plan and of the executed motion), plans that failed,
 the executed motion's exact clearance and whether the goal was reached.
+
+``--scenes`` adds the loop over ``crossing_rectangles`` scenes (m = 4 and 8,
+seeds 0..SCENES-1) with Fatrop and with sqpmethod (hpipm): how many reach the
+goal, how close any executed motion came to an obstacle, and the re-solves'
+timing over all loops.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ VARIANTS = {
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--scenes", type=int, default=0, help="also loop over this many seeds of m = 4 and 8")
     args = parser.parse_args(argv)
     print(describe_line())
     print(f"{MOVING.relative_to(ROOT)}: re-solve solver time median / p99 (ms), median iterations, median step (ms)")
@@ -54,6 +60,20 @@ def main(argv=None) -> int:
             f"goal {sum(r.success for r in runs)}/{len(runs)}  steps {statistics.median(len(r.steps) for r in runs):g}",
             flush=True,
         )
+    for name in ("fatrop", "sqpmethod (hpipm)") if args.scenes else ():
+        for m in (4, 8):
+            runs = [
+                run_mpc(sephyr.load_config(MOVING, [*VARIANTS[name], f"scenario.obstacles={m}", f"scenario.seed={s}"]))
+                for s in range(args.scenes)
+            ]
+            wall = np.array([st["solve_time_s"] for r in runs for st in r.steps[1:]]) * 1e3
+            first_failed = sum(r.status == "no_safe_plan" and len(r.steps) == 1 for r in runs)
+            print(
+                f"  {name:20s} m = {m:2d}: goal {sum(r.success for r in runs)}/{len(runs)} "
+                f"(no first plan: {first_failed}), min clearance {min(r.min_clearance for r in runs):.3f} m, "
+                f"re-solves {np.median(wall):.2f} / {np.percentile(wall, 99):.2f} ms",
+                flush=True,
+            )
     print(f"total {time.perf_counter() - t0:.0f} s")
     return 0
 
