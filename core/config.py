@@ -17,7 +17,7 @@ from typing import Any
 
 from .errors import ConfigError, reject_unknown
 from .manager import PluginManager, default_manager
-from .options import Option, in_range, non_negative, resolve_options
+from .options import Option, in_range, non_negative, positive, resolve_options
 from .scene import MAX_OBSTACLES
 
 # section -> (plugin kind, key that names the plugin, default plugin name)
@@ -105,6 +105,17 @@ MPC_OPTIONS: dict[str, Option] = {
     ),
     "refine": Option(
         10, "int", "sub-steps per executed interval at which the executed motion is checked", in_range(1, 1000)
+    ),
+    "horizon": Option(
+        "shrinking",
+        "str",
+        "'shrinking': each re-plan's horizon is what is left of the first (transcription.horizon), down to "
+        "min_horizon, so the robot arrives when first planned; 'receding': every re-plan keeps the full horizon "
+        "(the goal recedes with it and the robot slows near it)",
+        choices=("shrinking", "receding"),
+    ),
+    "min_horizon": Option(
+        2.0, "float", "the shortest horizon a shrinking re-plan gets (s): below it the horizon recedes", positive
     ),
 }
 """The ``[mpc]`` section: read by ``sephyr mpc`` (:mod:`sephyr.mpc`) only, and recorded only when given."""

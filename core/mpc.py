@@ -17,9 +17,11 @@ start, the scene's clock, the warm start).  A step:
 4. stop at the goal (within ``mpc.goal_tolerance``), or after ``mpc.steps``.
 
 The robot's ``start`` must be its whole state (the holonomic robot): an arm
-in motion has a velocity that a scene's start cannot express.  The horizon
-is fixed and recedes: each plan reaches the goal a full horizon later, so
-the robot slows as it nears the goal.
+in motion has a velocity that a scene's start cannot express.  Each re-plan's
+horizon is, by default, what is left of the first (``mpc.horizon =
+"shrinking"``, down to ``mpc.min_horizon``), so the robot arrives when first
+planned; ``"receding"`` keeps the full horizon, and the robot slows as it
+nears the goal.
 """
 
 from __future__ import annotations
@@ -140,6 +142,7 @@ class RecedingHorizon:
             raise ConfigError(
                 "mpc.apply", f"got {self.options['apply']} > N = {ocp.N}", accepted="at most the horizon's intervals"
             )
+        self.first_horizon = ocp.horizon  # transcription.horizon: the first plan's
         x, goal = ca.SX.sym("x", robot.nx), ca.SX.sym("goal", np.asarray(scene.goal).size)
         self._goal_error = ca.Function("goal_error", [x, goal], [robot.terminal_constraint(x, goal)])
 
@@ -150,8 +153,9 @@ class RecedingHorizon:
         its solve, ``iterations``, ``rounds``, ``solve_time_s`` (the solver
         call), ``step_time_s`` (the whole re-plan: loading, solve,
         certification), ``objective``, ``followed`` ("new plan" or "previous
-        plan"), ``clearance`` (exact, over the motion it executed) and
-        ``plan`` (the states of the plan followed, from where the robot was).
+        plan"), ``clearance`` (exact, over the motion it executed),
+        ``plan`` (the states of the plan followed, from where the robot was)
+        and ``horizon`` (this re-plan's).
         """
         planner, opts = self.planner, self.options
         scene0, a = planner.scene, opts["apply"]
@@ -166,10 +170,12 @@ class RecedingHorizon:
                 scene = dataclasses.replace(scene0, start=state, time=t, info=dict(scene0.info))
                 guess = self._shifted(plan) if opts["warm_start"] and plan else None
                 t0 = time.perf_counter()
-                solved = planner.solve(scene, warm_start=guess)
+                horizon = self._horizon(t)
+                solved = planner.solve(scene, warm_start=guess, horizon=horizon)
                 step_time = time.perf_counter() - t0
                 if solved.success:
-                    plan, followed = _Plan(solved, planner.final_x, planner.final_normals, t), "new plan"
+                    plan = _Plan(solved, planner.final_x, planner.final_normals, t, horizon)
+                    followed = "new plan"
                 elif plan is not None and plan.offset + a <= planner.ocp.N:
                     followed = "previous plan"  # certified against the same, known motion of the obstacles
                 else:
@@ -181,7 +187,7 @@ class RecedingHorizon:
                 clearance = min(clearance, seg_clearance)
                 state, t = np.asarray(states[-1]), times[-1]
                 record = self._record(index, scene.time, solved, step_time, followed, seg_clearance)
-                record["plan"] = followed_plan
+                record["plan"], record["horizon"] = followed_plan, horizon
                 steps.append(record)
                 if progress:
                     progress(record)
@@ -200,6 +206,13 @@ class RecedingHorizon:
             result.write(out)
         return result
 
+    def _horizon(self, t: float) -> float:
+        """This re-plan's horizon: what is left of the first, down to ``mpc.min_horizon`` (shrinking), or all of it."""
+        first = self.first_horizon
+        if self.options["horizon"] == "receding":
+            return first
+        return max(first - t, min(self.options["min_horizon"], first))
+
     def _execute(self, plan: _Plan, states: list, times: list, controls: list) -> float:
         """Apply ``mpc.apply`` intervals of ``plan`` (appended to the lists); the exact clearance of that motion.
 
@@ -207,6 +220,7 @@ class RecedingHorizon:
         checked on ``mpc.refine`` sub-steps against the obstacles where they are then.
         """
         ocp, a, refine = self.planner.ocp, self.options["apply"], self.options["refine"]
+        ocp.horizon = plan.horizon  # the plan's own, not the last re-plan's: it sets the plan's time steps
         fine, fine_t = ocp.interpolate(plan.x, refine)
         segment = slice(plan.offset * refine, (plan.offset + a) * refine + 1)
         ocp.scene = self.planner.scene  # its clock at 0: the times below are absolute
@@ -267,12 +281,13 @@ class RecedingHorizon:
 
 @dataclass
 class _Plan:
-    """The plan being followed: its result, primal vector, final normals, start time, intervals executed."""
+    """The plan being followed: its result, primal vector, final normals, start time, horizon, intervals executed."""
 
     result: Result
     x: np.ndarray
     normals: np.ndarray | None
     start_time: float
+    horizon: float  # its fixed horizon (a shrinking horizon changes between plans)
     offset: int = 0
 
 

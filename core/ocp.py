@@ -39,12 +39,15 @@ class OCP:
     N: int
     states: ca.SX  # (nx, N + 1) decision variables, one column per sample
     controls: ca.SX  # (nu, N)
-    horizon: float
+    horizon: float  # the fixed horizon of the current solve (free time: the initial guess of T)
     state_block: str = "X"
     control_block: str = "U"
     time_block: str | None = None  # the variable holding T when the final time is free
     info: dict = field(default_factory=dict)
     guess: InitialGuess | None = None  # the warm start of the current solve, if any
+    #: the NLP parameter holding a fixed horizon, so that a solve may change it (``Planner.solve(horizon=...)``);
+    #: None: the horizon is built into the NLP, or free
+    horizon_parameter: str | None = None
     #: (z, refine) -> (states (nx, N*refine + 1), times): the trajectory between
     #: samples as the transcription defines it, sample k exactly at column
     #: k * refine (certification reads the samples from it); set by the transcription.

@@ -191,6 +191,7 @@ class Planner:
         #: the primal vector and the normals (slots, Nr, No, d) the last solve ended with: a re-plan's (sephyr.mpc)
         self.final_x: np.ndarray | None = None
         self.final_normals: np.ndarray | None = None
+        self._horizon = self.ocp.horizon  # the config's: a solve with its own horizon does not keep it
         self._build_time = time.perf_counter() - t0  # charged to the first solve
         self._resolved = self._recorded(self.config.to_dict())
 
@@ -222,12 +223,16 @@ class Planner:
         obstacles: Sequence[Shape] | None = None,
         warm_start: Result | InitialGuess | None = None,
         config: Config | None = None,
+        horizon: float | None = None,
     ) -> Result:
         """Solve ``scene`` (default: the config's), with ``start``/``goal``/``obstacles`` replaced where given.
 
         ``config``: the resolved config to record in the result when ``scene``
         came from it (a study case); otherwise a scene other than the
-        config's own is recorded as an ``explicit`` scenario.
+        config's own is recorded as an ``explicit`` scenario.  ``horizon``:
+        this solve's fixed horizon (s) instead of the config's (a shrinking
+        horizon), recorded as ``transcription.horizon``; a transcription
+        whose horizon is free or built in refuses it.
         """
         t0 = time.perf_counter()
         own = scene is None and start is None and goal is None and obstacles is None
@@ -255,6 +260,7 @@ class Planner:
                     accepted="the same number of obstacles, each with the same vertex count and kind, or a new Planner",
                 )
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
+        ocp.horizon = self._horizon if horizon is None else self._check_horizon(horizon)
         ocp.scene = scene  # the slots' obstacles below are this scene's, at its sample times
         engine.reset(scene.obstacle_primitives, slot_obstacles(engine.slots, ocp) if scene.moving else None)
         try:
@@ -278,6 +284,8 @@ class Planner:
                     **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")},
                     "time": float(scene.time),
                 }
+        if horizon is not None:
+            resolved["transcription"]["horizon"] = float(horizon)
         out = self.solver.solve() if failure is None else _plugin_failure(ocp, failure)
         finish: dict = {}
         if failure is None and pipe.formulation.wants_frozen_finish(out, engine):
@@ -285,6 +293,18 @@ class Planner:
         self.final_x = out.x
         self.final_normals = pipe.formulation.final_normals(ocp, engine, out.x)
         return self._result(scene, out, build_time, resolved, finish)
+
+    def _check_horizon(self, horizon: float) -> float:
+        if self.ocp.horizon_parameter is None:
+            raise ConfigError(
+                "horizon",
+                "this transcription's horizon cannot change between solves"
+                + (" (it is free: transcription.free_time = true)" if self.ocp.time_block else ""),
+                accepted="multiple_shooting with free_time = false, or a new Planner",
+            )
+        if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
+            raise ConfigError("horizon", f"got {horizon!r}", accepted="a finite number of seconds > 0")
+        return float(horizon)
 
     def _frozen_finish(self, first: SolverOutput) -> tuple[SolverOutput, dict]:
         """Solve again from ``first``'s last iterate with the hyperplanes frozen: a fixed, linearly constrained NLP."""

@@ -58,8 +58,11 @@ def test_the_robot_dodges_where_the_straight_line_would_be_hit(loop):
 
 def test_every_step_is_recorded_with_its_solve_and_clearance(loop):
     step = loop.steps[3]
-    assert set(step) >= {"index", "time", "status", "iterations", "rounds", "solve_time_s", "step_time_s", "clearance"}
-    assert step["time"] == pytest.approx(3 * 0.5)
+    keys = {"index", "time", "status", "iterations", "rounds", "solve_time_s", "step_time_s", "clearance", "horizon"}
+    assert set(step) >= keys
+    # a shrinking horizon: 10 s first, then what is left of it; one interval (a twentieth) executed per plan
+    assert loop.steps[1]["time"] == pytest.approx(0.5) and loop.steps[2]["time"] == pytest.approx(0.5 + 9.5 / 20)
+    assert all(s["horizon"] == pytest.approx(max(10.0 - s["time"], 2.0)) for s in loop.steps)
     timing = loop.timing()
     assert timing["resolves"] == len(loop.steps) - 1
     assert timing["p99_solve_ms"] >= timing["median_solve_ms"] > 0
@@ -74,8 +77,54 @@ def test_warm_starts_cut_the_sqp_iterations():
     assert median(warm) < median(cold)
 
 
+def test_a_shrinking_horizon_arrives_when_planned_a_receding_one_later():
+    shrinking = run_mpc(sephyr.load_config(MOVING))
+    receding = run_mpc(sephyr.load_config(MOVING, ['mpc.horizon="receding"']))
+    assert shrinking.success and receding.success
+
+    def arrival(r, within=0.5):
+        distance = np.linalg.norm(np.asarray(r.states) - np.asarray(r.scene["goal"]), axis=1)
+        return np.asarray(r.times)[np.argmax(distance < within)]
+
+    assert arrival(shrinking) < 12.0 and arrival(receding) > 24.0  # measured: 10.8 s and 29.5 s (first plan: 10 s)
+    assert all(s["horizon"] == 10.0 for s in receding.steps)
+    assert executed_clearance(shrinking) >= -1e-6
+
+
+def test_following_an_earlier_plan_under_a_shrinking_horizon_keeps_that_plans_clock():
+    """A failed re-plan keeps the last certified plan, whose time steps are its own horizon's, not the new one's.
+
+    Eight crossing rectangles (seed 11): Fatrop's re-plans fail 9 times (``Maximum_Rounds_Exceeded``) and the
+    robot follows the plan before. Checked by Coal on the executed states at their times (this caught the executed
+    motion being replayed on the new horizon's clock: a 7 cm "penetration" of a motion that was clear).
+    """
+    config = sephyr.load_config(MOVING, ["scenario.seed=11", "scenario.obstacles=8", 'solver.name="fatrop"'])
+    result = run_mpc(config)
+    assert sum(s["followed"] == "previous plan" for s in result.steps) >= 3
+    assert result.status == "goal_reached" and result.min_clearance >= 0.0
+    assert executed_clearance(result) >= -1e-6
+    times = np.asarray(result.times)
+    assert np.all(np.diff(times) > 0)
+
+
+def test_a_solve_with_its_own_horizon_is_a_fresh_build_with_that_horizon():
+    planner = sephyr.Planner(sephyr.load_config(MOVING))
+    shorter = planner.solve(horizon=8.0)
+    fresh = sephyr.Planner(sephyr.load_config(MOVING, ["transcription.horizon=8.0"])).solve()
+    assert shorter.trajectory == fresh.trajectory and shorter.objective == fresh.objective
+    assert shorter.config["transcription"]["horizon"] == 8.0 and shorter.times[-1] == pytest.approx(8.0)
+    assert planner.solve().times[-1] == pytest.approx(10.0)  # the next solve is the config's again
+
+
+def test_a_horizon_for_a_free_time_transcription_is_refused():
+    planner = sephyr.Planner(sephyr.load_config(ROOT / "examples" / "ur5.toml"))
+    with pytest.raises(sephyr.ConfigError) as info:
+        planner.solve(horizon=1.0)
+    assert info.value.key == "horizon" and "free_time" in str(info.value)
+
+
 def test_two_intervals_per_plan():
-    result = run_mpc(sephyr.load_config(MOVING, ["mpc.apply=2", "mpc.steps=5"]))
+    result = run_mpc(sephyr.load_config(MOVING, ["mpc.apply=2", "mpc.steps=5", 'mpc.horizon="receding"']))
     assert result.status == "step_budget_exhausted"
     assert len(result.controls) == 2 * len(result.steps) == 10
     assert result.times[-1] == pytest.approx(5.0)

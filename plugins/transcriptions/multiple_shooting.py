@@ -63,9 +63,10 @@ class MultipleShooting(Transcription):
         ulb, uub = robot.control_bounds()
         X = nlp.variable("X", robot.nx, N + 1, lb=xlb, ub=xub)
         U = nlp.variable("U", robot.nu, N, lb=ulb, ub=uub)
-        T = self.horizon
         if self.free_time:
             T = nlp.variable("T", 1, 1, lb=self.min_horizon, ub=self.max_horizon, init=self.horizon)
+        else:  # a parameter: a solve may shorten it (a shrinking horizon), the NLP stays the same
+            T = nlp.parameter("horizon", 1)[0]
         start = nlp.parameter("start", robot.nx)
         goal = nlp.parameter("goal", np.asarray(scene.goal).size)
         F = integrator_step(robot, self.integrator, self.steps).map(N)
@@ -85,10 +86,11 @@ class MultipleShooting(Transcription):
             self.horizon,
             time_block="T" if self.free_time else None,
             info={"integrator": self.integrator},
+            horizon_parameter=None if self.free_time else "horizon",
         )
         nlp.stages = self._stages(nlp, robot)
         ocp.interpolator = self._interpolator(ocp, robot)
-        ocp.scene_loader = self._loader(nlp, robot)
+        ocp.scene_loader = self._loader(ocp, robot)
         return ocp
 
     def _stages(self, nlp: NLP, robot: Robot) -> StageLayout:
@@ -103,14 +105,17 @@ class MultipleShooting(Transcription):
             globals=np.array([nlp.variable_blocks["T"].start]) if self.free_time else np.zeros(0, dtype=int),
         )
 
-    def _loader(self, nlp: NLP, robot: Robot):
-        """Per solve: start and goal parameters, and the initial guess (straight line, or a warm start)."""
+    def _loader(self, ocp: OCP, robot: Robot):
+        """Per solve: start, goal (and fixed horizon) parameters, and the initial guess (straight line, or warm)."""
         fractions = np.linspace(0.0, 1.0, self.N + 1)
+        nlp = ocp.nlp
 
         def load(scene: Scene, guess: InitialGuess | None) -> None:
             nlp.set_parameter("start", robot.initial_state(scene))
             nlp.set_parameter("goal", scene.goal)
-            T0 = self.horizon
+            if not self.free_time:
+                nlp.set_parameter("horizon", ocp.horizon)
+            T0 = ocp.horizon
             if guess is None:
                 states = robot.initial_guess(scene, fractions)
                 controls = robot.initial_controls(states, T0 / self.N)
