@@ -19,6 +19,8 @@ from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import MAX_OBSTACLES, Scene
 from sephyr.shapes import Box
 
+from .random_rectangles import RandomRectangles
+
 
 class CrossingRectangles(Scenario):
     name = "crossing_rectangles"
@@ -27,8 +29,8 @@ class CrossingRectangles(Scenario):
         "obstacles": Option(4, "int", "number of rectangles m", in_range(0, MAX_OBSTACLES)),
         "seed": Option(0, "int", "scene seed", in_range(0, 2**63 - 1)),
         "workspace": Option(10.0, "float", "the path runs from (0, W/2) to (W, W/2)", positive),
-        "size_min": Option(0.3, "float", "smallest side length", positive),
-        "size_max": Option(0.8, "float", "largest side length", positive),
+        # the rectangles' sides as the paper's environments declare them
+        **{key: RandomRectangles.options[key] for key in ("size_min", "size_max")},
         "speed_min": Option(0.2, "float", "slowest obstacle (m/s)", non_negative),
         "speed_max": Option(0.6, "float", "fastest obstacle (m/s)", non_negative),
         "cross_min": Option(1.0, "float", "earliest time an obstacle's centre crosses the path (s)", non_negative),
