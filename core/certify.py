@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .interfaces import BroadPhaseBackend
-from .shapes import GeometryError, Primitives
+from .shapes import GeometryError
 from .shapes.distance import pairwise, pairwise_of
 
 
@@ -108,13 +108,7 @@ def checked_distances(
     if scene.moving:
         if times is None:
             raise ValueError("a scene with moving obstacles is certified at given times")
-        at = scene.obstacle_vertices_at(times)
-        obstacles = Primitives(
-            at.reshape(K * obstacles.n, *at.shape[2:]),
-            np.tile(obstacles.mask, (K, 1)),
-            np.tile(obstacles.inflation, K),
-            tuple(obstacles.cores) * K,
-        )
+        obstacles = obstacles.with_vertices(scene.obstacle_vertices_at(times)).flatten_sets()
         every = np.nonzero(np.ones((K, layout.n, scene.obstacle_primitives.n), dtype=bool))
         index = lambda pairs: (pairs[0], pairs[1], pairs[0] * scene.obstacle_primitives.n + pairs[2])  # noqa: E731
     try:

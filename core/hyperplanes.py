@@ -120,7 +120,7 @@ class HyperplaneEngine:
                 else "an engine built for static obstacles takes no slot obstacles"
             )
         self.obstacles = obstacles
-        self.slot_primitives = obstacles if slot_obstacles is None else _flatten_slots(slot_obstacles)
+        self.slot_primitives = obstacles if slot_obstacles is None else slot_obstacles.flatten_sets()
         self.frozen = False  # True: updates do nothing (the planner's frozen finish)
         self.w = np.zeros(self.shape + (self.robot.dim,))
         self.offset = np.zeros(self.shape)
@@ -372,18 +372,6 @@ class HyperplaneEngine:
         vals = np.einsum("kjld,kjvd->kjvl", self.w, robot_vertices) + self.offset[:, :, None, :]
         vals = vals - self.robot.inflation[None, :, None, None]
         return np.where(self.robot.mask[None, :, :, None], vals, np.nan)
-
-
-def _flatten_slots(slot_obstacles: Primitives) -> Primitives:
-    """Per-slot obstacles (S, No, v, d) as one set of S * No primitives, slot-major."""
-    S, No, v, d = slot_obstacles.vertices.shape
-    mask = np.broadcast_to(slot_obstacles.mask, (S, No, v)).reshape(S * No, v)
-    return Primitives(
-        slot_obstacles.vertices.reshape(S * No, v, d),
-        mask,
-        np.tile(slot_obstacles.inflation, S),
-        tuple(slot_obstacles.cores) * S,
-    )
 
 
 def _radii(vertices: np.ndarray, mask: np.ndarray, centre: np.ndarray) -> np.ndarray:

@@ -64,3 +64,18 @@ class Primitives:
         extra = np.repeat(self.vertices[..., -1:, :], vmax - v, axis=-2)
         mask = np.concatenate([self.mask, np.zeros(self.mask.shape[:-1] + (vmax - v,), bool)], axis=-1)
         return Primitives(np.concatenate([self.vertices, extra], axis=-2), mask, self.inflation, self.cores)
+
+    def flatten_sets(self) -> Primitives:
+        """``S`` sets of these ``n`` primitives (vertices ``(S, n, v, d)``, mask ``(n, v)`` or ``(S, n, v)``) as one
+        set of ``S * n``, set-major: primitive ``l`` of set ``k`` becomes ``k * n + l``.
+
+        Obstacles that move are one such set per slot or time; as one static
+        set every kernel takes them unchanged.
+        """
+        S, n, v, d = self.vertices.shape
+        return Primitives(
+            self.vertices.reshape(S * n, v, d),
+            np.broadcast_to(self.mask, (S, n, v)).reshape(S * n, v),
+            np.tile(self.inflation, S),
+            tuple(self.cores) * S,
+        )
