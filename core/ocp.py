@@ -75,6 +75,10 @@ class OCP:
     def sample_times(self, z: np.ndarray) -> np.ndarray:
         return np.linspace(0.0, self.final_time(z), self.n_samples)
 
+    def horizon_sample_times(self) -> np.ndarray:
+        """The sample times of the current solve's fixed horizon (where moving obstacles are placed)."""
+        return np.linspace(0.0, self.horizon, self.n_samples)
+
     def interpolate(self, z: np.ndarray, refine: int) -> tuple[np.ndarray, np.ndarray]:
         if self.interpolator is None:  # a transcription that does not say: piecewise linear
             states, times = self.state_values(z), self.sample_times(z)

@@ -414,7 +414,7 @@ def check_moving(scene: Scene, ocp) -> None:
 def slot_obstacles(slots, ocp):
     """Each slot's obstacles, for a scene whose obstacles move (fixed horizon: the sample times are known)."""
     try:
-        return slots.moving_obstacles(ocp.scene, np.linspace(0.0, ocp.horizon, ocp.n_samples))
+        return slots.moving_obstacles(ocp.scene, ocp.horizon_sample_times())
     except INPUT_ERRORS as exc:
         raise as_config_error(exc) from None
 

@@ -89,7 +89,7 @@ class Coupled(Formulation):
         """The obstacle points the constraints hold: static (1, No, v, d), moving one set per slot."""
         if not engine.moving:
             return engine.obstacles.vertices[None]
-        return engine.slots.obstacle_points(ocp.scene, np.linspace(0.0, ocp.horizon, ocp.n_samples))
+        return engine.slots.obstacle_points(ocp.scene, ocp.horizon_sample_times())
 
     def final_normals(self, ocp: OCP, engine: HyperplaneEngine, x: np.ndarray) -> np.ndarray:
         """The solution's hyperplane variables W, as (slots, Nr, No, d)."""

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import ctypes.util
-import math
 from pathlib import Path
 
-from sephyr.casadi_bridge import NlpsolSolver
+from sephyr.casadi_bridge import NlpsolSolver, pass_through
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import NLPSolver
@@ -31,7 +30,8 @@ class Ipopt(NLPSolver):
 
     def __init__(self, **config):
         super().__init__(**config)
-        options = dict(self.config["options"])  # not bound as an attribute: ``options`` is the schema's name
+        # not bound as an attribute: ``options`` is the schema's name
+        options = pass_through(self.config["options"])
         linear = options.get("linear_solver", "mumps")
         if isinstance(linear, str) and linear.lower() in HSL_SOLVERS and not hsl_available():
             raise ConfigError(
@@ -39,11 +39,6 @@ class Ipopt(NLPSolver):
                 f"{linear!r} needs the HSL library (libhsl.so / libcoinhsl.so), which is not installed",
                 accepted="'mumps' (the default, bundled with CasADi), or install HSL and put it on LD_LIBRARY_PATH",
             )
-        for key, value in options.items():
-            if not isinstance(value, (int, float, str)) or (isinstance(value, float) and not math.isfinite(value)):
-                raise ConfigError(
-                    f"options.{key}", f"got {value!r}", accepted="a finite number or a string (an Ipopt option value)"
-                )
         log = options.get("output_file")
         if isinstance(log, str) and Path(log).exists() and Path(log).is_file():
             raise ConfigError(
