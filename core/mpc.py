@@ -27,6 +27,7 @@ nears the goal.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import statistics
 import sys
@@ -71,8 +72,6 @@ class MPCResult:
         write_text_atomically(path, self.to_json())
 
     def to_json(self) -> str:
-        import json
-
         return json.dumps(self.to_dict(), indent=2)
 
     def timing(self) -> dict:
