@@ -4,6 +4,10 @@ The states alone enter: the signed distance between every robot primitive and
 every obstacle at every sample, and on a refined grid between samples with
 the states interpolated as the transcription defines them (for multiple
 shooting: the integrator run in sub-steps from each sample with its control).
+Between samples, sub-steps only sample the motion: where the robot bounds how
+far its vertices stray from their chords, :mod:`sephyr.continuous` proves a
+lower bound on the clearance at every instant, and the certificate says which
+of the two established it.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .continuous import BetweenSamples, prove_clearance
 from .interfaces import BroadPhaseBackend
 from .shapes import GeometryError
 from .shapes.distance import pairwise, pairwise_of
@@ -22,14 +27,31 @@ from .shapes.distance import pairwise, pairwise_of
 @dataclass
 class Certificate:
     min_clearance: float  # over the samples
-    min_clearance_continuous: float  # over the refined grid (samples included)
+    min_clearance_continuous: float  # over the refined grid (samples included): sampled, an upper bound
     collision_free: bool  # samples clear by at least margin - tolerance
-    inter_sample_collision: bool  # clear at the samples, not between them
+    inter_sample_collision: bool  # clear at the samples, not at a sub-step between them (a collision found)
     backend: str
     worst_pair: dict = field(default_factory=dict)
     worst_pair_continuous: dict = field(default_factory=dict)
     #: largest |backend − analytic| over the pairs both computed (None: the analytic kernel had no formula)
     cross_check_gap: float | None = 0.0
+    #: how the clearance between samples was established (:class:`sephyr.continuous.BetweenSamples`)
+    between_samples: dict = field(default_factory=dict)
+
+    @property
+    def proved_between_samples(self) -> bool:
+        """Proved clear at every instant by a bound (not only at sub-steps)."""
+        return bool(self.between_samples.get("proved"))
+
+    @property
+    def unproven_between_samples(self) -> bool:
+        """Clear at the samples and sub-steps, with a bound that could not prove every instant clear."""
+        return (
+            self.collision_free
+            and not self.inter_sample_collision
+            and self.between_samples.get("method") == "bound"
+            and not self.proved_between_samples
+        )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -145,7 +167,9 @@ def certify(
     states = ocp.state_values(z)
     times = ocp.sample_times(z)
     if ocp.scene.obstacle_primitives.n == 0:
-        return Certificate(float("inf"), float("inf"), True, False, backend.name), distances(ocp, states, backend)
+        proof = BetweenSamples("bound", math.inf, True)
+        certificate = Certificate(math.inf, math.inf, True, False, backend.name, between_samples=proof.to_dict())
+        return certificate, distances(ocp, states, backend)
     fine_states, fine_times = ocp.interpolate(z, refine) if refine > 1 else (states, times)
     # one pass: sample k is column k * refine of the fine grid
     fine, gap = checked_distances(ocp, fine_states, backend, screen, fine_times)
@@ -153,6 +177,21 @@ def certify(
     at_samples = float(dist.min())
     continuous = min(float(fine.min()), at_samples)
     free = at_samples >= margin - tolerance
+    if free:
+
+        def exact(states, times, pairs):
+            k, j, l = pairs
+            at, state_index = np.unique(k, return_inverse=True)
+            found = checked_distances(ocp, states[:, at], backend, screen, times[at])[0]
+            return found[state_index, j, l]
+
+        proof = prove_clearance(ocp, z, refine=refine, margin=margin, tolerance=tolerance, screen=screen, exact=exact)
+    else:  # a collision at a sample: nothing between samples is to be proved
+        proof = BetweenSamples("not_checked", reason="the samples collide")
+    worst_continuous = _worst_between(ocp, fine, fine_states, fine_times, refine)
+    if proof.witnessed_clearance < continuous:  # the proof's deeper sub-steps came closer than the refined grid
+        continuous = proof.witnessed_clearance
+        worst_continuous = proof.witness
     certificate = Certificate(
         min_clearance=at_samples,
         min_clearance_continuous=continuous,
@@ -160,7 +199,8 @@ def certify(
         inter_sample_collision=bool(free and continuous < margin - tolerance),
         backend=backend.name,
         worst_pair={**_worst(dist, times), "sample": int(np.argmin(dist.min(axis=(1, 2))))},
-        worst_pair_continuous=_worst_between(ocp, fine, fine_states, fine_times, refine),
+        worst_pair_continuous=worst_continuous,
         cross_check_gap=gap,
+        between_samples=proof.to_dict(),
     )
     return certificate, dist

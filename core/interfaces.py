@@ -177,6 +177,24 @@ class Robot(Plugin):
         """Radius of a ball around the start/goal reference point that holds the robot."""
         return 0.0
 
+    def chord_deviation(self, states: np.ndarray, controls: np.ndarray, durations: np.ndarray) -> np.ndarray | None:
+        """An upper bound (S, Nr) on how far robot primitive ``j`` strays from its chords over motion ``s``.
+
+        Motion ``s`` starts at ``states[:, s]`` and ends at ``states[:, s + 1]``
+        (states (nx, S + 1)) with ``controls[:, s]`` held for ``durations[s]``
+        seconds.  Every vertex ``p_v(t)`` of the primitive must stay within
+        the bound of its chord, the point at the same fraction of time on the
+        straight segment from ``p_v`` at the start to ``p_v`` at the end:
+        then the primitive stays inside the hull of its two end poses grown
+        by the bound, which is what certifies (and constrains) the robot for
+        every instant between samples (docs/between_samples.md).  The usual
+        bound is ``durations**2 / 8 * max |p_v''|`` over the motion.
+
+        Default None: no bound is known, and the certificate between samples
+        falls back to sampling (and says so).
+        """
+        return None
+
     def tool_point(self, state: np.ndarray) -> np.ndarray | None:
         """The point the goal refers to at ``state`` (an arm: its end effector), for plots; None if none."""
         return None

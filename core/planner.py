@@ -357,6 +357,15 @@ class Planner:
                 f"{w['obstacle']} by {-w['distance']:.3g} m; formulation.between_samples = 'swept' keeps whole "
                 "intervals clear, certify.between_samples = 'warn' accepts it"
             )
+        elif success and cert.unproven_between_samples and cert_options["between_samples"] == "fail":
+            success, status = False, "unproven_between_samples"
+            w = cert.between_samples["worst"]
+            reason = (
+                f"the solver converged ({out.status}) and the samples and sub-steps are clear, but between samples "
+                f"{w['interval']} and {w['interval'] + 1} the clearance of robot primitive {w['robot_primitive']} "
+                f"from obstacle {w['obstacle']} is proved only >= {w['bound']:.3g} m; formulation.between_samples = "
+                "'swept' keeps whole intervals clear, certify.between_samples = 'warn' accepts it"
+            )
         s = engine.stats
         n_ls, n_qp = s.n_ls, s.n_qp
         if pipe.formulation.counts_initialisation:
@@ -391,6 +400,8 @@ class Planner:
             worst_pair=cert.worst_pair,
             certificate=cert.to_dict(),
             finish=finish,
+            proven_clearance=cert.between_samples.get("proven_clearance", math.nan),
+            between_samples=cert.between_samples.get("method", ""),
             active_hyperplanes=active_hyperplanes(
                 engine,
                 sample_distances

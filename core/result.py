@@ -27,9 +27,9 @@ class Result:
     t_ls_s: float
     t_qp_s: float
     min_clearance: float  # smallest exact signed distance robot/obstacle over all samples
-    min_clearance_continuous: float  # the same on the refined grid between samples
+    min_clearance_continuous: float  # the same on the refined grid between samples (sampled: an upper bound)
     collision_free: bool  # at the samples, with certify.margin
-    inter_sample_collision: bool  # clear at the samples but not between them
+    inter_sample_collision: bool  # clear at the samples but not at a sub-step between them
     n_qp_fallback: int
     trajectory: list  # states, one row per sample
     controls: list  # one row per interval
@@ -45,6 +45,10 @@ class Result:
     active_hyperplanes: list = field(default_factory=list)  # final planes of pairs within the broad-phase threshold
     #: a frozen finish (the formulation's ``wants_frozen_finish``): the first solve's status and iterations
     finish: dict = field(default_factory=dict)
+    #: a lower bound on the clearance at every instant (sephyr.continuous); NaN where it was only sampled
+    proven_clearance: float = math.nan
+    #: "bound" (proved for every instant), "sampled" (sub-steps only) or "not_checked" (the samples collide)
+    between_samples: str = ""
 
     @property
     def first_solver_status(self) -> str | None:
@@ -108,15 +112,32 @@ class Result:
             f"  hyperplanes: {self.n_ls} in collision ({self._backend('in_collision')}, {self.t_ls_s * 1e3:.3f} ms), "
             f"{self.n_qp} collision-free ({self._backend('collision_free')}, {self.t_qp_s * 1e3:.3f} ms), "
             f"{self.n_qp_fallback} rejected and replaced",
-            f"  min clearance {self.min_clearance:.4g} m at the samples, {self.min_clearance_continuous:.4g} m "
-            "between them (exact geometry) -> "
+            f"  min clearance {self.min_clearance:.4g} m at the samples (exact geometry), "
+            f"{self._between_samples()} -> "
             + (
                 "IN COLLISION"
                 if not self.collision_free
-                else "collision-free" + (", but not between samples" if self.inter_sample_collision else "")
+                else "collision-free"
+                + (
+                    ", but not between samples"
+                    if self.inter_sample_collision
+                    else ", not proved between samples"
+                    if self.status == "unproven_between_samples"
+                    else ""
+                )
             ),
         ]
         return "\n".join(lines)
+
+    def _between_samples(self) -> str:
+        sampled = f"{self.min_clearance_continuous:.4g} m at sub-steps between them"
+        if self.between_samples == "bound" and math.isinf(self.proven_clearance) and self.proven_clearance < 0:
+            return f"{sampled}, nothing proved at every instant (a motion's hull meets an obstacle)"
+        if self.between_samples == "bound":
+            return f"{sampled}, >= {self.proven_clearance:.4g} m at every instant (proved by a motion bound)"
+        if self.between_samples == "sampled":
+            return f"{sampled} (sampled only: the robot gives no motion bound)"
+        return sampled
 
     def _backend(self, slot: str) -> str:
         """The hyperplane backend of a slot as the config names it (``qp`` with its qpsolvers backend)."""

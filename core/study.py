@@ -47,6 +47,8 @@ ROW_FIELDS = (
     "min_clearance",
     "min_clearance_continuous",
     "inter_sample_collision",
+    "proven_clearance",
+    "between_samples",
     "solver_status",
     "final_time_s",
     "first_solver_status",  # before a frozen finish, else None

@@ -208,7 +208,7 @@ def test_every_qp_backend_solves_the_example():
         ("transcription.N=0", "transcription.N"),
         ("transcription.horizon=-1.0", "transcription.horizon"),
         ("robot.radius=-0.1", "robot.radius"),
-        ('robot.name="unicycle"', "'holonomic2d'"),
+        ('robot.name="hexapod"', "'holonomic2d'"),
         ("filters.trust_region_deg=-5.0", "filters.trust_region_deg"),
         ("filters.broad_phase_ls=nan", "filters.broad_phase_ls"),
         ("scenario.pair=10", "scenario.pair"),

@@ -60,6 +60,10 @@ class Holonomic2D(Robot):
     def control_bounds(self):
         return np.full(2, -self.max_speed), np.full(2, self.max_speed)
 
+    def chord_deviation(self, states, controls, durations):
+        """Zero: with ṗ = v held over a motion, the robot moves along its chord exactly."""
+        return np.zeros((states.shape[1] - 1, 1))
+
     def clearance_radius(self) -> float:
         return self.radius
 

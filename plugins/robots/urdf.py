@@ -113,6 +113,7 @@ class UrdfRobot(Robot):
         self.amax = _limit(self.acceleration_limit, self.nv, "acceleration_limit")
         self.primitives = self._collision_primitives(list(self.capsules), self.collision_links, self.skeleton_radius)
         self._layout = Primitives.from_shapes([shape for _, _, shape in self.primitives]).pad_to(2)
+        self._chains = self._revolute_chains()
 
     # -- model -------------------------------------------------------------------
     def _position_limits(self):
@@ -206,6 +207,52 @@ class UrdfRobot(Robot):
                 if np.linalg.norm(end) > 1e-6:
                     out.append((spec.index, link, Capsule([0, 0, 0], end, radius)))
         return out
+
+    def _revolute_chains(self) -> list[tuple[np.ndarray, np.ndarray]] | None:
+        """Per primitive: the velocity indices of the joints that move it (base first) and, for each, a bound
+        on the distance from that joint's origin to any of the primitive's vertices in any configuration.
+
+        The bound is the triangle inequality along the chain: the vertex's distance from its own joint plus
+        the lengths of the joint placements between.  None when a prismatic joint moves a primitive (its
+        motion bound is not derived here: the certificate between samples then samples).
+        """
+        by_index = {spec.index: spec for spec in self.specs}
+        chains = []
+        for joint, _, shape in self.primitives:
+            reach = float(np.sqrt((np.asarray(shape.vertices) ** 2).sum(axis=1)).max())
+            indices, radii = [], []
+            while joint != 0:
+                spec = by_index[joint]
+                if spec.kind != "revolute":
+                    return None
+                indices.append(spec.idx_v)
+                radii.append(reach)
+                reach += float(np.linalg.norm(spec.placement_p))
+                joint = spec.parent
+            chains.append((np.array(indices[::-1], dtype=int), np.array(radii[::-1])))
+        return chains
+
+    def chord_deviation(self, states, controls, durations):
+        """``durations**2 / 8 * max |p''|`` per primitive, with |p''| bounded along its revolute chain.
+
+        For a point p moved by revolute joints with unit world axes z_j through origins o_j,
+        ``ṗ = Σ_j q̇_j z_j × (p − o_j)``; differentiating, with ``|ż_j| ≤ Σ_{i<j} |q̇_i|`` and
+        ``|p − o_j| ≤ ρ_j``, ``|p''| ≤ Σ_j [ρ_j |q̈_j| + 2 ρ_j |q̇_j| Σ_{i<j} |q̇_i| + |q̇_j| Σ_{i≥j} |q̇_i| ρ_i]``
+        (docs/between_samples.md).  The control q̈ is held over a motion, so |q̇_j| is largest at one of its
+        ends.  None if a prismatic joint moves a primitive.
+        """
+        if self._chains is None:
+            return None
+        nv = self.nv
+        speed = np.maximum(np.abs(states[nv:, :-1]), np.abs(states[nv:, 1:])).T  # (S, nv): max |q̇| over each motion
+        accel = np.abs(np.asarray(controls, dtype=float)).T
+        out = np.empty((speed.shape[0], len(self._chains)))
+        for j, (indices, rho) in enumerate(self._chains):
+            qd, qdd = speed[:, indices], accel[:, indices]
+            before = np.cumsum(qd, axis=1) - qd  # Σ_{i<j} |q̇_i|
+            after = np.cumsum((qd * rho)[:, ::-1], axis=1)[:, ::-1]  # Σ_{i≥j} |q̇_i| ρ_i
+            out[:, j] = (rho * qdd + 2.0 * rho * qd * before + qd * after).sum(axis=1)
+        return np.asarray(durations, dtype=float)[:, None] ** 2 / 8.0 * out
 
     # -- Robot interface -----------------------------------------------------------
     def dynamics(self, x, u):

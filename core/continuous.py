@@ -1,0 +1,198 @@
+"""A proven lower bound on the clearance at every instant between samples, not only at sub-steps.
+
+Over a motion from time a to b with its control held, every vertex of robot
+primitive j stays within δ_j of its chord (the straight segment between its
+two end positions, run at the same fraction of time): δ_j is the robot's
+:meth:`~sephyr.interfaces.Robot.chord_deviation`.  A point of the primitive
+is a fixed convex combination of its vertices (plus the inflation ball), so
+at every instant the primitive lies in the hull of its vertices at both ends
+grown by ``inflation + δ_j``.  The distance from that hull to an obstacle,
+minus the growth, is therefore a lower bound on the clearance throughout the
+motion.  Obstacles that translate are handled in their own frame: the robot's
+vertices relative to a linearly moving obstacle have the same chords' error,
+and a waypoint inside the motion adds the (exact) distance of the obstacle's
+path from its own chord there.
+
+Where an interval's bound does not reach the required clearance, the proof
+retries on sub-steps (the transcription's own integrator in 10, 40, 160
+parts), where δ shrinks with the square of the step, keeping for every pair
+the best bound any level proved.  Hull distances come from
+:func:`sephyr.shapes.closest.separating_direction` (exact, verified
+separation); pairs whose bounding spheres are farther than ``screen`` keep
+the spheres' bound.  A hull that touches or overlaps an obstacle proves
+nothing (bound −inf) at that level.
+
+The motion between the states is the one the transcription integrates; the
+robot's bound is about its ODE with the control held.  Both agree exactly for
+the double integrator (arms) and the holonomic robot under RK4; for other
+dynamics the integrator's own error (below 1e-9 m per sub-step for the
+unicycle at these steps) is outside the bound, as it is at the samples.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .shapes.closest import separating_direction
+
+#: sub-step levels beyond the certificate's ``refine``: refine × these
+DEEPER = (4, 16)
+
+
+@dataclass
+class BetweenSamples:
+    """How the clearance between samples was established."""
+
+    #: "bound" (a bound for every instant), "sampled" (sub-steps only: the robot gives no bound), "not_checked"
+    method: str
+    #: a lower bound on the clearance at every instant (nan when sampled)
+    proven_clearance: float = math.nan
+    #: proven_clearance >= margin - tolerance
+    proved: bool = False
+    #: the finest sub-steps per interval the proof used (1: whole intervals sufficed)
+    refine: int = 1
+    #: interval, robot primitive and obstacle of the smallest bound
+    worst: dict = field(default_factory=dict)
+    reason: str = ""
+    #: the smallest exact distance at the deeper levels' sub-steps (an upper bound: a collision when negative)
+    witnessed_clearance: float = math.inf
+    #: where it was witnessed: interval, time, robot_primitive, obstacle, distance
+    witness: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def prove_clearance(
+    ocp,
+    z: np.ndarray,
+    *,
+    refine: int,
+    margin: float,
+    tolerance: float,
+    screen: float = math.inf,
+    exact: Callable[[np.ndarray, np.ndarray, tuple], np.ndarray] | None = None,
+) -> BetweenSamples:
+    """The proven lower bound on clearance over the whole trajectory of ``z`` (see the module docstring).
+
+    ``exact(states, times, pairs)``: exact signed distances of the listed (state, robot primitive, obstacle)
+    pairs; with it, the levels deeper than ``refine`` also look for a collision at their sub-steps
+    (``witnessed_clearance``), so that a cut the proof cannot rule out is reported as what it is.
+    """
+    robot, scene = ocp.robot, ocp.scene
+    layout = robot.primitive_layout()
+    obstacles = scene.obstacle_primitives
+    N, Nr, No = ocp.N, layout.n, obstacles.n
+    need = margin - tolerance
+    if No == 0:
+        return BetweenSamples("bound", math.inf, True)
+    X, U = ocp.state_values(z), ocp.control_values(z)
+    best = np.full((N, Nr, No), -np.inf)
+    open_ = np.ones((N, Nr, No), dtype=bool)
+    levels = sorted({1, refine, *(refine * d for d in DEEPER)})
+    used = 1
+    witnessed, witness = math.inf, {}
+    o_centre = obstacles.vertices.mean(axis=1)
+    o_radius = np.sqrt(((obstacles.vertices - o_centre[:, None]) ** 2).sum(axis=-1)).max(axis=1)
+    for r in levels:
+        states, times = (X, ocp.sample_times(z)) if r == 1 else ocp.interpolate(z, r)
+        deviation = robot.chord_deviation(states, np.repeat(U, r, axis=1), np.diff(times))
+        if deviation is None:
+            return BetweenSamples(
+                "sampled", reason=f"robot {robot.name!r} gives no chord-deviation bound (Robot.chord_deviation)"
+            )
+        deviation = np.asarray(deviation, dtype=float)
+        if deviation.shape != (N * r, Nr) or not np.all(deviation >= 0):  # NaN fails too
+            return BetweenSamples(
+                "sampled",
+                reason=f"robot {robot.name!r} returned a chord-deviation bound of shape {deviation.shape} "
+                f"(or negative/NaN values); expected ({N * r}, {Nr}) non-negative values",
+            )
+        vertices = ocp.sample_vertices(states)  # (N r + 1, Nr, v, d)
+        k, j, l = np.nonzero(open_)
+        s = (k[:, None] * r + np.arange(r)[None, :]).reshape(-1)  # every sub-step of every open interval
+        jj, ll = np.repeat(j, r), np.repeat(l, r)
+        bound = _hull_bounds(
+            vertices, deviation, times, s, jj, ll, scene, layout, (o_centre, o_radius), max(need, 0.0) + screen
+        )
+        level_best = bound.reshape(-1, r).min(axis=1)
+        best[k, j, l] = np.maximum(best[k, j, l], level_best)
+        used = r
+        if exact is not None and r > refine:  # the certificate sampled ``refine`` already
+            late = np.nonzero(bound < need)[0]
+            if len(late):
+                found = exact(states, times, (s[late] + 1, jj[late], ll[late]))  # each sub-step's end
+                i = int(np.argmin(found))
+                if found[i] < witnessed:
+                    witnessed = float(found[i])
+                    at, primitive = int(s[late][i] + 1), int(jj[late][i])
+                    witness = {
+                        "index": at,
+                        "interval": int(s[late][i] // r),
+                        "time": float(times[at]),
+                        "robot_primitive": primitive,
+                        "obstacle": int(ll[late][i]),
+                        "distance": witnessed,
+                        "position": vertices[at, primitive][layout.mask[primitive]].mean(axis=0).tolist(),
+                    }
+        open_ = best < need
+        if not open_.any():
+            break
+    flat = int(np.argmin(best))
+    k, j, l = np.unravel_index(flat, best.shape)
+    proven = float(best[k, j, l])
+    return BetweenSamples(
+        "bound",
+        proven,
+        bool(proven >= need),
+        used,
+        {"interval": int(k), "robot_primitive": int(j), "obstacle": int(l), "bound": proven},
+        witnessed_clearance=witnessed,
+        witness=witness,
+    )
+
+
+def _hull_bounds(vertices, deviation, times, s, j, l, scene, layout, obstacle_spheres, screen) -> np.ndarray:
+    """Lower bounds on the clearance of robot primitive ``j`` and obstacle ``l`` over sub-step ``s`` → ``s + 1``."""
+    obstacles = scene.obstacle_primitives
+    v = vertices.shape[-2]
+    a = np.concatenate([vertices[s, j], vertices[s + 1, j]], axis=1)  # (Q, 2v, d): both ends' vertices
+    grow = layout.inflation[j] + obstacles.inflation[l] + deviation[s, j]
+    if scene.moving:  # the obstacle's frame: subtract where it has moved to at either end
+        shift = scene.displacements(times)  # (K, No, d)
+        a[:, :v] -= shift[s, l][:, None, :]
+        a[:, v:] -= shift[s + 1, l][:, None, :]
+        grow = grow + _path_deviation(scene, times, s, l)
+    o_centre, o_radius = obstacle_spheres
+    centre = a.mean(axis=1)
+    radius = np.sqrt(((a - centre[:, None]) ** 2).sum(axis=-1)).max(axis=1)
+    out = np.sqrt(((centre - o_centre[l]) ** 2).sum(axis=-1)) - radius - o_radius[l] - grow
+    near = np.nonzero(out <= screen)[0]
+    if len(near):
+        mask = np.ones(a.shape[:2], dtype=bool)[near]
+        _, _, dist, ok = separating_direction(a[near], mask, obstacles.vertices[l[near]], obstacles.mask[l[near]])
+        out[near] = np.where(ok, dist - grow[near], -np.inf)
+    return out
+
+
+def _path_deviation(scene, times, s, l) -> np.ndarray:
+    """How far each obstacle ``l``'s path leaves its chord during sub-step ``s`` (at its waypoints there: exact)."""
+    out = np.zeros(len(s))
+    t = scene.time + np.asarray(times, dtype=float)
+    for obstacle, motion in enumerate(scene.motions):
+        if motion is None or not len(motion.breakpoints()):
+            continue
+        sel = np.nonzero(l == obstacle)[0]
+        ta, tb = t[s[sel]], t[s[sel] + 1]
+        da, db = motion.displacement(ta), motion.displacement(tb)
+        for b in motion.breakpoints():
+            inside = (ta < b) & (b < tb)
+            if inside.any():
+                f = ((b - ta) / (tb - ta))[:, None]
+                off = np.sqrt(((motion.displacement(b) - (da + f * (db - da))) ** 2).sum(axis=-1))
+                out[sel] = np.maximum(out[sel], np.where(inside, off, 0.0))
+    return out

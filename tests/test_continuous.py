@@ -1,0 +1,200 @@
+"""The proof between samples: the robots' chord-deviation bounds and the proven clearance, against dense checks.
+
+A bound is tested where it could fail: random motions (hypothesis draws the
+seeds), each checked against exact geometry at hundreds of sub-steps per
+interval.  Dense sampling only ever over-estimates the true minimum, so a
+sound lower bound must lie below it.
+"""
+
+from __future__ import annotations
+
+import functools
+import tomllib
+
+import numpy as np
+import pytest
+import sephyr
+from conftest import ROOT, scene_config
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sephyr.certify import distances
+from sephyr.continuous import prove_clearance
+from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
+from sephyr.plugins.robots.holonomic2d import Holonomic2D
+from sephyr.plugins.robots.unicycle import Unicycle
+from sephyr.plugins.transcriptions.multiple_shooting import integrator_step
+
+DENSE = 200  # sub-steps per interval of the reference check
+SEEDS = st.integers(0, 2**32 - 1)
+
+
+def _chord_error(points: np.ndarray) -> np.ndarray:
+    """Largest distance of each point's path (T, n, d) from its chord, run at the same fraction of time."""
+    s = np.linspace(0.0, 1.0, len(points))[:, None, None]
+    chord = points[0][None] * (1 - s) + points[-1][None] * s
+    return np.sqrt(((points - chord) ** 2).sum(axis=-1)).max(axis=0)
+
+
+@functools.cache
+def _ur5():
+    pytest.importorskip("pinocchio")
+    from sephyr.plugins.robots.ur5 import UR5
+
+    return UR5()
+
+
+@settings(max_examples=40, deadline=None)
+@given(SEEDS)
+def test_the_arm_bound_holds_on_random_motions(seed):
+    robot = _ur5()
+    rng = np.random.default_rng(seed)
+    q, qd, qdd = rng.uniform(-3, 3, 6), rng.uniform(-3, 3, 6), rng.uniform(-10, 10, 6)
+    h = rng.uniform(0.01, 0.4)
+    t = np.linspace(0.0, h, 401)
+    states = np.vstack([q[:, None] + qd[:, None] * t + qdd[:, None] * t**2 / 2, qd[:, None] + qdd[:, None] * t])
+    layout = robot.primitive_layout()
+    points = np.asarray(robot.vertex_function.map(len(t))(states)).T.reshape(len(t), layout.n, -1, 3)
+    actual = _chord_error(points.reshape(len(t), -1, 3)).reshape(layout.n, -1).max(axis=1)
+    bound = robot.chord_deviation(states[:, [0, -1]], qdd[:, None], np.array([h]))[0]
+    assert np.all(actual <= bound + 1e-12), (actual, bound)
+
+
+@settings(max_examples=60, deadline=None)
+@given(SEEDS)
+def test_the_unicycle_bound_holds_on_random_arcs(seed):
+    rng = np.random.default_rng(seed)
+    robot = Unicycle(length=rng.uniform(0.2, 2.0), width=rng.uniform(0.1, 1.0), offset=rng.uniform(-0.5, 0.5))
+    x0, v, w, h = rng.uniform(-5, 5, 3), rng.uniform(-3, 3), rng.uniform(-4, 4), rng.uniform(0.01, 1.0)
+    t = np.linspace(0.0, h, 801)
+    theta = x0[2] + w * t
+    if abs(w) < 1e-9:
+        xy = x0[:2, None] + v * t * np.array([[np.cos(x0[2])], [np.sin(x0[2])]])
+    else:  # the exact arc of the held control
+        xy = x0[:2, None] + v / w * np.array([np.sin(theta) - np.sin(x0[2]), np.cos(x0[2]) - np.cos(theta)])
+    states = np.vstack([xy, theta])
+    points = np.asarray(robot.vertex_function.map(len(t))(states)).T.reshape(len(t), -1, 2)
+    bound = robot.chord_deviation(states[:, [0, -1]], np.array([[v], [w]]), np.array([h]))[0, 0]
+    assert _chord_error(points).max() <= bound + 1e-12
+
+
+def test_the_holonomic_robot_moves_along_its_chords():
+    robot = Holonomic2D()
+    assert np.array_equal(robot.chord_deviation(np.zeros((2, 4)), np.ones((2, 3)), np.ones(3)), np.zeros((3, 1)))
+
+
+@functools.cache
+def _planner(kind: str) -> sephyr.Planner:
+    if kind == "ur5":
+        _ur5()
+        return sephyr.Planner(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["transcription.N=10"]))
+    raw = tomllib.loads((ROOT / "examples" / "holonomic.toml").read_text())
+    raw["robot"] = {"name": kind}
+    return sephyr.Planner(sephyr.load_config(raw, ["transcription.N=12"]))
+
+
+def _random_motion(kind: str, rng) -> tuple[np.ndarray, np.ndarray, float]:
+    """States (nx, N + 1), controls (nu, N) and a final time of a random motion the transcription integrates."""
+    ocp = _planner(kind).ocp
+    robot, N = ocp.robot, ocp.N
+    if kind == "ur5":
+        T = rng.uniform(0.5, 2.5)
+        x0 = np.concatenate([rng.uniform(-2, 2, 6), rng.uniform(-1, 1, 6)])
+        U = rng.uniform(-4, 4, (6, N))
+    else:
+        T = 10.0
+        x0 = np.concatenate([rng.uniform(1, 9, 2), rng.uniform(-3, 3, robot.nx - 2)])
+        U = rng.uniform(-1.5, 1.5, (robot.nu, N))
+    step = integrator_step(robot, "rk4", 1)
+    X = [x0]
+    for k in range(N):
+        X.append(np.asarray(step(X[-1], U[:, k], T / N)).ravel())
+    return np.array(X).T, U, T
+
+
+@pytest.mark.parametrize("kind", ["holonomic2d", "unicycle", "ur5"])
+@settings(max_examples=12, deadline=None)
+@given(seed=SEEDS)
+def test_the_proven_clearance_is_below_every_dense_sample(kind, seed):
+    planner = _planner(kind)
+    ocp = planner.ocp
+    X, U, T = _random_motion(kind, np.random.default_rng(seed))
+    ocp.nlp.set_initial("X", X)
+    ocp.nlp.set_initial("U", U)
+    if ocp.time_block:
+        ocp.nlp.set_initial("T", T)
+    z = ocp.nlp.bounds()["x0"]
+    proof = prove_clearance(ocp, z, refine=10, margin=0.0, tolerance=1e-6)
+    assert proof.method == "bound"
+    fine, times = ocp.interpolate(z, DENSE)
+    dense = distances(ocp, fine, AnalyticBroadPhase(), times=times)
+    assert proof.proven_clearance <= dense.min() + 1e-9
+    if kind == "holonomic2d" and np.isfinite(proof.proven_clearance):  # exact: no chord error to give away
+        speed = np.abs(U).max() * np.sqrt(2)
+        assert proof.proven_clearance >= dense.min() - speed * T / ocp.N / DENSE - 1e-9
+
+
+WALL = {"shape": "box", "center": [5.1, 0.0], "size": [0.05, 4.0]}
+
+
+def _thin(obstacle: dict, N: int) -> dict:
+    return scene_config(
+        [obstacle],
+        start=(0.0, 0.0),
+        goal=(10.0, 0.0),
+        robot={"name": "holonomic2d", "radius": 0.01},
+        transcription={"name": "multiple_shooting", "N": N, "horizon": 10.0},
+        formulation={"name": "decoupled", "between_samples": "samples"},
+    )
+
+
+def test_a_wall_between_sub_steps_is_a_collision_not_a_success():
+    # samples at x = 0, 2, ..., 10 and sub-steps every 0.2 m all miss the wall at 5.075..5.125
+    result = sephyr.solve(sephyr.load_config(_thin(WALL, 5)))
+    assert not result.success and result.status == "inter_sample_collision"
+    assert result.min_clearance > 0.8 and result.min_clearance_continuous < -0.03
+    assert result.certificate["worst_pair_continuous"]["time"] == pytest.approx(5.1, abs=0.02)
+
+
+def test_a_fast_obstacle_between_sub_steps_is_a_collision():
+    # 100 m/s: 3.3 m between two sub-steps; it crosses the robot's path at t = 5.05 s, where the robot is
+    box = {"shape": "box", "center": [5.05, 505.0], "size": [0.3, 0.3], "velocity": [0.0, -100.0]}
+    result = sephyr.solve(sephyr.load_config(_thin(box, 30)))
+    assert not result.success and result.status == "inter_sample_collision"
+    assert result.min_clearance > 4.0 and result.min_clearance_continuous < -0.1
+
+
+def test_swept_holonomic_plans_are_proved_for_every_instant():
+    result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml"))
+    assert result.success and result.between_samples == "bound"
+    assert result.proven_clearance >= -1e-6 and result.certificate["between_samples"]["refine"] == 1
+    assert "at every instant (proved" in result.summary()
+
+
+class NoBound(Holonomic2D):
+    name = "holonomic-without-bound"
+    moves_straight = False  # what a third-party robot that says nothing looks like
+
+    def chord_deviation(self, states, controls, durations):
+        return None
+
+
+def test_a_robot_without_a_bound_is_sampled_and_says_so():
+    from sephyr import hookimpl
+    from sephyr.manager import PluginManager
+
+    class Plugin:
+        @hookimpl
+        def sephyr_register_robots(self, register):
+            register.add(NoBound)
+
+    manager = PluginManager(blocked=[])
+    manager.register(Plugin(), name="no-bound")
+    config = sephyr.load_config(
+        ROOT / "examples" / "holonomic.toml", [f'robot.name="{NoBound.name}"', "certify.refine=50"], plugins=manager
+    )
+    result = sephyr.solve(config, plugins=manager)
+    assert result.between_samples == "sampled" and np.isnan(result.proven_clearance)
+    assert (
+        "sampled only" in result.summary()
+        and "no chord-deviation bound" in result.certificate["between_samples"]["reason"]
+    )
