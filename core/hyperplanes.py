@@ -26,6 +26,7 @@ import numpy as np
 from .errors import PluginFailure
 from .interfaces import BroadPhaseBackend, HyperplaneBackend, HyperplaneBatch
 from .shapes import Primitives
+from .shapes.closest import HULL
 from .slots import SampleSlots, Slots
 
 
@@ -120,7 +121,13 @@ class HyperplaneEngine:
                 else "an engine built for static obstacles takes no slot obstacles"
             )
         self.obstacles = obstacles
+        #: what each pair's plane is offset against: the obstacle primitive, or its hull over the slot
         self.slot_primitives = obstacles if slot_obstacles is None else slot_obstacles.flatten_sets()
+        #: what the classifiers and distances see of the obstacle (``slot_primitives`` unless swept relatively)
+        self.classified_primitives = self.slot_primitives
+        self._sweeps = None
+        if slot_obstacles is not None and self.slots.relative_sweeps:
+            self._relative(obstacles, slot_obstacles)
         self.frozen = False  # True: updates do nothing (the planner's frozen finish)
         self.w = np.zeros(self.shape + (self.robot.dim,))
         self.offset = np.zeros(self.shape)
@@ -130,6 +137,30 @@ class HyperplaneEngine:
         o = self.slot_primitives
         self._obstacle_centroid = _centroids(o)
         self._obstacle_radius = _radii(o.vertices, o.mask, self._obstacle_centroid) + o.inflation
+
+    def _relative(self, obstacles: Primitives, slot_obstacles: Primitives) -> None:
+        """Moving obstacles of hull slots, classified in their own frame.
+
+        A slot's obstacle points are blocks of the obstacle's vertices, each
+        the obstacle translated to one time of the slot (:meth:`HullSlots.obstacle_points`).  The
+        distance between a robot hull A and the obstacle B swept along those
+        translations S is that between A ⊕ (−S) and B, and a plane that
+        separates the latter with normal w separates the former with the same
+        w (its offset taken at the true hull's support, as always).  So the
+        classifiers see the robot's vertices minus every translation against
+        the obstacle at the slot's start: B keeps its own few features (a box
+        its 12 edges and faces) where the hull of all its translated copies
+        would give the exact kernels every pair and triple of 16-24 points
+        (measured on the UR5 among moving boxes: 1.4 s per update).
+        """
+        S, No, vertices, d = slot_obstacles.vertices.shape
+        v = obstacles.vertices.shape[-2]
+        blocks = slot_obstacles.vertices.reshape(S, No, vertices // v, v, d)
+        self._sweeps = blocks[:, :, :, 0] - blocks[:, :, :1, 0]  # (S, No, M, d): each time's translation
+        start = Primitives(
+            blocks[:, :, 0], np.broadcast_to(obstacles.mask, (S, No, v)), obstacles.inflation, obstacles.cores
+        )
+        self.classified_primitives = start.flatten_sets()
 
     def values(self) -> np.ndarray:
         """Live-parameter vector: all normals (row-major) then all offsets."""
@@ -159,7 +190,7 @@ class HyperplaneEngine:
             return self.broad_phase.distances(robot, self.obstacles)
         if not self.cull or circles_2d:
             every = np.nonzero(np.ones(self.shape, dtype=bool))
-            return self.broad_phase.distances_of(robot, self.slot_primitives, self._indexed(every)).reshape(self.shape)
+            return self._exact(robot, every).reshape(self.shape)
         centre = _centroids(robot)
         radius = _radii(robot_vertices, self.robot.mask, centre) + self.robot.inflation
         No = self.obstacles.n
@@ -169,8 +200,30 @@ class HyperplaneEngine:
         lower = np.sqrt((gap * gap).sum(axis=-1)) - radius[:, :, None] - o_radius
         candidates = np.nonzero(lower <= max(self.filters.broad_phase_ls, self.filters.broad_phase_qp))
         if len(candidates[0]):
-            lower[candidates] = self.broad_phase.distances_of(robot, self.slot_primitives, self._indexed(candidates))
+            lower[candidates] = self._exact(robot, candidates)
         return lower
+
+    def _exact(self, robot: Primitives, pairs: tuple) -> np.ndarray:
+        """The broad phase's distances of ``pairs`` (k, j, l); swept relatively, one robot set per pair."""
+        if self._sweeps is None:
+            return self.broad_phase.distances_of(robot, self.slot_primitives, self._indexed(pairs))
+        rv = self._relative_vertices(pairs, robot.vertices[pairs[0], pairs[1]])
+        n = len(rv)
+        per_pair = Primitives(
+            rv[:, None], self._relative_mask(pairs[1])[:, None], robot.inflation[pairs[1]], (HULL,) * n
+        )
+        own = np.arange(n)
+        return self.broad_phase.distances_of(
+            per_pair, self.classified_primitives, (own, np.zeros(n, int), self._obstacle_index(pairs))
+        )
+
+    def _relative_vertices(self, pairs: tuple, rv: np.ndarray) -> np.ndarray:
+        """(P, M·v, d): each pair's robot vertices minus every translation of its obstacle over the slot."""
+        sweep = self._sweeps[pairs[0], pairs[2]]  # (P, M, d)
+        return (rv[:, None, :, :] - sweep[:, :, None, :]).reshape(len(rv), -1, rv.shape[-1])
+
+    def _relative_mask(self, j: np.ndarray) -> np.ndarray:
+        return np.tile(self.robot.mask[j], (1, self._sweeps.shape[2]))
 
     def _indexed(self, pairs: tuple) -> tuple:
         """Pairs (k, j, l) as indices into :attr:`slot_primitives`: (k, j, k * No + l) when the obstacles move."""
@@ -261,9 +314,12 @@ class HyperplaneEngine:
 
     # -- pieces: ``pairs`` are index arrays (k, j, l) ------------------------------------
     def _pair_data(self, pairs: tuple, robot_vertices: np.ndarray):
+        """What the classifiers separate for each pair: robot vertices and mask, obstacle vertices and mask."""
         k, j, _ = pairs
-        o, i = self.slot_primitives, self._obstacle_index(pairs)
-        return robot_vertices[k, j], self.robot.mask[j], o.vertices[i], o.mask[i]
+        o, i = self.classified_primitives, self._obstacle_index(pairs)
+        if self._sweeps is None:
+            return robot_vertices[k, j], self.robot.mask[j], o.vertices[i], o.mask[i]
+        return self._relative_vertices(pairs, robot_vertices[k, j]), self._relative_mask(j), o.vertices[i], o.mask[i]
 
     def _classify(
         self,

@@ -22,13 +22,14 @@ import numpy as np
 from .errors import ConfigError
 from .options import Option
 from .shapes import Primitives
+from .shapes.closest import HULL
 
 BETWEEN_SAMPLES = Option(
     "auto",
     "str",
     "what the hyperplanes keep clear: 'samples' (the paper: only the samples), 'swept' (the hull of each "
-    "interval's two ends: collision-free between samples for robots that move straight), 'auto' (swept for "
-    "such robots, else samples)",
+    "interval's two ends; for bodies that turn, grown by the robot's chord-deviation bound: collision-free "
+    "between samples), 'auto' (swept for every robot that bounds its motion, else samples)",
     choices=("auto", "samples", "swept"),
 )
 """The option both built-in formulations declare (``formulation.between_samples``)."""
@@ -42,6 +43,8 @@ class SampleSlots:
     """One slot per sample (the paper's formulation)."""
 
     swept = False
+    #: moving obstacles are classified in their own frame (:meth:`sephyr.hyperplanes.HyperplaneEngine._relative`)
+    relative_sweeps = False
 
     def count(self, n_samples: int) -> int:
         return n_samples
@@ -56,6 +59,10 @@ class SampleSlots:
     def samples(self, slot: int) -> tuple[int, ...]:
         """The samples whose robot vertices the hyperplanes of ``slot`` constrain."""
         return (slot,)
+
+    def margins(self, ocp) -> ChordMargins | None:
+        """The extra clearance the rows keep beyond D (None: none), built into ``ocp``'s NLP."""
+        return None
 
     def penetration_vertices(self, vertices: np.ndarray, obstacle_centroids: np.ndarray) -> np.ndarray:
         """What the in-collision classifier separates for penetrating pairs (P, v, d): the primitive itself."""
@@ -79,6 +86,7 @@ class SweptSlots:
     """One slot per interval k → k+1: the hull of the robot primitive at both ends."""
 
     swept = True
+    relative_sweeps = False  # its 2D Minkowski polygons have kernels of their own
 
     def count(self, n_samples: int) -> int:
         return n_samples - 1
@@ -97,6 +105,9 @@ class SweptSlots:
 
     def samples(self, slot: int) -> tuple[int, ...]:
         return (slot, slot + 1)
+
+    def margins(self, ocp) -> ChordMargins | None:
+        return None  # a body that moves straight stays in its hull: nothing to add
 
     def moving_obstacles(self, scene, sample_times: np.ndarray) -> Primitives:
         """Each interval's obstacles, (K − 1, No, 2v, d): the hull of each at both ends of the interval.
@@ -161,6 +172,7 @@ class SweptSlots:
 
 def check_sweepable(scene, sample_times: np.ndarray) -> None:
     """Swept slots of moving obstacles: 2D circles or polygons, each moving linearly within every interval."""
+    check_linear_within(scene, sample_times)
     if scene.dim != 2:
         raise ConfigError(
             "formulation.between_samples",
@@ -175,6 +187,10 @@ def check_sweepable(scene, sample_times: np.ndarray) -> None:
             "a moving capsule's hull over an interval is no primitive sephyr classifies",
             accepted="'samples', or circles and polygons for the moving obstacles",
         )
+
+
+def check_linear_within(scene, sample_times: np.ndarray) -> None:
+    """Every moving obstacle translates linearly within every interval (no waypoint strictly inside one)."""
     t = scene.time + np.asarray(sample_times, dtype=float)
     for l, motion in enumerate(scene.motions):
         inside = [b for b in (motion.breakpoints() if motion else ()) if np.any((t[:-1] < b) & (b < t[1:]))]
@@ -231,22 +247,154 @@ def _left_of(direction: np.ndarray) -> np.ndarray:
     return side / np.sqrt((side**2).sum(axis=1))[:, None]
 
 
-Slots = SampleSlots | SweptSlots
+@dataclass(frozen=True)
+class HullSlots(SweptSlots):
+    """One slot per interval k → k+1 for bodies that turn: the hull of a primitive's vertices at both ends.
+
+    A turning body leaves that hull between samples, but by no more than the
+    robot's :meth:`~sephyr.interfaces.Robot.chord_deviation` δ: every vertex
+    stays within δ of its chord, and the hull holds every chord.  So each
+    slot's rows keep the hull clear by ``D + δ`` (:class:`ChordMargins`, a
+    live parameter that follows δ at the current iterate, times ``cover``
+    for the step it lags behind), which keeps the body clear at every
+    instant.  The hull is a set of vertices in no order (core
+    :data:`~sephyr.shapes.closest.HULL`), which the closest-point and LS-SVM
+    classifiers take as they are.
+    """
+
+    relative_sweeps = True
+    #: δ is read at the iterate before the one the rows constrain: the margin is this multiple of it
+    cover: float = 1.25
+    #: the largest margin (m): early iterates move fast, and an uncapped margin that grows with their speed
+    #: pushed the UR5 harder still (no convergence in 1 000 iterations). Capped, a motion whose bound exceeds
+    #: it is not safe by construction, and the certificate finds out (measured on the UR5's tuning scenes:
+    #: 0.05 m gave 8/10 proved, 0.02 m and 0.01 m 9/10)
+    cap: float = 0.02
+
+    def layout(self, robot: Primitives) -> Primitives:
+        vertices = np.concatenate([robot.vertices, robot.vertices], axis=-2)
+        mask = np.concatenate([robot.mask, robot.mask], axis=-1)
+        return Primitives(vertices, mask, robot.inflation, (HULL,) * robot.n)
+
+    def penetration_vertices(self, vertices: np.ndarray, obstacle_centroids: np.ndarray) -> np.ndarray:
+        """For penetrating pairs: the primitive at the end nearer the obstacle's centroid, twice.
+
+        The LS-SVM of a hull that overlaps an obstacle mixes two poses and,
+        measured on the UR5, kept the trajectory in collision for 1 000
+        iterations; the LS-SVM of the deeper pose pushes it out as the
+        paper's sample-wise LS-SVM does.
+        """
+        v = vertices.shape[1] // 2
+        first, second = vertices[:, :v], vertices[:, v:]
+
+        def gap(end):
+            return ((end.mean(axis=1) - obstacle_centroids) ** 2).sum(axis=1)
+
+        deeper = np.where((gap(first) <= gap(second))[:, None, None], first, second)
+        return np.concatenate([deeper, deeper], axis=1)
+
+    def margins(self, ocp) -> ChordMargins:
+        return ChordMargins(ocp, self.cover, self.cap)
+
+    def moving_obstacles(self, scene, sample_times: np.ndarray) -> Primitives:
+        """Each interval's obstacles, (K − 1, No, (2 + B) v, d): the hull of :meth:`obstacle_points`, any dimension."""
+        at = self.obstacle_points(scene, sample_times)
+        o = scene.obstacle_primitives
+        mask = np.tile(o.mask, (1, at.shape[2] // o.mask.shape[1]))
+        return Primitives(at, np.broadcast_to(mask, at.shape[:-1]), o.inflation, (HULL,) * o.n)
+
+    def obstacle_points(self, scene, sample_times: np.ndarray) -> np.ndarray:
+        """Each interval's obstacle points (K − 1, No, (2 + B) v, d): its vertices at both ends of the interval and
+        where it is at each waypoint time inside it.
+
+        The hull of those holds the obstacle over the whole interval, however
+        its piecewise-linear path bends there.  B is the most waypoints one
+        interval holds, so the layout is the same for every interval (unused
+        places repeat the start).
+        """
+        at = scene.obstacle_vertices_at(sample_times)
+        points = [at[:-1], at[1:]]
+        t = scene.time + np.asarray(sample_times, dtype=float)
+        inside = [
+            [(l, b, (t[:-1] < b) & (b < t[1:])) for b in motion.breakpoints()] if motion is not None else []
+            for l, motion in enumerate(scene.motions)
+        ]
+        per_interval = [sum(mask for _, _, mask in bends) for bends in inside if bends]
+        B = int(max((np.max(n) for n in per_interval), default=0))
+        if B:
+            base = scene.obstacle_primitives.vertices
+            bends = np.repeat(at[:-1][:, :, None], B, axis=2)  # (K − 1, No, B, v, d)
+            for l, motion in enumerate(scene.motions):
+                used = np.zeros(len(t) - 1, dtype=int)
+                for _, b, mask in inside[l]:
+                    k = np.nonzero(mask)[0]
+                    bends[k, l, used[k]] = base[l] + motion.displacement(b)[0]
+                    used[k] += 1
+            points.append(bends.reshape(at.shape[0] - 1, at.shape[1], -1, at.shape[-1]))
+        return np.concatenate(points, axis=2)
+
+
+class ChordMargins:
+    """The extra clearance ``δ[k, j]`` of :class:`HullSlots`' rows: the robot's bound at the current iterate.
+
+    A live parameter of the NLP (zero derivative, like the hyperplanes),
+    refreshed from the iterate at every solver iteration (or round) and from
+    the initial guess when a scene is loaded.
+    """
+
+    def __init__(self, ocp, cover: float, cap: float):
+        self.ocp, self.cover, self.cap = ocp, cover, cap
+        self.n = ocp.robot.primitive_layout().n
+        self._values = np.zeros(ocp.N * self.n)
+        self.symbol = ocp.nlp.live_parameter("chord_margins", ocp.N * self.n, lambda: self._values)
+        ocp.nlp.on_iteration(self.refresh)
+        ocp.on_load(lambda scene: self.refresh(ocp.nlp.bounds()["x0"]))
+
+    def refresh(self, z: np.ndarray) -> None:
+        ocp = self.ocp
+        bound = ocp.robot.chord_deviation(ocp.state_values(z), ocp.control_values(z), np.diff(ocp.sample_times(z)))
+        values = np.minimum(self.cover * np.asarray(bound, dtype=float).reshape(-1), self.cap)
+        if not np.array_equal(values, self._values):
+            self._values = values  # a new array object: the NLP's live values are joined again
+
+    def margin(self, slot: int, j: int):
+        """The SX margin of slot ``slot``, robot primitive ``j``."""
+        return self.symbol[slot * self.n + j]
+
+
+def row_margin(margins: ChordMargins | None, slot: int, j: int):
+    """What a row of slot ``slot``, robot primitive ``j`` keeps beyond D: 0, or the chord margin."""
+    return 0.0 if margins is None else margins.margin(slot, j)
+
+
+Slots = SampleSlots | SweptSlots | HullSlots
+
+
+def bounds_its_motion(robot) -> bool:
+    """Whether ``robot`` supplies a chord-deviation bound (:meth:`~sephyr.interfaces.Robot.chord_deviation`)."""
+    return robot.chord_deviation(np.zeros((robot.nx, 2)), np.zeros((robot.nu, 1)), np.zeros(1)) is not None
 
 
 def slots_for(between_samples: str, robot, key: str = "formulation.between_samples") -> Slots:
-    """The slots ``between_samples`` asks for, for ``robot`` (a :class:`~sephyr.interfaces.Robot`)."""
+    """The slots ``between_samples`` asks for, for ``robot`` (a :class:`~sephyr.interfaces.Robot`).
+
+    Swept: a robot of circles or spheres that moves straight gets the exact
+    hulls of :class:`SweptSlots`; any other robot that bounds its motion the
+    grown hulls of :class:`HullSlots`.
+    """
     cores = robot.primitive_layout().cores
-    sweepable = all(c in _SWEPT_CORE for c in cores)
-    if between_samples == "samples" or (between_samples == "auto" and not (sweepable and robot.moves_straight)):
+    straight = all(c in _SWEPT_CORE for c in cores) and robot.moves_straight
+    if between_samples == "samples":
         return SampleSlots()
-    if not sweepable:
-        bad = sorted({c for c in cores if c not in _SWEPT_CORE})
-        raise ConfigError(
-            key,
-            f"robot {robot.name!r} has {', '.join(bad)} primitives, whose hull over an interval sephyr "
-            "cannot yet classify and certify as one primitive",
-            accepted="'samples' (certify.between_samples = 'fail' then refuses trajectories that cut through "
-            "obstacles between samples) or a robot of circles/spheres",
-        )
-    return SweptSlots()
+    if straight:
+        return SweptSlots()
+    if bounds_its_motion(robot):
+        return HullSlots()
+    if between_samples == "auto":
+        return SampleSlots()
+    raise ConfigError(
+        key,
+        f"robot {robot.name!r} gives no bound on how far its body strays between samples "
+        "(Robot.chord_deviation), so no swept hull can be kept clear",
+        accepted="'samples' (the certificate then samples between samples), or a robot that bounds its motion",
+    )

@@ -30,6 +30,8 @@ from .distance import _dot, segment_box_local_closest  # _dot: by components, ch
 from .shapes import box_frame
 
 _EPS = 1e-300  # guards divisions by squared lengths of degenerate features
+#: the core of a set taken as the hull of its vertices in any order (a rotating body swept over an interval)
+HULL = "hull"
 
 
 @lru_cache(maxsize=64)
@@ -98,13 +100,14 @@ def _segments_segments(p0, p1, q0, q1):
     return _pick(_dot(diff, diff), pa, pb)
 
 
-def _vertices_faces(x: np.ndarray, y: np.ndarray):
+def _vertices_faces(x: np.ndarray, y: np.ndarray, triangles: tuple | None = None):
     """Best (vertex of x, its projection inside a triangle of y's vertices), by barycentric coordinates.
 
+    ``triangles``: vertex indices of y's triangles to try (default: every triple).
     Projections that fall outside a triangle are left to the segment
     features, so flat (degenerate) triangles are never candidates.
     """
-    t0, t1, t2 = triangle_indices(y.shape[1])
+    t0, t1, t2 = triangles or triangle_indices(y.shape[1])
     a = y[:, t0]  # (P, T, 3)
     v0, v1 = y[:, t1] - a, y[:, t2] - a
     d00, d01, d11 = _dot(v0, v0), _dot(v0, v1), _dot(v1, v1)
@@ -152,6 +155,26 @@ def _segment_box(p0: np.ndarray, p1: np.ndarray, center: np.ndarray, axes: np.nd
     return pa, pb, _dot(diff, diff)
 
 
+def _box_features() -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The 12 edges and the 12 face triangles of a box's corners in Box's order (corner i: sign bits of i).
+
+    Its other 16 vertex pairs and 44 triples lie inside the box: they can
+    never hold a closest point that these miss.
+    """
+    edges = [(i, i | 1 << k) for i in range(8) for k in range(3) if not i >> k & 1]
+    triangles = []
+    for k in range(3):
+        u, v = (axis for axis in range(3) if axis != k)
+        for side in (0, 1):
+            c00, c10, c11, c01 = (side << k | x << u | y << v for x, y in ((0, 0), (1, 0), (1, 1), (0, 1)))
+            triangles += [(c00, c10, c11), (c00, c11, c01)]
+    edge_ends = tuple(np.array(e) for e in zip(*edges, strict=True))
+    return edge_ends, tuple(np.array(t) for t in zip(*triangles, strict=True))
+
+
+_BOX_EDGES, _BOX_TRIANGLES = _box_features()
+
+
 def closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Closest points ``pa`` in hull(a), ``pb`` in hull(b) and their distance, for disjoint hulls.
 
@@ -159,26 +182,32 @@ def closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray
     the result is some pair of boundary points, not a penetration: callers
     check separation (see :func:`separating_direction`).
     """
-    if a.shape[2] == 3 and a.shape[1] <= 2 and b.shape[1] == 8 and len(a):
+    if a.shape[2] == 3 and b.shape[1] == 8 and len(a):
         center, axes, half, is_box = _boxes(b)
-        if is_box.all():
-            pa, pb, sq = _segment_box(a[:, 0], a[:, -1], center, axes, half)
-            return pa, pb, np.sqrt(sq)
-        if is_box.any():
-            pa, pb, dist = np.empty((len(a), 3)), np.empty((len(a), 3)), np.empty(len(a))
-            fast, rest = is_box, ~is_box
+        pa, pb, dist = np.empty((len(a), 3)), np.empty((len(a), 3)), np.empty(len(a))
+        fast, rest = is_box, ~is_box
+        if fast.any() and a.shape[1] <= 2:  # a point or a segment: the box-frame minimiser
             pa[fast], pb[fast], sq = _segment_box(a[fast, 0], a[fast, -1], center[fast], axes[fast], half[fast])
             dist[fast] = np.sqrt(sq)
+        elif fast.any():  # a hull (a swept body): the box's true edges and faces only
+            pa[fast], pb[fast], dist[fast] = _general_closest_points(a[fast], b[fast], _BOX_EDGES, _BOX_TRIANGLES)
+        if rest.any():
             pa[rest], pb[rest], dist[rest] = _general_closest_points(a[rest], b[rest])
-            return pa, pb, dist
+        return pa, pb, dist
     return _general_closest_points(a, b)
 
 
-def _general_closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _general_closest_points(
+    a: np.ndarray,
+    b: np.ndarray,
+    b_segments: tuple[np.ndarray, np.ndarray] | None = None,
+    b_triangles: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every feature of ``a``'s vertices against ``b``'s: all pairs and triples, or ``b``'s own edges and faces."""
     va, d = a.shape[1], a.shape[2]
     vb = b.shape[1]
     sa0, sa1 = segment_indices(va)
-    sb0, sb1 = segment_indices(vb)
+    sb0, sb1 = b_segments or segment_indices(vb)
     found = [_vertices_segments(a, b[:, sb0], b[:, sb1])]
     if va > 1:
         pb, pa, sq = _vertices_segments(b, a[:, sa0], a[:, sa1])
@@ -187,7 +216,7 @@ def _general_closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, n
         if va > 1 and vb > 1:
             found.append(_segments_segments(a[:, sa0], a[:, sa1], b[:, sb0], b[:, sb1]))
         if vb > 2:
-            found.append(_vertices_faces(a, b))
+            found.append(_vertices_faces(a, b, b_triangles))
         if va > 2:
             pb, pa, sq = _vertices_faces(b, a)
             found.append((pa, pb, sq))
@@ -224,3 +253,34 @@ def separating_direction(
         ok &= np.where(am, _dot(a - pa[:, None], w[:, None]), np.inf).min(axis=1) >= -scale
     c = -0.5 * _dot(pa + pb, w)
     return w, c, dist, ok
+
+
+def hull_signed_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Between the hulls of point sets ``a`` (P, va, d) and ``b`` (P, vb, d): exact when they are disjoint.
+
+    Where they overlap, minus their overlap along the line of their centroids,
+    which is at least the penetration depth (the least overlap over all
+    directions): a lower bound on the signed distance, never above it.
+    """
+    _, _, dist, ok = separating_direction(a, np.ones(a.shape[:2], bool), b, np.ones(b.shape[:2], bool))
+    if ok.all():
+        return dist
+    axis = b.mean(axis=1) - a.mean(axis=1)
+    norm = np.sqrt(_dot(axis, axis))
+    axis = np.where((norm > 1e-12)[:, None], axis / np.where(norm > 1e-12, norm, 1.0)[:, None], np.eye(a.shape[2])[0])
+    along_a, along_b = _dot(a, axis[:, None]), _dot(b, axis[:, None])
+    overlap = np.minimum(along_a.max(axis=1) - along_b.min(axis=1), along_b.max(axis=1) - along_a.min(axis=1))
+    return np.where(ok, dist, -np.maximum(overlap, 0.0))
+
+
+def hull_pairs(robot, obstacles, pairs: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    """Signed distances of the listed (k, j, l) pairs of :class:`~sephyr.shapes.Primitives` taken as hulls.
+
+    Every core is the hull of its vertices (a point, a segment, a polygon or a
+    hull of vertex sets), grown by its inflation: so this serves the ``hull``
+    cores of swept rotating bodies (:mod:`sephyr.slots`), which no
+    edge-ordered kernel takes.
+    """
+    k, j, l = pairs
+    core = hull_signed_distance(robot.vertices[k, j], obstacles.vertices[l])
+    return core - robot.inflation[j] - obstacles.inflation[l]

@@ -23,6 +23,7 @@ from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
 from sephyr.plugins.robots.holonomic2d import Holonomic2D
 from sephyr.plugins.robots.unicycle import Unicycle
 from sephyr.plugins.transcriptions.multiple_shooting import integrator_step
+from sephyr.shapes import Box
 
 DENSE = 200  # sub-steps per interval of the reference check
 SEEDS = st.integers(0, 2**32 - 1)
@@ -178,7 +179,7 @@ class NoBound(Holonomic2D):
         return None
 
 
-def test_a_robot_without_a_bound_is_sampled_and_says_so():
+def _no_bound_plugins():
     from sephyr import hookimpl
     from sephyr.manager import PluginManager
 
@@ -189,6 +190,22 @@ def test_a_robot_without_a_bound_is_sampled_and_says_so():
 
     manager = PluginManager(blocked=[])
     manager.register(Plugin(), name="no-bound")
+    return manager
+
+
+def test_swept_hyperplanes_for_a_robot_without_a_bound_are_refused_with_the_key():
+    manager = _no_bound_plugins()
+    config = sephyr.load_config(
+        ROOT / "examples" / "holonomic.toml",
+        [f'robot.name="{NoBound.name}"', 'formulation.between_samples="swept"'],
+        plugins=manager,
+    )
+    with pytest.raises(sephyr.ConfigError, match=r"formulation\.between_samples: robot 'holonomic-without-bound'"):
+        sephyr.Planner(config, plugins=manager)
+
+
+def test_a_robot_without_a_bound_is_sampled_and_says_so():
+    manager = _no_bound_plugins()
     config = sephyr.load_config(
         ROOT / "examples" / "holonomic.toml", [f'robot.name="{NoBound.name}"', "certify.refine=50"], plugins=manager
     )
@@ -198,3 +215,39 @@ def test_a_robot_without_a_bound_is_sampled_and_says_so():
         "sampled only" in result.summary()
         and "no chord-deviation bound" in result.certificate["between_samples"]["reason"]
     )
+
+
+@settings(max_examples=150, deadline=None)
+@given(SEEDS)
+def test_hull_distance_is_coals_when_apart_and_below_it_when_overlapping(seed):
+    from coal_reference import signed_distance
+    from sephyr.shapes.closest import hull_signed_distance
+
+    rng = np.random.default_rng(seed)
+    d = int(rng.choice([2, 3]))
+    a = rng.normal(size=(int(rng.integers(d + 1, 9)), d))  # points in no order, some inside the hull
+    b = rng.normal(size=(int(rng.integers(d + 1, 7)), d)) * rng.uniform(0.2, 2.0) + rng.uniform(-4, 4, d)
+    if d == 3 and rng.random() < 0.5:  # a rotated box: the kernel then tries its 12 edges and faces only
+        rotation = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        b = Box(rng.uniform(-3, 3, 3), rng.uniform(0.1, 2.0, 3), rotation * np.sign(np.linalg.det(rotation))).vertices
+    ours = float(hull_signed_distance(a[None], b[None])[0])
+    reference = signed_distance(a, 0.0, "polytope", b, 0.0, "polytope")
+    if reference > 1e-6:
+        assert ours == pytest.approx(reference, abs=1e-6)
+    else:  # overlapping: a lower bound (Coal's EPA gives the depth)
+        assert ours <= reference + 1e-6
+
+
+def test_hull_slots_keep_a_turning_rectangle_clear_in_both_formulations():
+    raw = tomllib.loads((ROOT / "examples" / "holonomic.toml").read_text())
+    raw["robot"] = {"name": "unicycle"}
+    for name in ("decoupled", "coupled"):
+        raw["formulation"] = {"name": name}
+        planner = sephyr.Planner(sephyr.load_config(raw))
+        assert type(planner.engine.slots).__name__ == "HullSlots"
+        result = planner.solve()
+        assert result.success and result.between_samples == "bound" and result.proven_clearance >= -1e-6
+        raw["formulation"]["between_samples"] = "samples"
+        sample_only = sephyr.solve(sephyr.load_config(raw))
+        assert sample_only.status == "inter_sample_collision"  # the turning corners cut between samples
+        assert abs(result.objective - sample_only.objective) <= 0.01 * sample_only.objective

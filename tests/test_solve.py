@@ -504,9 +504,3 @@ def test_cli_inter_sample_collision_exits_1_and_the_plot_marks_it(tmp_path):
     k = result.certificate["worst_pair_continuous"]["interval"]
     assert label == f"penetration {-result.min_clearance_continuous:.3g} m between samples {k} and {k + 1}"
     plt.close("all")
-
-
-def test_swept_hyperplanes_are_refused_for_capsule_robots_with_the_key():
-    config = sephyr.load_config(ROOT / "examples" / "ur5.toml", ['formulation.between_samples="swept"'])
-    with pytest.raises(sephyr.ConfigError, match=r"formulation\.between_samples: robot 'ur5' has segment primitives"):
-        sephyr.Planner(config)

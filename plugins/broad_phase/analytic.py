@@ -6,12 +6,16 @@ import numpy as np
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.shapes import Primitives
+from sephyr.shapes.closest import HULL, hull_pairs
 from sephyr.shapes.distance import PolygonEdges, pairwise, pairwise_of
 
 
 class AnalyticBroadPhase(BroadPhaseBackend):
     name = "analytic"
-    summary = "exact vectorised distances: any convex 2D primitives; 3D spheres/capsules vs spheres/capsules/boxes"
+    summary = (
+        "exact vectorised distances: any convex 2D primitives; 3D spheres/capsules vs spheres/capsules/boxes; "
+        "hulls of vertex sets (swept rotating bodies) vs anything"
+    )
     tolerance = 1e-9  # agreement with the exact distance (metres), for tests and comparisons
     options = {}
 
@@ -21,9 +25,16 @@ class AnalyticBroadPhase(BroadPhaseBackend):
         self._edges: PolygonEdges | None = None
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
+        if HULL in robot.cores:
+            lead = robot.vertices.shape[:-3]
+            flat = robot.with_vertices(robot.vertices.reshape((-1,) + robot.vertices.shape[-3:]))
+            every = np.nonzero(np.ones((flat.vertices.shape[0], robot.n, obstacles.n), dtype=bool))
+            return hull_pairs(flat, obstacles, every).reshape(lead + (robot.n, obstacles.n))
         return pairwise(robot, obstacles, self._polygon_edges(robot, obstacles))
 
     def distances_of(self, robot: Primitives, obstacles: Primitives, pairs) -> np.ndarray:
+        if HULL in robot.cores:
+            return hull_pairs(robot, obstacles, pairs)
         return pairwise_of(robot, obstacles, pairs, self._polygon_edges(robot, obstacles))
 
     def _polygon_edges(self, robot: Primitives, obstacles: Primitives) -> PolygonEdges | None:

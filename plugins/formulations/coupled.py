@@ -3,7 +3,8 @@
 For every slot k (a sample, or in swept mode an interval whose robot
 vertices at both ends are constrained) and robot/obstacle primitive pair s:
 variables ``w_s``, ``b_s`` with ``w_s·p_r + b_s ≥ D_r`` for every robot vertex,
-``w_s·v + b_s ≤ −D_o`` for every obstacle vertex and ``‖w_s‖² = 1``
+``w_s·v + b_s ≤ −D_o`` for every obstacle vertex (for a body that turns, in
+swept mode, ``D_r`` grows by its chord margin: :class:`~sephyr.slots.HullSlots`) and ``‖w_s‖² = 1``
 (``norm = "equality"``) or ``≤ 1`` (``norm = "ball"``, a convex relaxation
 that stays safe: a shorter normal only enlarges the implied clearance).
 The hyperplanes start from the LS-SVM (normalised, offset at the obstacle's
@@ -19,7 +20,7 @@ from sephyr.hyperplanes import HyperplaneEngine
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option
-from sephyr.slots import BETWEEN_SAMPLES, slots_for
+from sephyr.slots import BETWEEN_SAMPLES, row_margin, slots_for
 
 
 class Coupled(Formulation):
@@ -66,15 +67,17 @@ class Coupled(Formulation):
         sample_mask = ocp.robot.primitive_layout().mask
         v_per = sample_mask.shape[-1]
         vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]  # each (Nr * v, d)
+        margins = engine.slots.margins(ocp)
         for slot in range(K):
             ends = [vertices[k] for k in engine.slots.samples(slot)]
             for j in range(Nr):
+                clearance = float(layout.inflation[j]) + row_margin(margins, slot, j)
                 for l in range(No):
                     pair = (slot * Nr + j) * No + l
                     w, b = W[:, pair], B[0, pair]
                     for V in ends:
                         for v in np.nonzero(sample_mask[j])[0]:
-                            robot_rows.append(ca.dot(V[j * v_per + v, :].T, w) + b - float(layout.inflation[j]))
+                            robot_rows.append(ca.dot(V[j * v_per + v, :].T, w) + b - clearance)
                     for v in np.nonzero(point_mask[l])[0]:
                         at = (((slot if n_sets > 1 else 0) * No + l) * vo + v) * d
                         obstacle_rows.append(ca.dot(obstacle_vertices[at : at + d], w) + b + obstacle_inflation[l])

@@ -1,7 +1,8 @@
 """The decoupled formulation (paper Section V): hyperplanes are parameters.
 
 The NLP keeps only ``w·p_r(x_k) + w_b ≥ D`` per slot (a sample, or in swept
-mode an interval, constrained at both ends), robot vertex and obstacle
+mode an interval, constrained at both ends, with the chord margin of a body
+that turns: :class:`~sephyr.slots.HullSlots`), robot vertex and obstacle
 primitive.  ``w`` and ``w_b`` are one live parameter vector, read
 through a single zero-derivative callback, and are updated between solver
 iterations by the :class:`~sephyr.hyperplanes.HyperplaneEngine`.
@@ -16,7 +17,7 @@ from sephyr.hyperplanes import HyperplaneEngine
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option
-from sephyr.slots import BETWEEN_SAMPLES, slots_for
+from sephyr.slots import BETWEEN_SAMPLES, row_margin, slots_for
 
 
 class Decoupled(Formulation):
@@ -76,16 +77,18 @@ class Decoupled(Formulation):
         sample_mask = ocp.robot.primitive_layout().mask
         v_per = sample_mask.shape[-1]
         vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]  # each (Nr * v, d)
+        margins = engine.slots.margins(ocp)
         for slot in range(K):
             for k in engine.slots.samples(slot):
                 V = vertices[k]
                 for j in range(Nr):
+                    clearance = float(layout.inflation[j]) + row_margin(margins, slot, j)
                     for v in np.nonzero(sample_mask[j])[0]:
                         pv = V[j * v_per + v, :]
                         for l in range(No):
                             pair = (slot * Nr + j) * No + l
                             w, b = W[pair * d : (pair + 1) * d], B[pair]
-                            rows.append(ca.dot(pv.T, w) + b - float(layout.inflation[j]))
+                            rows.append(ca.dot(pv.T, w) + b - clearance)
         nlp.constraint("collision", ca.vertcat(*rows), 0.0, np.inf)
         if self.update:
             vertices_at = ocp.vertex_evaluator()
