@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -197,14 +199,25 @@ def test_ur5_limits_are_respected(ur5_result):
 
 
 def test_ur5_coupled_formulation_works_unchanged():
-    # arms keep sample-wise hyperplanes; this pair's coupled optimum cuts between two samples, which
+    # with sample-wise hyperplanes this pair's coupled optimum cuts between two samples, which
     # certify.between_samples = "fail" (the default) refuses and "warn" reports
-    warn = ["scenario.pair=1", 'certify.between_samples="warn"']
+    warn = ["scenario.pair=1", 'certify.between_samples="warn"', 'formulation.between_samples="samples"']
     r = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", [*warn, 'formulation.name="coupled"']))
     d = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", warn))
     assert r.success and d.success and r.inter_sample_collision
-    assert r.config["formulation"]["between_samples"] == "auto" and r.collision_free  # clear at the samples
+    assert r.config["formulation"]["between_samples"] == "samples" and r.collision_free  # clear at the samples
     assert d.final_time_s == pytest.approx(r.final_time_s, rel=0.05)
+
+
+def test_ur5_defaults_keep_whole_intervals_clear_and_prove_it():
+    # the same pair in the default swept mode: hulls of both ends grown by the arm's chord margin
+    result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=2"]))
+    assert result.success and result.between_samples == "bound", result.summary()
+    assert result.proven_clearance >= -1e-6 and not result.inter_sample_collision
+    sample_only = sephyr.solve(
+        sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=2", 'formulation.between_samples="samples"'])
+    )
+    assert sample_only.status == "inter_sample_collision" and sample_only.min_clearance_continuous < -0.01
 
 
 def test_random_cuboids_are_seeded_and_starts_are_free():
@@ -271,3 +284,19 @@ def test_ur5_among_moving_boxes_is_clear_of_each_where_it_is_then_by_pinocchio_a
                 worst = min(worst, coal_reference.shape_distance(posed, box))
     assert worst >= -1e-6
     assert worst == pytest.approx(r.min_clearance, abs=1e-6)
+
+
+def test_urdf_geometry_sephyr_cannot_read_is_refused_naming_the_link(tmp_path):
+    # a box on link3 instead of its sphere: dropping it would certify motions through the real link
+    boxed = tmp_path / "boxed.urdf"
+    boxed.write_text(TEST_ARM.read_text().replace('<sphere radius="0.05"/>', '<box size="0.3 0.3 0.3"/>'))
+    with pytest.raises(ConfigError, match=r"robot.geometry: link 'link3' of boxed.urdf has a Box"):
+        UrdfRobot(urdf=str(boxed), end_effector="tool")
+    bare = tmp_path / "bare.urdf"
+    bare.write_text(re.sub(r"<collision>.*?</collision>", "", TEST_ARM.read_text()))
+    with pytest.raises(ConfigError, match=r"has no collision geometry; accepted: robot\.capsules"):
+        UrdfRobot(urdf=str(bare), end_effector="tool")
+    skeleton = UrdfRobot(urdf=str(boxed), end_effector="tool", geometry="skeleton")  # only when asked for
+    assert {s.kind for _, _, s in skeleton.primitives} == {"capsule"}
+    with pytest.raises(ConfigError, match=r"cannot load the collision geometry of ur5_robot\.urdf"):
+        UR5(geometry="urdf")  # its meshes: refused, not replaced by the skeleton

@@ -43,6 +43,13 @@ class UR5(UrdfRobot):
         "", "str", "URDF path; empty: the UR5 of example-robot-data (the result's config holds the resolved path)"
     )
     options["end_effector"] = Option("tool0", "str", "end-effector frame")
+    options["geometry"] = Option(
+        "skeleton",
+        "str",
+        "collision primitives: 'skeleton' (capsules along the links: the URDF's collision meshes are not read) "
+        "or 'urdf'",
+        choices=UrdfRobot.options["geometry"].choices,
+    )
     options["skeleton_radius"] = Option(
         0.05, "float", "radius of the default link capsules", UrdfRobot.options["skeleton_radius"].check
     )

@@ -1,9 +1,11 @@
 """Any URDF arm through Pinocchio: states [q, q̇], control q̈ (paper Table II, right).
 
 Collision primitives are capsules and spheres on links, given in the link
-frame in the TOML, else taken from the URDF's collision cylinders, capsules
-and spheres, else laid along the kinematic skeleton (a capsule from each
-link's origin to each child joint, or to the end-effector frame).
+frame in the TOML, else (``geometry = "urdf"``) the URDF's collision
+cylinders, capsules and spheres (boxes and meshes are refused, naming the
+link: never dropped), or (``geometry = "skeleton"``) capsules laid along the
+kinematic skeleton (from each link's origin to each child joint, or to the
+end-effector frame).
 """
 
 from __future__ import annotations
@@ -49,9 +51,15 @@ class UrdfRobot(Robot):
             "(sphere), link frame",
         ),
         "collision_links": Option("all", "any", "'all' or a list of link names that get collision primitives"),
-        "skeleton_radius": Option(
-            0.05, "float", "radius of the skeleton capsules used when neither TOML nor URDF give primitives", positive
+        "geometry": Option(
+            "urdf",
+            "str",
+            "collision primitives when robot.capsules is empty: 'urdf' (the URDF's collision cylinders, capsules and "
+            "spheres; a box, a mesh or geometry Pinocchio cannot load is refused, naming the link) or 'skeleton' "
+            "(capsules of skeleton_radius along the kinematic chain)",
+            choices=("urdf", "skeleton"),
         ),
+        "skeleton_radius": Option(0.05, "float", "radius of the capsules of geometry = 'skeleton'", positive),
         "position_lower": Option([], "list", "lower joint limits overriding the URDF's (one value per joint)"),
         "position_upper": Option([], "list", "upper joint limits overriding the URDF's (one value per joint)"),
         "velocity_limit": Option([], "any", "|q̇| bound per joint (number or list); default: the URDF's"),
@@ -154,7 +162,7 @@ class UrdfRobot(Robot):
                 )
             out.append((int(frame.parentJoint), spec["link"], shape))
         if not out:
-            out = self._urdf_primitives() or self._skeleton(radius)
+            out = self._urdf_primitives() if self.geometry == "urdf" else self._skeleton(radius)
         if collision_links != "all":
             if not isinstance(collision_links, list) or not all(isinstance(n, str) for n in collision_links):
                 raise ConfigError(
@@ -172,12 +180,18 @@ class UrdfRobot(Robot):
         return out
 
     def _urdf_primitives(self) -> list:
+        """The URDF's collision geometry as capsules and spheres; anything else is refused, never dropped."""
         import coal
 
+        way_out = "robot.capsules = [{link, a, b, radius}, ...] for these links, or robot.geometry = 'skeleton'"
         try:
             geometry = self.pin.buildGeomFromUrdf(self.model, str(self.urdf_path), self.pin.COLLISION)
-        except (ValueError, RuntimeError):
-            return []
+        except (ValueError, RuntimeError) as exc:
+            raise ConfigError(
+                "robot.geometry",
+                f"Pinocchio cannot load the collision geometry of {self.urdf_path.name}: {exc}",
+                accepted=way_out,
+            ) from None
         out = []
         for obj in geometry.geometryObjects:
             g, M = obj.geometry, obj.placement
@@ -189,6 +203,17 @@ class UrdfRobot(Robot):
                 out.append((int(obj.parentJoint), link, Capsule(a, b, float(g.radius))))
             elif isinstance(g, coal.Sphere):
                 out.append((int(obj.parentJoint), link, Sphere(t, float(g.radius))))
+            else:  # a box or a mesh: a silent drop would certify motions through the real link
+                name = type(g).__name__
+                kind = "a mesh" if name.startswith(("BVHModel", "Convex")) else f"a {name}"
+                raise ConfigError(
+                    "robot.geometry",
+                    f"link {link!r} of {self.urdf_path.name} has {kind} as collision geometry ({obj.name}), which "
+                    "sephyr does not turn into robot primitives yet",
+                    accepted=way_out,
+                )
+        if not out:
+            raise ConfigError("robot.geometry", f"{self.urdf_path.name} has no collision geometry", accepted=way_out)
         return out
 
     def _skeleton(self, radius: float) -> list:
