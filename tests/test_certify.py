@@ -231,3 +231,26 @@ def test_a_lying_certifier_cannot_certify_a_collision():
     lied = sephyr.solve(raw, plugins=manager)
     assert not lied.collision_free and lied.min_clearance == pytest.approx(honest.min_clearance, abs=1e-9)
     assert lied.certificate["cross_check_gap"] > 99  # and the disagreement is on record
+
+
+def test_coal_moves_a_turning_footprints_hull_instead_of_rebuilding_it():
+    # one hull for a rigid footprint at every pose; the distances are those of a hull built per pose
+    rng = np.random.default_rng(3)
+    local = Polygon([[-0.3, -0.2], [0.3, -0.2], [0.35, 0.0], [0.3, 0.2], [-0.3, 0.2]]).vertices
+    layout = Primitives.from_shapes([Polygon(local)])
+    obstacles = Primitives.from_shapes([Box([1.0, 0.5], [0.4, 0.6]), Circle([-1.0, 0.0], 0.3)])
+    poses = []
+    for theta, x, y in rng.uniform([-np.pi, -1.5, -1.5], [np.pi, 1.5, 1.5], (40, 3)):
+        R = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+        poses.append(local @ R.T + [x, y])
+    poses.append(local * [1.5, 1.0])  # not a rigid motion: a hull of its own
+    posed = layout.with_vertices(np.array(poses)[:, None])
+    cached = CoalBroadPhase().distances(posed, obstacles)
+    fresh = np.array([CoalBroadPhase().distances(layout.with_vertices(p[None, None]), obstacles)[0] for p in poses])
+    np.testing.assert_allclose(cached, fresh, atol=1e-9)
+    np.testing.assert_allclose(cached, pairwise(posed, obstacles), atol=1e-6)
+    backend, built = CoalBroadPhase(), []
+    build = backend._geometry
+    backend._geometry = lambda vertices, inflation, core: built.append(core) or build(vertices, inflation, core)
+    backend.distances(posed, obstacles)
+    assert built.count("polygon") == 2  # the first pose's hull, then the stretched one's

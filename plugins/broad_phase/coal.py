@@ -110,7 +110,32 @@ class CoalBroadPhase(BroadPhaseBackend):
             if key not in self._cache:
                 self._cache[key] = self._coal.Capsule(max(float(robot.inflation[j]), 1e-12), max(length, 1e-12))
             return self._cache[key], rotation_z_to(b - a) if length > 1e-12 else np.eye(3), (a + b) / 2
+        if core == "polygon" and v.shape[1] == 2:
+            return self._rigid_polygon(j, v, float(robot.inflation[j]))
         return self._geometry(v, float(robot.inflation[j]), core)
+
+    def _rigid_polygon(self, j: int, v: np.ndarray, inflation: float):
+        """A 2D polygon primitive's Coal hull, built once: a later pose that is a rigid motion of it moves it.
+
+        A footprint that turns is the same polygon at every sample; building
+        its hull (qhull) cost 2.5 ms a sample.  A pose that is no rigid
+        motion of the first (to 1e-9 of its size) gets a hull of its own.
+        """
+        key = ("robot-polygon", j, len(v), inflation)
+        if key in self._cache:
+            reference, geometry = self._cache[key]
+            a, b = reference[1] - reference[0], v[1] - v[0]
+            angle = np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)
+            c, s = np.cos(angle), np.sin(angle)
+            R = np.array([[c, -s], [s, c]])
+            t = v[0] - R @ reference[0]
+            if np.abs(reference @ R.T + t - v).max() <= 1e-9 * max(1.0, float(np.abs(v).max())):
+                rotation = np.eye(3)
+                rotation[:2, :2] = R
+                return geometry, rotation, np.append(t, 0.0)
+        geometry, rotation, translation = self._geometry(v, inflation, "polygon")
+        self._cache[key] = (v.copy(), geometry)
+        return geometry, rotation, translation
 
 
 def convex(coal, points: np.ndarray):
