@@ -129,10 +129,16 @@ def test_collision_tolerance_ignores_solver_tolerance_penetration():
 
 @pytest.mark.parametrize(
     "example, overrides",
-    [("ur5.toml", ["scenario.obstacles=3"]), ("holonomic.toml", ['formulation.between_samples="swept"'])],
+    [
+        ("ur5.toml", ["scenario.obstacles=3"]),  # swept: hulls of two capsule poses, screened by the poses' distances
+        ("ur5.toml", ["scenario.obstacles=3", 'formulation.between_samples="samples"']),
+        ("holonomic.toml", ['formulation.between_samples="swept"']),
+        ("unicycle.toml", []),  # hulls of two rectangle poses
+    ],
 )
 def test_culled_update_decides_as_the_full_one(monkeypatch, example, overrides):
-    """Bounding-sphere culling (3D, swept 2D) only skips pairs beyond the filters' reach: the same solve."""
+    """Culling (bounding spheres, or for hulls the poses' own distances) only skips pairs beyond the filters'
+    reach: the same solve."""
     config = sephyr.load_config(ROOT / "examples" / example, overrides)
     culled = sephyr.solve(config)
     monkeypatch.setattr(HyperplaneEngine, "cull", False)
