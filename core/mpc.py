@@ -60,10 +60,13 @@ class MPCResult:
     states: list  # executed states, one row per executed sample (the start first)
     times: list  # their times (s)
     controls: list  # the controls applied, one row per executed interval
-    min_clearance: float  # exact, over the executed motion (sub-steps included)
+    min_clearance: float  # exact geometry at the executed motion's sub-steps (mpc.refine per interval)
     steps: list = field(default_factory=list)  # one dict per re-plan (see RecedingHorizon.run)
     config: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)  # the scene at time 0
+    #: a lower bound on the clearance at every instant of the executed motion: the least of the proven clearances
+    #: of the plans followed (each covers its whole horizon, the executed part included); NaN where one was sampled
+    proven_clearance: float = math.nan
 
     def to_dict(self) -> dict:
         return json_safe({**dataclasses.asdict(self), "timing": self.timing()})
@@ -95,7 +98,14 @@ class MPCResult:
         lines = [
             f"{'success' if self.success else 'FAILED'}: {self.status}" + (f" ({self.reason})" if self.reason else ""),
             f"  {len(self.steps)} plans, {len(self.controls)} intervals executed, t = {self.times[-1]:.3g} s",
-            f"  executed motion: min clearance {self.min_clearance:.4g} m (exact, between samples too)",
+            "  executed motion: none"
+            if not self.controls
+            else f"  executed motion: min clearance {self.min_clearance:.4g} m at sub-steps (exact geometry), "
+            + (
+                f">= {self.proven_clearance:.4g} m at every instant (proved for every plan followed)"
+                if not math.isnan(self.proven_clearance)
+                else "not proved at every instant (a plan followed was only sampled between samples)"
+            ),
         ]
         if t:
             lines.append(
@@ -152,7 +162,8 @@ class RecedingHorizon:
         its solve, ``iterations``, ``rounds``, ``solve_time_s`` (the solver
         call), ``step_time_s`` (the whole re-plan: loading, solve,
         certification), ``objective``, ``followed`` ("new plan" or "previous
-        plan"), ``clearance`` (exact, over the motion it executed),
+        plan"), ``clearance`` (exact, at the sub-steps of the motion it executed),
+        ``proven_clearance`` (the followed plan's: a lower bound at every instant),
         ``plan`` (the states of the plan followed, from where the robot was)
         and ``horizon`` (this re-plan's).
         """
@@ -187,6 +198,7 @@ class RecedingHorizon:
                 state, t = np.asarray(states[-1]), times[-1]
                 record = self._record(index, scene.time, solved, step_time, followed, seg_clearance)
                 record["plan"], record["horizon"] = followed_plan, horizon
+                record["proven_clearance"] = plan.result.proven_clearance
                 steps.append(record)
                 if progress:
                     progress(record)
@@ -236,7 +248,9 @@ class RecedingHorizon:
         return float(dist.min()) if dist.size else math.inf
 
     def _result(self, status, reason, states, times, controls, clearance, steps) -> MPCResult:
+        proven = [s["proven_clearance"] for s in steps if "proven_clearance" in s]
         return MPCResult(
+            proven_clearance=min(proven) if proven and not any(math.isnan(p) for p in proven) else math.nan,
             success=status == "goal_reached",
             status=status,
             reason=reason,

@@ -251,3 +251,14 @@ def test_hull_slots_keep_a_turning_rectangle_clear_in_both_formulations():
         sample_only = sephyr.solve(sephyr.load_config(raw))
         assert sample_only.status == "inter_sample_collision"  # the turning corners cut between samples
         assert abs(result.objective - sample_only.objective) <= 0.01 * sample_only.objective
+
+
+def test_the_closed_loop_follows_only_proved_plans_and_reports_their_bound():
+    from sephyr.mpc import run_mpc
+
+    wall = run_mpc(sephyr.load_config(_thin(WALL, 5)))  # its only plan cuts the wall between sub-steps
+    assert wall.status == "no_safe_plan" and not wall.controls and "executed motion: none" in wall.summary()
+    loop = run_mpc(sephyr.load_config(ROOT / "examples" / "moving.toml", ["mpc.steps=3"]))
+    assert loop.proven_clearance >= -1e-6 and loop.proven_clearance <= loop.min_clearance
+    assert all(s["proven_clearance"] >= -1e-6 for s in loop.steps)
+    assert "proved for every plan followed" in loop.summary()
