@@ -48,7 +48,7 @@ def plot_result(result: Result, path: Path) -> None:
     if robot.dim == 3:
         _plot_3d(result, robot, posed, obstacles, path, plt)
         return
-    traj = posed[:, 0, 0, :]  # the path of the first primitive's first vertex (holonomic2d: its position)
+    traj = _reference_path(robot, np.asarray(result.trajectory), posed)
     fig, ax = plt.subplots(figsize=(6, 6))
     times = np.asarray(result.times) + float(result.scene.get("time", 0.0))
     draw_2d(ax, plt, robot, posed, times, obstacles, motions)
@@ -57,7 +57,7 @@ def plot_result(result: Result, path: Path) -> None:
     for i, plane in enumerate(result.active_hyperplanes):
         w, b = np.asarray(plane["normal"]), plane["offset"]
         # the slot's robot position: its sample, or the middle of its interval (swept)
-        centre = posed[plane.get("samples", [plane["sample"]]), plane["robot_primitive"], 0].mean(axis=0)
+        centre = posed[plane.get("samples", [plane["sample"]]), plane["robot_primitive"]].mean(axis=(0, 1))
         foot = centre - (w @ centre + b) * w  # the robot's projection onto the plane w·p + b = 0
         tangent = np.array([-w[1], w[0]]) * 0.08 * span
         ax.plot(
@@ -210,7 +210,7 @@ def plot_mpc(result, path: Path) -> None:
     posed = _posed_vertices(robot, states)
     fig, ax = plt.subplots(figsize=(7, 6))
     draw_2d(ax, plt, robot, posed, np.asarray(result.times), obstacles, motions)
-    path_xy = posed[:, 0, 0, :]
+    path_xy = _reference_path(robot, states, posed)
     ax.plot(*path_xy.T, "-", color="tab:blue", linewidth=1, label="executed")
     ax.plot(*path_xy[0], "s", color="tab:green", label="start")
     ax.plot(*np.asarray(result.scene["goal"]), "*", color="tab:orange", markersize=12, label="goal")
@@ -286,7 +286,7 @@ def animate_mpc(result, path: Path, fps: int = 10) -> None:
     obstacles, motions = scene_obstacles(result.scene)
     states = np.asarray(result.states)
     posed = _posed_vertices(robot, states)
-    path_xy = posed[:, 0, 0, :]
+    path_xy = _reference_path(robot, states, posed)
     fig, ax = plt.subplots(figsize=(7, 5))
     _frame_loop(ax, path_xy, result.scene["goal"], obstacles)
     ax.plot(*np.asarray(result.scene["goal"]), "*", color="tab:orange", markersize=12, label="goal")
@@ -330,6 +330,15 @@ def _mark_inter_sample_collision(ax, result: Result) -> None:
         linestyle="none",
         label=f"penetration {-worst['distance']:.3g} m between samples {k} and {k + 1}",
     )
+
+
+def _reference_path(robot, states: np.ndarray, posed: np.ndarray) -> np.ndarray:
+    """The point start and goal refer to along the states (one row each): the robot's ``tool_point`` (the
+    unicycle's reference point), else its first primitive's first vertex (holonomic2d: its position)."""
+    tool = [robot.tool_point(state) for state in states]
+    if any(p is None for p in tool):
+        return posed[:, 0, 0, :]
+    return np.asarray(tool, dtype=float)[:, :2]
 
 
 def _posed_vertices(robot, states: np.ndarray) -> np.ndarray:
