@@ -10,6 +10,7 @@ end-effector frame).
 
 from __future__ import annotations
 
+from functools import cached_property
 from pathlib import Path
 
 import casadi as ca
@@ -245,17 +246,28 @@ class UrdfRobot(Robot):
         chains = []
         for joint, _, shape in self.primitives:
             reach = float(np.sqrt((np.asarray(shape.vertices) ** 2).sum(axis=1)).max())
-            indices, radii = [], []
+            indices, joints, radii = [], [], []
             while joint != 0:
                 spec = by_index[joint]
                 if spec.kind != "revolute":
                     return None
                 indices.append(spec.idx_v)
+                joints.append(spec.index)
                 radii.append(reach)
                 reach += float(np.linalg.norm(spec.placement_p))
                 joint = spec.parent
-            chains.append((np.array(indices[::-1], dtype=int), np.array(radii[::-1])))
+            chains.append(
+                (np.array(indices[::-1], dtype=int), np.array(joints[::-1], dtype=int), np.array(radii[::-1]))
+            )
         return chains
+
+    @cached_property
+    def _joint_origins(self) -> ca.Function:
+        """q -> the world origin of every joint frame (3, joints + 1), the universe first."""
+        q = ca.SX.sym("q", self.nv)
+        return ca.Function(
+            "joint_origins", [q], [ca.horzcat(*[p for _, p in forward_kinematics(self.model, self.specs, q)])]
+        )
 
     def chord_deviation(self, states, controls, durations):
         """``durations**2 / 8 * max |p''|`` per primitive, with |p''| bounded along its revolute chain.
@@ -264,20 +276,32 @@ class UrdfRobot(Robot):
         ``ṗ = Σ_j q̇_j z_j × (p − o_j)``; differentiating, with ``|ż_j| ≤ Σ_{i<j} |q̇_i|`` and
         ``|p − o_j| ≤ ρ_j``, ``|p''| ≤ Σ_j [ρ_j |q̈_j| + 2 ρ_j |q̇_j| Σ_{i<j} |q̇_i| + |q̇_j| Σ_{i≥j} |q̇_i| ρ_i]``
         (docs/between_samples.md).  The control q̈ is held over a motion, so |q̇_j| is largest at one of its
-        ends.  None if a prismatic joint moves a primitive.
+        ends.  ρ_j is the smaller of the chain's reach and what the motion allows: |p − o_j| changes at most
+        at ``V_j = Σ_{i<j} |q̇_i| ρ_j + Σ_{i≥j} |q̇_i| ρ_i`` (reaches), so over a motion of duration h from
+        distances d_a to d_b it stays below ``(d_a + d_b + V_j h) / 2``.  None if a prismatic joint moves a
+        primitive.
         """
         if self._chains is None:
             return None
-        nv = self.nv
+        nv, S = self.nv, states.shape[1] - 1
+        h = np.asarray(durations, dtype=float)
         speed = np.maximum(np.abs(states[nv:, :-1]), np.abs(states[nv:, 1:])).T  # (S, nv): max |q̇| over each motion
         accel = np.abs(np.asarray(controls, dtype=float)).T
-        out = np.empty((speed.shape[0], len(self._chains)))
-        for j, (indices, rho) in enumerate(self._chains):
+        origins = np.asarray(self._joint_origins.map(S + 1)(states[:nv])).reshape(3, S + 1, -1)  # (3, S + 1, joints)
+        layout = self._layout
+        vertices = np.asarray(self.vertex_function.map(S + 1)(states)).T.reshape(S + 1, layout.n, -1, 3)
+        out = np.empty((S, len(self._chains)))
+        for j, (indices, joints, reach) in enumerate(self._chains):
             qd, qdd = speed[:, indices], accel[:, indices]
             before = np.cumsum(qd, axis=1) - qd  # Σ_{i<j} |q̇_i|
+            rate = before * reach + np.cumsum((qd * reach)[:, ::-1], axis=1)[:, ::-1]  # V_j, with the reaches
+            own = vertices[:, j][:, layout.mask[j]]  # (S + 1, real vertices, 3)
+            gap = own[:, :, None, :] - origins[:, :, joints].transpose(1, 2, 0)[:, None]  # (S + 1, v, chain, 3)
+            d = np.sqrt((gap * gap).sum(axis=-1)).max(axis=1)  # (S + 1, chain): farthest vertex from each origin
+            rho = np.minimum(reach, (d[:-1] + d[1:] + rate * h[:, None]) / 2.0)
             after = np.cumsum((qd * rho)[:, ::-1], axis=1)[:, ::-1]  # Σ_{i≥j} |q̇_i| ρ_i
             out[:, j] = (rho * qdd + 2.0 * rho * qd * before + qd * after).sum(axis=1)
-        return np.asarray(durations, dtype=float)[:, None] ** 2 / 8.0 * out
+        return h[:, None] ** 2 / 8.0 * out
 
     # -- Robot interface -----------------------------------------------------------
     def dynamics(self, x, u):
