@@ -81,8 +81,9 @@ CERTIFY_OPTIONS: dict[str, Option] = {
     "between_samples": Option(
         "fail",
         "str",
-        "a trajectory clear at the samples that penetrates an obstacle between them (refined check): 'fail' "
-        "(status inter_sample_collision, not a success) or 'warn' (a success, flagged; the paper's sample-only view)",
+        "a trajectory clear at the samples that penetrates an obstacle between them (found at a sub-step), or whose "
+        "proven clearance between them does not reach the margin: 'fail' (status inter_sample_collision or "
+        "unproven_between_samples, not a success) or 'warn' (a success, flagged; the paper's sample-only view)",
         choices=("fail", "warn"),
     ),
     "screen": Option(
