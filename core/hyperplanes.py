@@ -336,12 +336,17 @@ class HyperplaneEngine:
 
     # -- pieces: ``pairs`` are index arrays (k, j, l) ------------------------------------
     def _pair_data(self, pairs: tuple, robot_vertices: np.ndarray):
-        """What the classifiers separate for each pair: robot vertices and mask, obstacle vertices and mask."""
+        """Each pair's robot vertices and mask (the slot's own), and what the classifiers see of its obstacle."""
         k, j, _ = pairs
         o, i = self.classified_primitives, self._obstacle_index(pairs)
+        return robot_vertices[k, j], self.robot.mask[j], o.vertices[i], o.mask[i]
+
+    def _in_obstacle_frame(self, pairs: tuple, rv: np.ndarray, rm: np.ndarray | None = None):
+        """Robot vertices (and mask) as the classifiers see them: moved by every translation of a swept obstacle
+        (:meth:`_relative`), else as they are."""
         if self._sweeps is None:
-            return robot_vertices[k, j], self.robot.mask[j], o.vertices[i], o.mask[i]
-        return self._relative_vertices(pairs, robot_vertices[k, j]), self._relative_mask(j), o.vertices[i], o.mask[i]
+            return rv, rm
+        return self._relative_vertices(pairs, rv), self._relative_mask(pairs[1])
 
     def _classify(
         self,
@@ -358,9 +363,11 @@ class HyperplaneEngine:
         is a hull (swept), penetration-capable classifiers see
         :meth:`~sephyr.slots.SweptSlots.penetration_vertices` for them.
         """
-        rv, rm, ov, om = self._pair_data(pairs, robot_vertices)
+        own, rm, ov, om = self._pair_data(pairs, robot_vertices)
+        rv = own
         if penetrating is not None and penetrating.any():
-            rv = self._penetration_view(backend, pairs, rv, penetrating)
+            rv = self._penetration_view(backend, pairs, own, penetrating)
+        rv, rm = self._in_obstacle_frame(pairs, rv, rm)
         n = len(rv)
         t0 = time.perf_counter()
         batch = self._solve(backend, rv, rm, ov, om)
@@ -374,7 +381,9 @@ class HyperplaneEngine:
             bad = ~ok
             t1 = time.perf_counter()
             if penetrating is not None and penetrating.any():
-                rv = self._penetration_view(self.in_collision, pairs, rv, penetrating)
+                rv, _ = self._in_obstacle_frame(
+                    pairs, self._penetration_view(self.in_collision, pairs, own, penetrating)
+                )
             fallback = self._solve(self.in_collision, rv[bad], rm[bad], ov[bad], om[bad])
             self._count(True, int(bad.sum()), time.perf_counter() - t1, initial)
             batch.w[bad] = fallback.w
