@@ -234,9 +234,10 @@ class UrdfRobot(Robot):
                     out.append((spec.index, link, Capsule([0, 0, 0], end, radius)))
         return out
 
-    def _revolute_chains(self) -> list[tuple[np.ndarray, np.ndarray]] | None:
-        """Per primitive: the velocity indices of the joints that move it (base first) and, for each, a bound
-        on the distance from that joint's origin to any of the primitive's vertices in any configuration.
+    def _revolute_chains(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]] | None:
+        """Per primitive: the velocity indices and the joint indices of the joints that move it (base first)
+        and, for each, a bound on the distance from that joint's origin to any of the primitive's vertices in
+        any configuration (its reach).
 
         The bound is the triangle inequality along the chain: the vertex's distance from its own joint plus
         the lengths of the joint placements between.  None when a prismatic joint moves a primitive (its
