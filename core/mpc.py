@@ -102,9 +102,12 @@ class MPCResult:
             if not self.controls
             else f"  executed motion: min clearance {self.min_clearance:.4g} m at sub-steps (exact geometry), "
             + (
-                f">= {self.proven_clearance:.4g} m at every instant (proved for every plan followed)"
-                if not math.isnan(self.proven_clearance)
-                else "not proved at every instant (a plan followed was only sampled between samples)"
+                "not proved at every instant (a plan followed was only sampled between samples)"
+                if math.isnan(self.proven_clearance)
+                else f">= {self.proven_clearance:.4g} m at every instant (proved for every plan followed)"
+                if self.proven_clearance >= -self.config.get("certify", {}).get("tolerance", 1e-6)
+                else f"NOT proved clear at every instant (a plan followed was proved only >= "
+                f"{self.proven_clearance:.4g} m: certify.between_samples = 'warn')"
             ),
         ]
         if t:

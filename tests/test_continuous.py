@@ -262,3 +262,7 @@ def test_the_closed_loop_follows_only_proved_plans_and_reports_their_bound():
     assert loop.proven_clearance >= -1e-6 and loop.proven_clearance <= loop.min_clearance
     assert all(s["proven_clearance"] >= -1e-6 for s in loop.steps)
     assert "proved for every plan followed" in loop.summary()
+    warned = _thin(WALL, 5)
+    warned["certify"], warned["mpc"] = {"between_samples": "warn"}, {"steps": 2}
+    accepted = run_mpc(sephyr.load_config(warned))  # follows plans it could not prove, and says so
+    assert accepted.controls and "NOT proved clear at every instant" in accepted.summary()
