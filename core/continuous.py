@@ -25,8 +25,10 @@ nothing (bound −inf) at that level.
 The motion between the states is the one the transcription integrates; the
 robot's bound is about its ODE with the control held.  Both agree exactly for
 the double integrator (arms) and the holonomic robot under RK4; for other
-dynamics the integrator's own error (below 1e-9 m per sub-step for the
-unicycle at these steps) is outside the bound, as it is at the samples.
+dynamics the integrator's own error is outside the bound, as it is at the
+samples (the unicycle under RK4, measured against its exact arc at up to
+3 m/s and 4 rad/s: 1e-8 m over a 0.033 s sub-step, 9e-4 m over a whole
+0.33 s interval of one step; ``transcription.steps`` shrinks it).
 """
 
 from __future__ import annotations
