@@ -185,7 +185,16 @@ def certify(
             found = checked_distances(ocp, states[:, at], backend, screen, times[at])[0]
             return found[state_index, j, l]
 
-        proof = prove_clearance(ocp, z, refine=refine, margin=margin, tolerance=tolerance, screen=screen, exact=exact)
+        proof = prove_clearance(
+            ocp,
+            z,
+            refine=refine,
+            margin=margin,
+            tolerance=tolerance,
+            screen=screen,
+            exact=exact,
+            refined=(fine_states, fine_times),
+        )
     else:  # a collision at a sample: nothing between samples is to be proved
         proof = BetweenSamples("not_checked", reason="the samples collide")
     worst_continuous = _worst_between(ocp, fine, fine_states, fine_times, refine)

@@ -78,12 +78,14 @@ def prove_clearance(
     tolerance: float,
     screen: float = math.inf,
     exact: Callable[[np.ndarray, np.ndarray, tuple], np.ndarray] | None = None,
+    refined: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> BetweenSamples:
     """The proven lower bound on clearance over the whole trajectory of ``z`` (see the module docstring).
 
     ``exact(states, times, pairs)``: exact signed distances of the listed (state, robot primitive, obstacle)
     pairs; with it, the levels deeper than ``refine`` also look for a collision at their sub-steps
     (``witnessed_clearance``), so that a cut the proof cannot rule out is reported as what it is.
+    ``refined``: the states and times of ``OCP.interpolate(z, refine)``, when the caller has them already.
     """
     robot, scene = ocp.robot, ocp.scene
     layout = robot.primitive_layout()
@@ -101,7 +103,10 @@ def prove_clearance(
     o_centre = obstacles.vertices.mean(axis=1)
     o_radius = np.sqrt(((obstacles.vertices - o_centre[:, None]) ** 2).sum(axis=-1)).max(axis=1)
     for r in levels:
-        states, times = (X, ocp.sample_times(z)) if r == 1 else ocp.interpolate(z, r)
+        if r == 1:
+            states, times = X, ocp.sample_times(z)
+        else:
+            states, times = refined if r == refine and refined is not None else ocp.interpolate(z, r)
         deviation = robot.chord_deviation(states, np.repeat(U, r, axis=1), np.diff(times))
         if deviation is None:
             return BetweenSamples(

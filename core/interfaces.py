@@ -112,6 +112,13 @@ class BroadPhaseBackend(Plugin):
         """
         return self.distances(robot, obstacles)[pairs]
 
+    def distances_of_every_pair(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
+        """:meth:`distances` through :meth:`distances_of` on every pair, for a backend whose kernel is per pair."""
+        lead = robot.vertices.shape[:-3]
+        flat = robot.with_vertices(robot.vertices.reshape((-1,) + robot.vertices.shape[-3:]))
+        every = np.nonzero(np.ones((flat.vertices.shape[0], robot.n, obstacles.n), dtype=bool))
+        return self.distances_of(flat, obstacles, every).reshape(lead + (robot.n, obstacles.n))
+
 
 class Robot(Plugin):
     """Dynamics, cost, bounds and collision primitives of one robot."""

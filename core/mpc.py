@@ -40,7 +40,7 @@ import casadi as ca
 import numpy as np
 
 from .certify import checked_distances
-from .config import MPC_OPTIONS, Config, load_config
+from .config import CERTIFY_OPTIONS, MPC_OPTIONS, Config, load_config
 from .errors import ConfigError
 from .files import write_text_atomically
 from .manager import PluginManager
@@ -105,7 +105,8 @@ class MPCResult:
                 "not proved at every instant (a plan followed was only sampled between samples)"
                 if math.isnan(self.proven_clearance)
                 else f">= {self.proven_clearance:.4g} m at every instant (proved for every plan followed)"
-                if self.proven_clearance >= -self.config.get("certify", {}).get("tolerance", 1e-6)
+                if self.proven_clearance
+                >= -self.config.get("certify", {}).get("tolerance", CERTIFY_OPTIONS["tolerance"].default)
                 else f"NOT proved clear at every instant (a plan followed was proved only >= "
                 f"{self.proven_clearance:.4g} m: certify.between_samples = 'warn')"
             ),

@@ -26,10 +26,7 @@ class AnalyticBroadPhase(BroadPhaseBackend):
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
         if HULL in robot.cores:
-            lead = robot.vertices.shape[:-3]
-            flat = robot.with_vertices(robot.vertices.reshape((-1,) + robot.vertices.shape[-3:]))
-            every = np.nonzero(np.ones((flat.vertices.shape[0], robot.n, obstacles.n), dtype=bool))
-            return hull_pairs(flat, obstacles, every).reshape(lead + (robot.n, obstacles.n))
+            return self.distances_of_every_pair(robot, obstacles)  # distances_of takes hulls pair by pair
         return pairwise(robot, obstacles, self._polygon_edges(robot, obstacles))
 
     def distances_of(self, robot: Primitives, obstacles: Primitives, pairs) -> np.ndarray:

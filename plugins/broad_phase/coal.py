@@ -72,10 +72,7 @@ class CoalBroadPhase(BroadPhaseBackend):
         return convex(coal, hull_points(vertices, self.prism_half_height)), np.eye(3), np.zeros(3)
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
-        lead = robot.vertices.shape[:-3]
-        flat = robot.with_vertices(robot.vertices.reshape((-1,) + robot.vertices.shape[-3:]))
-        every = np.nonzero(np.ones((flat.vertices.shape[0], robot.n, obstacles.n), dtype=bool))
-        return self.distances_of(flat, obstacles, every).reshape(lead + (robot.n, obstacles.n))
+        return self.distances_of_every_pair(robot, obstacles)
 
     def distances_of(self, robot: Primitives, obstacles: Primitives, pairs) -> np.ndarray:
         coal = self._coal
