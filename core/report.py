@@ -4,14 +4,25 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import statistics
 from collections import Counter, defaultdict
 from pathlib import Path
 
 from .errors import ConfigError, closest
+from .files import read_regular_text, regular_file_exists, write_in_folder, write_text_in_folder
 from .result import json_safe
 from .results import ResultsTable, table_exists
-from .study import load_study, read_study_file
+from .study import (
+    CASES_NAME,
+    MAX_STUDY_FILE_BYTES,
+    ROW_SCHEMA,
+    check_study_folder,
+    drop_unknown_rows,
+    load_study,
+    read_case_list,
+    read_study_file,
+)
 
 OBSTACLES_KEY = "scenario.obstacles"
 
@@ -142,16 +153,21 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
     a baseline the study does not have is bad input.
     """
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(str(out), "is not a folder", accepted="a folder written by `sephyr study STUDY.toml --out`")
+    check_study_folder(out)
     if not table_exists(out):
         raise ConfigError(
             str(out), "holds no results.parquet", accepted=f"a folder written by `sephyr study STUDY.toml --out {out}`"
         )
-    table = ResultsTable(out / "results.parquet")
+    table = ResultsTable(out / "results.parquet", schema=ROW_SCHEMA)
+    study = read_study_file(out)
+    if regular_file_exists(out / CASES_NAME):  # a folder written before the case list: its rows are not checked
+        drop_unknown_rows(table, read_case_list(out))
     if table.recovered:
         table.flush()  # the unreadable table, rebuilt from the journal
     rows = table.rows
-    study = read_study_file(out)
-    env = json.loads((out / "environment.json").read_text()) if (out / "environment.json").exists() else {}
+    env = _read_environment(out / "environment.json")
     grid_keys = list(study.get("grid", {}))
     formulations = sorted({r["formulation"] for r in rows})
     if baseline is None:
@@ -165,9 +181,7 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
         )
     numbers = summarise(rows, grid_keys, baseline)
     figures = _figures(rows, out, numbers, baseline)
-    (out / "report.json").write_text(
-        json.dumps(json_safe(numbers), indent=2, allow_nan=False)
-    )  # strict JSON: NaN as "nan"
+    write_text_in_folder(out / "report.json", json.dumps(json_safe(numbers), indent=2, allow_nan=False))  # NaN: "nan"
     report = out / "report.md"
     notes = []
     expected = expected_cases(study)
@@ -181,8 +195,34 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
         notes.append(f"{crashed} cases crashed their worker; `--resume` runs them again.")
     if table.recovered:
         notes.append("`results.parquet` was unreadable and has been rebuilt from its journal.")
-    report.write_text(_markdown(study, env, numbers, figures, len(rows), notes), encoding="utf-8")
+    write_text_in_folder(report, _markdown(study, env, numbers, figures, len(rows), notes))
     return report
+
+
+def _read_environment(path: Path) -> dict:
+    """The machine a study ran on (``environment.json``); an empty record when there is none."""
+    if not regular_file_exists(path):
+        return {}
+    try:
+        env = json.loads(read_regular_text(path, MAX_STUDY_FILE_BYTES))
+    except (ValueError, RecursionError) as exc:
+        raise ConfigError(
+            str(path), f"is not JSON: {str(exc)[:80]}", accepted="the machine record sephyr writes"
+        ) from None
+    if not isinstance(env, dict) or not isinstance(env.get("versions", {}), dict):
+        raise ConfigError(str(path), "is not a machine record", accepted="a JSON table as sephyr writes it")
+    return env
+
+
+_MARKDOWN_SPECIAL = re.compile(r"([\\`*_\[\]<>|#!~])")
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def _md(value) -> str:
+    """``value`` as inert Markdown text on one line (names and machine fields come from the folder: never trust
+    them to be plain): control characters shown as escapes, Markdown's own characters escaped."""
+    text = _CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", str(value))
+    return _MARKDOWN_SPECIAL.sub(r"\\\1", text)
 
 
 def expected_cases(study: dict) -> int | None:
@@ -204,13 +244,12 @@ def _fmt(value, digits=2) -> str:
 
 
 def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows: int, notes: list[str]) -> str:
-    name = study.get("study", {}).get("name", "study")
-    versions = ", ".join(f"{k} {v}" for k, v in env.get("versions", {}).items())
+    settings = study.get("study", {})
+    name = _md(settings.get("name", "study") if isinstance(settings, dict) else "study")
+    versions = _md(", ".join(f"{k} {v}" for k, v in env.get("versions", {}).items()))
     lines = [f"# Study report: {name}", ""]
-    lines.append(
-        f"{n_rows} cases. Machine: {env.get('cpu', '?')}, {env.get('cores', '?')} cores, "
-        f"{env.get('memory_gib', '?')} GiB, Python {env.get('python', '?')}."
-    )
+    cpu, cores, memory, python = (_md(env.get(k, "?")) for k in ("cpu", "cores", "memory_gib", "python"))
+    lines.append(f"{n_rows} cases. Machine: {cpu}, {cores} cores, {memory} GiB, Python {python}.")
     lines.append(f"Versions: {versions}.")
     lines.append("")
     for note in notes:
@@ -219,7 +258,7 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     lines.append("## Summary (the paper's Table I layout)")
     lines.append("")
     lines.append(
-        f"Opt. = objective / objective of the paired `{base}` case − 1 (the same study definition and grid "
+        f"Opt. = objective / objective of the paired {_md(base)} case − 1 (the same study definition and grid "
         "values, and the same variant where it has such a case; both successful). "
         "#LS and #QP are pair solves per trajectory during the iterations (for a formulation without "
         "updates, its initialisation). "
@@ -236,7 +275,7 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     lines.append("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for g in numbers["groups"]:
         lines.append(
-            f"| {g['formulation']} | {g['variant']} | {g['cases']} | {100 * g['success_rate']:.1f} % | "
+            f"| {_md(g['formulation'])} | {_md(g['variant'])} | {g['cases']} | {100 * g['success_rate']:.1f} % | "
             f"{_fmt(g['mean_n_ls'], 1)} | {_fmt(g['mean_n_qp'], 1)} "
             f"| {_fmt(g['median_iterations'], 1)} | {_fmt(g['median_wall_per_iter_ms'])} | "
             f"{_fmt(g['median_wall_ms'], 1)} | {_fmt(g['mean_opt_pct'])} | "
@@ -258,7 +297,7 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     for g in numbers["groups"]:
         ls, qp = g["ls_per_solve_us"], g["qp_per_solve_us"]
         lines.append(
-            f"| {g['formulation']} | {g['variant']} | {_fmt(g['mean_t_ls_ms'], 3)} | "
+            f"| {_md(g['formulation'])} | {_md(g['variant'])} | {_fmt(g['mean_t_ls_ms'], 3)} | "
             f"{_fmt(g['ls_share_pct'][0])}–{_fmt(g['ls_share_pct'][1])} "
             f"| {_spread(ls)} | {_fmt(g['mean_t_qp_ms'], 3)} | "
             f"{_fmt(g['qp_share_pct'][0])}–{_fmt(g['qp_share_pct'][1])} "
@@ -270,14 +309,14 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
         lines.append("## Wall time against the number of obstacles")
         lines.append("")
         header = "| obstacles | " + " | ".join(
-            f"{f}: median wall (ms) | {f}: median Wall/I (ms) | {f}: success" for f in forms
+            f"{_md(f)}: median wall (ms) | {_md(f)}: median Wall/I (ms) | {_md(f)}: success" for f in forms
         )
         if base:
-            header += " | " + " | ".join(f"{f}/{base} median wall" for f in forms if f != base)
+            header += " | " + " | ".join(f"{_md(f)}/{_md(base)} median wall" for f in forms if f != base)
         lines.append(header + " |")
         lines.append("|---:|" + "---:|" * (3 * len(forms) + (len(forms) - 1 if base else 0)))
         for e in numbers["by_obstacles"]:
-            cells = [str(e["obstacles"])]
+            cells = [_md(e["obstacles"])]
             for f in forms:
                 v = e.get(f, {})
                 cells += [
@@ -296,8 +335,8 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     lines.append("")
     for g in numbers["groups"]:
         lines.append(
-            f"- {g['formulation']} / {g['variant']}: "
-            + ", ".join(f"{k} {v}" for k, v in sorted(g["statuses"].items(), key=lambda kv: -kv[1]))
+            f"- {_md(g['formulation'])} / {_md(g['variant'])}: "
+            + ", ".join(f"{_md(k)} {v}" for k, v in sorted(g["statuses"].items(), key=lambda kv: -kv[1]))
         )
     lines.append("")
     return "\n".join(lines)
@@ -358,7 +397,7 @@ def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -
         axes[-1].set_xticks(range(len(ms)), [str(m) for m in ms])
         axes[-1].set_xlabel("number of obstacles")
         fig.tight_layout()
-        fig.savefig(out / name, dpi=110, bbox_inches="tight")
+        write_in_folder(out / name, lambda tmp: fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight"))
         plt.close(fig)
         return name
 

@@ -17,7 +17,6 @@ import math
 import os
 import sys
 import time
-import tomllib
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -27,9 +26,9 @@ from typing import Any
 from .config import load_config, parse_toml, set_dotted, to_toml
 from .environment import describe_environment
 from .errors import INPUT_ERRORS, ConfigError, SephyrError, reject_unknown
-from .files import write_text_atomically
+from .files import open_regular, read_regular_text, regular_file_exists, write_text_in_folder
 from .manager import PluginManager, default_manager
-from .results import ResultsTable, table_exists
+from .results import CASE_ID, ResultsTable, table_exists
 
 ROW_FIELDS = (
     "success",
@@ -53,6 +52,43 @@ ROW_FIELDS = (
     "final_time_s",
     "first_solver_status",  # before a frozen finish, else None
 )
+
+_NULL = type(None)
+ROW_SCHEMA: dict[str, tuple[type, ...]] = {
+    **{k: (int, float, _NULL) for k in ROW_FIELDS},
+    **{k: (str, _NULL) for k in ("definition", "variant", "error", "status", "between_samples")},
+    **{k: (str, _NULL) for k in ("solver_status", "first_solver_status")},
+    **{k: (bool, _NULL) for k in ("success", "inter_sample_collision")},
+    "case_id": (str,),
+    "formulation": (str,),
+}
+"""The types of every field of a study's row (``NoneType``: may be null): rows read back are checked against them."""
+
+STUDY_FILES = (
+    "results.parquet",
+    "results.parquet.journal",
+    "study.toml",
+    "study.fingerprint",
+    "study.cases",
+    "environment.json",
+    ".sephyr-study.lock",
+    "report.md",
+    "report.json",
+    "wall_time_vs_obstacles.png",
+    "success_and_iterations_vs_obstacles.png",
+)
+"""Every file sephyr reads or writes in a study folder; each must be a regular file or absent."""
+
+#: the largest study.toml, study.fingerprint or environment.json read back from a study folder
+MAX_STUDY_FILE_BYTES = 4_000_000
+#: the largest study.cases (34 bytes a case: 100 000 cases of up to 19 definitions)
+MAX_CASES_FILE_BYTES = 64_000_000
+
+
+def check_study_folder(out: Path) -> None:
+    """Refuse a study folder where one of sephyr's files is a link, a FIFO, a folder or a device."""
+    for name in STUDY_FILES:
+        regular_file_exists(out / name)
 
 
 @dataclass
@@ -273,13 +309,14 @@ def run_case(config: dict) -> dict:
 
 
 class Progress:
-    """A one-line progress report with rate and ETA on stderr."""
+    """A one-line progress report with rate and ETA on stderr (a line every ``every`` seconds, when not a terminal)."""
 
-    def __init__(self, total: int, done: int = 0, stream=None, enabled: bool = True):
+    def __init__(self, total: int, done: int = 0, stream=None, enabled: bool = True, every: float = 10.0):
         self.total, self.done, self.start = total, done, time.perf_counter()
         self.first = done
         self.stream = stream or sys.stderr
         self.enabled = enabled
+        self.every = every
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self._last = 0.0
         self._last_decile = -1
@@ -292,8 +329,8 @@ class Progress:
         decile = int(10 * self.done / max(self.total, 1))
         if self.tty and now - self._last < 0.25 and self.done < self.total:
             return
-        if not self.tty and decile == self._last_decile and self.done < self.total:
-            return
+        if not self.tty and decile == self._last_decile and now - self._last < self.every and self.done < self.total:
+            return  # a log file: a line a tenth of the way, and at least one every `every` seconds
         self._last, self._last_decile = now, decile
         rate = (self.done - self.first) / max(now - self.start, 1e-9)
         left = (self.total - self.done) / rate if rate > 0 else float("inf")
@@ -350,6 +387,7 @@ def run_study(
         raise ConfigError(
             "--out", f"cannot create {out}: {exc.strerror or exc}", accepted="a writable folder"
         ) from None
+    check_study_folder(out)
     definition = study.fingerprint()
     with _folder_lock(out):
         has_results = table_exists(table_path)
@@ -363,33 +401,65 @@ def run_study(
             settings = dict(study.executor or {"name": "local", "workers": workers})
             executor = make_executor(settings.pop("name", "local"), settings, plugins=default_manager())
         cases = {c.case_id: c for c in study.cases(default_manager())}
-        _write_study_files(study, definition, out)
-        table = ResultsTable(table_path, grid_keys=list(study.grid))
+        known = (read_case_list(out) if has_results else set()) | {(definition, c) for c in cases}
+        _write_study_files(study, definition, out, known)
+        table = ResultsTable(table_path, schema=ROW_SCHEMA)
         if table.recovered:
             print(
                 f"sephyr: note: {table_path} was unreadable; its {len(table)} rows were rebuilt from the journal",
                 file=sys.stderr,
             )
+        drop_unknown_rows(table, known)
         _run_cases(cases, table, executor, progress, flush_every, definition)
     return table
+
+
+CASES_NAME = "study.cases"
+
+
+def read_case_list(out: Path) -> set[tuple[str, str]]:
+    """The (definition, case id) of every case the folder's studies defined (``study.cases``)."""
+    path = out / CASES_NAME
+    if not regular_file_exists(path):
+        return set()
+    known = set()
+    for number, line in enumerate(read_regular_text(path, MAX_CASES_FILE_BYTES).splitlines(), 1):
+        parts = line.split()
+        if len(parts) != 2 or not all(CASE_ID.fullmatch(p) for p in parts):
+            raise ConfigError(
+                f"{path} (line {number})",
+                f"got {line[:60]!r}",
+                accepted="'<definition> <case id>' (16 hexadecimal digits each) on every line, as sephyr writes it",
+            )
+        known.add((parts[0], parts[1]))
+    return known
+
+
+def drop_unknown_rows(table: ResultsTable, known: set[tuple[str, str]]) -> int:
+    """Leave out (and say so on stderr) the rows of cases no definition of the folder has: foreign or forged rows."""
+    unknown = [r for r in table.rows if (r.get("definition"), r["case_id"]) not in known]
+    if unknown:
+        print(
+            f"sephyr: note: {len(unknown)} rows of {table.path} (with its journal) are of cases that this folder's "
+            f"study definitions do not have (the first: case_id {unknown[0]['case_id']}); they are ignored",
+            file=sys.stderr,
+        )
+        table.drop(r["case_id"] for r in unknown)
+    return len(unknown)
 
 
 def _run_cases(cases: dict, table: ResultsTable, executor, progress: bool, flush_every: int, definition: str) -> None:
     done = {r["case_id"] for r in table.rows if r.get("status") != "crashed"}  # a crashed case runs again
     todo = [c for c in cases.values() if c.case_id not in done]
     bar = Progress(len(cases), len(cases) - len(todo), enabled=progress)
-    rows_since_flush = 0
 
     def record(key: str, row: dict) -> None:
-        nonlocal rows_since_flush
         if key in done:  # an executor that re-ran a case (lost worker) must not add a second row
             return
         done.add(key)
         table.append(_row(cases[key], row, definition))
-        rows_since_flush += 1
-        if rows_since_flush >= flush_every:
+        if table.due(flush_every):
             table.flush()
-            rows_since_flush = 0
         bar.update()
 
     try:
@@ -406,7 +476,7 @@ def _folder_lock(out: Path):
     """Hold the study folder's lock for the whole run: a second study into it is refused, naming the first."""
     path = out / LOCK_NAME
     try:
-        fh = open(path, "a+", encoding="utf-8")
+        fh = os.fdopen(open_regular(path, os.O_RDWR | os.O_CREAT), "r+", encoding="utf-8")
     except OSError as exc:
         raise ConfigError(
             "--out", f"cannot write in {out}: {exc.strerror or exc}", accepted="a writable folder"
@@ -439,13 +509,13 @@ FINGERPRINT_NAME = "study.fingerprint"
 def _check_same_definition(study: Study, definition: str, out: Path, extend: bool) -> None:
     """A resume continues the study that wrote ``out``; another definition needs ``extend``."""
     stored = out / FINGERPRINT_NAME
-    if not stored.exists() or extend:  # a folder of an older sephyr has no fingerprint: nothing to compare
+    if not regular_file_exists(stored) or extend:  # a folder of an older sephyr has no fingerprint
         return
-    if stored.read_text(encoding="utf-8").strip() == definition:
+    if read_regular_text(stored, MAX_STUDY_FILE_BYTES).strip() == definition:
         return
     try:
         before = _flatten(read_study_file(out))
-    except (OSError, tomllib.TOMLDecodeError):
+    except ConfigError:
         before = {}
     now = _flatten(json.loads(json.dumps(study.to_dict(), default=str)))
     changed = sorted(k for k in set(before) | set(now) if k != "executor" and before.get(k) != now.get(k))
@@ -468,11 +538,16 @@ def _row(case: Case, row: dict, definition: str) -> dict:
     return out
 
 
-def _write_study_files(study: Study, definition: str, out: Path) -> None:
-    write_text_atomically(out / "study.toml", to_toml(study.to_dict()))
-    write_text_atomically(out / FINGERPRINT_NAME, definition + "\n")
-    write_text_atomically(out / "environment.json", json.dumps(describe_environment(), indent=2))
+def _write_study_files(study: Study, definition: str, out: Path, known: set[tuple[str, str]]) -> None:
+    write_text_in_folder(out / "study.toml", to_toml(study.to_dict()))
+    write_text_in_folder(out / FINGERPRINT_NAME, definition + "\n")
+    write_text_in_folder(out / CASES_NAME, "".join(f"{d} {c}\n" for d, c in sorted(known)))
+    write_text_in_folder(out / "environment.json", json.dumps(describe_environment(), indent=2))
 
 
 def read_study_file(out: str | Path) -> dict:
-    return tomllib.loads((Path(out) / "study.toml").read_text(encoding="utf-8"))
+    """The folder's ``study.toml`` (the definition its last run wrote); damaged, it is an error naming its line."""
+    path = Path(out) / "study.toml"
+    if not regular_file_exists(path):
+        raise ConfigError(str(path), "is missing", accepted=f"a folder written by `sephyr study ... --out {out}`")
+    return parse_toml(read_regular_text(path, MAX_STUDY_FILE_BYTES), str(path))

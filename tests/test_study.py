@@ -281,18 +281,19 @@ def test_cli_study_and_report(tmp_path):
 
 
 def test_table_survives_a_torn_journal_line_and_duplicates(tmp_path):
+    a, b, c = "a" * 16, "b" * 16, "c" * 16
     table = ResultsTable(tmp_path / "results.parquet")
-    table.append({"case_id": "a", "objective": 1.0})
+    table.append({"case_id": a, "objective": 1.0})
     table.flush()
-    table.append({"case_id": "b", "objective": 2.0})
+    table.append({"case_id": b, "objective": 2.0})
     journal = tmp_path / "results.parquet.journal"
     with open(journal, "a") as fh:
-        fh.write('{"case_id": "a", "objective": 1.0}\n{"case_id": "c", "obj')  # duplicate, then torn
+        fh.write(f'{{"case_id": "{a}", "objective": 1.0}}\n{{"case_id": "{c}", "obj')  # duplicate, then torn
     rows = ResultsTable.read(tmp_path)
-    assert [r["case_id"] for r in rows] == ["a", "b"]
+    assert [r["case_id"] for r in rows] == [a, b]
     again = ResultsTable(tmp_path / "results.parquet")
     again.flush()
-    assert again.case_ids() == {"a", "b"}
+    assert again.case_ids() == {a, b}
 
 
 CRASHING_PLUGIN = """
