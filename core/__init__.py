@@ -13,6 +13,7 @@ from .errors import (
     PluginError,
     PluginFailure,
     PluginNotFound,
+    ResultError,
     SephyrError,
     SolverError,
 )
@@ -40,6 +41,7 @@ __all__ = [
     "PluginNotFound",
     "RecedingHorizon",
     "Result",
+    "ResultError",
     "SephyrError",
     "SolverError",
     "__version__",

@@ -100,6 +100,11 @@ def as_config_error(exc: ConfigError | shape_errors.GeometryError) -> ConfigErro
     return GeometryError(exc.key, exc.problem, accepted=exc.accepted)
 
 
+class ResultError(ConfigError):
+    """A result file (``Result.read``) that is not one sephyr wrote, or whose ``success`` its own certificate
+    contradicts; names the file and the field."""
+
+
 class PluginError(SephyrError):
     """A plugin is broken: bad hook implementation, duplicate name, wrong base class."""
 

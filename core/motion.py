@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError
-from .shapes.shapes import MAX_COORDINATE
+from .shapes.shapes import MAX_COORDINATE, as_numbers
 
 MOTION_KEYS = ("velocity", "waypoints")
 
@@ -82,7 +82,7 @@ def motion_from_config(table: dict, key: str, dim: int) -> Motion | None:
 
 def _numbers(value, key: str) -> np.ndarray:
     try:
-        arr = np.asarray(value, dtype=float)
+        arr = as_numbers(value)
     except (TypeError, ValueError):
         raise ConfigError(key, f"got {value!r}", accepted="numbers") from None
     if not np.all(np.isfinite(arr)) or np.abs(arr).max(initial=0.0) > MAX_COORDINATE:

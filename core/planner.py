@@ -17,6 +17,7 @@ import copy
 import dataclasses
 import json
 import math
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -45,7 +46,7 @@ from .ocp import InitialGuess
 from .result import Result
 from .scene import Scene, check_obstacle_count
 from .shapes import Shape
-from .shapes.shapes import MAX_COORDINATE
+from .shapes.shapes import MAX_COORDINATE, as_numbers
 
 
 @dataclass
@@ -110,16 +111,53 @@ def _section(data: dict, dotted: str) -> dict:
 
 
 def check_scene_limits(scene: Scene) -> None:
-    """Start and goal finite and within the geometry layer's range (±1e6), at most MAX_OBSTACLES obstacles."""
+    """Start, goal and obstacles finite and within the geometry layer's range (±1e6), at most MAX_OBSTACLES
+    obstacles (a scene built in Python, not from a config, has been checked by nothing else)."""
     check_obstacle_count(len(scene.obstacles))
     for key in ("start", "goal"):
-        value = np.asarray(getattr(scene, key), dtype=float)
+        value = endpoint(getattr(scene, key), f"scenario.{key}")
         if not np.all(np.isfinite(value)) or np.abs(value).max(initial=0.0) > MAX_COORDINATE:
             raise ConfigError(
                 f"scenario.{key}",
                 f"got {value.tolist()}",
                 accepted=f"finite numbers within ±{MAX_COORDINATE:g} (metres, or the robot's joint units)",
             )
+    for i, shape in enumerate(scene.obstacles):
+        extent = np.abs(shape.vertices).max(initial=0.0) + shape.inflation
+        if not math.isfinite(extent) or extent > MAX_COORDINATE:
+            raise ConfigError(
+                f"scenario.obstacles[{i}]",
+                f"a {shape.kind} reaching {extent:.4g} m from the origin",
+                accepted=f"obstacles within ±{MAX_COORDINATE:g} m",
+            )
+
+
+def endpoint(value, key: str) -> np.ndarray:
+    """A start or goal as a vector of numbers, or a ConfigError naming ``key``."""
+    try:
+        arr = as_numbers(value)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(key, f"got {value!r:.60}: {exc}", accepted="a list of numbers") from None
+    if arr.ndim != 1:
+        raise ConfigError(key, f"got an array of shape {arr.shape}", accepted="a list of numbers")
+    return arr
+
+
+def check_obstacles(obstacles) -> list[Shape]:
+    """``obstacles`` as a list of shapes, or a ConfigError naming the first that is not one."""
+    if isinstance(obstacles, str | bytes | Mapping) or not isinstance(obstacles, Sequence):
+        raise ConfigError("obstacles", f"got {type(obstacles).__name__}", accepted="a list of sephyr.shapes shapes")
+    for i, shape in enumerate(obstacles):
+        if not isinstance(shape, Shape):
+            raise ConfigError(
+                f"obstacles[{i}]",
+                f"got {shape!r:.60}",
+                accepted="a shape (sephyr.shapes.Circle, Box, Polygon, ...; or shape_from_config of a config table)",
+            )
+    dims = {shape.dim for shape in obstacles}
+    if len(dims) > 1:
+        raise ConfigError("obstacles", f"mixes dimensions {sorted(dims)}", accepted="obstacles of one dimension")
+    return list(obstacles)
 
 
 def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float, screen: float) -> None:
@@ -160,10 +198,16 @@ class Planner:
     (same obstacle count and vertex counts), and ``warm_start`` (a previous
     :class:`~sephyr.result.Result` or an :class:`~sephyr.ocp.InitialGuess`)
     replaces the straight-line initial guess.
+
+    A planner solves one problem at a time: its NLP, solver and hyperplane
+    engine are one set of buffers, so calls from several threads wait for
+    each other (a lock); for solves in parallel, one planner per thread or
+    per process.
     """
 
     def __init__(self, config: Config | Mapping | str, *, plugins: PluginManager | None = None):
         t0 = time.perf_counter()
+        self._lock = threading.Lock()
         self.plugins = plugins or default_manager()
         pipe = build(config, self.plugins)
         self.pipeline = pipe
@@ -232,15 +276,24 @@ class Planner:
         config's own is recorded as an ``explicit`` scenario.  ``horizon``:
         this solve's fixed horizon (s) instead of the config's (a shrinking
         horizon), recorded as ``transcription.horizon``; a transcription
-        whose horizon is free or built in refuses it.
+        whose horizon is free or built in refuses it. Concurrent calls wait
+        for each other.
         """
+        with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
+            return self._solve(scene, start, goal, obstacles, warm_start, config, horizon)
+
+    def _solve(self, scene, start, goal, obstacles, warm_start, config, horizon) -> Result:
         t0 = time.perf_counter()
         own = scene is None and start is None and goal is None and obstacles is None
+        if scene is not None and not isinstance(scene, Scene):
+            raise ConfigError("scene", f"got {type(scene).__name__}", accepted="a sephyr.scene.Scene, or None")
         scene = scene or self.scene
+        if obstacles is not None:
+            obstacles = check_obstacles(obstacles)
         if start is not None or goal is not None or obstacles is not None:
             scene = Scene(
-                np.asarray(scene.start if start is None else start, dtype=float),
-                np.asarray(scene.goal if goal is None else goal, dtype=float),
+                scene.start if start is None else endpoint(start, "start"),
+                scene.goal if goal is None else endpoint(goal, "goal"),
                 list(scene.obstacles if obstacles is None else obstacles),
                 scene.dim if obstacles is None or not obstacles else obstacles[0].dim,
                 {} if obstacles is not None else dict(scene.info),
@@ -484,10 +537,17 @@ class PlannerCache:
         self.plugins = plugins or default_manager()
         self.size = size
         self._planners: OrderedDict[tuple, Planner] = OrderedDict()
+        self._lock = threading.Lock()
         self.builds = 0  # planners built: how well the cache serves
 
     def solve(self, config: Config | Mapping | str) -> Result:
         cfg = load_config(config, plugins=self.plugins)
+        with self._lock:  # threads may share a cache: its planners' own locks keep their solves apart
+            planner, scene = self._planner_for(cfg)
+        return planner.solve(scene, config=cfg)
+
+    def _planner_for(self, cfg: Config) -> tuple[Planner, Scene | None]:
+        """The planner of ``cfg``'s structure (built if there is none) and its scene (None: the planner's own)."""
         family = json.dumps({k: v for k, v in cfg.data.items() if k != "scenario"}, sort_keys=True, default=str)
         donor = next((p for (f, _), p in self._planners.items() if f == family), None)
         if donor is not None:  # its robot makes this case's scene; a planner of that layout may exist
@@ -495,13 +555,10 @@ class PlannerCache:
             key = (family, scene_signature(scene))
             if key in self._planners:
                 self._planners.move_to_end(key)
-                return self._planners[key].solve(scene, config=cfg)
+                return self._planners[key], scene
         planner = Planner(cfg, plugins=self.plugins)
         self.builds += 1
         self._planners[(family, planner.signature)] = planner
         while len(self._planners) > self.size:
             self._planners.popitem(last=False)
-        return planner.solve(config=cfg)
-
-
-__all__ = ["Pipeline", "Planner", "PlannerCache", "build"]
+        return planner, None

@@ -4,12 +4,19 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
+from .errors import ResultError
 from .files import write_text_atomically
+from .shapes.shapes import as_numbers
+
+#: the largest result file read back (a result of 10 000 samples of a 12-state arm is about 10 MB)
+MAX_RESULT_BYTES = 2**30
+#: statuses that are never a success, whatever the solver said
+FAILED_STATUSES = ("collision", "inter_sample_collision", "unproven_between_samples")
 
 
 @dataclass
@@ -81,10 +88,59 @@ class Result:
 
     @classmethod
     def read(cls, path: str | Path) -> Result:
-        """A result written by :meth:`write` (or ``sephyr solve --out``), with its numbers restored."""
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-        known = {f.name for f in fields(cls)}
-        return cls(**{k: _restore(v) for k, v in data.items() if k in known})
+        """A result written by :meth:`write` (or ``sephyr solve --out``), with its numbers restored.
+
+        Anything else is a :class:`~sephyr.errors.ResultError` naming the file and field: not JSON, a field
+        of the wrong type, a trajectory that is not numbers, or ``success`` that its certificate contradicts.
+        """
+        path = Path(path)
+        try:
+            with open(path, "rb") as fh:
+                text = fh.read(MAX_RESULT_BYTES + 1)
+        except OSError as exc:
+            raise ResultError(str(path), f"cannot read: {exc.strerror or exc}", accepted="a result file") from None
+        if len(text) > MAX_RESULT_BYTES:
+            raise ResultError(str(path), f"is over {MAX_RESULT_BYTES:,} bytes", accepted="a result file")
+        try:
+            data = json.loads(text.decode("utf-8", errors="replace"))
+        except (ValueError, RecursionError) as exc:
+            raise ResultError(str(path), f"is not JSON: {str(exc)[:80]}", accepted="a result file") from None
+        if not isinstance(data, dict):
+            raise ResultError(str(path), f"holds {type(data).__name__}", accepted="a result: a JSON table")
+        values = {}
+        for f in fields(cls):
+            if f.name not in data:
+                if f.default is MISSING and f.default_factory is MISSING:  # a field without a default is required
+                    raise ResultError(f"{path}: {f.name}", "is missing", accepted="a result written by sephyr")
+                continue
+            value = _restore(data[f.name])
+            problem = _check_field(f.name, str(f.type), value)
+            if problem:
+                raise ResultError(f"{path}: {f.name}", problem, accepted="a result written by sephyr")
+            values[f.name] = value
+        result = cls(**values)
+        contradiction = result.contradiction()
+        if contradiction:
+            raise ResultError(f"{path}: success", contradiction, accepted="a result whose certificate supports it")
+        return result
+
+    def contradiction(self) -> str | None:
+        """Why ``success`` is not what the certificate supports (None when it is): success needs a status that
+        is not a failure, the samples clear, and between them what ``certify.between_samples`` demands."""
+        if not self.success:
+            return None
+        cert = self.certificate
+        between = self.config.get("certify", {}).get("between_samples", "fail")
+        proof = cert.get("between_samples") or {}
+        if self.status in FAILED_STATUSES:
+            return f"true with status {self.status!r}"
+        if not (self.collision_free and cert.get("collision_free")):
+            return "true, but the certificate finds the samples in collision"
+        if between == "fail" and (self.inter_sample_collision or cert.get("inter_sample_collision")):
+            return "true, but the certificate finds a collision between samples"
+        if between == "fail" and proof.get("method") == "bound" and not proof.get("proved"):
+            return "true, but the certificate does not prove the clearance between samples"
+        return None
 
     def plot(self, path: str | Path) -> None:
         """The figure of ``sephyr solve --plot``: the 2D scene, trajectory and active hyperplanes, or the arm in 3D."""
@@ -147,6 +203,25 @@ class Result:
 
 
 _NON_FINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+_TYPES = {"bool": (bool,), "str": (str,), "int": (int,), "float": (int, float), "list": (list,), "dict": (dict,)}
+_ARRAYS = {"trajectory": 2, "controls": 2, "times": 1}  # fields that are arrays of numbers, and their rank
+
+
+def _check_field(name: str, annotation: str, value) -> str | None:
+    """Why ``value`` does not fit a Result field annotated ``annotation`` (None when it does)."""
+    if value is None and "None" in annotation:
+        return None
+    types = _TYPES[annotation.split(" |")[0]]
+    if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+        return f"got {value!r:.60}, not {annotation}"
+    if name in _ARRAYS:
+        try:
+            arr = as_numbers(value)
+        except (TypeError, ValueError) as exc:
+            return f"is not an array of numbers ({exc})"
+        if arr.ndim != _ARRAYS[name] and arr.size:
+            return f"has shape {arr.shape}, not {_ARRAYS[name]}-dimensional"
+    return None
 
 
 def _restore(value):

@@ -23,9 +23,26 @@ meaningless and the arithmetic of the kernels (and Coal's qhull, which crashed
 on 1e308 in a fuzz test) degrades."""
 
 
+def as_numbers(value) -> np.ndarray:
+    """``value`` as a float array; ValueError for anything but numbers (numpy alone takes ``True`` as 1.0 and
+    ``"1"`` as 1.0, so ``[true, false]`` would pass as a position)."""
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "iuf":
+            raise ValueError(f"an array of {value.dtype}, not numbers")
+    else:
+        stack = [value]
+        while stack:
+            item = stack.pop()
+            if isinstance(item, list | tuple):
+                stack.extend(item)
+            elif isinstance(item, bool | np.bool_ | str | bytes):
+                raise ValueError(f"{item!r} is not a number")
+    return np.asarray(value, dtype=float)
+
+
 def _vector(value, dim: int | None, key: str, what: str) -> np.ndarray:
     try:
-        arr = np.asarray(value, dtype=float)
+        arr = as_numbers(value)
     except (TypeError, ValueError):
         raise GeometryError(key, f"{what} must be numbers, got {value!r}", accepted="a list of numbers") from None
     if arr.ndim != 1 or (dim is not None and arr.shape[0] != dim) or arr.shape[0] not in (2, 3):
@@ -105,7 +122,11 @@ class Shape:
         """The same shape moved by ``p -> R p + t``."""
         R = np.asarray(rotation, dtype=float)
         t = np.asarray(translation, dtype=float)
-        return _rebuild(self, self.vertices @ R.T + t)
+        moved = self.vertices @ R.T + t
+        if not np.all(np.isfinite(moved)):
+            raise GeometryError(self.kind, f"moved to non-finite vertices by {t.tolist()}", accepted="finite motions")
+        _bounded(moved, self.kind, "the moved vertices")
+        return _rebuild(self, moved)
 
     def to_config(self) -> dict:
         raise NotImplementedError
@@ -318,7 +339,7 @@ class Polytope(Shape):
 
 def _points(value, dim: int, key: str) -> np.ndarray:
     try:
-        pts = np.asarray(value, dtype=float)
+        pts = as_numbers(value)
     except (TypeError, ValueError):
         raise GeometryError(key, f"got {value!r}", accepted=f"a list of [{', '.join('xyz'[:dim])}] points") from None
     if pts.ndim != 2 or pts.shape[1] != dim:

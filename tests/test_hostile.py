@@ -190,3 +190,57 @@ def test_a_study_out_that_is_a_file_exits_2(tmp_path):
     blocker.write_text("a file")
     proc = run_cli("study", str(study), "--out", str(blocker))
     assert proc.returncode == 2 and "is a file" in proc.stderr and blocker.read_text() == "a file"
+
+
+@pytest.fixture(scope="module")
+def written_result(tmp_path_factory):
+    path = tmp_path_factory.mktemp("result") / "result.json"
+    sephyr.solve(str(ROOT / HOLONOMIC)).write(path)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("change", "fragment"),
+    [
+        ({"success": "yes"}, "success: got 'yes', not bool"),
+        ({"trajectory": "abc"}, "trajectory: got 'abc', not list"),
+        ({"trajectory": [["a", 1.0]]}, "trajectory: is not an array of numbers"),
+        ({"iterations": True}, "iterations: got True, not int"),
+        ({"collision_free": False}, "success: true, but the certificate finds the samples in collision"),
+        ({"status": "collision"}, "success: true with status 'collision'"),
+        ({"inter_sample_collision": True}, "success: true, but the certificate finds a collision between samples"),
+        ({"config": []}, "config: got [], not dict"),
+    ],
+)
+def test_result_read_refuses_forged_or_damaged_files(written_result, tmp_path, change, fragment):
+    import json
+
+    data = json.loads(written_result.read_text())
+    assert sephyr.Result.read(written_result).success
+    forged = tmp_path / "forged.json"
+    forged.write_text(json.dumps({**data, **change}))
+    with pytest.raises(sephyr.ResultError) as info:
+        sephyr.Result.read(forged)
+    assert fragment in str(info.value) and str(forged) in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"), [("[" * 100_000, "is not JSON"), ("[1, 2]", "holds list"), ('{"success": true}', "missing")]
+)
+def test_result_read_refuses_what_is_not_a_result(tmp_path, text, fragment):
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    with pytest.raises(sephyr.ResultError, match=fragment):
+        sephyr.Result.read(path)
+
+
+def test_a_velocity_of_booleans_is_refused(tmp_path):
+    config = tmp_path / "moving.toml"
+    config.write_text(
+        '[robot]\nname = "holonomic2d"\nradius = 0.1\n'
+        '[scenario]\nname = "explicit"\nstart = [0.0, 0.0]\ngoal = [4.0, 0.0]\nobstacles = [{ shape = "circle", '
+        "center = [2.0, 1.0], radius = 0.3, velocity = [true, false] }]\n"
+        "[transcription]\nN = 10\nhorizon = 5.0\n"
+    )
+    proc = run_cli("check", str(config))
+    assert proc.returncode == 2 and "scenario.obstacles[0].velocity (line 8): got [True, False]" in proc.stderr

@@ -164,3 +164,68 @@ def test_results_own_their_config():
     first, second = planner.solve(), planner.solve()
     first.config["robot"]["radius"] = 99.0
     assert second.config["robot"]["radius"] == 0.2 and planner.solve().config["robot"]["radius"] == 0.2
+
+
+def test_threads_sharing_a_planner_wait_for_each_other_and_get_the_sequential_results():
+    """Two threads on one planner crashed the process (exit 139) before the planner held a lock."""
+    import threading
+
+    planner = sephyr.Planner(sephyr.load_config(HOLONOMIC))
+    starts = [[0.5, 0.5], [1.0, 4.5], [0.5, 1.5], [1.5, 0.5]]
+    sequential = [planner.solve(start=s) for s in starts]
+    results: dict[int, sephyr.Result] = {}
+
+    def work(i: int) -> None:
+        results[i] = planner.solve(start=starts[i])
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(starts))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for i, expected in enumerate(sequential):
+        same_solution(results[i], expected)
+    cache = sephyr.PlannerCache()
+    configs = [sephyr.load_config(HOLONOMIC, [f"scenario.pair={k}"]) for k in range(3)]
+    shared = [None] * 3
+
+    def cached(k: int) -> None:
+        shared[k] = cache.solve(configs[k])
+
+    threads = [threading.Thread(target=cached, args=(k,)) for k in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for k in range(3):
+        same_solution(shared[k], sephyr.Planner(configs[k]).solve())
+
+
+@pytest.mark.parametrize(
+    ("arguments", "fragment"),
+    [
+        ({"start": "ab"}, "start: got 'ab'"),
+        ({"start": [True, False]}, "start: got [True, False]"),
+        ({"goal": [[1.0, 2.0]]}, "goal: got an array of shape (1, 2)"),
+        ({"obstacles": [1, 2, 3, 4]}, "obstacles[0]: got 1"),
+        ({"obstacles": "boxes"}, "obstacles: got str"),
+        ({"scene": "a scene"}, "scene: got str"),
+    ],
+)
+def test_planner_solve_refuses_what_is_not_a_scene(arguments, fragment):
+    planner = sephyr.Planner(sephyr.load_config(HOLONOMIC))
+    with pytest.raises(ConfigError) as info:
+        planner.solve(**arguments)
+    assert fragment in str(info.value)
+
+
+def test_obstacles_beyond_the_coordinate_limit_are_refused_however_they_were_made():
+    from sephyr.shapes import GeometryError
+    from sephyr.shapes.shapes import _rebuild
+
+    planner = sephyr.Planner(sephyr.load_config(HOLONOMIC))
+    with pytest.raises(GeometryError, match="magnitude above"):
+        planner.scene.obstacles[0].transformed(np.eye(2), [1e300, 0.0])
+    far = [_rebuild(o, o.vertices + 1e300) for o in planner.scene.obstacles]  # bypassing every constructor
+    with pytest.raises(ConfigError, match=r"obstacles\[0\]: a box reaching 1e\+300 m"):
+        planner.solve(obstacles=far)
