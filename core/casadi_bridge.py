@@ -40,9 +40,11 @@ import dataclasses
 import math
 import os
 import re
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from functools import lru_cache
 
 import casadi as ca
@@ -112,13 +114,18 @@ class ProblemView:
 
 
 class IterationCallback(ca.Callback):
-    def __init__(self, nx: int, ng: int, np_: int, hooks, after: Callable[[], None], to_nlp=None):
+    def __init__(self, nx: int, ng: int, np_: int, hooks, after: Callable[[], None], to_nlp=None, bounds=None):
         ca.Callback.__init__(self)
         self._dims = {"x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "f": 1, "p": np_, "lam_p": np_}
         self._hooks = hooks
         self._after = after
         self._to_nlp = to_nlp or (lambda z: z)  # the solver's primal vector to the NLP's
+        self._bounds = bounds  # () -> (lbg, ubg) in the solver's order: the infeasibility a watcher is shown
+        #: called with {"iteration", "objective", "infeasibility"} after each iteration (BuiltSolver.watch)
+        self.watch: Callable[[dict], None] | None = None
+        self.count = 0  # iterations since the watcher was set (one planner solve, all its rounds)
         self.error: BaseException | None = None
+        self.interrupted = False  # an interrupt arrived during the callback: raised again once the solver returns
         self.construct("sephyr_iteration", {})
 
     def get_n_in(self):
@@ -141,17 +148,35 @@ class IterationCallback(ca.Callback):
         return True
 
     def eval_buffer(self, arg, res):
+        if self.interrupted:  # a signal arrived during the solve (deferred_signals): stop the solver now
+            np.frombuffer(res[0], dtype=float)[0] = 1
+            return 0
         x = self._to_nlp(np.frombuffer(arg[0], dtype=float).copy())  # CasADi's memory: valid during this call only
         status = 0
         try:
             for hook in self._hooks:
                 hook(x)
             self._after()
+            self.count += 1
+            if self.watch is not None:
+                self.watch(self._progress(arg))
         except Exception as exc:  # surfaced after the solve; stop the solver cleanly
             self.error = exc
             status = 1
+        except KeyboardInterrupt:  # raised by a handler outside deferred_signals: through C++ it is a SystemError
+            self.interrupted = True
+            status = 1
         np.frombuffer(res[0], dtype=float)[0] = status
         return 0
+
+    def _progress(self, arg) -> dict:
+        g = np.frombuffer(arg[2], dtype=float)
+        worst = 0.0
+        if self._bounds is not None and g.size:
+            lbg, ubg = self._bounds()
+            worst = max(0.0, float(np.max(lbg - g)), float(np.max(g - ubg)))
+        objective = float(np.frombuffer(arg[1], dtype=float)[0])
+        return {"iteration": self.count - 1, "objective": objective, "infeasibility": worst}  # Ipopt counts from 0
 
 
 class BufferedSolve:
@@ -198,6 +223,7 @@ class BufferedSolve:
                 nlp.iteration_hooks,
                 self._write_live,
                 self.view.nlp_x,
+                lambda: (self._in["lbg"], self._in["ubg"]),
             )
             opts["iteration_callback"] = self.iteration
         self.solver = ca.nlpsol(name, plugin, problem, opts)
@@ -211,6 +237,10 @@ class BufferedSolve:
             self._buffer.set_res(i, memoryview(self._out[s.name_out(i)]))
         self._timers: dict[str, float] = {}
         self._live_written = self._live_at_start = None
+
+    def _interrupt(self) -> None:
+        if self.iteration is not None:
+            self.iteration.interrupted = True
 
     def _write_live(self) -> None:
         if self.live is not None:
@@ -238,10 +268,13 @@ class BufferedSolve:
         self._write_live()
         self._live_at_start = self._live_written
         if self.iteration is not None:
-            self.iteration.error = None
+            self.iteration.error, self.iteration.interrupted = None, False
         t0 = time.perf_counter()
         try:
-            self._call()
+            with deferred_signals(self._interrupt):
+                self._call()
+            if self.iteration is not None and self.iteration.interrupted:
+                raise KeyboardInterrupt
         finally:
             elapsed = time.perf_counter() - t0
             stats = self._buffer.stats()
@@ -251,6 +284,39 @@ class BufferedSolve:
         out = {k: v.copy() for k, v in self._out.items()}
         out["x"], out["g"] = self.view.nlp_x(out["x"]), self.view.nlp_g(out["g"])
         return out, stats, elapsed
+
+
+#: the signals a solve defers: Ctrl-C, and SIGTERM (which ``sephyr`` handles as Ctrl-C)
+DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def deferred_signals(on_signal: Callable[[], None]):
+    """While CasADi runs a solve, SIGINT and SIGTERM are noted (``on_signal`` stops the solver at its next
+    iteration callback) instead of handled: a handler's exception raised in Python code that CasADi calls
+    comes out of the C++ call as a SystemError. Once the solve has returned, the signal's own handler runs.
+    Signals are handled on the main thread only, so a solve on another thread defers nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+
+    def note(signum, frame) -> None:
+        received.append(signum)
+        on_signal()
+
+    previous = {s: signal.signal(s, note) for s in DEFERRED_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if received:
+            signum, handler = received[0], previous[received[0]]
+            if callable(handler):
+                handler(signum, None)  # Python's own SIGINT handler raises KeyboardInterrupt
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), signum)  # the default action: end the process, as without the deferral
 
 
 @lru_cache(maxsize=1)
@@ -360,7 +426,10 @@ class NlpsolSolver(BuiltSolver):
         rounds: int = 1,
         round_tolerance: float = 1e-9,
         warm_duals: bool = False,
+        option_tables: Mapping[str, Mapping] | None = None,
     ):
+        """``option_tables``: the config tables the options came from (key -> table), so that a rejected option
+        is blamed on the table that holds it (default: all of them ``solver.options``)."""
         self.nlp = nlp
         self.rounds, self.round_tolerance, self.warm_duals = rounds, round_tolerance, warm_duals
         self.callback = callback
@@ -368,11 +437,23 @@ class NlpsolSolver(BuiltSolver):
             with quiet_stdout():  # a plugin library may print a banner as it loads (qpOASES does)
                 self.buffered = BufferedSolve(nlp, plugin, f"sephyr_{plugin}", options, view=view, callback=callback)
         except RuntimeError as exc:
+            tables = dict(option_tables or {"solver.options": options})
+            unknown = re.search(r"Unknown option: (\S+)", str(exc))
+            key = next((k for k, t in tables.items() if unknown and unknown.group(1) in t), next(iter(tables)))
             raise ConfigError(
-                "solver.options",
-                f"{plugin} rejected the set-up: {first_line(exc)}",
-                accepted=f"valid {plugin} options",
+                key, f"{plugin} rejected the set-up: {first_line(exc)}", accepted=f"valid {plugin} options"
             ) from None
+
+    @property
+    def watch(self) -> Callable[[dict], None] | None:
+        iteration = self.buffered.iteration
+        return iteration.watch if iteration is not None else None
+
+    @watch.setter
+    def watch(self, fn: Callable[[dict], None] | None) -> None:
+        if self.buffered.iteration is not None:  # a solver that never calls back (Fatrop) has nothing to watch
+            self.buffered.iteration.watch = fn
+            self.buffered.iteration.count = 0  # counted over the rounds of one planner solve
 
     def status_of(self, stats: dict) -> tuple[str, bool, int]:
         """(status, converged, iterations) from this solve's CasADi statistics."""

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -11,6 +14,7 @@ from . import __version__
 from .errors import INPUT_ERRORS, ConfigError, PluginError, SephyrError, as_config_error
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM, as a shell reports them
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=20,
         metavar="N",
-        help="rewrite results.parquet every N finished cases (default 20; every case is journaled at once)",
+        help="rewrite results.parquet once N cases and a tenth of the table finished since its last write (default 20; "
+        "every case is journaled at once)",
     )
 
     p_report = sub.add_parser("report", help="write report.md and figures for a study's results")
@@ -89,18 +94,10 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed its message
         return EXIT_BAD_INPUT if exc.code else EXIT_OK
+    stop = args.stop = _StopSignals(cooperative=args.command == "mpc")
     try:
-        if args.command == "solve":
-            return _solve(args)
-        if args.command == "mpc":
-            return _mpc(args)
-        if args.command == "plugins":
-            return _plugins(args)
-        if args.command == "study":
-            return _study(args)
-        if args.command == "report":
-            return _report(args)
-        return _check(args)
+        with stop:
+            return _dispatch(args)
     except INPUT_ERRORS as exc:
         print(f"sephyr: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -108,25 +105,96 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sephyr: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT if isinstance(exc, PluginError) else EXIT_FAILED
     except KeyboardInterrupt:
-        print("sephyr: interrupted", file=sys.stderr)
-        return 130
-    except (
-        BrokenPipeError
-    ):  # the reader went away (`| head`): stop quietly, and keep Python's exit flush from failing again
+        print("sephyr: terminated" if stop.signal == signal.SIGTERM else "sephyr: interrupted", file=sys.stderr)
+        return stop.exit_code
+    except BrokenPipeError:  # the reader went away (`| head`): stop quietly, and keep Python's exit flush quiet
         try:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         except (AttributeError, OSError, ValueError):
             pass
         return EXIT_FAILED
-    except Exception as exc:  # last line of defence: no traceback for users unless asked
-        if args.debug or os.environ.get("SEPHYR_DEBUG"):
-            raise
+    except OSError as exc:
+        if exc.errno not in NO_ROOM:
+            return _internal_error(args, exc)
+        where = f" writing {exc.filename}" if exc.filename else ""
         print(
-            f"sephyr: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback, and please "
-            "report it)",
+            f"sephyr: error: no room left{where}: {exc.strerror} (the disk, a quota or the file-size limit); what "
+            "was written before is intact (results are replaced only once complete): free some space and run "
+            "again (`--resume` for a study)",
             file=sys.stderr,
         )
         return EXIT_FAILED
+    except Exception as exc:  # last line of defence: no traceback for users unless asked
+        return _internal_error(args, exc)
+
+
+#: the errors of a write that found no room: a full disk, a quota, the file-size limit (ulimit -f)
+NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def _internal_error(args, exc: BaseException) -> int:
+    if args.debug or os.environ.get("SEPHYR_DEBUG"):
+        raise exc
+    print(
+        f"sephyr: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback, and please "
+        "report it)",
+        file=sys.stderr,
+    )
+    return EXIT_FAILED
+
+
+class _StopSignals:
+    """While active, SIGTERM (a scheduler's or ``kill``'s stop) is handled as Ctrl-C.
+
+    By default both raise KeyboardInterrupt at once. ``cooperative`` (the closed loop): the first signal only
+    asks the command to stop at its next safe point (``requested``; a running solve stops at its next
+    iteration), because an exception raised at an arbitrary point inside CasADi's Python wrappers comes out
+    as a TypeError or SystemError; a second signal interrupts at once.
+    """
+
+    def __init__(self, cooperative: bool = False):
+        self.cooperative = cooperative
+        self.signal: int | None = None  # the first signal received
+        self._previous: dict[int, object] = {}
+
+    @property
+    def requested(self) -> bool:
+        return self.signal is not None
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_TERMINATED if self.signal == signal.SIGTERM else EXIT_INTERRUPTED
+
+    def _handle(self, signum, frame) -> None:
+        first = self.signal is None
+        if first:
+            self.signal = signum
+        if not (self.cooperative and first):
+            raise KeyboardInterrupt
+
+    def __enter__(self):
+        signals = (signal.SIGTERM, signal.SIGINT) if self.cooperative else (signal.SIGTERM,)
+        with contextlib.suppress(ValueError):  # not the main thread (sephyr.cli.main called from a thread)
+            self._previous = {s: signal.signal(s, self._handle) for s in signals}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+
+
+def _dispatch(args) -> int:
+    if args.command == "solve":
+        return _solve(args)
+    if args.command == "mpc":
+        return _mpc(args)
+    if args.command == "plugins":
+        return _plugins(args)
+    if args.command == "study":
+        return _study(args)
+    if args.command == "report":
+        return _report(args)
+    return _check(args)
 
 
 def _config_arguments(parser: argparse.ArgumentParser) -> None:
@@ -144,6 +212,7 @@ def _config_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _solve(args) -> int:
     from .config import load_config
+    from .progress import SolveProgress
     from .solve import solve
 
     config = load_config(args.config, args.overrides)
@@ -156,10 +225,14 @@ def _solve(args) -> int:
             )
         config = load_config(args.config, [*args.overrides, "solver.print_level=5"])
     _check_outputs(args)  # before solving: a bad path must not cost the solve
+    progress = None if args.quiet or args.verbose else SolveProgress()  # --verbose: the solver's own log
     try:
-        result = solve(config)
+        result = solve(config, progress=progress)
     except INPUT_ERRORS as exc:  # raised while building plugins: point at its origin too
         raise config.locate(as_config_error(exc)) from None
+    finally:
+        if progress is not None:
+            progress.close()
     if args.out:
         result.write(args.out)
     if args.plot:
@@ -187,7 +260,7 @@ def _mpc(args) -> int:
         loop = RecedingHorizon(config)
     except INPUT_ERRORS as exc:
         raise config.locate(as_config_error(exc)) from None
-    result = loop.run(out=args.out, progress=None if args.quiet else print_progress)
+    result = loop.run(out=args.out, progress=None if args.quiet else print_progress, stop=lambda: args.stop.requested)
     if args.plot:
         result.plot(args.plot)
     if args.animate:
@@ -197,7 +270,7 @@ def _mpc(args) -> int:
         if args.out:
             print(f"  closed loop written to {args.out}")
     if result.status == "interrupted":
-        return 130
+        return args.stop.exit_code
     return EXIT_OK if result.success else EXIT_FAILED
 
 

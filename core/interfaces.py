@@ -273,7 +273,14 @@ class NLPSolver(Plugin):
 
 
 class BuiltSolver(ABC):
-    """A constructed solver for one NLP structure."""
+    """A constructed solver for one NLP structure.
+
+    ``watch``, when set, is called after each iteration of a solve with ``{"iteration", "objective",
+    "infeasibility"}`` (the largest constraint violation), by solvers that report their iterations (those
+    of CasADi's ``iteration_callback``: Ipopt, sqpmethod); others leave it uncalled.
+    """
+
+    watch: Callable[[dict], None] | None = None
 
     @abstractmethod
     def solve(self) -> SolverOutput:

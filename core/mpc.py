@@ -26,6 +26,7 @@ nears the goal.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -55,7 +56,9 @@ class MPCResult:
     """The closed loop: what the robot did, step by step, and whether it reached the goal safely."""
 
     success: bool  # goal reached, every executed step collision-free by exact geometry
-    status: str  # goal_reached | step_budget_exhausted | no_safe_plan | collision | interrupted
+    #: goal_reached | step_budget_exhausted | no_safe_plan | collision | interrupted | error; "running" in the
+    #: file ``run(out=...)`` rewrites after every step, until the loop ends
+    status: str
     reason: str
     states: list  # executed states, one row per executed sample (the start first)
     times: list  # their times (s)
@@ -158,9 +161,30 @@ class RecedingHorizon:
         self.first_horizon = ocp.horizon  # transcription.horizon: the first plan's
         x, goal = ca.SX.sym("x", robot.nx), ca.SX.sym("goal", np.asarray(scene.goal).size)
         self._goal_error = ca.Function("goal_error", [x, goal], [robot.terminal_constraint(x, goal)])
+        away = self._goal_distance(np.asarray(scene.start, dtype=float))
+        if self.options["goal_tolerance"] >= away:
+            raise ConfigError(
+                "mpc.goal_tolerance",
+                f"got {self.options['goal_tolerance']:g}, but the start is only {away:.4g} from the goal (the "
+                "terminal constraint's residual): the loop would end at once, 'goal reached' without moving",
+                accepted=f"a tolerance below {away:.4g}",
+            )
 
-    def run(self, *, out: str | Path | None = None, progress: Callable[[dict], None] | None = None) -> MPCResult:
+    def _goal_distance(self, state: np.ndarray) -> float:
+        """The residual of the robot's terminal constraint at ``state``: how far from the goal it is."""
+        return float(np.linalg.norm(np.asarray(self._goal_error(state, self.planner.scene.goal)).ravel()))
+
+    def run(
+        self,
+        *,
+        out: str | Path | None = None,
+        progress: Callable[[dict], None] | None = None,
+        stop: Callable[[], bool] | None = None,
+    ) -> MPCResult:
         """Run the loop; with ``out``, the result so far is written after every step (an interrupt loses nothing).
+
+        ``stop``: asked before every step; True ends the loop as an interrupt does (``sephyr mpc`` asks it
+        whether SIGINT or SIGTERM arrived, so the loop stops between steps, never inside CasADi).
 
         Each step's record: ``index``, ``time``, ``status`` and ``success`` of
         its solve, ``iterations``, ``rounds``, ``solve_time_s`` (the solver
@@ -181,6 +205,8 @@ class RecedingHorizon:
         status, reason = "step_budget_exhausted", f"the goal was not reached in {opts['steps']} steps"
         try:
             for index in range(opts["steps"]):
+                if stop is not None and stop():
+                    raise KeyboardInterrupt
                 scene = dataclasses.replace(scene0, start=state, time=t, info=dict(scene0.info))
                 guess = self._shifted(plan) if opts["warm_start"] and plan else None
                 t0 = time.perf_counter()
@@ -209,13 +235,20 @@ class RecedingHorizon:
                 if seg_clearance < -tolerance:
                     status, reason = "collision", f"step {index}: the motion executed penetrates {-seg_clearance:.3g} m"
                     break
-                if np.linalg.norm(np.asarray(self._goal_error(state, scene0.goal)).ravel()) <= opts["goal_tolerance"]:
+                if self._goal_distance(state) <= opts["goal_tolerance"]:
                     status, reason = "goal_reached", ""
                     break
-                if out is not None:
-                    self._result(status, reason, states, times, controls, clearance, steps).write(out)
-        except KeyboardInterrupt:
+                if out is not None:  # not an outcome yet: a reader of the file (or a killed run's) must see that
+                    running = f"the loop is running: {len(steps)} steps done, the file is rewritten after each"
+                    self._result("running", running, states, times, controls, clearance, steps).write(out)
+        except KeyboardInterrupt:  # Ctrl-C, and SIGTERM under `sephyr mpc`
             status, reason = "interrupted", f"interrupted after {len(steps)} steps"
+        except BaseException as exc:  # what was executed is still written, then the error goes on
+            if out is not None:
+                failed = f"stopped after {len(steps)} steps by {type(exc).__name__}: {exc}"
+                with contextlib.suppress(OSError):  # a full disk must not hide the error itself
+                    self._result("error", failed, states, times, controls, clearance, steps).write(out)
+            raise
         result = self._result(status, reason, states, times, controls, clearance, steps)
         if out is not None:
             result.write(out)

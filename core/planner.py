@@ -20,7 +20,7 @@ import math
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -268,6 +268,7 @@ class Planner:
         warm_start: Result | InitialGuess | None = None,
         config: Config | None = None,
         horizon: float | None = None,
+        progress: Callable[[dict], None] | None = None,
     ) -> Result:
         """Solve ``scene`` (default: the config's), with ``start``/``goal``/``obstacles`` replaced where given.
 
@@ -276,11 +277,17 @@ class Planner:
         config's own is recorded as an ``explicit`` scenario.  ``horizon``:
         this solve's fixed horizon (s) instead of the config's (a shrinking
         horizon), recorded as ``transcription.horizon``; a transcription
-        whose horizon is free or built in refuses it. Concurrent calls wait
+        whose horizon is free or built in refuses it. ``progress``: called after
+        each solver iteration with ``{"iteration", "objective", "infeasibility"}``
+        (solvers that report iterations: Ipopt, sqpmethod). Concurrent calls wait
         for each other.
         """
         with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
-            return self._solve(scene, start, goal, obstacles, warm_start, config, horizon)
+            self.solver.watch = progress
+            try:
+                return self._solve(scene, start, goal, obstacles, warm_start, config, horizon)
+            finally:
+                self.solver.watch = None
 
     def _solve(self, scene, start, goal, obstacles, warm_start, config, horizon) -> Result:
         t0 = time.perf_counter()

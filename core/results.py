@@ -131,15 +131,21 @@ class ResultsTable:
         """Record ``row`` in memory (replacing an earlier row of its case, in its place) and at once in the journal."""
         self._rows[row["case_id"]] = row
         self._dirty = True
-        fd = open_regular(_journal(self.path), os.O_RDWR | os.O_APPEND | os.O_CREAT)
-        with os.fdopen(fd, "a+b") as fh:  # appends always go to the end; reading is allowed
-            if fh.seek(0, os.SEEK_END) == 0:
-                fh.write((json.dumps(JOURNAL_HEADER) + "\n").encode())
-            else:
-                fh.seek(-1, os.SEEK_END)
-                if fh.read(1) != b"\n":  # a torn line: start this row on a line of its own
-                    fh.write(b"\n")
-            fh.write((json.dumps(row, default=str) + "\n").encode())
+        journal = _journal(self.path)
+        fd = open_regular(journal, os.O_RDWR | os.O_APPEND | os.O_CREAT)
+        try:
+            with os.fdopen(fd, "a+b") as fh:  # appends always go to the end; reading is allowed
+                if fh.seek(0, os.SEEK_END) == 0:
+                    fh.write((json.dumps(JOURNAL_HEADER) + "\n").encode())
+                else:
+                    fh.seek(-1, os.SEEK_END)
+                    if fh.read(1) != b"\n":  # a torn line: start this row on a line of its own
+                        fh.write(b"\n")
+                fh.write((json.dumps(row, default=str) + "\n").encode())
+        except OSError as exc:  # a full disk: name the journal (the rows before this one are intact)
+            if exc.errno is not None and exc.filename is None:
+                exc.filename = str(journal)
+            raise
 
     def due(self, every: int) -> bool:
         """Whether the parquet file is due for a rewrite: ``every`` rows, or a tenth of the table, since the last."""
@@ -183,7 +189,10 @@ def _read(path: Path, schema: dict) -> tuple[list[dict], bool]:
     if regular_file_exists(path):
         try:
             with os.fdopen(open_regular(path), "rb") as fh:
-                rows = pa.parquet.read_table(fh).to_pylist()
+                data = fh.read()
+            # from memory, on this thread: pyarrow's reader threads over a Python file (or a buffer) aborted the
+            # interpreter at exit in 3 to 12 runs of 20 ("terminate called without an active exception")
+            rows = pa.parquet.read_table(pa.BufferReader(data), use_threads=False).to_pylist()
         except (OSError, pa.ArrowInvalid) as exc:
             if not complete:
                 raise SephyrError(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 from .config import Config
 from .manager import PluginManager
@@ -10,12 +10,19 @@ from .planner import Pipeline, Planner, build
 from .result import Result
 
 
-def solve(config: Config | Mapping | str, *, plugins: PluginManager | None = None) -> Result:
+def solve(
+    config: Config | Mapping | str,
+    *,
+    plugins: PluginManager | None = None,
+    progress: Callable[[dict], None] | None = None,
+) -> Result:
     """Solve one planning problem; invalid input raises ConfigError, solver trouble is a result.
 
-    To solve many problems of one structure, build a :class:`~sephyr.planner.Planner` once instead.
+    ``progress``: called after each solver iteration (:meth:`~sephyr.planner.Planner.solve`), e.g.
+    :class:`sephyr.progress.SolveProgress`. To solve many problems of one structure, build a
+    :class:`~sephyr.planner.Planner` once instead.
     """
-    return Planner(config, plugins=plugins).solve()
+    return Planner(config, plugins=plugins).solve(progress=progress)
 
 
 __all__ = ["Pipeline", "build", "solve"]

@@ -244,3 +244,34 @@ def test_a_velocity_of_booleans_is_refused(tmp_path):
     )
     proc = run_cli("check", str(config))
     assert proc.returncode == 2 and "scenario.obstacles[0].velocity (line 8): got [True, False]" in proc.stderr
+
+
+def test_a_full_disk_is_said_in_words_and_the_old_file_is_intact(tmp_path):
+    """``ulimit -f`` stands in for a full disk: the write fails with EFBIG as it would with ENOSPC."""
+    import resource
+
+    out = tmp_path / "result.json"
+    out.write_text('{"old": true}')
+
+    def small_files():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "sephyr.cli", "solve", HOLONOMIC, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+        preexec_fn=small_files,
+    )
+    assert proc.returncode == 1 and "internal error" not in proc.stderr
+    assert f"no room left writing {out}: File too large" in proc.stderr
+    assert out.read_text() == '{"old": true}' and list(tmp_path.iterdir()) == [out]  # no temporary file left
+
+
+def test_a_bad_qp_option_of_sqpmethod_is_blamed_on_qpsol_options():
+    args = ["check", HOLONOMIC, "--set", 'solver.name="sqpmethod"', "--set", "solver.options={}"]
+    proc = run_cli(*args, "--set", "solver.qpsol_options={bogus=1}")
+    assert proc.returncode == 2 and "solver.qpsol_options (from --set): sqpmethod rejected" in proc.stderr
+    proc = run_cli(*args[:-2], "--set", "solver.options={bogus=1}")
+    assert proc.returncode == 2 and "solver.options (from --set): sqpmethod rejected" in proc.stderr

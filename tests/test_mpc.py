@@ -192,3 +192,72 @@ def test_a_mistyped_mpc_key_exits_2_with_a_suggestion():
     proc = run_cli("mpc", str(MOVING), "--set", "mpc.aply=2")
     assert proc.returncode == 2
     assert "mpc.aply" in proc.stderr and "apply" in proc.stderr
+
+
+def _wait_for_steps(path, n: int, proc, limit: float = 240.0) -> dict:
+    import time
+
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, proc.stderr.read()
+        try:
+            data = json.loads(path.read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            data = {}
+        if len(data.get("steps", [])) >= n:
+            return data
+        time.sleep(0.05)
+    raise AssertionError(f"fewer than {n} steps written in {limit} s")
+
+
+@pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGKILL"])
+def test_the_file_says_running_until_the_loop_ends_and_sigterm_ends_it_like_ctrl_c(tmp_path, signal_name):
+    import signal
+
+    out = tmp_path / "loop.json"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sephyr.cli", "mpc", str(MOVING), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        during = _wait_for_steps(out, 2, proc)
+        assert during["status"] == "running" and not during["success"]  # was step_budget_exhausted
+        proc.send_signal(getattr(signal, signal_name))
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    final = json.loads(out.read_text())
+    if signal_name == "SIGKILL":  # nothing could run: the file still says the loop did not end
+        assert proc.returncode == -9 and final["status"] == "running"
+        return
+    assert proc.returncode == 143 and final["status"] == "interrupted", stderr
+    printed = [line for line in stderr.splitlines() if line.startswith("step ")]
+    assert len(printed) == len(final["steps"])  # every step printed is in the file, and the other way round
+    assert "interrupted after" in stdout
+
+
+def test_an_error_mid_loop_writes_what_was_executed_and_says_error(tmp_path):
+    out = tmp_path / "loop.json"
+    loop = RecedingHorizon(sephyr.load_config(MOVING))
+    solve = loop.planner.solve
+    calls = []
+
+    def failing(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise RuntimeError("a plugin's bug")
+        return solve(*args, **kwargs)
+
+    loop.planner.solve = failing
+    with pytest.raises(RuntimeError, match="a plugin's bug"):
+        loop.run(out=out)
+    written = json.loads(out.read_text())
+    assert written["status"] == "error" and "RuntimeError: a plugin's bug" in written["reason"]
+    assert len(written["steps"]) == 2 and len(written["controls"]) == 2
+
+
+def test_a_goal_tolerance_that_ends_the_loop_at_once_is_refused():
+    with pytest.raises(sephyr.ConfigError, match=r"mpc.goal_tolerance: got 1e\+09, but the start is only"):
+        RecedingHorizon(sephyr.load_config(MOVING, ["mpc.goal_tolerance=1e9"]))

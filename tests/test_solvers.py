@@ -173,3 +173,24 @@ def test_a_bad_fatrop_option_is_refused_at_build_not_at_every_solve():
     with pytest.raises(sephyr.ConfigError) as info:
         planner(HOLONOMIC, 'solver.name="fatrop"', "solver.options.bogus=1")
     assert info.value.key == "solver.options" and "bogus" in str(info.value) and ".cpp" not in str(info.value)
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "sqpmethod"])
+def test_a_solve_reports_its_iterations_to_a_watcher(solver):
+    import io
+
+    from sephyr.progress import SolveProgress
+
+    overrides = [] if solver == "ipopt" else ['solver.name="sqpmethod"', "solver.options={}"]
+    log, silent = io.StringIO(), io.StringIO()
+    reports = []
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", overrides)
+    planner = sephyr.Planner(config)
+    result = planner.solve(progress=reports.append)
+    assert [r["iteration"] for r in reports][:3] == [0, 1, 2] and len(reports) >= result.iterations
+    assert reports[-1]["infeasibility"] < 1e-6 and abs(reports[-1]["objective"] - result.objective) < 1e-6
+    assert planner.solver.watch is None  # the watcher was this solve's only
+    planner.solve(progress=SolveProgress(log, after=0.0, every=0.0))
+    planner.solve(progress=SolveProgress(silent, after=3600.0))  # a short solve prints nothing
+    assert log.getvalue().count("\n") == len(reports) and "infeasibility" in log.getvalue()
+    assert silent.getvalue() == ""

@@ -99,6 +99,7 @@ class Sqpmethod(NLPSolver):
                 qp_options[key] = {**qp_options[key], **value}
             else:
                 qp_options[key] = value
+        self.qp_options = qp_options
         self.casadi_options = {
             "qpsol": self.qpsol,
             "qpsol_options": qp_options,
@@ -133,6 +134,7 @@ class SqpSolver(NlpsolSolver):
             rounds=plugin.rounds,
             round_tolerance=plugin.round_tolerance,
             warm_duals=plugin.warm_duals,
+            option_tables={"solver.options": plugin.config["options"], "solver.qpsol_options": plugin.qp_options},
         )
 
 
