@@ -17,7 +17,7 @@ import statistics
 import time
 
 import sephyr
-from sephyr.environment import describe_line
+from sephyr.studies.provenance import describe_line
 from speed import ROOT
 
 SCENES = {

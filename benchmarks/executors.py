@@ -14,8 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sephyr.environment import describe_line
-from sephyr.study import load_study, make_executor, run_study
+from sephyr.studies import load_study, make_executor, run_study
+from sephyr.studies.provenance import describe_line
 
 ROOT = Path(__file__).resolve().parents[1]
 

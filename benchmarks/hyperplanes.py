@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 import sephyr
-from sephyr.environment import describe_line
 from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
-from sephyr.plugins.hyperplanes.lssvm import lssvm_dense_reference, lssvm_hyperplanes
+from sephyr.plugins.hyperplanes.lssvm import lssvm_hyperplanes
 from sephyr.plugins.hyperplanes.qp import QPSVM, installed_qp_backends
 from sephyr.shapes import Box, Capsule
+from sephyr.studies.provenance import describe_line
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -44,7 +44,8 @@ def best_of(fn, *args, repeat: int = 7) -> float:
 
 
 def dense_pair_loop(robot, obstacle, tau: float, n: int) -> list:
-    return [lssvm_dense_reference(robot[i], obstacle[i], tau) for i in range(n)]
+    """Eq. 6 as printed, solved pair by pair (one numpy.linalg.solve per pair, as the paper's per-pair solve)."""
+    return [dense_batched(robot[i : i + 1], obstacle[i : i + 1], tau) for i in range(n)]
 
 
 def lssvm_case(dim: int, pairs: int, rng) -> tuple:

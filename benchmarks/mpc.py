@@ -22,8 +22,8 @@ import time
 
 import numpy as np
 import sephyr
-from sephyr.environment import describe_line
 from sephyr.mpc import run_mpc
+from sephyr.studies.provenance import describe_line
 from speed import ROOT
 
 MOVING = ROOT / "examples" / "moving.toml"

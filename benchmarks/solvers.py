@@ -24,8 +24,8 @@ import statistics
 import time
 
 import sephyr
-from sephyr.environment import describe_line
 from sephyr.errors import ConfigError
+from sephyr.studies.provenance import describe_line
 from speed import HOLONOMIC, ROOT, SAMPLE_ONLY
 
 UR5_BASE = ROOT / "studies" / "bases" / "paper_ur5.toml"

@@ -38,7 +38,7 @@ import tomllib
 from pathlib import Path
 
 import sephyr
-from sephyr.environment import describe_line
+from sephyr.studies.provenance import describe_line
 
 ROOT = Path(__file__).resolve().parents[1]
 HOLONOMIC = ROOT / "examples" / "holonomic.toml"
@@ -206,8 +206,8 @@ def arm(args) -> None:
 
 
 def study_throughput(seeds: int) -> dict:
-    from sephyr.results import ResultsTable
-    from sephyr.study import load_study, run_study
+    from sephyr.studies import load_study, run_study
+    from sephyr.studies.table import ResultsTable
 
     base = tomllib.loads(
         (ROOT / "studies" / "bases" / "paper_holonomic.toml").read_text()

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 import sephyr
-from sephyr.environment import describe_line
+from sephyr.studies.provenance import describe_line
 
 ROOT = Path(__file__).resolve().parents[1]
 

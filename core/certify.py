@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .continuous import BetweenSamples, prove_clearance
+from .errors import ConfigError
 from .interfaces import BroadPhaseBackend
 from .shapes import GeometryError
 from .shapes.distance import pairwise, pairwise_of
@@ -213,3 +214,50 @@ def certify(
         between_samples=proof.to_dict(),
     )
     return certificate, dist
+
+
+def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float, screen: float) -> None:
+    """Start or goal inside an obstacle is bad input, not a solver failure (exact distances, screened as certified)."""
+    states = ocp.state_values(ocp.nlp.bounds()["x0"])
+    dist = distances(ocp, states[:, [0, -1]], backend, screen, np.array([0.0, ocp.horizon]))
+    for key, row in (("scenario.start", dist[0]), ("scenario.goal", dist[-1])):
+        if row.size and row.min() < -tolerance:
+            j, l = np.unravel_index(int(np.argmin(row)), row.shape)
+            raise ConfigError(
+                key,
+                f"the robot there overlaps obstacle {l} (signed distance {row[j, l]:.4g} m)",
+                accepted="a start and goal where the robot is collision-free",
+            )
+
+
+def judge(out, cert: Certificate, between_samples: str) -> tuple[bool, str, str]:
+    """(success, status, reason) of a solve: the solver's verdict (``out``: a :class:`~sephyr.nlp.SolverOutput`)
+    unless exact geometry (``cert``) overrules it; ``between_samples``: ``certify.between_samples``."""
+    success = out.success and cert.collision_free
+    status, reason = out.status, out.reason
+    if out.success and not cert.collision_free:
+        status = "collision"
+        w = cert.worst_pair
+        reason = (
+            f"the solver converged ({out.status}) but the trajectory collides: "
+            f"clearance {cert.min_clearance:.3g} m at sample {w['sample']} (obstacle {w['obstacle']})"
+        )
+    elif success and cert.inter_sample_collision and between_samples == "fail":
+        success, status = False, "inter_sample_collision"
+        w = cert.worst_pair_continuous
+        reason = (
+            f"the solver converged ({out.status}) and the samples are clear, but between samples "
+            f"{w['interval']} and {w['interval'] + 1} (t = {w['time']:.3g} s) the robot penetrates obstacle "
+            f"{w['obstacle']} by {-w['distance']:.3g} m; formulation.between_samples = 'swept' keeps whole "
+            "intervals clear, certify.between_samples = 'warn' accepts it"
+        )
+    elif success and cert.unproven_between_samples and between_samples == "fail":
+        success, status = False, "unproven_between_samples"
+        w = cert.between_samples["worst"]
+        reason = (
+            f"the solver converged ({out.status}) and the samples and sub-steps are clear, but between samples "
+            f"{w['interval']} and {w['interval'] + 1} the clearance of robot primitive {w['robot_primitive']} "
+            f"from obstacle {w['obstacle']} is proved only >= {w['bound']:.3g} m; formulation.between_samples = "
+            "'swept' keeps whole intervals clear, certify.between_samples = 'warn' accepts it"
+        )
+    return success, status, reason

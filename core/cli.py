@@ -303,7 +303,7 @@ def _plugins(args) -> int:
 
     manager = default_manager()
     if args.options:
-        from .reference import config_reference
+        from .option_reference import config_reference
 
         print(config_reference(manager), end="")
         return EXIT_OK
@@ -328,7 +328,7 @@ def _plugins(args) -> int:
 
 
 def _study(args) -> int:
-    from .study import load_study, make_executor, run_study
+    from .studies import load_study, make_executor, run_study
 
     study = load_study(args.study)
     settings = dict(study.executor or {})
@@ -358,7 +358,7 @@ def _study(args) -> int:
 
 
 def _report(args) -> int:
-    from .report import make_report
+    from .studies import make_report
 
     path = make_report(args.out, args.baseline)
     print(f"report written to {path}")

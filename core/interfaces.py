@@ -21,7 +21,7 @@ from .slots import SampleSlots, Slots
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import casadi as ca
 
-    from .hyperplanes import HyperplaneEngine
+    from .engine import HyperplaneEngine
     from .nlp import NLP, SolverOutput
     from .ocp import OCP
     from .scene import Scene
@@ -290,7 +290,7 @@ class BuiltSolver(ABC):
 class Executor(Plugin):
     """Runs study cases somewhere and streams their rows back to the driver.
 
-    ``fn(config) -> row`` is picklable (``sephyr.study.run_case``); payloads
+    ``fn(config) -> row`` is picklable (``sephyr.studies.run_case``); payloads
     are ``(key, config)`` with plain-dict configs.  ``record(key, row)`` must be
     called in the driver's process, once per payload, as each case finishes —
     the driver alone writes the results table.  A case that kills its worker

@@ -32,6 +32,17 @@ class LiveParameter:
     value: Callable[[], np.ndarray]
 
 
+@dataclass
+class StageLayout:
+    """What a transcription knows of its stages (indices into the NLP's variables and constraints)."""
+
+    N: int
+    states: list[np.ndarray]  # N + 1 index arrays: x_k
+    controls: list[np.ndarray]  # N index arrays: u_k
+    gaps: list[np.ndarray]  # N row arrays: x_{k+1} − F(x_k, u_k), row i for states[k + 1][i]
+    globals: np.ndarray  # variables constant over the horizon (free final time): lifted to states
+
+
 class NLP:
     def __init__(self) -> None:
         self._vars: list[ca.SX] = []
@@ -52,8 +63,8 @@ class NLP:
         self.iteration_hooks: list[Callable[[np.ndarray], None]] = []
         self._nx = 0
         self._ng = 0
-        #: the stages of an OCP's NLP (a :class:`sephyr.stages.StageLayout`), set by the transcription; None: unknown
-        self.stages = None
+        #: the stages of an OCP's NLP, set by the transcription; None: unknown
+        self.stages: StageLayout | None = None
 
     # -- building ----------------------------------------------------------------
     def variable(self, name: str, rows: int, cols: int = 1, *, lb=-np.inf, ub=np.inf, init=0.0) -> ca.SX:

@@ -21,171 +21,20 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from .certify import certification_backend, certify, distances
+from .certify import certify, check_endpoints, judge
 from .config import Config, load_config
+from .engine import HyperplaneEngine, active_hyperplanes
 from .errors import INPUT_ERRORS, ConfigError, PluginFailure, as_config_error
-from .hyperplanes import Filters, HyperplaneEngine
-from .interfaces import (
-    BroadPhaseBackend,
-    Formulation,
-    HyperplaneBackend,
-    NLPSolver,
-    Plugin,
-    Robot,
-    Scenario,
-    Transcription,
-)
 from .manager import PluginManager, default_manager
 from .nlp import SolverOutput
 from .ocp import InitialGuess
+from .pipeline import build, instantiate
 from .result import Result
-from .scene import Scene, check_obstacle_count
+from .scene import Scene, check_obstacles, check_scene_limits, endpoint, scene_signature
 from .shapes import Shape
-from .shapes.shapes import MAX_COORDINATE, as_numbers
-
-
-@dataclass
-class Pipeline:
-    """Every configured plugin, instantiated."""
-
-    config: Config
-    robot: Robot
-    scenario: Scenario
-    transcription: Transcription
-    formulation: Formulation
-    in_collision: HyperplaneBackend
-    collision_free: HyperplaneBackend
-    broad_phase: BroadPhaseBackend
-    solver: NLPSolver
-    filters: Filters
-    certifier: BroadPhaseBackend
-
-
-def instantiate(plugins: PluginManager, kind: str, section: str, table: Mapping[str, Any], selector: str) -> Plugin:
-    cls = plugins.get(kind, table[selector], key=f"{section}.{selector}")
-    options = {k: v for k, v in table.items() if k != selector}
-    try:
-        return cls(**options)
-    except INPUT_ERRORS as error:
-        exc = as_config_error(error)
-        if (
-            exc.key == section
-            or exc.key.startswith(section.split(".")[0] + ".")
-            or exc.key.startswith(section.split(".")[0] + "[")
-        ):
-            raise exc from None
-        # plugins name their own option; the full key path is added here
-        raise exc.with_key(f"{section}.{exc.key}") from None
-
-
-def build(config: Config | Mapping | str, plugins: PluginManager | None = None) -> Pipeline:
-    plugins = plugins or default_manager()
-    cfg = load_config(config, plugins=plugins)
-    d = cfg.data
-    make = lambda kind, section, selector="name": instantiate(plugins, kind, section, _section(d, section), selector)  # noqa: E731
-    return Pipeline(
-        config=cfg,
-        robot=make("robot", "robot"),
-        scenario=make("scenario", "scenario"),
-        transcription=make("transcription", "transcription"),
-        formulation=make("formulation", "formulation"),
-        in_collision=make("hyperplane", "hyperplanes.in_collision", "backend"),
-        collision_free=make("hyperplane", "hyperplanes.collision_free", "backend"),
-        broad_phase=make("broad_phase", "broad_phase", "backend"),
-        solver=make("nlp_solver", "solver"),
-        filters=Filters(**d["filters"]),
-        certifier=certification_backend(d["certify"]["backend"], plugins),
-    )
-
-
-def _section(data: dict, dotted: str) -> dict:
-    node = data
-    for part in dotted.split("."):
-        node = node[part]
-    return node
-
-
-def check_scene_limits(scene: Scene) -> None:
-    """Start, goal and obstacles finite and within the geometry layer's range (±1e6), at most MAX_OBSTACLES
-    obstacles (a scene built in Python, not from a config, has been checked by nothing else)."""
-    check_obstacle_count(len(scene.obstacles))
-    for key in ("start", "goal"):
-        value = endpoint(getattr(scene, key), f"scenario.{key}")
-        if not np.all(np.isfinite(value)) or np.abs(value).max(initial=0.0) > MAX_COORDINATE:
-            raise ConfigError(
-                f"scenario.{key}",
-                f"got {value.tolist()}",
-                accepted=f"finite numbers within ±{MAX_COORDINATE:g} (metres, or the robot's joint units)",
-            )
-    for i, shape in enumerate(scene.obstacles):
-        extent = np.abs(shape.vertices).max(initial=0.0) + shape.inflation
-        if not math.isfinite(extent) or extent > MAX_COORDINATE:
-            raise ConfigError(
-                f"scenario.obstacles[{i}]",
-                f"a {shape.kind} reaching {extent:.4g} m from the origin",
-                accepted=f"obstacles within ±{MAX_COORDINATE:g} m",
-            )
-
-
-def endpoint(value, key: str) -> np.ndarray:
-    """A start or goal as a vector of numbers, or a ConfigError naming ``key``."""
-    try:
-        arr = as_numbers(value)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(key, f"got {value!r:.60}: {exc}", accepted="a list of numbers") from None
-    if arr.ndim != 1:
-        raise ConfigError(key, f"got an array of shape {arr.shape}", accepted="a list of numbers")
-    return arr
-
-
-def check_obstacles(obstacles) -> list[Shape]:
-    """``obstacles`` as a list of shapes, or a ConfigError naming the first that is not one."""
-    if isinstance(obstacles, str | bytes | Mapping) or not isinstance(obstacles, Sequence):
-        raise ConfigError("obstacles", f"got {type(obstacles).__name__}", accepted="a list of sephyr.shapes shapes")
-    for i, shape in enumerate(obstacles):
-        if not isinstance(shape, Shape):
-            raise ConfigError(
-                f"obstacles[{i}]",
-                f"got {shape!r:.60}",
-                accepted="a shape (sephyr.shapes.Circle, Box, Polygon, ...; or shape_from_config of a config table)",
-            )
-    dims = {shape.dim for shape in obstacles}
-    if len(dims) > 1:
-        raise ConfigError("obstacles", f"mixes dimensions {sorted(dims)}", accepted="obstacles of one dimension")
-    return list(obstacles)
-
-
-def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float, screen: float) -> None:
-    """Start or goal inside an obstacle is bad input, not a solver failure (exact distances, screened as certified)."""
-    states = ocp.state_values(ocp.nlp.bounds()["x0"])
-    dist = distances(ocp, states[:, [0, -1]], backend, screen, np.array([0.0, ocp.horizon]))
-    for key, row in (("scenario.start", dist[0]), ("scenario.goal", dist[-1])):
-        if row.size and row.min() < -tolerance:
-            j, l = np.unravel_index(int(np.argmin(row)), row.shape)
-            raise ConfigError(
-                key,
-                f"the robot there overlaps obstacle {l} (signed distance {row[j, l]:.4g} m)",
-                accepted="a start and goal where the robot is collision-free",
-            )
-
-
-def scene_signature(scene: Scene) -> tuple:
-    """What a built NLP fixes about a scene: sizes of start and goal, obstacle count, vertex layout and kinds."""
-    o = scene.obstacle_primitives
-    return (
-        np.asarray(scene.start).shape,
-        np.asarray(scene.goal).shape,
-        scene.dim,
-        o.vertices.shape,
-        o.mask.tobytes(),
-        o.cores,
-        tuple(m is not None for m in scene.motions) if scene.moving else (),  # which obstacles move
-    )
 
 
 class Planner:
@@ -399,33 +248,7 @@ class Planner:
             tolerance=cert_options["tolerance"],
             screen=cert_options["screen"],
         )
-        success = out.success and cert.collision_free
-        status, reason = out.status, out.reason
-        if out.success and not cert.collision_free:
-            status = "collision"
-            w = cert.worst_pair
-            reason = (
-                f"the solver converged ({out.status}) but the trajectory collides: "
-                f"clearance {cert.min_clearance:.3g} m at sample {w['sample']} (obstacle {w['obstacle']})"
-            )
-        elif success and cert.inter_sample_collision and cert_options["between_samples"] == "fail":
-            success, status = False, "inter_sample_collision"
-            w = cert.worst_pair_continuous
-            reason = (
-                f"the solver converged ({out.status}) and the samples are clear, but between samples "
-                f"{w['interval']} and {w['interval'] + 1} (t = {w['time']:.3g} s) the robot penetrates obstacle "
-                f"{w['obstacle']} by {-w['distance']:.3g} m; formulation.between_samples = 'swept' keeps whole "
-                "intervals clear, certify.between_samples = 'warn' accepts it"
-            )
-        elif success and cert.unproven_between_samples and cert_options["between_samples"] == "fail":
-            success, status = False, "unproven_between_samples"
-            w = cert.between_samples["worst"]
-            reason = (
-                f"the solver converged ({out.status}) and the samples and sub-steps are clear, but between samples "
-                f"{w['interval']} and {w['interval'] + 1} the clearance of robot primitive {w['robot_primitive']} "
-                f"from obstacle {w['obstacle']} is proved only >= {w['bound']:.3g} m; formulation.between_samples = "
-                "'swept' keeps whole intervals clear, certify.between_samples = 'warn' accepts it"
-            )
+        success, status, reason = judge(out, cert, cert_options["between_samples"])
         s = engine.stats
         n_ls, n_qp = s.n_ls, s.n_qp
         if pipe.formulation.counts_initialisation:
@@ -510,25 +333,6 @@ def _initial_guess(warm_start: Result | InitialGuess | None) -> InitialGuess | N
         f"got a {type(warm_start).__name__}",
         accepted="a sephyr Result or a sephyr.InitialGuess(states, controls, final_time)",
     )
-
-
-def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: float) -> list[dict]:
-    """The final hyperplanes of the pairs that matter (within the broad-phase threshold)."""
-    if dist.size == 0:
-        return []
-    rows = []
-    for k, j, l in zip(*np.nonzero(dist <= threshold), strict=True):
-        rows.append(
-            {
-                "sample": int(k),  # the slot: its sample, or in swept mode the first of its interval's two
-                "samples": list(engine.slots.samples(int(k))),
-                "robot_primitive": int(j),
-                "obstacle": int(l),
-                "normal": engine.w[k, j, l].tolist(),
-                "offset": float(engine.offset[k, j, l]),
-            }
-        )
-    return rows
 
 
 class PlannerCache:

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import ConfigError, SephyrError
 from .files import check_output_path, is_special
-from .result import Result
+
+if TYPE_CHECKING:  # a result draws itself through this module: the import is for the annotations only
+    from .result import Result
 
 
 def _pyplot():
@@ -40,9 +43,9 @@ def check_plot_path(path: str | Path, key: str = "--plot") -> None:
 
 def plot_result(result: Result, path: Path) -> None:
     plt = _pyplot()
-    from .planner import build
+    from .pipeline import build_robot
 
-    robot = build(result.config).robot
+    robot = build_robot(result.config)
     obstacles, motions = scene_obstacles(result.scene)
     posed = _posed_vertices(robot, np.asarray(result.trajectory))  # (K, Nr, v, d)
     if robot.dim == 3:
@@ -202,9 +205,9 @@ def _plot_3d(result: Result, robot, posed: np.ndarray, obstacles, path: Path, pl
 def plot_mpc(result, path: Path) -> None:
     """The executed closed-loop motion (``sephyr mpc --plot``): footprints and moving obstacles coloured by time."""
     plt = _pyplot()
-    from .planner import build
+    from .pipeline import build_robot
 
-    robot = build(result.config).robot
+    robot = build_robot(result.config)
     obstacles, motions = scene_obstacles(result.scene)
     states = np.asarray(result.states)
     posed = _posed_vertices(robot, states)
@@ -279,9 +282,9 @@ def animate_mpc(result, path: Path, fps: int = 10) -> None:
     plt = _pyplot()
     from matplotlib import animation
 
-    from .planner import build
+    from .pipeline import build_robot
 
-    robot = build(result.config).robot
+    robot = build_robot(result.config)
     layout = robot.primitive_layout()
     obstacles, motions = scene_obstacles(result.scene)
     states = np.asarray(result.states)

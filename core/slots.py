@@ -43,7 +43,7 @@ class SampleSlots:
     """One slot per sample (the paper's formulation)."""
 
     swept = False
-    #: moving obstacles are classified in their own frame (:meth:`sephyr.hyperplanes.HyperplaneEngine._relative`)
+    #: moving obstacles are classified in their own frame (:meth:`sephyr.engine.HyperplaneEngine._relative`)
     relative_sweeps = False
 
     def count(self, n_samples: int) -> int:

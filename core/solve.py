@@ -6,7 +6,8 @@ from collections.abc import Callable, Mapping
 
 from .config import Config
 from .manager import PluginManager
-from .planner import Pipeline, Planner, build
+from .pipeline import Pipeline, build
+from .planner import Planner
 from .result import Result
 
 

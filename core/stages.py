@@ -6,7 +6,7 @@ order: variables ``x_0, u_0, x_1, u_1, …, x_N, u_N``, constraints per stage
 ``k < N`` first the gap-closing rows of ``x_{k+1}`` (with an identity on
 ``x_{k+1}``), then the stage's own rows.
 
-A transcription describes its NLP with a :class:`StageLayout` (which
+A transcription describes its NLP with a :class:`~sephyr.nlp.StageLayout` (which
 variables are the states and controls of each stage, which rows close each
 gap, which variables are *global*, e.g. a free final time).
 :class:`StagewiseView` derives the rest from the constraint Jacobian's
@@ -28,25 +28,12 @@ stage-wise: :class:`~sephyr.errors.SolverError`, naming it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import casadi as ca
 import numpy as np
 
 from .casadi_bridge import ProblemView, casadi_problem
 from .errors import SolverError
-from .nlp import NLP
-
-
-@dataclass
-class StageLayout:
-    """What a transcription knows of its stages (indices into the NLP's variables and constraints)."""
-
-    N: int
-    states: list[np.ndarray]  # N + 1 index arrays: x_k
-    controls: list[np.ndarray]  # N index arrays: u_k
-    gaps: list[np.ndarray]  # N row arrays: x_{k+1} − F(x_k, u_k), row i for states[k + 1][i]
-    globals: np.ndarray  # variables constant over the horizon (free final time): lifted to states
+from .nlp import NLP, StageLayout
 
 
 class StagewiseView(ProblemView):

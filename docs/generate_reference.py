@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from sephyr.reference import config_reference
+from sephyr.option_reference import config_reference
 
 head = """# Configuration reference
 

@@ -6,7 +6,7 @@ import re
 
 from conftest import ROOT
 from sephyr.manager import PluginManager
-from sephyr.reference import BEGIN, END, config_reference
+from sephyr.option_reference import BEGIN, END, config_reference
 
 
 def test_configuration_reference_is_current():

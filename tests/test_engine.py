@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 import sephyr
 from conftest import ROOT
-from sephyr.hyperplanes import Filters, HyperplaneEngine
+from sephyr.engine import Filters, HyperplaneEngine
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
 from sephyr.plugins.hyperplanes.lssvm import LSSVM
 from sephyr.plugins.hyperplanes.qp import QPSVM, installed_qp_backends
 from sephyr.shapes import Box, Circle, Primitives
+from svm_reference import constraint_values
 
 QP = installed_qp_backends()[0]
 
@@ -28,7 +29,7 @@ class FailingQP(HyperplaneBackend):
 
 
 def make_engine(filters: Filters | None = None, collision_free=None, samples=3):
-    filters = filters or Filters()
+    filters = filters or Filters.default()
     robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
     obstacles = Primitives.from_shapes([Box([0, 0], [1, 1]), Box([5, 5], [1, 1])])
     return HyperplaneEngine(
@@ -48,7 +49,7 @@ def test_initialisation_solves_every_pair_with_lssvm():
 
 
 def test_collision_selects_lssvm_and_free_selects_qp():
-    engine = make_engine(Filters(1.0, 1.0, 0.0))
+    engine = make_engine(Filters.default(broad_phase_ls=1.0, broad_phase_qp=1.0, trust_region_deg=0.0))
     engine.initialise(positions([1.0, 0], [0, 1.0], [0.3, 0]))
     assert engine.update(positions([0.9, 0.1], [0.1, 0.9], [0.3, 0.1]))  # sample 2 penetrates
     assert engine.stats.n_ls == 3 and engine.stats.n_qp == 0  # 3 samples near obstacle 0
@@ -57,7 +58,7 @@ def test_collision_selects_lssvm_and_free_selects_qp():
 
 
 def test_broad_phase_keeps_far_pairs():
-    engine = make_engine(Filters(0.15, 0.15, 0.0))
+    engine = make_engine(Filters.default(broad_phase_ls=0.15, broad_phase_qp=0.15, trust_region_deg=0.0))
     engine.initialise(positions([1.0, 0], [0, 1.0], [0.8, 0.2]))
     before = engine.w.copy()
     engine.update(positions([0.9, 0.3], [0.3, 0.9], [0.8, 0.25]))
@@ -68,7 +69,7 @@ def test_broad_phase_keeps_far_pairs():
 
 
 def test_trust_region_keeps_a_normal_that_barely_turned():
-    engine = make_engine(Filters(1.0, 1.0, 10.0), samples=1)
+    engine = make_engine(Filters.default(broad_phase_ls=1.0, broad_phase_qp=1.0, trust_region_deg=10.0), samples=1)
     engine.initialise(positions([1.0, 0.0]))
     before = engine.w.copy()
     engine.update(positions([1.0, 0.05]))  # normal turns by a few degrees at most
@@ -79,7 +80,11 @@ def test_trust_region_keeps_a_normal_that_barely_turned():
 
 
 def test_failed_qp_falls_back_to_lssvm_and_is_counted():
-    engine = make_engine(Filters(1.0, 1.0, 0.0), collision_free=FailingQP(), samples=2)
+    engine = make_engine(
+        Filters.default(broad_phase_ls=1.0, broad_phase_qp=1.0, trust_region_deg=0.0),
+        collision_free=FailingQP(),
+        samples=2,
+    )
     engine.initialise(positions([1.0, 0], [0, 1.0]))
     engine.update(positions([1.0, 0.1], [0.1, 1.0]))
     assert engine.stats.n_qp == 2 and engine.stats.n_qp_fallback == 2 and engine.stats.n_ls == 2
@@ -88,7 +93,7 @@ def test_failed_qp_falls_back_to_lssvm_and_is_counted():
 
 
 def test_same_iterate_twice_is_not_recomputed():
-    engine = make_engine(Filters(1.0, 1.0, 0.0))
+    engine = make_engine(Filters.default(broad_phase_ls=1.0, broad_phase_qp=1.0, trust_region_deg=0.0))
     x = positions([1.0, 0], [0, 1.0], [0.3, 0])
     engine.initialise(x)
     engine.update(x)
@@ -97,11 +102,11 @@ def test_same_iterate_twice_is_not_recomputed():
 
 def test_constraints_hold_exactly_where_the_robot_clears_the_plane():
     """w·p + offset − D >= 0 for the robot implies exact clearance >= 0 (a supporting plane)."""
-    engine = make_engine(Filters(1.0, 1.0, 0.0))
+    engine = make_engine(Filters.default(broad_phase_ls=1.0, broad_phase_qp=1.0, trust_region_deg=0.0))
     x = positions([1.5, 0.2], [0.1, 1.2], [-0.9, -0.6])
     engine.initialise(x)
     engine.update(x + 1e-3)
-    g = engine.constraint_values(x + 1e-3)[:, :, 0, :]
+    g = constraint_values(engine, x + 1e-3)[:, :, 0, :]
     dist = engine.distances(x + 1e-3)
     assert np.all(dist[g >= 0] >= -1e-12)
 
@@ -119,10 +124,13 @@ def test_values_layout_matches_arrays(pairs):
 def test_collision_tolerance_ignores_solver_tolerance_penetration():
     """An iterate 1e-9 m inside an obstacle (Ipopt's tolerance) is not 'in collision' by default."""
     x = positions([0.7 - 1e-9, 0.0])  # circle of radius 0.2 against the unit box: distance -1e-9
-    default = make_engine(Filters(1.0, 1.0, 0.0), samples=1)
+    default = make_engine(Filters.default(broad_phase_ls=1.0, broad_phase_qp=1.0, trust_region_deg=0.0), samples=1)
     default.initialise(positions([1.0, 0.0]))
     assert not default.update(x)
-    strict = make_engine(Filters(1.0, 1.0, 0.0, collision_tolerance=0.0), samples=1)
+    strict = make_engine(
+        Filters.default(broad_phase_ls=1.0, broad_phase_qp=1.0, trust_region_deg=0.0, collision_tolerance=0.0),
+        samples=1,
+    )
     strict.initialise(positions([1.0, 0.0]))
     assert strict.update(x)
 
@@ -150,7 +158,9 @@ def test_culled_update_decides_as_the_full_one(monkeypatch, example, overrides):
 @pytest.mark.parametrize("eligible, moved", [("distance", False), ("distance_or_slack", True)])
 def test_a_plane_that_binds_while_its_obstacle_is_far_moves_only_with_the_slack_rule(eligible, moved):
     """A sample 2 m from the box, held by a plane tilted through its own position (slack 0, distance 2)."""
-    engine = make_engine(Filters(0.15, 0.15, 0.0, eligible=eligible), samples=1)
+    engine = make_engine(
+        Filters.default(broad_phase_ls=0.15, broad_phase_qp=0.15, trust_region_deg=0.0, eligible=eligible), samples=1
+    )
     x = positions([2.7, 0.0])
     engine.initialise(x)
     tilted = np.array([np.cos(1.0), np.sin(1.0)])

@@ -15,8 +15,8 @@ from conftest import ROOT
 from sephyr.errors import PluginNotFound
 from sephyr.interfaces import Executor
 from sephyr.manager import PluginManager
-from sephyr.results import ResultsTable
-from sephyr.study import load_study, make_executor, run_study
+from sephyr.studies import load_study, make_executor, run_study
+from sephyr.studies.table import ResultsTable
 
 distributed = pytest.importorskip("distributed")
 

@@ -8,11 +8,12 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from sephyr.manager import PluginManager
 from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
-from sephyr.plugins.hyperplanes.lssvm import LSSVM, cholesky_solve, lssvm_dense_reference, lssvm_hyperplanes
-from sephyr.plugins.hyperplanes.qp import QP_BACKENDS, QPSVM, installed_qp_backends, verify_svm_solution
+from sephyr.plugins.hyperplanes.lssvm import LSSVM, lssvm_hyperplanes
+from sephyr.plugins.hyperplanes.qp import QP_BACKENDS, QPSVM, installed_qp_backends
 from sephyr.shapes import Box, Circle, Polygon, Primitives
 from sephyr.shapes.closest import separating_direction
 from sephyr.shapes.distance import pairwise
+from svm_reference import cholesky_solve, lssvm_dense_reference, verify_svm_solution
 
 coal_reference = pytest.importorskip("coal_reference")
 
@@ -167,13 +168,13 @@ def test_registry_has_both_backends():
 
 def test_offsets_touch_the_obstacle_support():
     """After normalisation the offset puts the plane on the obstacle's closest vertex."""
-    from sephyr.hyperplanes import Filters, HyperplaneEngine
+    from sephyr.engine import Filters, HyperplaneEngine
     from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
 
     robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
     obstacles = Primitives.from_shapes([Box([2, 0], [1, 1]), Circle([0, 3], 0.5)])
     engine = HyperplaneEngine(
-        robot, obstacles, 1, LSSVM(), QPSVM(solver=QP_SOLVERS[0]), AnalyticBroadPhase(), Filters()
+        robot, obstacles, 1, LSSVM(), QPSVM(solver=QP_SOLVERS[0]), AnalyticBroadPhase(), Filters.default()
     )
     engine.initialise(np.zeros((1, 1, 1, 2)))
     w, off = engine.w[0, 0], engine.offset[0, 0]

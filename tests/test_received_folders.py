@@ -21,9 +21,10 @@ import pyarrow.parquet as pq
 import pytest
 from conftest import ROOT
 from sephyr.errors import ConfigError
-from sephyr.report import make_report
-from sephyr.results import ResultsTable
-from sephyr.study import Progress, load_study, run_study
+from sephyr.progress import Progress
+from sephyr.studies import load_study, run_study
+from sephyr.studies.report import make_report
+from sephyr.studies.table import ResultsTable
 
 EVIL_VARIANT = "x\nssh-ed25519 AAAAC3 evil@host"
 

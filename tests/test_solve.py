@@ -106,7 +106,7 @@ def test_result_has_the_contract_fields():
 def test_decoupled_nlp_is_sparse():
     """The live parameters (hyperplanes) must not densify the Jacobian or the Hessian (pitfalls.md)."""
     from sephyr.casadi_bridge import casadi_problem
-    from sephyr.hyperplanes import HyperplaneEngine
+    from sephyr.engine import HyperplaneEngine
 
     pipe = build(sephyr.load_config(ROOT / "examples" / "holonomic.toml"))
     scene = pipe.scenario.build(pipe.robot)

@@ -10,8 +10,8 @@ from conftest import ROOT
 from sephyr.casadi_bridge import casadi_problem
 from sephyr.errors import SolverError
 from sephyr.manager import default_manager
-from sephyr.nlp import NLP
-from sephyr.stages import StageLayout, StagewiseView
+from sephyr.nlp import NLP, StageLayout
+from sephyr.stages import StagewiseView
 
 HOLONOMIC = ROOT / "examples" / "holonomic.toml"
 UR5 = ROOT / "examples" / "ur5.toml"
@@ -131,7 +131,7 @@ def test_fatrop_solves_the_coupled_formulation_in_swept_mode_by_carrying_the_pla
     """A swept plane constrains the robot at both ends of its interval: a control of stage k, carried to k + 1."""
     p = planner(HOLONOMIC, 'solver.name="fatrop"', 'formulation.name="coupled"')
     view = p.solver.buffered.view
-    n_pairs_per_slot = p.engine.shape[2] * (p.engine.robot.dim + 1)  # No planes of (w, b)
+    n_pairs_per_slot = p.engine.shape[2] * (p.engine.layout.dim + 1)  # No planes of (w, b)
     assert view.nx[1] == p.robot.nx + n_pairs_per_slot and view.nx[0] == p.robot.nx
     result = p.solve()
     assert result.success and not result.inter_sample_collision, result.summary()

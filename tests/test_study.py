@@ -17,9 +17,10 @@ import sephyr
 import tomli_w
 from conftest import ROOT, scene_config
 from sephyr.errors import ConfigError
-from sephyr.report import make_report, summarise
-from sephyr.results import ResultsTable
-from sephyr.study import case_id, load_study, run_study
+from sephyr.studies import case_id, load_study, run_study
+from sephyr.studies.folder import write_study_files
+from sephyr.studies.report import make_report, summarise
+from sephyr.studies.table import ResultsTable
 
 SMOKE = ROOT / "studies" / "smoke.toml"
 
@@ -283,12 +284,12 @@ def test_cli_study_and_report(tmp_path):
 def test_table_survives_a_torn_journal_line_and_duplicates(tmp_path):
     a, b, c = "a" * 16, "b" * 16, "c" * 16
     table = ResultsTable(tmp_path / "results.parquet")
-    table.append({"case_id": a, "objective": 1.0})
+    table.append({"case_id": a, "formulation": "coupled", "objective": 1.0})
     table.flush()
-    table.append({"case_id": b, "objective": 2.0})
+    table.append({"case_id": b, "formulation": "coupled", "objective": 2.0})
     journal = tmp_path / "results.parquet.journal"
-    with open(journal, "a") as fh:
-        fh.write(f'{{"case_id": "{a}", "objective": 1.0}}\n{{"case_id": "{c}", "obj')  # duplicate, then torn
+    with open(journal, "a") as fh:  # a duplicate, then a torn line
+        fh.write(f'{{"case_id": "{a}", "formulation": "coupled", "objective": 1.0}}\n{{"case_id": "{c}", "obj')
     rows = ResultsTable.read(tmp_path)
     assert [r["case_id"] for r in rows] == [a, b]
     again = ResultsTable(tmp_path / "results.parquet")
@@ -375,7 +376,7 @@ def test_a_grid_key_through_a_value_names_the_study_key():
 
 # -- a study folder has one writer, one definition, and loses no row ----------------------------------------
 def test_a_second_study_into_a_folder_in_use_is_refused_naming_the_holder(tmp_path):
-    from sephyr.study import _folder_lock
+    from sephyr.studies.folder import _folder_lock
 
     study = load_study(tiny_study())
     with (
@@ -434,10 +435,12 @@ def test_resume_runs_crashed_cases_again_and_a_torn_line_loses_no_next_row(tmp_p
     study = load_study(tiny_study())
     cases = list(study.cases())
     table = ResultsTable(tmp_path / "results.parquet")
-    table.append({"case_id": cases[0].case_id, "formulation": "coupled", "success": False, "status": "crashed"})
+    definition = study.fingerprint()
+    row = {"case_id": cases[0].case_id, "definition": definition, "formulation": "coupled", "success": False}
+    table.append({**row, "status": "crashed"})
     with open(tmp_path / "results.parquet.journal", "a") as fh:
         fh.write('{"case_id": "torn", "obj')  # the process died writing this line
-    (tmp_path / "study.toml").write_text(tomli_w.dumps(study.to_dict()))
+    write_study_files(study, definition, tmp_path, {(definition, c.case_id) for c in cases})
     run_study(study, tmp_path, resume=True, progress=False)
     rows = {r["case_id"]: r for r in ResultsTable.read(tmp_path)}
     assert len(rows) == 12 and rows[cases[0].case_id]["status"] != "crashed"
@@ -446,11 +449,13 @@ def test_resume_runs_crashed_cases_again_and_a_torn_line_loses_no_next_row(tmp_p
 
 def test_a_report_of_a_partial_study_says_so(tmp_path):
     study = load_study(tiny_study())
+    definition = study.fingerprint()
     table = ResultsTable(tmp_path / "results.parquet")
     for case in list(study.cases())[:4]:
         table.append(
             {
                 "case_id": case.case_id,
+                "definition": definition,
                 "formulation": case.config["formulation"]["name"],
                 "success": False,
                 "status": "crashed",
@@ -459,7 +464,7 @@ def test_a_report_of_a_partial_study_says_so(tmp_path):
             }
         )
     table.flush()
-    (tmp_path / "study.toml").write_text(tomli_w.dumps(study.to_dict()))
+    write_study_files(study, definition, tmp_path, {(definition, c.case_id) for c in study.cases()})
     text = make_report(tmp_path).read_text()
     assert "**Partial study: 4 of its 12 cases.**" in text and "4 cases crashed their worker" in text
 

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+from sephyr.engine import HyperplaneEngine
 from sephyr.hookspecs import hookimpl
-from sephyr.hyperplanes import HyperplaneEngine
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option
@@ -51,8 +51,8 @@ class Coupled(Formulation):
         K, Nr, No = engine.shape
         if No == 0:
             return
-        d = engine.robot.dim
-        layout, obstacles = engine.robot, engine.obstacles
+        d = engine.layout.dim
+        layout, obstacles = engine.layout, engine.obstacles
         n_pairs = K * Nr * No
         W = nlp.variable("W", d, n_pairs)
         B = nlp.variable("B", 1, n_pairs)

@@ -5,15 +5,15 @@ mode an interval, constrained at both ends, with the chord margin of a body
 that turns: :class:`~sephyr.slots.HullSlots`), robot vertex and obstacle
 primitive.  ``w`` and ``w_b`` are one live parameter vector, read
 through a single zero-derivative callback, and are updated between solver
-iterations by the :class:`~sephyr.hyperplanes.HyperplaneEngine`.
+iterations by the :class:`~sephyr.engine.HyperplaneEngine`.
 """
 
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+from sephyr.engine import HyperplaneEngine
 from sephyr.hookspecs import hookimpl
-from sephyr.hyperplanes import HyperplaneEngine
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option
@@ -65,8 +65,8 @@ class Decoupled(Formulation):
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         nlp = ocp.nlp
         K, Nr, No = engine.shape
-        d = engine.robot.dim
-        layout = engine.robot
+        d = engine.layout.dim
+        layout = engine.layout
         ocp.on_load(lambda scene: self._initialise(ocp, engine))
         if No == 0:
             return

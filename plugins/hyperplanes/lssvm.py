@@ -99,28 +99,6 @@ def _cholesky_solve_last(M: np.ndarray, r: np.ndarray) -> np.ndarray:
     return x
 
 
-def cholesky_solve(matrices: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Stacked SPD systems ``(P, m, m) x = (P, m)`` by the batched Cholesky above."""
-    return _cholesky_solve_last(np.ascontiguousarray(matrices.transpose(1, 2, 0)), np.ascontiguousarray(rhs.T)).T
-
-
-def lssvm_dense_reference(
-    robot_vertices: np.ndarray, obstacle_vertices: np.ndarray, tau: float
-) -> tuple[np.ndarray, float]:
-    """Eq. 6 as printed in the paper, one pair, solved densely (the test reference)."""
-    y = np.vstack([robot_vertices, obstacle_vertices])
-    labels = np.concatenate([np.ones(len(robot_vertices)), -np.ones(len(obstacle_vertices))])
-    z = labels[:, None] * y
-    n = len(y)
-    kkt = np.zeros((n + 1, n + 1))
-    kkt[0, 1:] = -labels
-    kkt[1:, 0] = labels
-    kkt[1:, 1:] = z @ z.T + np.eye(n) / tau
-    sol = np.linalg.solve(kkt, np.concatenate([[0.0], np.ones(n)]))
-    b, alpha = sol[0], sol[1:]
-    return z.T @ alpha, b
-
-
 class LSSVM(HyperplaneBackend):
     name = "lssvm"
     summary = "LS-SVM (paper Eq. 6): one batched Cholesky solve for all pairs; defined for penetrating pairs"

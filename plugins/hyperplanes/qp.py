@@ -100,16 +100,6 @@ def verify_svm_batch(
     return reasons
 
 
-def verify_svm_solution(P, G, h, x, z, tol: float) -> str:
-    """One answer of ``min ½xᵀPx`` s.t. ``Gx ≤ h`` (h = -1); ``""`` when accepted."""
-    if x is None:
-        return "no finite primal solution"
-    G = np.asarray(G, float)
-    assert np.allclose(h, -1.0), "SVM margins are Gx <= -1"
-    zz = np.full(len(G), np.nan) if z is None else np.asarray(z, float)
-    return verify_svm_batch(P, G[None], np.ones((1, len(G)), bool), np.asarray(x, float)[None], zz[None], tol)[0]
-
-
 class QPSVM(HyperplaneBackend):
     name = "qp"
     summary = "hard-margin QP-SVM (paper Eq. 5) through any qpsolvers backend, KKT-verified"

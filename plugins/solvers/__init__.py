@@ -1,1 +1,1 @@
-"""NLP solvers."""
+"""NLP solvers: the plugins that solve the transcribed problem (Ipopt, sqpmethod, Fatrop)."""

@@ -2,7 +2,7 @@
 
 Fatrop factorises the KKT system stage by stage (a Riccati recursion) and
 so needs the NLP ordered stage by stage: :class:`sephyr.stages.StagewiseView`
-builds that order from the transcription's :class:`~sephyr.stages.StageLayout`
+builds that order from the transcription's :class:`~sephyr.nlp.StageLayout`
 (a free final time becomes a state with a copy per stage, the coupled
 formulation's hyperplane variables become controls of their stage, carried
 to the next as states where a swept plane constrains both).

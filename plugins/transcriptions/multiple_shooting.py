@@ -7,11 +7,10 @@ import numpy as np
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Transcription
-from sephyr.nlp import NLP
+from sephyr.nlp import NLP, StageLayout
 from sephyr.ocp import OCP, InitialGuess
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
-from sephyr.stages import StageLayout
 
 
 def integrator_step(robot: Robot, method: str, steps: int) -> ca.Function:

@@ -9,20 +9,18 @@ import statistics
 from collections import Counter, defaultdict
 from pathlib import Path
 
-from .errors import ConfigError, closest
-from .files import read_regular_text, regular_file_exists, write_in_folder, write_text_in_folder
-from .result import json_safe
-from .results import ResultsTable, table_exists
-from .study import (
-    CASES_NAME,
+from ..errors import ConfigError, closest
+from ..files import read_regular_text, regular_file_exists, write_in_folder, write_text_in_folder
+from ..result import json_safe
+from .definition import load_study
+from .folder import (
     MAX_STUDY_FILE_BYTES,
-    ROW_SCHEMA,
     check_study_folder,
     drop_unknown_rows,
-    load_study,
     read_case_list,
     read_study_file,
 )
+from .table import ResultsTable, table_exists
 
 OBSTACLES_KEY = "scenario.obstacles"
 
@@ -160,10 +158,9 @@ def make_report(out: str | Path, baseline: str | None = None) -> Path:
         raise ConfigError(
             str(out), "holds no results.parquet", accepted=f"a folder written by `sephyr study STUDY.toml --out {out}`"
         )
-    table = ResultsTable(out / "results.parquet", schema=ROW_SCHEMA)
+    table = ResultsTable(out / "results.parquet")
     study = read_study_file(out)
-    if regular_file_exists(out / CASES_NAME):  # a folder written before the case list: its rows are not checked
-        drop_unknown_rows(table, read_case_list(out))
+    drop_unknown_rows(table, read_case_list(out))
     if table.recovered:
         table.flush()  # the unreadable table, rebuilt from the journal
     rows = table.rows

@@ -28,8 +28,8 @@ import re
 from collections.abc import Mapping
 from pathlib import Path
 
-from .errors import ConfigError, SephyrError
-from .files import open_regular, read_regular_text, regular_file_exists, write_in_folder
+from ..errors import ConfigError, SephyrError
+from ..files import open_regular, read_regular_text, regular_file_exists, write_in_folder
 
 #: the first line of a journal that holds every row of its table (journals of sephyr before it were emptied)
 JOURNAL_HEADER = {"sephyr_journal": 2}
@@ -50,6 +50,41 @@ MAX_TABLE_BYTES = 2**32
 CASE_ID = re.compile(r"[0-9a-f]{16}")
 _INT64 = 2**63
 _MAX_DEPTH = 8  # a grid value may be a list (a start, a size); nothing sephyr writes nests deeper
+
+
+ROW_FIELDS = (
+    "success",
+    "status",
+    "iterations",
+    "wall_time_s",
+    "wall_per_iter_s",
+    "build_time_s",
+    "objective",
+    "n_ls",
+    "n_qp",
+    "t_ls_s",
+    "t_qp_s",
+    "n_qp_fallback",
+    "min_clearance",
+    "min_clearance_continuous",
+    "inter_sample_collision",
+    "proven_clearance",
+    "between_samples",
+    "solver_status",
+    "final_time_s",
+    "first_solver_status",  # before a frozen finish, else None
+)
+
+_NULL = type(None)
+ROW_SCHEMA: dict[str, tuple[type, ...]] = {
+    **{k: (int, float, _NULL) for k in ROW_FIELDS},
+    **{k: (str, _NULL) for k in ("definition", "variant", "error", "status", "between_samples")},
+    **{k: (str, _NULL) for k in ("solver_status", "first_solver_status")},
+    **{k: (bool, _NULL) for k in ("success", "inter_sample_collision")},
+    "case_id": (str,),
+    "formulation": (str,),
+}
+"""The types of every field of a study's row (``NoneType``: may be null): rows read back are checked against them."""
 
 
 def _journal(path: Path) -> Path:
@@ -99,9 +134,9 @@ def check_row(row, schema: Mapping[str, tuple[type, ...]]) -> str | None:
 
 
 class ResultsTable:
-    def __init__(self, path: str | Path, schema: Mapping[str, tuple[type, ...]] | None = None):
+    def __init__(self, path: str | Path, schema: Mapping[str, tuple[type, ...]] = ROW_SCHEMA):
         self.path = Path(path)
-        self.schema = dict(schema or {})
+        self.schema = dict(schema)
         # recovered: the parquet file was unreadable and the journal rebuilt it
         rows, self.recovered = _read(self.path, self.schema) if table_exists(self.path) else ([], False)
         self._rows: dict[str, dict] = {r["case_id"]: r for r in rows}
@@ -113,10 +148,10 @@ class ResultsTable:
         return list(self._rows.values())
 
     @staticmethod
-    def read(path: str | Path, schema: Mapping[str, tuple[type, ...]] | None = None) -> list[dict]:
+    def read(path: str | Path, schema: Mapping[str, tuple[type, ...]] = ROW_SCHEMA) -> list[dict]:
         """Every row, parquet and journal merged, one per case id (the last one written)."""
         path = Path(path)
-        return _read(path / "results.parquet" if path.is_dir() else path, dict(schema or {}))[0]
+        return _read(path / "results.parquet" if path.is_dir() else path, dict(schema))[0]
 
     def case_ids(self) -> set[str]:
         return set(self._rows)
@@ -157,15 +192,17 @@ class ResultsTable:
             return
         pa = _pyarrow()
         rows = self.rows
-        columns: list[str] = []
-        for row in rows:
-            for key in row:
-                if key not in columns:
-                    columns.append(key)
-        table = pa.table({c: _column(pa, [r.get(c) for r in rows]) for c in columns})
+        table = self.to_arrow()
         write_in_folder(self.path, lambda tmp: pa.parquet.write_table(table, tmp))
         self._dirty = False
         self._flushed = len(rows)
+
+    def to_arrow(self):
+        """The rows as a ``pyarrow.Table`` (a column per key, in order of appearance)."""
+        pa = _pyarrow()
+        rows = self.rows
+        columns = list(dict.fromkeys(key for row in rows for key in row))
+        return pa.table({c: _column(pa, [r.get(c) for r in rows]) for c in columns})
 
     def __len__(self) -> int:
         return len(self._rows)
@@ -196,8 +233,8 @@ def _read(path: Path, schema: dict) -> tuple[list[dict], bool]:
         except (OSError, pa.ArrowInvalid) as exc:
             if not complete:
                 raise SephyrError(
-                    f"cannot read the results table {path}: {exc}; its journal does not hold every row "
-                    "(written by an older sephyr), so it cannot be rebuilt"
+                    f"cannot read the results table {path}: {exc}; its journal has no header line saying it holds "
+                    "every row, so the table cannot be rebuilt from it"
                 ) from None
             rows, recovered = [], True
         for number, row in enumerate(rows, 1):

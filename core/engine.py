@@ -23,8 +23,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .config import FILTER_OPTIONS
 from .errors import PluginFailure
 from .interfaces import BroadPhaseBackend, HyperplaneBackend, HyperplaneBatch
+from .options import resolve_options
 from .shapes import Primitives
 from .shapes.closest import HULL
 from .slots import SampleSlots, Slots
@@ -32,12 +34,19 @@ from .slots import SampleSlots, Slots
 
 @dataclass(frozen=True)
 class Filters:
-    broad_phase_ls: float = 0.15  # d_bp,1: pairs farther than this keep their hyperplane (LS-SVM active)
-    broad_phase_qp: float = 0.15  # d_bp,2: same while QP-SVM is active
-    trust_region_deg: float = 5.0  # θ_tr: smaller turns of a normal are ignored
-    collision_tolerance: float = 1e-6  # the trajectory is "in collision" when a distance < -collision_tolerance
-    # "distance_or_slack": also the pairs whose plane's constraint is within the threshold; "distance": the paper
-    eligible: str = "distance_or_slack"
+    """The update's filters (Algorithms 2-3), as the config's ``[filters]`` resolves them: each option, its
+    meaning and its default are declared once, in :data:`sephyr.config.FILTER_OPTIONS`."""
+
+    broad_phase_ls: float  # d_bp,1
+    broad_phase_qp: float  # d_bp,2
+    trust_region_deg: float  # θ_tr
+    collision_tolerance: float
+    eligible: str
+
+    @classmethod
+    def default(cls, **changes) -> Filters:
+        """The defaults of ``[filters]`` with ``changes`` (validated like a config's)."""
+        return cls(**resolve_options(FILTER_OPTIONS, changes, "filters"))
 
 
 @dataclass
@@ -92,7 +101,7 @@ class HyperplaneEngine:
         self.slots = slots or SampleSlots()
         #: the obstacles move: each slot has its own obstacle primitives (:meth:`reset`'s ``slot_obstacles``)
         self.moving = slot_obstacles is not None
-        self.robot = self.slots.layout(robot)  # the primitive each hyperplane separates (swept: a hull)
+        self.layout = self.slots.layout(robot)  # the primitive each hyperplane separates (swept: a hull)
         self.sample_robot = robot  # the robot's own primitives, at one sample
         self.K = self.slots.count(n_samples)
         self.in_collision = in_collision
@@ -130,7 +139,7 @@ class HyperplaneEngine:
         if slot_obstacles is not None and self.slots.relative_sweeps:
             self._relative(obstacles, slot_obstacles)
         self.frozen = False  # True: updates do nothing (the planner's frozen finish)
-        self.w = np.zeros(self.shape + (self.robot.dim,))
+        self.w = np.zeros(self.shape + (self.layout.dim,))
         self.offset = np.zeros(self.shape)
         self.stats = HyperplaneStats()
         self._last_vertices: np.ndarray | None = None
@@ -185,8 +194,8 @@ class HyperplaneEngine:
         return self._distances(self.slots.vertices(sample_vertices))
 
     def _distances(self, robot_vertices: np.ndarray) -> np.ndarray:
-        robot = self.robot.with_vertices(robot_vertices)
-        circles_2d = self.robot.dim == 2 and robot_vertices.shape[-2] == 1
+        robot = self.layout.with_vertices(robot_vertices)
+        circles_2d = self.layout.dim == 2 and robot_vertices.shape[-2] == 1
         if self.obstacles.n == 0 or ((not self.cull or circles_2d) and not self.moving):
             return self.broad_phase.distances(robot, self.obstacles)
         if not self.cull or circles_2d:
@@ -196,9 +205,9 @@ class HyperplaneEngine:
             lower = self._hull_lower_bounds(robot_vertices)
         else:
             centre = _centroids(robot)
-            radius = _radii(robot_vertices, self.robot.mask, centre) + self.robot.inflation
+            radius = _radii(robot_vertices, self.layout.mask, centre) + self.layout.inflation
             No = self.obstacles.n
-            o_centre = self._obstacle_centroid.reshape(-1, No, self.robot.dim)[:, None]  # (1 or slots, 1, No, d)
+            o_centre = self._obstacle_centroid.reshape(-1, No, self.layout.dim)[:, None]  # (1 or slots, 1, No, d)
             o_radius = self._obstacle_radius.reshape(-1, No)[:, None]
             gap = centre[:, :, None, :] - o_centre
             lower = np.sqrt((gap * gap).sum(axis=-1)) - radius[:, :, None] - o_radius
@@ -245,7 +254,7 @@ class HyperplaneEngine:
         return (rv[:, None, :, :] - sweep[:, :, None, :]).reshape(len(rv), -1, rv.shape[-1])
 
     def _relative_mask(self, j: np.ndarray) -> np.ndarray:
-        return np.tile(self.robot.mask[j], (1, self._sweeps.shape[2]))
+        return np.tile(self.layout.mask[j], (1, self._sweeps.shape[2]))
 
     def _indexed(self, pairs: tuple) -> tuple:
         """Pairs (k, j, l) as indices into :attr:`slot_primitives`: (k, j, k * No + l) when the obstacles move."""
@@ -331,15 +340,15 @@ class HyperplaneEngine:
     def _slack(self, robot_vertices: np.ndarray) -> np.ndarray:
         """Least ``w·p + offset − D`` over each pair's real vertices (slots, Nr, No): its constraint's slack."""
         values = (self.w[:, :, None, :, :] * robot_vertices[:, :, :, None, :]).sum(axis=-1)  # (S, Nr, v, No)
-        values = values + self.offset[:, :, None, :] - self.robot.inflation[None, :, None, None]
-        return np.where(self.robot.mask[None, :, :, None], values, np.inf).min(axis=2)
+        values = values + self.offset[:, :, None, :] - self.layout.inflation[None, :, None, None]
+        return np.where(self.layout.mask[None, :, :, None], values, np.inf).min(axis=2)
 
     # -- pieces: ``pairs`` are index arrays (k, j, l) ------------------------------------
     def _pair_data(self, pairs: tuple, robot_vertices: np.ndarray):
         """Each pair's robot vertices and mask (the slot's own), and what the classifiers see of its obstacle."""
         k, j, _ = pairs
         o, i = self.classified_primitives, self._obstacle_index(pairs)
-        return robot_vertices[k, j], self.robot.mask[j], o.vertices[i], o.mask[i]
+        return robot_vertices[k, j], self.layout.mask[j], o.vertices[i], o.mask[i]
 
     def _in_obstacle_frame(self, pairs: tuple, rv: np.ndarray, rm: np.ndarray | None = None):
         """Robot vertices (and mask) as the classifiers see them: moved by every translation of a swept obstacle
@@ -453,12 +462,6 @@ class HyperplaneEngine:
         return np.where((norm > 1e-12)[:, None], direction / np.where(norm > 1e-12, norm, 1.0)[:, None], unit)
 
     # -- diagnostics ------------------------------------------------------------------
-    def constraint_values(self, sample_vertices: np.ndarray) -> np.ndarray:
-        """``w·p + offset − D`` for every (slot, j, slot vertex, l), NaN on padding vertices."""
-        robot_vertices = self.slots.vertices(sample_vertices)
-        vals = np.einsum("kjld,kjvd->kjvl", self.w, robot_vertices) + self.offset[:, :, None, :]
-        vals = vals - self.robot.inflation[None, :, None, None]
-        return np.where(self.robot.mask[None, :, :, None], vals, np.nan)
 
 
 def _radii(vertices: np.ndarray, mask: np.ndarray, centre: np.ndarray) -> np.ndarray:
@@ -473,3 +476,22 @@ def _centroids(p: Primitives) -> np.ndarray:
         return np.zeros(p.vertices.shape[:-3] + (0, p.dim))
     m = p.mask.astype(float)
     return np.einsum("nv,...nvd->...nd", m, p.vertices) / m.sum(axis=1)[:, None]
+
+
+def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: float) -> list[dict]:
+    """The final hyperplanes of the pairs that matter (within the broad-phase threshold)."""
+    if dist.size == 0:
+        return []
+    rows = []
+    for k, j, l in zip(*np.nonzero(dist <= threshold), strict=True):
+        rows.append(
+            {
+                "sample": int(k),  # the slot: its sample, or in swept mode the first of its interval's two
+                "samples": list(engine.slots.samples(int(k))),
+                "robot_primitive": int(j),
+                "obstacle": int(l),
+                "normal": engine.w[k, j, l].tolist(),
+                "offset": float(engine.offset[k, j, l]),
+            }
+        )
+    return rows
