@@ -223,7 +223,10 @@ def _solve(args) -> int:
                 f"solver {config['solver']['name']!r} has no print_level option",
                 accepted=f"--set for its own log options ({', '.join(sorted(config['solver']))})",
             )
-        config = load_config(args.config, [*args.overrides, "solver.print_level=5"])
+        try:  # where the config keeps the solver's options: its own table ([solver.ipopt]), or beside its name
+            config = load_config(args.config, [*args.overrides, f"solver.{config['solver']['name']}.print_level=5"])
+        except ConfigError:
+            config = load_config(args.config, [*args.overrides, "solver.print_level=5"])
     _check_outputs(args)  # before solving: a bad path must not cost the solve
     progress = None if args.quiet or args.verbose else SolveProgress()  # --verbose: the solver's own log
     try:

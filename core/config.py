@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError, reject_unknown
+from .errors import ConfigError, closest, reject_unknown
 from .manager import PluginManager, default_manager
 from .options import Option, in_range, non_negative, positive, resolve_options
 from .scene import MAX_OBSTACLES
@@ -368,14 +368,44 @@ def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
 def resolve_plugin_section(
     table, section: str, kind: str, selector: str, default: str | None, plugins: PluginManager
 ) -> dict:
+    """A plugin section: ``selector`` names the plugin, its options sit beside it, or in a table named after it.
+
+    A section may hold a table per plugin of its kind (``[solver.ipopt]``, ``[solver.fatrop]``): the chosen
+    plugin takes its own, the others are validated and left out of the resolved config, so one config carries
+    the options of every solver a study or a ``--set solver.name=...`` switches between. The chosen plugin's
+    options come from one place: its table, or the keys beside ``selector``.
+    """
     if not isinstance(table, Mapping):
         raise ConfigError(section, f"got {table!r}", accepted=f"a table with '{selector}' naming a {kind} plugin")
     name = table.get(selector, default)
+    registered = plugins.registry(kind).names()
     if name is None:
-        names = plugins.registry(kind).names()
-        raise ConfigError(f"{section}.{selector}", "missing required key", accepted=", ".join(repr(n) for n in names))
+        raise ConfigError(
+            f"{section}.{selector}", "missing required key", accepted=", ".join(repr(n) for n in registered)
+        )
     cls = plugins.get(kind, name, key=f"{section}.{selector}")
-    options = resolve_options(cls.options, {k: v for k, v in table.items() if k != selector}, section)
+    tables = {k: v for k, v in table.items() if k in registered and k not in cls.options and k != selector}
+    beside = {k: v for k, v in table.items() if k != selector and k not in tables}
+    unknown = sorted(set(beside) - set(cls.options))
+    if unknown:
+        keys = [selector, *sorted(cls.options)]
+        raise ConfigError(
+            f"{section}.{unknown[0]}",
+            "unknown key",
+            accepted=f"{', '.join(keys)}; or a table of options per {kind} plugin ({', '.join(registered)})",
+            suggestion=closest(unknown[0], [*keys, *registered]),
+        )
+    for other, options in tables.items():  # every plugin's table is checked, chosen or not: a typo never waits
+        other_cls = plugins.get(kind, other, key=f"{section}.{other}")
+        resolve_options(other_cls.options, options, f"{section}.{other}")
+    if name in tables and beside:
+        first = sorted(beside)[0]
+        raise ConfigError(
+            f"{section}.{first}",
+            f"is set beside {selector!r}, but {name!r} takes its options from {section}.{name}",
+            accepted=f"{section}.{name}.{first} (one place for a plugin's options)",
+        )
+    options = resolve_options(cls.options, tables.get(name, beside), f"{section}.{name}" if name in tables else section)
     return {selector: name, **options}
 
 

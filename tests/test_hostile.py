@@ -37,7 +37,7 @@ def study_file(tmp_path, text: str):
         (["check", HOLONOMIC, "--set", "transcription.N=40\n[certify]\nrefine=3"], "holds more than one TOML value"),
         (["check", HOLONOMIC, "--set", "scenario.x=" + "[" * 5000 + "]" * 5000], "nested too deeply"),
         (["check", EXPLICIT, "--set", "scenario.start=[1, 2, 3]"], "scenario.start (from --set)"),
-        (["check", EXPLICIT, "--set", "solver.options.bogus_opt=3"], "No such IPOPT option: bogus_opt"),
+        (["check", EXPLICIT, "--set", "solver.ipopt.options.bogus_opt=3"], "No such IPOPT option: bogus_opt"),
         (["check", EXPLICIT, "--set", "robot.radius=1e7"], "robot.radius (from --set)"),
         (["solve", EXPLICIT, "--set", "scenario.start=[1e300, 0.5]"], "scenario.start (from --set): got [1e+300"),
         (
@@ -169,7 +169,7 @@ def test_out_onto_the_config_and_an_existing_ipopt_log_are_refused(tmp_path):
     assert config.read_text() == (ROOT / HOLONOMIC).read_text()
     log = tmp_path / "ipopt.log"
     log.write_text("keep me")
-    proc = run_cli("solve", HOLONOMIC, "--set", f'solver.options.output_file="{log}"')
+    proc = run_cli("solve", HOLONOMIC, "--set", f'solver.ipopt.options.output_file="{log}"')
     assert proc.returncode == 2 and "Ipopt would truncate it" in proc.stderr and log.read_text() == "keep me"
 
 

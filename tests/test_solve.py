@@ -215,7 +215,7 @@ def test_every_qp_backend_solves_the_example():
         ("scenario.colour=1", "scenario.colour"),
         ("robots.radius=1.0", "robots"),
         ('hyperplanes.collision_free.solver="gurobi"', "hyperplanes.collision_free.solver"),
-        ('solver.options.linear_solver="ma27"', "HSL"),
+        ('solver.ipopt.options.linear_solver="ma27"', "HSL"),
         # a close name is suggested; the problem says what is wrong
         ('hyperplanes.in_collision.backend="lsvm"', "did you mean 'lssvm'?"),
         ('robot.name="holonomic"', "did you mean 'holonomic2d'?"),
@@ -255,7 +255,7 @@ def test_cli_solve_writes_json_and_exits_0(tmp_path):
 
 def test_cli_failure_exits_1_and_still_writes_json(tmp_path):
     out = tmp_path / "result.json"
-    proc = run_cli("solve", "examples/holonomic.toml", "--out", str(out), "--set", "solver.options.max_iter=2")
+    proc = run_cli("solve", "examples/holonomic.toml", "--out", str(out), "--set", "solver.ipopt.options.max_iter=2")
     assert proc.returncode == 1
     data = json.loads(out.read_text())
     assert not data["success"] and data["status"] == "Maximum_Iterations_Exceeded" and data["reason"]
@@ -316,14 +316,14 @@ def test_velocity_bound_is_respected():
 
 
 def test_solver_failure_is_a_result_not_an_exception():
-    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["solver.options.max_iter=1"])
+    config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["solver.ipopt.options.max_iter=1"])
     result = sephyr.solve(config)
     assert not result.success and result.status == "Maximum_Iterations_Exceeded"
     assert result.reason and result.iterations == 1 and result.finish == {}
 
 
 def test_a_failed_decoupled_solve_gets_one_frozen_finish_and_reports_both_statuses():
-    finish = ["solver.options.max_iter=3", "formulation.frozen_finish=true"]
+    finish = ["solver.ipopt.options.max_iter=3", "formulation.frozen_finish=true"]
     result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", finish))
     assert result.finish["first_status"] == "Maximum_Iterations_Exceeded" and result.finish["first_iterations"] == 3
     assert result.iterations > 3  # both solves counted
@@ -332,7 +332,7 @@ def test_a_failed_decoupled_solve_gets_one_frozen_finish_and_reports_both_status
         assert "then with the hyperplanes frozen" in result.reason
     coupled = sephyr.solve(
         sephyr.load_config(
-            ROOT / "examples" / "holonomic.toml", ["solver.options.max_iter=3", 'formulation.name="coupled"']
+            ROOT / "examples" / "holonomic.toml", ["solver.ipopt.options.max_iter=3", 'formulation.name="coupled"']
         )
     )
     assert coupled.finish == {}  # planes that are variables never move between iterations: nothing to freeze

@@ -8,7 +8,7 @@ import pytest
 import sephyr
 from conftest import ROOT
 from sephyr.casadi_bridge import casadi_problem
-from sephyr.errors import SolverError
+from sephyr.errors import ConfigError, SolverError
 from sephyr.manager import default_manager
 from sephyr.nlp import NLP, StageLayout
 from sephyr.stages import StagewiseView
@@ -19,7 +19,7 @@ SOLVERS = [name for name, _ in default_manager().registry("nlp_solver")]
 
 
 def solve(config, solver: str, *sets: str) -> sephyr.Result:
-    return sephyr.Planner(sephyr.load_config(config, [f'solver.name="{solver}"', "solver.options={}", *sets])).solve()
+    return sephyr.Planner(sephyr.load_config(config, [f'solver.name="{solver}"', *sets])).solve()
 
 
 def test_the_built_in_solver_plugins_are_registered():
@@ -93,7 +93,7 @@ def test_a_single_round_leaves_the_decoupled_planes_of_the_straight_line():
 
 
 def planner(config, *sets):
-    return sephyr.Planner(sephyr.load_config(config, ["solver.options={}", *sets]))
+    return sephyr.Planner(sephyr.load_config(config, [*sets]))
 
 
 @pytest.mark.parametrize(
@@ -194,3 +194,21 @@ def test_a_solve_reports_its_iterations_to_a_watcher(solver):
     planner.solve(progress=SolveProgress(silent, after=3600.0))  # a short solve prints nothing
     assert log.getvalue().count("\n") == len(reports) and "infeasibility" in log.getvalue()
     assert silent.getvalue() == ""
+
+
+def test_each_solver_keeps_its_options_in_a_table_of_its_own():
+    """The example keeps Ipopt's options in [solver.ipopt]: one flag switches solver, the others are checked."""
+    for name in SOLVERS:
+        resolved = sephyr.load_config(HOLONOMIC, [f'solver.name="{name}"'])["solver"]
+        assert resolved["name"] == name and "ipopt" not in resolved  # the unchosen tables are left out
+        if name == "ipopt":
+            assert resolved["options"]["constr_mult_init_max"] == 0.0
+        else:
+            assert "constr_mult_init_max" not in resolved.get("options", {})
+    with pytest.raises(ConfigError, match=r"solver\.fatrop\.bogus.*unknown key"):  # checked though not chosen
+        sephyr.load_config(HOLONOMIC, ["solver.fatrop.bogus=1"])
+    with pytest.raises(ConfigError, match=r"takes its options from solver\.ipopt") as info:  # one place, not two
+        sephyr.load_config(HOLONOMIC, ["solver.options.max_iter=3"])
+    assert info.value.key.startswith("solver.options")
+    chosen = sephyr.load_config(HOLONOMIC, ['solver.name="sqpmethod"', 'solver.sqpmethod.qpsol="osqp"'])
+    assert chosen["solver"]["qpsol"] == "osqp"
