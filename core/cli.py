@@ -19,13 +19,15 @@ EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  # 128 + SIGINT, 128 + SIGTERM, as 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="sephyr", description="Collision avoidance in optimal control with decoupled separating hyperplanes."
+        allow_abbrev=False,  # `--worker 2` must not pass for --workers
+        prog="sephyr",
+        description="Collision avoidance in optimal control with decoupled separating hyperplanes.",
     )
     parser.add_argument("--debug", action="store_true", help="show Python tracebacks for unexpected errors")
     parser.add_argument("--version", action="version", version=f"sephyr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p_solve = sub.add_parser("solve", help="solve one planning problem from a TOML config")
+    p_solve = sub.add_parser("solve", allow_abbrev=False, help="solve one planning problem from a TOML config")
     _config_arguments(p_solve)
     p_solve.add_argument("--out", help="write the result JSON here (default: print the summary only)")
     p_solve.add_argument("--plot", help="write a PNG figure of the trajectory and obstacles (needs matplotlib)")
@@ -36,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
 
     p_mpc = sub.add_parser(
         "mpc",
+        allow_abbrev=False,
         help="re-plan in a closed loop (receding horizon): solve, apply the first control(s), advance robot and "
         "obstacles, solve again, until the goal ([mpc] section: docs/moving.md)",
     )
@@ -45,11 +48,13 @@ def main(argv: list[str] | None = None) -> int:
     p_mpc.add_argument("--animate", metavar="FILE.gif", help="write a GIF of the loop, one frame per plan")
     p_mpc.add_argument("--quiet", action="store_true", help="no line per step, no summary")
 
-    p_plugins = sub.add_parser("plugins", help="list every plugin kind with its registered names and providers")
+    p_plugins = sub.add_parser(
+        "plugins", allow_abbrev=False, help="list every plugin kind with its registered names and providers"
+    )
     p_plugins.add_argument("--kind", help="only this kind")
     p_plugins.add_argument("--options", action="store_true", help="print every config key of every plugin (Markdown)")
 
-    p_study = sub.add_parser("study", help="run every case of a study file, resumable")
+    p_study = sub.add_parser("study", allow_abbrev=False, help="run every case of a study file, resumable")
     p_study.add_argument("study", help="path to the study TOML")
     p_study.add_argument("--out", required=True, help="results folder (results.parquet, study.toml, environment.json)")
     p_study.add_argument("--workers", type=int, help="worker processes (default: the study's [executor], else 1)")
@@ -76,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         "every case is journaled at once)",
     )
 
-    p_report = sub.add_parser("report", help="write report.md and figures for a study's results")
+    p_report = sub.add_parser("report", allow_abbrev=False, help="write report.md and figures for a study's results")
     p_report.add_argument("out", help="the study's results folder")
     p_report.add_argument(
         "--baseline", help="formulation the others are compared with (default: coupled, when the study has it)"
@@ -84,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
 
     p_check = sub.add_parser(
         "check",
+        allow_abbrev=False,
         help="validate a config as a solve would (plugins, scene, start and goal, NLP and solver built, nothing "
         "solved) and print it with every default filled in",
     )

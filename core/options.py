@@ -83,6 +83,16 @@ def positive_length(value: float) -> str | None:
     return None if 0 < value <= MAX_COORDINATE else positive_length.accepted
 
 
+MAX_HORIZON_S = 3600.0
+"""Longest fixed horizon, in seconds: an OCP of more than an hour is far more often a unit slip (milliseconds
+written as seconds) than a plan."""
+
+
+@_accepts(f"a duration > 0 and <= {MAX_HORIZON_S:g} s (an hour: longer is more likely milliseconds than seconds)")
+def horizon_length(value: float) -> str | None:
+    return None if 0 < value <= MAX_HORIZON_S else horizon_length.accepted
+
+
 def at_least(bound: float) -> Callable[[Any], str | None]:
     @_accepts(f"a number >= {bound}")
     def check(value: float) -> str | None:

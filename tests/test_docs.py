@@ -68,7 +68,9 @@ def test_plugin_page_examples_run_and_solve():
     base = sephyr.load_config(ROOT / "examples" / "holonomic.toml", plugins=manager).to_dict()
     centroid = {"backend": "centroid", "scale": 2.0}
     with_backend = {**base, "hyperplanes": {**base["hyperplanes"], "in_collision": centroid}}
-    assert sephyr.solve(with_backend, plugins=manager).status
+    solved = sephyr.solve(with_backend, plugins=manager)  # the third-party backend made the initial planes
+    assert solved.success and solved.hyperplanes["n_ls_init"] > 0
+    assert solved.config["hyperplanes"]["in_collision"] == centroid
     ring = {**base, "scenario": {"name": "ring", "goal": [9.0, 9.0]}}
     result = sephyr.solve(ring, plugins=manager)
     assert result.success and len(result.scene["obstacles"]) == 6

@@ -166,7 +166,8 @@ def test_a_velocity_change_inside_a_swept_interval_is_refused():
         sephyr.Planner(config)
     assert info.value.key == "scenario.obstacles[2].waypoints"
     config["formulation"] = {"name": "decoupled", "between_samples": "samples"}
-    assert sephyr.Planner(config).solve().status  # the sample-wise planes take any motion
+    result = sephyr.Planner(config).solve()  # the sample-wise planes take any motion: it builds and solves
+    assert result.solver_status == "Solve_Succeeded" and result.collision_free
 
 
 def test_crossing_rectangles_cross_the_path_within_their_window():

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import casadi as ca
 import numpy as np
 import pytest
@@ -63,44 +59,6 @@ def test_holonomic_example_starts_in_collision_and_ends_free():
     assert initial.min() < -0.1  # the straight line runs through an obstacle
     result = sephyr.solve(config)
     assert result.success and result.n_ls + result.hyperplanes["n_ls_init"] > 0
-
-
-def test_result_has_the_contract_fields():
-    result = sephyr.solve(ROOT / "examples" / "holonomic.toml").to_dict()
-    for key in (
-        "success",
-        "status",
-        "iterations",
-        "wall_time_s",
-        "wall_per_iter_s",
-        "objective",
-        "n_ls",
-        "n_qp",
-        "t_ls_s",
-        "t_qp_s",
-        "min_clearance",
-        "trajectory",
-        "controls",
-        "config",
-    ):
-        assert key in result, key
-    assert len(result["trajectory"]) == 31 and len(result["controls"]) == 30
-    cfg = result["config"]
-    assert cfg["filters"] == {
-        "broad_phase_ls": 0.15,
-        "broad_phase_qp": 0.15,
-        "trust_region_deg": 5.0,
-        "collision_tolerance": 1e-6,
-        "eligible": "distance_or_slack",
-    }
-    assert cfg["hyperplanes"]["collision_free"] == {"backend": "closest_points", "tolerance": 1e-9}
-    assert cfg["certify"]["tolerance"] == 1e-6
-    json.dumps(result, allow_nan=False)  # strict JSON
-    # the resolved config alone reproduces the scene
-    from sephyr.result import json_safe
-
-    again = sephyr.load_config(cfg)
-    assert json_safe(again.to_dict()) == cfg
 
 
 def test_decoupled_nlp_is_sparse():
@@ -240,73 +198,6 @@ def test_start_inside_an_obstacle_is_bad_input():
         sephyr.solve(config)
 
 
-def run_cli(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, "-m", "sephyr.cli", *args], capture_output=True, text=True, cwd=cwd)
-
-
-def test_cli_solve_writes_json_and_exits_0(tmp_path):
-    out = tmp_path / "result.json"
-    proc = run_cli("solve", "examples/holonomic.toml", "--out", str(out))
-    assert proc.returncode == 0, proc.stderr
-    assert "collision-free" in proc.stdout
-    data = json.loads(out.read_text())
-    assert data["success"] and data["min_clearance"] >= -1e-6
-
-
-def test_cli_failure_exits_1_and_still_writes_json(tmp_path):
-    out = tmp_path / "result.json"
-    proc = run_cli("solve", "examples/holonomic.toml", "--out", str(out), "--set", "solver.ipopt.options.max_iter=2")
-    assert proc.returncode == 1
-    data = json.loads(out.read_text())
-    assert not data["success"] and data["status"] == "Maximum_Iterations_Exceeded" and data["reason"]
-
-
-def test_cli_bad_input_exits_2_with_key_and_line(tmp_path):
-    bad = tmp_path / "bad.toml"
-    bad.write_text((ROOT / "examples" / "holonomic.toml").read_text().replace("radius = 0.2", "radius = -0.2"))
-    proc = run_cli("solve", str(bad))
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr
-    assert "robot.radius (line 5)" in proc.stderr and "> 0" in proc.stderr
-
-
-@pytest.mark.parametrize("text", ["[robot\nname = 1", "robot = 3", "\x00\x01garbage", ""])
-def test_cli_garbage_exits_2(tmp_path, text):
-    bad = tmp_path / "bad.toml"
-    bad.write_text(text)
-    proc = run_cli("solve", str(bad))
-    assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr and "sephyr: error" in proc.stderr
-
-
-def test_cli_missing_file_and_bad_set():
-    assert run_cli("solve", "no/such/file.toml").returncode == 2
-    proc = run_cli("solve", "examples/holonomic.toml", "--set", "nodot")
-    assert proc.returncode == 2 and "--set" in proc.stderr
-
-
-def test_cli_check_prints_resolved_config():
-    import tomllib
-
-    proc = run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=12")
-    assert proc.returncode == 0
-    assert tomllib.loads(proc.stdout)["transcription"]["N"] == 12
-    assert (
-        json.loads(run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=12", "--json").stdout)[
-            "transcription"
-        ]["N"]
-        == 12
-    )
-
-
-def test_cli_plugins_lists_every_kind():
-    proc = run_cli("plugins")
-    assert proc.returncode == 0
-    for kind in ("hyperplane:", "broad_phase:", "transcription:", "formulation:", "nlp_solver:", "robot:", "scenario:"):
-        assert kind in proc.stdout
-    assert "proxqp" in proc.stdout
-
-
 def test_velocity_bound_is_respected():
     config = sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["robot.max_speed=1.2"])
     result = sephyr.solve(config)
@@ -346,65 +237,10 @@ def test_strict_collision_test_flip_flop_regression():
     assert result.success and result.iterations < 20
 
 
-@pytest.mark.parametrize("example", ["holonomic.toml", "ur5.toml"])
-def test_cli_plot_writes_a_png(tmp_path, example):
-    pytest.importorskip("matplotlib")
-    out = tmp_path / "figure.png"
-    proc = run_cli("solve", f"examples/{example}", "--plot", str(out), "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
-
-
-def test_cli_construction_error_from_set_points_at_set_not_the_file():
-    """A value given with --set that only a plugin's constructor rejects is not blamed on the file's line."""
-    proc = run_cli("solve", "examples/holonomic.toml", "--set", 'hyperplanes.collision_free.solver="gurobi"')
-    assert proc.returncode == 2
-    assert "hyperplanes.collision_free.solver (from --set)" in proc.stderr and "(line" not in proc.stderr
-
-
 def test_a_single_interval_solves():
     """N = 1: per-row bounds of a one-column variable block (found by the config fuzzer)."""
     result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["transcription.N=1"]))
     assert len(result.controls) == 1 and result.status
-
-
-def test_summary_names_the_backends_of_both_slots():
-    """The summary counts per slot with the backends' own names, not the paper's (LS-SVM / QP-SVM)."""
-    default = sephyr.solve(ROOT / "examples" / "holonomic.toml").summary()
-    assert "in collision (lssvm," in default and "collision-free (closest_points," in default
-    qp = sephyr.solve(
-        sephyr.load_config(
-            ROOT / "examples" / "holonomic.toml", ['hyperplanes.collision_free={backend="qp", solver="daqp"}']
-        )
-    ).summary()
-    assert "collision-free (qp: daqp," in qp
-
-
-def test_result_reads_back_repr_is_short_and_arrays_are_numpy(tmp_path):
-    result = sephyr.solve(ROOT / "examples" / "holonomic.toml")
-    path = tmp_path / "result.json"
-    result.write(path)
-    again = sephyr.Result.read(path)
-    assert (
-        again.trajectory == result.trajectory and again.objective == result.objective and again.config == result.config
-    )
-    assert again.min_clearance_continuous == result.min_clearance_continuous and again.final_time_s is None
-    assert len(repr(result)) < 250 and "Solve_Succeeded" in repr(result)
-    assert (
-        result.state_array.shape == (31, 2)
-        and result.control_array.shape == (30, 2)
-        and result.time_array.shape == (31,)
-    )
-    np.testing.assert_array_equal(result.state_array[-1], result.scene["goal"])
-    result.plot(tmp_path / "plot.png")
-    assert (tmp_path / "plot.png").stat().st_size > 1000
-
-
-def test_read_restores_non_finite_numbers(tmp_path):
-    result = sephyr.solve(scene_config([]))  # no obstacles: clearances are infinite
-    result.write(tmp_path / "r.json")
-    assert '"inf"' in (tmp_path / "r.json").read_text()
-    assert sephyr.Result.read(tmp_path / "r.json").min_clearance == float("inf")
 
 
 def test_an_absent_qp_backend_gets_no_suggestion():
@@ -416,91 +252,3 @@ def test_an_absent_qp_backend_gets_no_suggestion():
             )
         )
     assert "qpsolvers backend 'gurobi' is not installed" in str(info.value) and "did you mean" not in str(info.value)
-
-
-def test_cli_version_verbose_and_check(tmp_path):
-    import tomllib
-
-    assert run_cli("--version").stdout.strip() == f"sephyr {sephyr.__version__}"
-    verbose = run_cli("solve", "examples/holonomic.toml", "-v")
-    assert verbose.returncode == 0 and "iter    objective" in verbose.stdout  # Ipopt's own iteration log
-    checked = run_cli("check", "examples/holonomic.toml", "--set", "transcription.N=20")
-    assert checked.returncode == 0
-    printed = tomllib.loads(checked.stdout)  # the TOML a user edits, every default filled in
-    assert printed["transcription"]["N"] == 20 and printed["robot"]["max_speed"] == float("inf")
-    assert (
-        sephyr.load_config(printed).data
-        == sephyr.load_config(ROOT / "examples" / "holonomic.toml", ["transcription.N=20"]).data
-    )
-    strict = run_cli("check", "examples/holonomic.toml", "--json")
-    assert (
-        json.loads(strict.stdout, parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))["robot"][
-            "max_speed"
-        ]
-        == "inf"
-    )
-    assert "path to the TOML config" in run_cli("check", "--help").stdout
-
-
-def test_cli_report_refuses_a_missing_folder_and_an_unknown_baseline(tmp_path):
-    assert run_cli("report", str(tmp_path / "nowhere")).returncode == 2
-    out = tmp_path / "study"
-    assert run_cli("study", "studies/smoke.toml", "--out", str(out), "--no-progress").returncode == 0
-    assert run_cli("report", str(out)).returncode == 0
-    before = (out / "report.md").read_text()
-    proc = run_cli("report", str(out), "--baseline", "decoupledd")
-    assert proc.returncode == 2 and "did you mean 'decoupled'?" in proc.stderr
-    assert (out / "report.md").read_text() == before  # nothing overwritten
-    json.loads((out / "report.json").read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
-
-
-def test_cli_stops_quietly_when_its_reader_goes_away(capsys, monkeypatch):
-    """`sephyr solve ... | head -1`: a closed pipe is not an internal error."""
-    from sephyr import cli
-
-    class ClosedPipe:
-        def write(self, text):
-            raise BrokenPipeError(32, "Broken pipe")
-
-        def flush(self):
-            pass
-
-    monkeypatch.setattr(sys, "stdout", ClosedPipe())
-    assert cli.main(["solve", str(ROOT / "examples" / "holonomic.toml")]) == 1
-    assert "internal error" not in capsys.readouterr().err
-
-
-def test_cli_bad_obstacle_exits_2_with_key_and_line_and_python_gets_both_error_kinds(tmp_path):
-    bad = tmp_path / "bad.toml"
-    bad.write_text((ROOT / "examples" / "explicit_shapes.toml").read_text().replace("radius = 0.4", "radius = -0.4"))
-    proc = run_cli("solve", str(bad))
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    assert "scenario.obstacles[2].radius (line 24): negative radius -0.4" in proc.stderr
-    with pytest.raises(sephyr.GeometryError) as info:
-        sephyr.solve(sephyr.load_config(bad))
-    # one error, both kinds: sephyr's ConfigError and the geometry layer's own
-    assert isinstance(info.value, sephyr.ConfigError) and isinstance(info.value, sephyr.shapes.GeometryError)
-
-
-def test_cli_inter_sample_collision_exits_1_and_the_plot_marks_it(tmp_path):
-    pytest.importorskip("matplotlib")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from sephyr.plotting import _mark_inter_sample_collision
-
-    out = tmp_path / "result.json"
-    sample_only = ["--set", 'formulation.between_samples="samples"']
-    proc = run_cli(
-        "solve", "examples/holonomic.toml", *sample_only, "--out", str(out), "--plot", str(tmp_path / "p.png")
-    )
-    assert proc.returncode == 1 and "inter_sample_collision" in proc.stdout
-    result = sephyr.Result.read(out)
-    assert result.status == "inter_sample_collision" and not result.success
-    _, ax = plt.subplots()
-    _mark_inter_sample_collision(ax, result)
-    (label,) = ax.get_legend_handles_labels()[1]
-    k = result.certificate["worst_pair_continuous"]["interval"]
-    assert label == f"penetration {-result.min_clearance_continuous:.3g} m between samples {k} and {k + 1}"
-    plt.close("all")

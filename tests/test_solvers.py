@@ -46,7 +46,8 @@ def test_every_solver_runs_the_coupled_formulation_and_reports_honestly(solver):
     if solver == "ipopt":
         assert result.success, result.summary()
     assert result.success == (result.solver_status == "Solve_Succeeded" and result.collision_free)
-    assert result.status  # a named status either way
+    # a failure says why in words, a success is the solver's own converged status
+    assert result.reason if not result.success else result.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop"])

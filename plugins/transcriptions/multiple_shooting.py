@@ -9,7 +9,7 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot, Transcription
 from sephyr.nlp import NLP, StageLayout
 from sephyr.ocp import OCP, InitialGuess
-from sephyr.options import Option, in_range, non_negative, positive
+from sephyr.options import Option, horizon_length, in_range, non_negative, positive
 from sephyr.scene import Scene
 
 
@@ -39,7 +39,9 @@ class MultipleShooting(Transcription):
         "N": Option(30, "int", "number of control intervals (N + 1 samples)", in_range(1, 10000)),
         "integrator": Option("rk4", "str", "integration scheme on each interval", choices=("rk4", "euler")),
         "steps": Option(1, "int", "integrator sub-steps per interval", in_range(1, 100)),
-        "horizon": Option(10.0, "float", "horizon T in seconds (with free_time: the initial guess of T)", positive),
+        "horizon": Option(
+            10.0, "float", "horizon T in seconds (with free_time: the initial guess of T)", horizon_length
+        ),
         "free_time": Option(False, "bool", "make T a decision variable and add time_weight * T to the objective"),
         "time_weight": Option(1.0, "float", "weight of T in the objective when free_time", non_negative),
         "min_horizon": Option(0.01, "float", "lower bound on T when free_time", positive),
