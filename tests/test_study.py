@@ -19,6 +19,7 @@ from conftest import ROOT, scene_config
 from sephyr.errors import ConfigError
 from sephyr.studies import case_id, load_study, run_study
 from sephyr.studies.folder import write_study_files
+from sephyr.studies.table import ROW_FIELDS
 from sephyr.studies.report import make_report, summarise
 from sephyr.studies.table import ResultsTable
 
@@ -99,27 +100,9 @@ def test_study_runs_writes_table_and_resumes(tmp_path):
     rows = ResultsTable.read(tmp_path)
     assert {r["case_id"] for r in rows} == {c.case_id for c in study.cases()}
     columns = set(rows[0])
-    for col in (
-        "case_id",
-        "formulation",
-        "scenario.obstacles",
-        "scenario.pair",
-        "formulation.name",
-        "variant",
-        "success",
-        "status",
-        "iterations",
-        "wall_time_s",
-        "wall_per_iter_s",
-        "objective",
-        "n_ls",
-        "n_qp",
-        "t_ls_s",
-        "t_qp_s",
-        "min_clearance",
-        "error",
-    ):
-        assert col in columns, col
+    grid_and_labels = {"case_id", "definition", "formulation", "variant", "error", *study.grid}
+    missing = (grid_and_labels | set(ROW_FIELDS)) - columns  # every field a result gives a row, and the grid
+    assert not missing, missing
     assert (tmp_path / "study.toml").exists() and (tmp_path / "environment.json").exists()
     with pytest.raises(ConfigError, match="--resume"):
         run_study(study, tmp_path, progress=False)
