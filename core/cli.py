@@ -349,6 +349,13 @@ def _study(args) -> int:
     if args.scheduler is not None:
         settings["scheduler"] = args.scheduler
     executor = make_executor(name, settings, key="--executor" if args.executor else "executor")
+    workers, cores = getattr(executor, "workers", 1), os.cpu_count() or 1
+    if workers > 1 and workers >= cores:
+        print(
+            f"sephyr: note: {workers} workers on {cores} cores: the cases compete for them (and with this driver), "
+            "so their wall times are inflated; a study that compares times wants fewer workers than cores",
+            file=sys.stderr,
+        )
     table = run_study(
         study,
         args.out,

@@ -470,3 +470,31 @@ def test_cluttered_scenes_cross_the_straight_line_and_keep_the_endpoints_clear()
         assert sephyr.shapes.distance.pairwise(ends, obstacles).min() > 0
     with pytest.raises(sephyr.ConfigError, match="crossing"):
         ClutteredRectangles(obstacles=2, crossing=3)
+
+
+def test_a_variant_with_when_runs_only_where_it_applies():
+    """QP backends concern the decoupled formulation only: the coupled cases are not run once per backend."""
+    spec = tiny_study(**{"scenario.pair": {"range": [0, 2]}, "formulation.name": ["coupled", "decoupled"]})
+    spec["variants"] = [
+        {"name": "coupled", "when": {"formulation.name": "coupled"}},
+        *(
+            {"name": qp, "when": {"formulation.name": ["decoupled"]}, "hyperplanes": {"collision_free": {"solver": qp}}}
+            for qp in ("proxqp", "osqp")
+        ),
+    ]
+    spec["base"]["hyperplanes"]["collision_free"] = {"backend": "qp"}
+    study = load_study(spec)
+    cases = list(study.cases())
+    assert study.n_cases == len(cases) == 2 * (1 + 2)
+    assert sorted({(c.grid["formulation.name"], c.variant) for c in cases}) == [
+        ("coupled", "coupled"),
+        ("decoupled", "osqp"),
+        ("decoupled", "proxqp"),
+    ]
+    again = load_study(study.to_dict())  # study.toml keeps `when`: a resume defines the same cases
+    assert again.fingerprint() == study.fingerprint() and [c.case_id for c in again.cases()] == [
+        c.case_id for c in cases
+    ]
+    spec["variants"][1]["when"] = {"hyperplanes.collision_free.solver": "x"}  # a key the variant sets itself
+    with pytest.raises(ConfigError, match="is also set by the variant"):
+        load_study(spec)

@@ -38,30 +38,49 @@ class Study:
     source: str | None = None
     settings: dict = field(default_factory=dict)
     executor: dict | None = None  # the [executor] table: name and options
+    #: variant name -> {dotted key: accepted values}: the variant runs only at grid points (with the base) where
+    #: every key has one of its values, e.g. a QP backend's variants only where formulation.name = "decoupled"
+    when: dict[str, dict[str, list]] = field(default_factory=dict)
 
-    def cases(self, plugins: PluginManager | None = None) -> Iterator[Case]:
-        """Every combination of grid values × variants, validated, in a stable order."""
-        plugins = plugins or default_manager()
+    def _points(self) -> Iterator[tuple[dict, str, dict]]:
+        """(grid point, variant name, its overrides) of every case, in a stable order."""
         keys = list(self.grid)
         for values in itertools.product(*(self.grid[k] for k in keys)):
+            point = dict(zip(keys, values, strict=True))
             for variant, overrides in self.variants or [("default", {})]:
-                raw = copy.deepcopy(self.base)
-                point = dict(zip(keys, values, strict=True))
-                for key, value in {**point, **overrides}.items():
-                    set_dotted(raw, key.split("."), value, origin="the study key " + repr(key))
-                try:
-                    config = load_config(raw, plugins=plugins).to_dict()
-                except ConfigError as exc:
-                    where = ", ".join(f"{k}={v!r}" for k, v in point.items())
-                    raise ConfigError(
-                        exc.key, f"{exc.problem} (study case {where}, variant {variant!r})", accepted=exc.accepted
-                    ) from None
-                yield Case(case_id(config), config, point, variant)
+                if self._applies(variant, point):
+                    yield point, variant, overrides
+
+    def _applies(self, variant: str, point: dict) -> bool:
+        for key, accepted in self.when.get(variant, {}).items():
+            value = point[key] if key in point else _dotted_value(self.base, key)
+            if value not in accepted:
+                return False
+        return True
+
+    def cases(self, plugins: PluginManager | None = None) -> Iterator[Case]:
+        """Every combination of grid values × variants (where a variant's ``when`` holds), validated, in order."""
+        plugins = plugins or default_manager()
+        for point, variant, overrides in self._points():
+            raw = copy.deepcopy(self.base)
+            for key, value in {**point, **overrides}.items():
+                set_dotted(raw, key.split("."), value, origin="the study key " + repr(key))
+            try:
+                config = load_config(raw, plugins=plugins).to_dict()
+            except ConfigError as exc:
+                where = ", ".join(f"{k}={v!r}" for k, v in point.items())
+                raise ConfigError(
+                    exc.key, f"{exc.problem} (study case {where}, variant {variant!r})", accepted=exc.accepted
+                ) from None
+            yield Case(case_id(config), config, point, variant)
 
     @property
     def n_cases(self) -> int:
-        """How many cases the study defines: grid sizes × variants."""
-        return math.prod(len(v) for v in self.grid.values()) * max(1, len(self.variants))
+        """How many cases the study defines: grid sizes × variants, less the points a variant's ``when`` skips."""
+        upper = math.prod(len(v) for v in self.grid.values()) * max(1, len(self.variants))
+        if not self.when or upper > MAX_CASES:  # too many either way: not counted one by one
+            return upper
+        return sum(1 for _ in self._points())
 
     def fingerprint(self) -> str:
         """Hash of what decides the cases (name, base, grid, variants; not where or how they run)."""
@@ -71,7 +90,9 @@ class Study:
     def to_dict(self) -> dict:
         out: dict[str, Any] = {"study": {"name": self.name, **self.settings}, "base": self.base, "grid": self.grid}
         if self.variants:
-            out["variants"] = [{"name": n, **o} for n, o in self.variants]
+            out["variants"] = [
+                {"name": n, **o, **({"when": self.when[n]} if n in self.when else {})} for n, o in self.variants
+            ]
         if self.executor:
             out["executor"] = self.executor
         return out
@@ -175,16 +196,18 @@ def load_study(source: str | Path | Mapping) -> Study:
     variants_raw = raw.get("variants", [])
     if not isinstance(variants_raw, list):
         raise ConfigError("variants", f"got {variants_raw!r}", accepted="[[variants]] tables, each with a name")
-    variants = []
+    variants, when = [], {}
     for i, entry in enumerate(variants_raw):
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
             raise ConfigError(f"variants[{i}].name", "missing", accepted="every variant has a name")
-        overrides = _flatten({k: v for k, v in entry.items() if k != "name"})
+        overrides = _flatten({k: v for k, v in entry.items() if k not in ("name", "when")})
         clash = sorted(set(overrides) & set(grid))
         if clash:
             raise ConfigError(
                 f"variants[{i}].{clash[0]}", "is also a grid key", accepted="a variant sets keys the grid does not vary"
             )
+        if "when" in entry:
+            when[entry["name"]] = _when(entry["when"], overrides, f"variants[{i}].when")
         variants.append((entry["name"], overrides))
     names = [n for n, _ in variants]
     if len(set(names)) != len(names):
@@ -195,7 +218,28 @@ def load_study(source: str | Path | Mapping) -> Study:
     reject_unknown(settings, STUDY_KEYS, "study.")
     settings = dict(settings)
     name = settings.pop("name", Path(where).stem if where else "study")
-    study = Study(str(name), base, grid, variants, where, settings, dict(executor) if executor else None)
+    study = Study(str(name), base, grid, variants, where, settings, dict(executor) if executor else None, when)
     if study.n_cases > MAX_CASES:
         raise ConfigError("grid", f"defines {study.n_cases:,} cases", accepted=f"at most {MAX_CASES:,} cases a study")
     return study
+
+
+def _when(table, overrides: dict, key: str) -> dict[str, list]:
+    """A variant's ``when``: a table of dotted keys, each a value or a list of accepted values."""
+    if not isinstance(table, dict) or not table:
+        raise ConfigError(key, f"got {table!r}", accepted='a table such as { "formulation.name" = "decoupled" }')
+    flat = _flatten(table)
+    own = sorted(set(flat) & set(overrides))
+    if own:
+        raise ConfigError(f"{key}.{own[0]}", "is also set by the variant", accepted="a key the variant does not set")
+    return {k: v if isinstance(v, list) else [v] for k, v in flat.items()}
+
+
+def _dotted_value(table: Mapping, key: str):
+    """The value at a dotted key of a raw config, or None where it is not set."""
+    node: Any = table
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return None
+        node = node[part]
+    return node

@@ -362,26 +362,40 @@ def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -
         lambda value, _: f"{value:g}" if f"{value:e}"[0] in "25" else ""
     )  # minor ticks: 2s and 5s only
     ms = [e["obstacles"] for e in numbers["by_obstacles"]]
-    forms = sorted({r["formulation"] for r in rows})
-    colours = ["tab:red", "tab:blue", "tab:green", "tab:orange"]
-    width = 0.8 / max(len(forms), 1)
+    # one box per formulation and variant: variants are never pooled (a QP backend's cases beside another's)
+    groups = sorted({(r["formulation"], r.get("variant") or "default") for r in rows})
+    several = len({v for _, v in groups}) > 1
+    label_of = {g: f"{g[0]} / {g[1]}" if several else g[0] for g in groups}
+    colours = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:olive"]
+    width = 0.8 / max(len(groups), 1)
+
+    def member(r: dict, group: tuple) -> bool:
+        return (r["formulation"], r.get("variant") or "default") == group
 
     def boxes(ax, key: str, label: str, scale: float, log: bool) -> None:
-        for i, f in enumerate(forms):
+        for i, f in enumerate(groups):
             data = [
-                [
-                    scale * r[key]
-                    for r in rows
-                    if r[OBSTACLES_KEY] == m and r["formulation"] == f and r.get(key) is not None
-                ]
+                [scale * r[key] for r in rows if r[OBSTACLES_KEY] == m and member(r, f) and r.get(key) is not None]
                 for m in ms
             ]
-            positions = [j + (i - (len(forms) - 1) / 2) * width for j in range(len(ms))]
+            positions = [j + (i - (len(groups) - 1) / 2) * width for j in range(len(ms))]
             bp = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True, showfliers=False)
             for patch in bp["boxes"]:
                 patch.set_facecolor(colours[i % len(colours)])
                 patch.set_alpha(0.6)
-            ax.plot([], [], color=colours[i % len(colours)], linewidth=8, alpha=0.6, label=f)
+            for x, values in zip(positions, data, strict=True):  # a box of 3 cases is no distribution: say n
+                ax.annotate(
+                    f"n={len(values)}",
+                    (x, 0),
+                    xycoords=("data", "axes fraction"),
+                    xytext=(0, 2),
+                    textcoords="offset points",
+                    ha="center",
+                    va="bottom",
+                    fontsize=6,
+                    color="0.3",
+                )
+            ax.plot([], [], color=colours[i % len(colours)], linewidth=8, alpha=0.6, label=label_of[f])
         if log:
             ax.set_yscale("log")
             ax.yaxis.set_major_formatter(plain)
@@ -403,15 +417,15 @@ def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -
     boxes(axes[1], "wall_per_iter_s", "wall time per iteration (ms)", 1e3, log=True)
     names = [finish(fig, axes, "wall_time_vs_obstacles.png")]
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    for i, f in enumerate(forms):
-        cases = [[r for r in rows if r[OBSTACLES_KEY] == m and r["formulation"] == f] for m in ms]
+    for i, f in enumerate(groups):
+        cases = [[r for r in rows if r[OBSTACLES_KEY] == m and member(r, f)] for m in ms]
         rate = [100 * sum(bool(r.get("success")) for r in c) / len(c) if c else float("nan") for c in cases]
         axes[0].plot(
             range(len(ms)),
             rate,
             "-" + "osd^"[i % 4],
             color=colours[i % len(colours)],
-            label=f,
+            label=label_of[f],
             markersize=8 - 2 * i,
             alpha=0.8,
         )
