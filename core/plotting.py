@@ -158,6 +158,8 @@ def _plot_3d(result: Result, robot, posed: np.ndarray, obstacles, path: Path, pl
                 for bit in (1, 2, 4):
                     if i & bit == 0:
                         ax.plot(*np.stack([v[i], v[i | bit]]).T, color="0.3", linewidth=1)
+        elif shape.inflation > 0:  # a sphere or capsule: drawn at its real size, not as a dot
+            _wire_balls(ax, v, shape.inflation)
         else:
             ax.scatter(*v.T, color="0.3", s=20)
     colours = plt.cm.viridis(np.linspace(0, 1, len(traj)))
@@ -200,6 +202,22 @@ def _plot_3d(result: Result, robot, posed: np.ndarray, obstacles, path: Path, pl
     scale = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(times[0], times[-1]))
     fig.colorbar(scale, ax=ax, shrink=0.6, pad=0.1, label="time along the trajectory (s)")  # the capsules' colours
     _save(fig, path, plt, dpi=110)
+
+
+def _wire_balls(ax, centres: np.ndarray, radius: float) -> None:
+    """Wireframe balls of ``radius`` around ``centres`` (a sphere: one; a capsule: its two ends, and the tube's
+    four lines between them)."""
+    u, w = np.meshgrid(np.linspace(0, 2 * np.pi, 13), np.linspace(0, np.pi, 7))
+    ball = radius * np.stack([np.cos(u) * np.sin(w), np.sin(u) * np.sin(w), np.cos(w)])
+    for c in centres:
+        ax.plot_wireframe(*(ball + c[:, None, None]), color="0.35", linewidth=0.5)
+    if len(centres) == 2:
+        axis = centres[1] - centres[0]
+        side = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 * np.linalg.norm(axis) else [0.0, 1.0, 0.0])
+        side = radius * side / max(np.linalg.norm(side), 1e-12)
+        up = radius * np.cross(axis, side) / max(np.linalg.norm(axis) * radius, 1e-12)
+        for offset in (side, -side, up, -up):
+            ax.plot(*(centres + offset).T, color="0.35", linewidth=0.5)
 
 
 def plot_mpc(result, path: Path) -> None:

@@ -18,12 +18,14 @@ class SolveProgress:
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.after, self.every = after, every
-        self.start = time.monotonic()
+        self.start: float | None = None  # the solve's first iteration: the build before it does not count
         self._last = -float("inf")
         self._open_line = False  # a terminal line is waiting for its newline
 
     def __call__(self, report: dict) -> None:
         now = time.monotonic()
+        if self.start is None:
+            self.start = now
         if now - self.start < self.after or now - self._last < (0.25 if self.tty else self.every):
             return
         self._last = now

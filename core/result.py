@@ -142,6 +142,19 @@ class Result:
             return "true, but the certificate does not prove the clearance between samples"
         return None
 
+    def to_arrow(self):
+        """The trajectory as a ``pyarrow.Table``, one row per sample: ``time``, ``x0``… (the state), ``u0``… (the
+        control applied from that sample on; null at the last). ``.to_pandas()`` for pandas,
+        ``polars.from_arrow(...)`` for polars."""
+        import pyarrow as pa
+
+        states, controls = self.state_array, self.control_array
+        columns = {"time": pa.array(self.time_array)}
+        columns |= {f"x{i}": pa.array(states[:, i]) for i in range(states.shape[1] if states.ndim == 2 else 0)}
+        for i in range(controls.shape[1] if controls.ndim == 2 else 0):
+            columns[f"u{i}"] = pa.array([*controls[:, i].tolist(), None], type=pa.float64())
+        return pa.table(columns)
+
     def plot(self, path: str | Path) -> None:
         """The figure of ``sephyr solve --plot``: the 2D scene, trajectory and active hyperplanes, or the arm in 3D."""
         from .plotting import plot_result

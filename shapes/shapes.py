@@ -247,7 +247,10 @@ def box_frame(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     else:
         e = np.stack([v[..., 1 << j, :] - v[..., 0, :] for j in range(d)], axis=-2)
     length = np.linalg.norm(e, axis=-1)
-    return center, e / length[..., None], length / 2
+    # a vertex set that is not a box (callers test sets of eight, e.g. a sphere padded to eight) may have a
+    # zero edge here: its axis is left zero (no box), not NaN with a RuntimeWarning
+    axes = np.divide(e, length[..., None], out=np.zeros_like(e, dtype=float), where=length[..., None] > 0)
+    return center, axes, length / 2
 
 
 class Polygon(Shape):

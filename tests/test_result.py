@@ -84,3 +84,18 @@ def test_read_restores_non_finite_numbers(tmp_path):
     result.write(tmp_path / "r.json")
     assert '"inf"' in (tmp_path / "r.json").read_text()
     assert sephyr.Result.read(tmp_path / "r.json").min_clearance == float("inf")
+
+
+def test_a_result_and_a_study_are_arrow_tables_for_dataframe_users(tmp_path):
+    from sephyr.studies import load_study, read_results, run_study
+    from test_study import tiny_study
+
+    result = sephyr.solve(ROOT / "examples" / "holonomic.toml")
+    table = result.to_arrow()
+    assert table.column_names == ["time", "x0", "x1", "u0", "u1"] and table.num_rows == len(result.trajectory)
+    assert table.column("u0").to_pylist()[:-1] == [u[0] for u in result.controls]
+    assert table.column("u0").to_pylist()[-1] is None
+    study = load_study(tiny_study(**{"scenario.pair": {"range": [0, 2]}}))
+    run_study(study, tmp_path, progress=False)
+    rows = read_results(tmp_path)
+    assert rows.num_rows == 2 and {"case_id", "success", "scenario.pair", "objective"} <= set(rows.column_names)

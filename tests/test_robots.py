@@ -300,3 +300,28 @@ def test_urdf_geometry_sephyr_cannot_read_is_refused_naming_the_link(tmp_path):
     assert {s.kind for _, _, s in skeleton.primitives} == {"capsule"}
     with pytest.raises(ConfigError, match=r"cannot load the collision geometry of ur5_robot\.urdf"):
         UR5(geometry="urdf")  # its meshes: refused, not replaced by the skeleton
+
+
+def test_an_explicit_arm_scene_of_mixed_shapes_warns_nothing_and_draws_spheres_at_their_size(tmp_path):
+    """A sphere padded to eight vertices beside a box made box_frame divide by zero (a RuntimeWarning)."""
+    import warnings
+
+    config = {
+        "robot": {"name": "ur5"},
+        "scenario": {
+            "name": "explicit",
+            "start": [0.0, -1.0, 1.0, 0.0, 0.0, 0.0],
+            "goal": [0.3, 0.3, 0.5],
+            "obstacles": [
+                {"shape": "box", "center": [0.4, 0.3, 0.3], "size": [0.1, 0.1, 0.1]},
+                {"shape": "sphere", "center": [-0.4, 0.3, 0.3], "radius": 0.1},
+                {"shape": "capsule", "a": [0.0, -0.5, 0.2], "b": [0.1, -0.5, 0.4], "radius": 0.05},
+            ],
+        },
+        "transcription": {"N": 10, "horizon": 2.0},
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        result = sephyr.solve(config)
+        result.plot(tmp_path / "arm.png")
+    assert result.success and (tmp_path / "arm.png").stat().st_size > 0

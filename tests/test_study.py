@@ -19,9 +19,8 @@ from conftest import ROOT, scene_config
 from sephyr.errors import ConfigError
 from sephyr.studies import case_id, load_study, run_study
 from sephyr.studies.folder import write_study_files
-from sephyr.studies.table import ROW_FIELDS
 from sephyr.studies.report import make_report, summarise
-from sephyr.studies.table import ResultsTable
+from sephyr.studies.table import ROW_FIELDS, ResultsTable
 
 SMOKE = ROOT / "studies" / "smoke.toml"
 
