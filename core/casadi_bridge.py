@@ -427,9 +427,12 @@ class NlpsolSolver(BuiltSolver):
         round_tolerance: float = 1e-9,
         warm_duals: bool = False,
         option_tables: Mapping[str, Mapping] | None = None,
+        setup_key: tuple[str, str] = ("solver", "a solver that can take this NLP"),
     ):
         """``option_tables``: the config tables the options came from (key -> table), so that a rejected option
-        is blamed on the table that holds it (default: all of them ``solver.options``)."""
+        is blamed on the table that holds it (default: all of them ``solver.options``); ``setup_key``: the key
+        (and what it accepts) blamed when the set-up fails for another reason (a QP solver refusing the NLP's
+        structure is no option of the user's)."""
         self.nlp = nlp
         self.rounds, self.round_tolerance, self.warm_duals = rounds, round_tolerance, warm_duals
         self.callback = callback
@@ -439,10 +442,12 @@ class NlpsolSolver(BuiltSolver):
         except RuntimeError as exc:
             tables = dict(option_tables or {"solver.options": options})
             unknown = re.search(r"Unknown option: (\S+)", str(exc))
-            key = next((k for k, t in tables.items() if unknown and unknown.group(1) in t), next(iter(tables)))
-            raise ConfigError(
-                key, f"{plugin} rejected the set-up: {first_line(exc)}", accepted=f"valid {plugin} options"
-            ) from None
+            key = next((k for k, t in tables.items() if unknown and unknown.group(1) in t), None)
+            if unknown is None:
+                key, accepted = setup_key
+            else:
+                key, accepted = key or next(iter(tables)), f"valid {plugin} options"
+            raise ConfigError(key, f"{plugin} rejected the set-up: {first_line(exc)}", accepted=accepted) from None
 
     @property
     def watch(self) -> Callable[[dict], None] | None:

@@ -180,3 +180,30 @@ def test_cli_inter_sample_collision_exits_1_and_the_plot_marks_it(tmp_path):
     k = result.certificate["worst_pair_continuous"]["interval"]
     assert label == f"penetration {-result.min_clearance_continuous:.3g} m between samples {k} and {k + 1}"
     plt.close("all")
+
+
+def test_an_abbreviated_flag_is_refused_not_guessed():
+    proc = run_cli("study", "studies/smoke.toml", "--out", "/nonexistent/never", "--worker", "2")
+    assert proc.returncode == 2 and "unrecognized arguments: --worker 2" in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("override", "fragment"),
+    [
+        ("transcription.horizon=12000", "a duration > 0 and <= 3600 s"),
+        ('formulation.nmae="coupled"', "did you mean 'name'?"),
+    ],
+)
+def test_first_week_slips_are_named(override, fragment):
+    proc = run_cli("check", "examples/holonomic.toml", "--set", override)
+    assert proc.returncode == 2 and fragment in proc.stderr, proc.stderr
+
+
+def test_a_timing_study_with_as_many_workers_as_cores_is_warned(tmp_path):
+    import os
+
+    cores = os.cpu_count() or 1
+    study = tmp_path / "study.toml"
+    study.write_text(f'base = "{ROOT / "examples" / "holonomic.toml"}"\n[grid]\n"transcription.N" = [8]\n')
+    proc = run_cli("study", str(study), "--out", str(tmp_path / "out"), "--workers", str(max(cores, 2)))
+    assert proc.returncode == 0 and "wall times are inflated" in proc.stderr, proc.stderr

@@ -275,3 +275,10 @@ def test_a_bad_qp_option_of_sqpmethod_is_blamed_on_qpsol_options():
     assert proc.returncode == 2 and "solver.qpsol_options (from --set): sqpmethod rejected" in proc.stderr
     proc = run_cli(*args[:-2], "--set", "solver.options={bogus=1}")
     assert proc.returncode == 2 and "solver.options (from --set): sqpmethod rejected" in proc.stderr
+
+
+def test_a_qp_solver_that_refuses_the_structure_is_blamed_on_qpsol_not_on_options():
+    args = ["check", HOLONOMIC, "--set", 'solver.name="sqpmethod"', "--set", 'solver.sqpmethod.qpsol="hpipm"']
+    proc = run_cli(*args, "--set", 'formulation.name="coupled"')
+    assert proc.returncode == 2 and "solver.qpsol" in proc.stderr and "HPIPM" in proc.stderr
+    assert "solver.options" not in proc.stderr

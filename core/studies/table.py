@@ -227,9 +227,10 @@ def _read(path: Path, schema: dict) -> tuple[list[dict], bool]:
         try:
             with os.fdopen(open_regular(path), "rb") as fh:
                 data = fh.read()
-            # from memory, on this thread: pyarrow's reader threads over a Python file (or a buffer) aborted the
-            # interpreter at exit in 3 to 12 runs of 20 ("terminate called without an active exception")
-            rows = pa.parquet.read_table(pa.BufferReader(data), use_threads=False).to_pylist()
+            # from memory, by ParquetFile on this thread: read_table (the dataset reader, its thread pools) over a
+            # Python file or a buffer aborted the interpreter at exit ("terminate called without an active
+            # exception") in 3 to 12 runs of 20, and in 2 of 60 even with use_threads=False; this, 0 of 60
+            rows = pa.parquet.ParquetFile(pa.BufferReader(data)).read(use_threads=False).to_pylist()
         except (OSError, pa.ArrowInvalid) as exc:
             if not complete:
                 raise SephyrError(

@@ -135,6 +135,7 @@ class SqpSolver(NlpsolSolver):
             round_tolerance=plugin.round_tolerance,
             warm_duals=plugin.warm_duals,
             option_tables={"solver.options": plugin.config["options"], "solver.qpsol_options": plugin.qp_options},
+            setup_key=("solver.qpsol", f"a QP solver that takes this NLP's structure ({', '.join(QP_SOLVERS)})"),
         )
 
 
