@@ -358,11 +358,11 @@ def test_a_grid_key_through_a_value_names_the_study_key():
 
 # -- a study folder has one writer, one definition, and loses no row ----------------------------------------
 def test_a_second_study_into_a_folder_in_use_is_refused_naming_the_holder(tmp_path):
-    from sephyr.studies.folder import _folder_lock
+    from sephyr.studies.folder import folder_lock
 
     study = load_study(tiny_study())
     with (
-        _folder_lock(tmp_path),
+        folder_lock(tmp_path),
         pytest.raises(sephyr.ConfigError, match=rf"another sephyr study \(pid {os.getpid()}\)"),
     ):
         run_study(study, tmp_path, progress=False)

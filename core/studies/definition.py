@@ -139,7 +139,7 @@ def _grid_values(key: str, spec: Any) -> list:
     return [spec]
 
 
-def _flatten(table: Mapping, prefix: str = "") -> dict:
+def flatten_keys(table: Mapping, prefix: str = "") -> dict:
     """Nested tables to dotted keys: a variant's tables merge into the base config.
 
     An empty table is kept as a value: it *replaces* the base's table there
@@ -149,7 +149,7 @@ def _flatten(table: Mapping, prefix: str = "") -> dict:
     for key, value in table.items():
         full = f"{prefix}.{key}" if prefix else key
         if isinstance(value, dict) and value:
-            out.update(_flatten(value, full))
+            out.update(flatten_keys(value, full))
         else:
             out[full] = value
     return out
@@ -200,7 +200,7 @@ def load_study(source: str | Path | Mapping) -> Study:
     for i, entry in enumerate(variants_raw):
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
             raise ConfigError(f"variants[{i}].name", "missing", accepted="every variant has a name")
-        overrides = _flatten({k: v for k, v in entry.items() if k not in ("name", "when")})
+        overrides = flatten_keys({k: v for k, v in entry.items() if k not in ("name", "when")})
         clash = sorted(set(overrides) & set(grid))
         if clash:
             raise ConfigError(
@@ -228,7 +228,7 @@ def _when(table, overrides: dict, key: str) -> dict[str, list]:
     """A variant's ``when``: a table of dotted keys, each a value or a list of accepted values."""
     if not isinstance(table, dict) or not table:
         raise ConfigError(key, f"got {table!r}", accepted='a table such as { "formulation.name" = "decoupled" }')
-    flat = _flatten(table)
+    flat = flatten_keys(table)
     own = sorted(set(flat) & set(overrides))
     if own:
         raise ConfigError(f"{key}.{own[0]}", "is also set by the variant", accepted="a key the variant does not set")

@@ -17,7 +17,7 @@ from pathlib import Path
 from ..config import parse_toml, to_toml
 from ..errors import ConfigError
 from ..files import open_regular, read_regular_text, regular_file_exists, write_text_in_folder
-from .definition import Study, _flatten
+from .definition import Study, flatten_keys
 from .provenance import describe_environment
 from .table import CASE_ID, ResultsTable
 
@@ -88,7 +88,7 @@ LOCK_NAME = ".sephyr-study.lock"
 
 
 @contextlib.contextmanager
-def _folder_lock(out: Path):
+def folder_lock(out: Path):
     """Hold the study folder's lock for the whole run: a second study into it is refused, naming the first."""
     path = out / LOCK_NAME
     try:
@@ -122,7 +122,7 @@ def _folder_lock(out: Path):
 FINGERPRINT_NAME = "study.fingerprint"
 
 
-def _check_same_definition(study: Study, definition: str, out: Path, extend: bool) -> None:
+def check_same_definition(study: Study, definition: str, out: Path, extend: bool) -> None:
     """A resume continues the study that wrote ``out``; another definition needs ``extend``."""
     stored = out / FINGERPRINT_NAME
     if extend:
@@ -136,10 +136,10 @@ def _check_same_definition(study: Study, definition: str, out: Path, extend: boo
     if read_regular_text(stored, MAX_STUDY_FILE_BYTES).strip() == definition:
         return
     try:
-        before = _flatten(read_study_file(out))
+        before = flatten_keys(read_study_file(out))
     except ConfigError:
         before = {}
-    now = _flatten(json.loads(json.dumps(study.to_dict(), default=str)))
+    now = flatten_keys(json.loads(json.dumps(study.to_dict(), default=str)))
     changed = sorted(k for k in set(before) | set(now) if k != "executor" and before.get(k) != now.get(k))
     shown = ", ".join(changed[:4]) + (f" and {len(changed) - 4} more" if len(changed) > 4 else "")
     raise ConfigError(

@@ -13,10 +13,10 @@ from ..manager import PluginManager, default_manager
 from ..progress import Progress
 from .definition import Case, Study
 from .folder import (
-    _check_same_definition,
-    _folder_lock,
+    check_same_definition,
     check_study_folder,
     drop_unknown_rows,
+    folder_lock,
     read_case_list,
     write_study_files,
 )
@@ -103,14 +103,14 @@ def run_study(
         ) from None
     check_study_folder(out)
     definition = study.fingerprint()
-    with _folder_lock(out):
+    with folder_lock(out):
         has_results = table_exists(table_path)
         if has_results and not (resume or extend):
             raise ConfigError(
                 "--out", f"{out} already holds results", accepted="--resume to continue it, or a new --out folder"
             )
         if has_results:
-            _check_same_definition(study, definition, out, extend)
+            check_same_definition(study, definition, out, extend)
         if executor is None:
             settings = dict(study.executor or {"name": "local", "workers": workers})
             executor = make_executor(settings.pop("name", "local"), settings, plugins=default_manager())
