@@ -21,6 +21,8 @@ from .definition import Study, flatten_keys
 from .provenance import describe_environment
 from .table import CASE_ID, ResultsTable
 
+#: the report's figures (a study with a scenario.obstacles grid)
+WALL_TIME_FIGURE, SUCCESS_FIGURE = "wall_time_vs_obstacles.png", "success_and_iterations_vs_obstacles.png"
 STUDY_FILES = (
     "results.parquet",
     "results.parquet.journal",
@@ -31,8 +33,8 @@ STUDY_FILES = (
     ".sephyr-study.lock",
     "report.md",
     "report.json",
-    "wall_time_vs_obstacles.png",
-    "success_and_iterations_vs_obstacles.png",
+    WALL_TIME_FIGURE,
+    SUCCESS_FIGURE,
 )
 """Every file sephyr reads or writes in a study folder; each must be a regular file or absent."""
 

@@ -15,6 +15,8 @@ from ..result import json_safe
 from .definition import load_study
 from .folder import (
     MAX_STUDY_FILE_BYTES,
+    SUCCESS_FIGURE,
+    WALL_TIME_FIGURE,
     check_study_folder,
     drop_unknown_rows,
     read_case_list,
@@ -415,7 +417,7 @@ def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -
     fig, axes = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
     boxes(axes[0], "wall_time_s", "total wall time (ms)", 1e3, log=True)
     boxes(axes[1], "wall_per_iter_s", "wall time per iteration (ms)", 1e3, log=True)
-    names = [finish(fig, axes, "wall_time_vs_obstacles.png")]
+    names = [finish(fig, axes, WALL_TIME_FIGURE)]
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for i, f in enumerate(groups):
         cases = [[r for r in rows if r[OBSTACLES_KEY] == m and member(r, f)] for m in ms]
@@ -433,5 +435,5 @@ def _figures(rows: list[dict], out: Path, numbers: dict, baseline: str | None) -
     axes[0].set_ylim(min(90.0, axes[0].get_ylim()[0]), 100.5)
     axes[0].grid(True, axis="y", alpha=0.3)
     boxes(axes[1], "iterations", "solver iterations", 1.0, log=False)
-    names.append(finish(fig, axes, "success_and_iterations_vs_obstacles.png"))
+    names.append(finish(fig, axes, SUCCESS_FIGURE))
     return names
