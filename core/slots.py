@@ -190,10 +190,18 @@ def check_sweepable(scene, sample_times: np.ndarray) -> None:
 
 
 def check_linear_within(scene, sample_times: np.ndarray) -> None:
-    """Every moving obstacle translates linearly within every interval (no waypoint strictly inside one)."""
+    """Every moving obstacle translates linearly within every interval (no waypoint strictly inside one).
+
+    A waypoint within a few rounding errors of a sample is on the grid: 0.4 + 24 · 0.4 is 10.000000000000002,
+    and a waypoint at 10 s was refused. The hull then misses at most the speed change times that slack
+    (1.4e-13 s at t = 10 s: 1.4e-13 m per m/s of change); the certificate follows the exact motion, so a plan
+    that would cut the obstacle there fails certification rather than passing.
+    """
     t = scene.time + np.asarray(sample_times, dtype=float)
+    slack = 64 * np.finfo(float).eps * max(1.0, float(np.abs(t).max(initial=0.0)))
     for l, motion in enumerate(scene.motions):
-        inside = [b for b in (motion.breakpoints() if motion else ()) if np.any((t[:-1] < b) & (b < t[1:]))]
+        breaks = motion.breakpoints() if motion else ()
+        inside = [b for b in breaks if np.any((t[:-1] + slack < b) & (b < t[1:] - slack))]
         if inside:
             raise ConfigError(
                 f"scenario.obstacles[{l}].waypoints",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 import pytest
 import sephyr
@@ -188,3 +190,20 @@ def test_the_moving_example_solves_with_every_solver_and_is_certified(solver):
     result = sephyr.Planner(sephyr.load_config(MOVING, [f'solver.name="{solver}"'])).solve()
     assert result.success, result.summary()
     assert exact_clearance_over_time(result) >= -1e-6
+
+
+def test_a_waypoint_on_the_grid_up_to_rounding_is_on_the_grid():
+    """A re-plan at t = 0.4 s with dt = 0.4 s puts a sample at 0.4 + 24 · 0.4 = 10.000000000000002: a waypoint at
+    10 s is on the grid (it was refused as "inside a sample interval"); one a millisecond off is still refused."""
+    from sephyr.slots import check_linear_within
+
+    samples = 0.4 * np.arange(25)
+    assert 0.4 + samples[-1] != 10.0  # the rounding this is about
+    for waypoint, refused in ((10.0, False), (9.999, True)):
+        motion = motion_from_config({"waypoints": [[0.0, 0.0, 0.0], [waypoint, 1.0, 0.0]]}, "o", 2)
+        scene = types.SimpleNamespace(time=0.4, motions=[motion])
+        if refused:
+            with pytest.raises(sephyr.ConfigError, match="inside a sample interval"):
+                check_linear_within(scene, samples)
+        else:
+            check_linear_within(scene, samples)
