@@ -191,11 +191,10 @@ class ResultsTable:
         if not self._dirty:
             return
         pa = _pyarrow()
-        rows = self.rows
         table = self.to_arrow()
         write_in_folder(self.path, lambda tmp: pa.parquet.write_table(table, tmp))
         self._dirty = False
-        self._flushed = len(rows)
+        self._flushed = len(self._rows)
 
     def to_arrow(self):
         """The rows as a ``pyarrow.Table`` (a column per key, in order of appearance)."""
