@@ -21,7 +21,7 @@ import numpy as np
 from .continuous import BetweenSamples, prove_clearance
 from .errors import ConfigError
 from .interfaces import BroadPhaseBackend
-from .shapes import GeometryError
+from .shapes import GeometryError, Primitives
 from .shapes.distance import pairwise, pairwise_of
 
 
@@ -73,7 +73,8 @@ def certification_backend(name: str, plugins) -> BroadPhaseBackend:
     return plugins.get("broad_phase", name, key="certify.backend")()
 
 
-def _worst(dist: np.ndarray, times: np.ndarray) -> dict:
+def worst_of(dist: np.ndarray, times: np.ndarray) -> dict:
+    """The closest pair of distances (K, Nr, No) at ``times`` (K,): where, when and how close."""
     k, j, l = np.unravel_index(int(np.argmin(dist)), dist.shape)
     return {
         "index": int(k),
@@ -86,7 +87,7 @@ def _worst(dist: np.ndarray, times: np.ndarray) -> dict:
 
 def _worst_between(ocp, fine: np.ndarray, fine_states: np.ndarray, fine_times: np.ndarray, refine: int) -> dict:
     """The worst pair on the refined grid, with its interval and where the robot primitive is then (for plots)."""
-    worst = _worst(fine, fine_times)
+    worst = worst_of(fine, fine_times)
     k = worst["index"]
     worst["interval"] = min(k // refine, ocp.N - 1)
     posed = ocp.robot.primitive_layout().with_vertices(ocp.sample_vertices(fine_states[:, [k]]))
@@ -120,29 +121,35 @@ def checked_distances(
     obstacles needs: each state is checked against the obstacles where they
     are then (as one set of K * No primitives, state k against its own No).
     """
-    layout = ocp.robot.primitive_layout()
-    scene = ocp.scene
+    robot = ocp.robot.primitive_layout().with_vertices(ocp.sample_vertices(states))
+    return posed_distances(robot, ocp.scene, backend, screen, times)
+
+
+def posed_distances(
+    robot: Primitives, scene, backend: BroadPhaseBackend, screen: float = math.inf, times: np.ndarray | None = None
+) -> tuple[np.ndarray, float | None]:
+    """:func:`checked_distances` of the robot's primitives posed at K instants (vertices (K, Nr, v, d)), from the
+    obstacles of ``scene`` (a :class:`~sephyr.scene.Scene`; where they are at ``times`` when they move)."""
     obstacles = scene.obstacle_primitives
-    K = states.shape[1]
+    K = robot.vertices.shape[0]
     if obstacles.n == 0:
-        return np.full((K, layout.n, 0), np.inf), 0.0
-    robot = layout.with_vertices(ocp.sample_vertices(states))
+        return np.full((K, robot.n, 0), np.inf), 0.0
     every, index = None, None
     if scene.moving:
         if times is None:
             raise ValueError("a scene with moving obstacles is certified at given times")
         obstacles = obstacles.with_vertices(scene.obstacle_vertices_at(times)).flatten_sets()
-        every = np.nonzero(np.ones((K, layout.n, scene.obstacle_primitives.n), dtype=bool))
+        every = np.nonzero(np.ones((K, robot.n, scene.obstacle_primitives.n), dtype=bool))
         index = lambda pairs: (pairs[0], pairs[1], pairs[0] * scene.obstacle_primitives.n + pairs[2])  # noqa: E731
     try:
         if every is None:
             dist = pairwise(robot, obstacles)
         else:
-            dist = pairwise_of(robot, obstacles, index(every)).reshape(K, layout.n, -1)
+            dist = pairwise_of(robot, obstacles, index(every)).reshape(K, robot.n, -1)
     except GeometryError:
         if every is None:
             return backend.distances(robot, obstacles), None
-        return backend.distances_of(robot, obstacles, index(every)).reshape(K, layout.n, -1), None
+        return backend.distances_of(robot, obstacles, index(every)).reshape(K, robot.n, -1), None
     if backend.name == "analytic":
         return dist, 0.0
     near = np.nonzero(dist <= screen)
@@ -208,7 +215,7 @@ def certify(
         collision_free=bool(free),
         inter_sample_collision=bool(free and continuous < margin - tolerance),
         backend=backend.name,
-        worst_pair={**_worst(dist, times), "sample": int(np.argmin(dist.min(axis=(1, 2))))},
+        worst_pair={**worst_of(dist, times), "sample": int(np.argmin(dist.min(axis=(1, 2))))},
         worst_pair_continuous=worst_continuous,
         cross_check_gap=gap,
         between_samples=proof.to_dict(),

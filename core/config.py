@@ -333,36 +333,56 @@ def set_dotted(raw: dict, parts: list[str], value: Any, *, origin: str) -> None:
 
 
 def resolve(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
+    return _resolve(raw, plugins, SECTIONS, "unknown section")
+
+
+#: the sections a bridge (:mod:`sephyr.bridges`) reads: the user's own OCP stands for the others
+BRIDGE_SECTIONS = ("broad_phase", "solver", "hyperplanes", "filters", "certify")
+
+
+def resolve_bridge(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
+    """A bridge's config: the sections of :data:`BRIDGE_SECTIONS`, with the keys, defaults and checks of a TOML
+    config's."""
+    return _resolve(raw, plugins, BRIDGE_SECTIONS, "unknown section (a bridge takes the rest from the user's OCP)")
+
+
+def _resolve(raw: Mapping[str, Any], plugins: PluginManager, sections: tuple[str, ...], problem: str) -> dict:
     if not isinstance(raw, Mapping):
         raise ConfigError("<config>", f"got {type(raw).__name__}", accepted="a table of sections")
-    reject_unknown(raw, SECTIONS, problem="unknown section")
+    reject_unknown(raw, sections, problem=problem)
     check_depth(raw, "")  # before any recursive walk of a dict handed in from Python
     _reject_non_finite(raw, "")
     data: dict[str, Any] = {}
     for section, (kind, selector, default) in PLUGIN_SECTIONS.items():
-        data[section] = resolve_plugin_section(raw.get(section, {}), section, kind, selector, default, plugins)
+        if section in sections:
+            data[section] = resolve_plugin_section(raw.get(section, {}), section, kind, selector, default, plugins)
+    data["hyperplanes"] = _resolve_hyperplanes(raw, plugins)
+    data["filters"] = resolve_options(FILTER_OPTIONS, raw.get("filters", {}), "filters")
+    data["certify"] = resolve_options(CERTIFY_OPTIONS, raw.get("certify", {}), "certify")
+    if "mpc" in raw:  # only then: every other config (and study fingerprint) stays as it was
+        data["mpc"] = resolve_options(MPC_OPTIONS, raw["mpc"], "mpc")
+    return data
+
+
+def _resolve_hyperplanes(raw: Mapping[str, Any], plugins: PluginManager) -> dict:
     hyper = raw.get("hyperplanes", {})
     if not isinstance(hyper, Mapping):
         raise ConfigError("hyperplanes", f"got {hyper!r}", accepted="a table with in_collision and collision_free")
     reject_unknown(hyper, HYPERPLANE_SLOTS, "hyperplanes.")
-    data["hyperplanes"] = {
+    resolved = {
         slot: resolve_plugin_section(
             hyper.get(slot, {}), f"hyperplanes.{slot}", "hyperplane", "backend", default, plugins
         )
         for slot, default in HYPERPLANE_SLOTS.items()
     }
-    in_collision = plugins.get("hyperplane", data["hyperplanes"]["in_collision"]["backend"])
+    in_collision = plugins.get("hyperplane", resolved["in_collision"]["backend"])
     if not in_collision.allows_penetration:
         raise ConfigError(
             "hyperplanes.in_collision.backend",
             f"{in_collision.name!r} cannot separate penetrating shapes, so it cannot start from a colliding guess",
             accepted=", ".join(repr(n) for n, c in plugins.registry("hyperplane") if c.allows_penetration),
         )
-    data["filters"] = resolve_options(FILTER_OPTIONS, raw.get("filters", {}), "filters")
-    data["certify"] = resolve_options(CERTIFY_OPTIONS, raw.get("certify", {}), "certify")
-    if "mpc" in raw:  # only then: every other config (and study fingerprint) stays as it was
-        data["mpc"] = resolve_options(MPC_OPTIONS, raw["mpc"], "mpc")
-    return data
+    return resolved
 
 
 def resolve_plugin_section(

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from .nlp import NLP
+from .nlp import NLP, evaluator
 
 if TYPE_CHECKING:  # pragma: no cover
     from .interfaces import Robot
@@ -119,28 +119,11 @@ class OCP:
         return self.sample_vertices(self.state_values(self.nlp.bounds()["x0"]))
 
     def vertex_evaluator(self) -> Callable[[np.ndarray], np.ndarray]:
-        """``z -> robot vertices (K, Nr, v, d)`` at every sample of the primal vector: the update's hot path.
-
-        One compiled function of the whole of ``z``, called through a CasADi
-        ``FunctionBuffer`` on preallocated arrays: ≈ 0.5 µs a call, against
-        ≈ 45 µs for a plain call with its numpy/DM conversions.  Build it
-        once, at NLP construction (it costs milliseconds), not per iteration.
-        """
+        """``z -> robot vertices (K, Nr, v, d)`` at every sample of the primal vector: the update's hot path
+        (:func:`sephyr.nlp.evaluator`; build it once, at NLP construction)."""
         layout = self.robot.primitive_layout()
-        fn = ca.Function("sample_vertices", [self.nlp.x], [self._vertex_map(self.n_samples)(self.states)])
-        z_in = np.zeros(self.nlp.n_variables)
-        out = np.zeros((self.n_samples, layout.n, layout.vertices.shape[-2], layout.dim))
-        buffer, trigger = fn.buffer()
-        buffer.set_arg(0, memoryview(z_in))
-        buffer.set_res(0, memoryview(out.reshape(-1)))
-
-        def vertices_at(z: np.ndarray) -> np.ndarray:
-            z_in[:] = z
-            trigger()
-            return out.copy()  # the buffer overwrites ``out`` at the next call
-
-        vertices_at.buffer = buffer  # the buffer points into z_in and out: it lives as long as the closure
-        return vertices_at
+        flat = ca.vec(self._vertex_map(self.n_samples)(self.states))
+        return evaluator(self.nlp.x, flat, (self.n_samples, layout.n, layout.vertices.shape[-2], layout.dim))
 
     def sample_vertices(self, states: np.ndarray) -> np.ndarray:
         """Numeric robot vertices at every sample: (K, Nr, v, d) from states (nx, K)."""

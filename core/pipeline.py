@@ -65,7 +65,7 @@ def build(config: Config | Mapping | str, plugins: PluginManager | None = None) 
     plugins = plugins or default_manager()
     cfg = load_config(config, plugins=plugins)
     d = cfg.data
-    make = lambda kind, section, selector="name": instantiate(plugins, kind, section, _section(d, section), selector)  # noqa: E731
+    make = lambda kind, section, selector="name": instantiate(plugins, kind, section, section_of(d, section), selector)  # noqa: E731
     return Pipeline(
         config=cfg,
         robot=make("robot", "robot"),
@@ -81,7 +81,7 @@ def build(config: Config | Mapping | str, plugins: PluginManager | None = None) 
     )
 
 
-def _section(data: dict, dotted: str) -> dict:
+def section_of(data: dict, dotted: str) -> dict:
     node = data
     for part in dotted.split("."):
         node = node[part]

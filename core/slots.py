@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from .errors import ConfigError
@@ -370,9 +371,38 @@ class ChordMargins:
         return self.symbol[slot * self.n + j]
 
 
-def row_margin(margins: ChordMargins | None, slot: int, j: int):
-    """What a row of slot ``slot``, robot primitive ``j`` keeps beyond D: 0, or the chord margin."""
+def row_margin(margins, slot: int, j: int):
+    """What a row of slot ``slot``, robot primitive ``j`` keeps beyond D: 0, or ``margins.margin(slot, j)`` (the
+    chord margin of :class:`ChordMargins`, or any object with that method)."""
     return 0.0 if margins is None else margins.margin(slot, j)
+
+
+def plane_rows(engine, vertices, planes, margins=None):
+    """The decoupled formulation's rows ``w·p + b − (D_j + δ) ≥ 0``, one column of SX or MX (Section V).
+
+    ``engine``: the :class:`~sephyr.engine.HyperplaneEngine` whose planes ``planes`` holds (its
+    :meth:`~sephyr.engine.HyperplaneEngine.values`: every normal, then every offset); ``vertices``: the robot's
+    vertices at each sample, each (Nr * v, d) as the robot's primitive layout orders them; ``margins``: what the
+    rows keep beyond D (:func:`row_margin`; None: nothing). Row order: slot, its samples, robot primitive, vertex,
+    obstacle.
+    """
+    K, Nr, No = engine.shape
+    d = engine.layout.dim
+    mask = engine.sample_robot.mask
+    v_per = mask.shape[-1]
+    W, B = planes[: K * Nr * No * d], planes[K * Nr * No * d :]
+    rows = []
+    for slot in range(K):
+        for k in engine.slots.samples(slot):
+            V = vertices[k]
+            for j in range(Nr):
+                clearance = float(engine.layout.inflation[j]) + row_margin(margins, slot, j)
+                for v in np.nonzero(mask[j])[0]:
+                    pv = V[j * v_per + v, :]
+                    for l in range(No):
+                        pair = (slot * Nr + j) * No + l
+                        rows.append(ca.dot(pv.T, W[pair * d : (pair + 1) * d]) + B[pair] - clearance)
+    return ca.vertcat(*rows)
 
 
 Slots = SampleSlots | SweptSlots | HullSlots

@@ -10,14 +10,13 @@ iterations by the :class:`~sephyr.engine.HyperplaneEngine`.
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 from sephyr.engine import HyperplaneEngine
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option
-from sephyr.slots import BETWEEN_SAMPLES, row_margin, slots_for
+from sephyr.slots import BETWEEN_SAMPLES, plane_rows, slots_for
 
 
 class Decoupled(Formulation):
@@ -66,30 +65,13 @@ class Decoupled(Formulation):
         nlp = ocp.nlp
         K, Nr, No = engine.shape
         d = engine.layout.dim
-        layout = engine.layout
         ocp.on_load(lambda scene: self._initialise(ocp, engine))
         if No == 0:
             return
-        p = nlp.live_parameter("hyperplanes", K * Nr * No * (d + 1), engine.values)
-        W = p[: K * Nr * No * d]
-        B = p[K * Nr * No * d :]
-        rows = []
-        sample_mask = ocp.robot.primitive_layout().mask
-        v_per = sample_mask.shape[-1]
+        planes = nlp.live_parameter("hyperplanes", K * Nr * No * (d + 1), engine.values)
         vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]  # each (Nr * v, d)
-        margins = engine.slots.margins(ocp)
-        for slot in range(K):
-            for k in engine.slots.samples(slot):
-                V = vertices[k]
-                for j in range(Nr):
-                    clearance = float(layout.inflation[j]) + row_margin(margins, slot, j)
-                    for v in np.nonzero(sample_mask[j])[0]:
-                        pv = V[j * v_per + v, :]
-                        for l in range(No):
-                            pair = (slot * Nr + j) * No + l
-                            w, b = W[pair * d : (pair + 1) * d], B[pair]
-                            rows.append(ca.dot(pv.T, w) + b - clearance)
-        nlp.constraint("collision", ca.vertcat(*rows), 0.0, np.inf)
+        rows = plane_rows(engine, vertices, planes, engine.slots.margins(ocp))
+        nlp.constraint("collision", rows, 0.0, np.inf)
         if self.update:
             vertices_at = ocp.vertex_evaluator()
             nlp.on_iteration(lambda z: engine.update(vertices_at(z)))  # the engine maps samples to its slots
