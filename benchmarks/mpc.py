@@ -6,7 +6,8 @@ times, interleaved.  Per row: the re-solves' solver time (median and 99th
 percentile over all re-solves of all repeats; the first, cold solve of a loop
 is left out), their median iterations, the median whole step (loading, solve,
 certification of the plan and of the executed motion), plans that failed,
-the executed motion's exact clearance and whether the goal was reached.
+the executed motion's exact clearance, whether the goal was reached, the
+plans per loop and the median arrival time (the first plan's: 10 s).
 
 ``--scenes`` adds the loop over ``crossing_rectangles`` scenes (m = 4 and 8,
 seeds 0..SCENES-1) with Fatrop and with sqpmethod (hpipm): how many reach the
@@ -17,6 +18,7 @@ timing over all loops.
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import time
 
@@ -33,6 +35,12 @@ VARIANTS = {
     "sqpmethod (qpoases)": ['solver.name="sqpmethod"', 'solver.qpsol="qpoases"'],
     "ipopt": ['solver.name="ipopt"'],
 }
+
+
+def arrival(runs) -> float:
+    """Median time the loops that reached the goal reached it (NaN: none did)."""
+    times = [r.times[-1] for r in runs if r.success]
+    return statistics.median(times) if times else math.nan
 
 
 def main(argv=None) -> int:
@@ -57,7 +65,8 @@ def main(argv=None) -> int:
             f"step {1e3 * statistics.median(s['step_time_s'] for s in resolves):6.2f} ms  "
             f"plans failed {sum(not s['success'] for r in runs for s in r.steps)}  "
             f"clearance {min(r.min_clearance for r in runs):.3f} m  "
-            f"goal {sum(r.success for r in runs)}/{len(runs)}  steps {statistics.median(len(r.steps) for r in runs):g}",
+            f"goal {sum(r.success for r in runs)}/{len(runs)}  "
+            f"steps {statistics.median(len(r.steps) for r in runs):g}  arrival {arrival(runs):.2f} s",
             flush=True,
         )
     for name in ("fatrop", "sqpmethod (hpipm)") if args.scenes else ():
@@ -71,7 +80,8 @@ def main(argv=None) -> int:
             print(
                 f"  {name:20s} m = {m:2d}: goal {sum(r.success for r in runs)}/{len(runs)} "
                 f"(no first plan: {first_failed}), min clearance {min(r.min_clearance for r in runs):.3f} m, "
-                f"re-solves {np.median(wall):.2f} / {np.percentile(wall, 99):.2f} ms",
+                f"re-solves {np.median(wall):.2f} / {np.percentile(wall, 99):.2f} ms, "
+                f"arrival late by at most {max((r.times[-1] for r in runs if r.success), default=math.nan) - 10:.2f} s",
                 flush=True,
             )
     print(f"total {time.perf_counter() - t0:.0f} s")

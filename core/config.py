@@ -17,7 +17,7 @@ from typing import Any
 
 from .errors import ConfigError, closest, reject_unknown
 from .manager import PluginManager, default_manager
-from .options import Option, in_range, non_negative, positive, resolve_options
+from .options import Option, in_range, non_negative, resolve_options
 from .scene import MAX_OBSTACLES
 
 # section -> (plugin kind, key that names the plugin, default plugin name)
@@ -97,7 +97,16 @@ CERTIFY_OPTIONS: dict[str, Option] = {
 }
 MPC_OPTIONS: dict[str, Option] = {
     "steps": Option(200, "int", "most re-plans of `sephyr mpc` (the step budget)", in_range(1, 100000)),
-    "apply": Option(1, "int", "intervals of each plan the robot executes before the next re-plan", in_range(1, 10000)),
+    "period": Option(
+        0.0,
+        "float",
+        "control period (s): each step executes the plan followed for this long, across or within its intervals "
+        "as the transcription moves the robot, then re-plans; 0: `apply` intervals of the first plan",
+        non_negative,
+    ),
+    "apply": Option(
+        1, "int", "with period = 0: the period is this many intervals of the first plan", in_range(1, 10000)
+    ),
     "goal_tolerance": Option(
         0.05, "float", "the loop ends when the robot's terminal-constraint residual is at most this (m)", non_negative
     ),
@@ -111,12 +120,16 @@ MPC_OPTIONS: dict[str, Option] = {
         "shrinking",
         "str",
         "'shrinking': each re-plan's horizon is what is left of the first (transcription.horizon), down to "
-        "min_horizon, so the robot arrives when first planned; 'receding': every re-plan keeps the full horizon "
-        "(the goal recedes with it and the robot slows near it)",
+        "min_horizon (at least one period), so the robot arrives when first planned; 'receding': every re-plan "
+        "keeps the full horizon (the goal recedes with it and the robot slows near it)",
         choices=("shrinking", "receding"),
     ),
     "min_horizon": Option(
-        2.0, "float", "the shortest horizon a shrinking re-plan gets (s): below it the horizon recedes", positive
+        0.0,
+        "float",
+        "the shortest horizon a shrinking re-plan gets (s), never less than one period: below it the horizon "
+        "recedes (0: one period, so that the robot arrives when first planned)",
+        non_negative,
     ),
 }
 """The ``[mpc]`` section: read by ``sephyr mpc`` (:mod:`sephyr.mpc`) only, and recorded only when given."""

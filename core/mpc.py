@@ -6,21 +6,22 @@ start, the scene's clock, the warm start).  A step:
 
 1. solve the scene as it stands at time t (moving obstacles where their
    motion puts them), warm-started from the previous plan and its
-   hyperplanes shifted by the steps applied (``mpc.warm_start``);
+   hyperplanes shifted by the time executed (``mpc.warm_start``);
 2. if the plan is a success (certified collision-free by exact geometry),
    follow it; if not, keep following the last successful plan, which was
    certified against the same, known obstacle motion; with none left, stop;
-3. apply ``mpc.apply`` intervals of the plan: the robot moves as the
-   transcription integrates it, and that executed motion is checked again,
-   on ``mpc.refine`` sub-steps per interval, against the obstacles where they
-   are at each instant;
+3. execute the plan for one control period (``mpc.period``, default the
+   first plan's interval): the robot moves as the transcription integrates
+   it, across or within the plan's intervals, and that executed motion is
+   checked again, on ``mpc.refine`` sub-steps per period, against the
+   obstacles where they are at each instant;
 4. stop at the goal (within ``mpc.goal_tolerance``), or after ``mpc.steps``.
 
 The robot's ``start`` must be its whole state (the holonomic robot): an arm
 in motion has a velocity that a scene's start cannot express.  Each re-plan's
 horizon is, by default, what is left of the first (``mpc.horizon =
-"shrinking"``, down to ``mpc.min_horizon``), so the robot arrives when first
-planned; ``"receding"`` keeps the full horizon, and the robot slows as it
+"shrinking"``, down to one period or ``mpc.min_horizon``), so the robot
+arrives when first planned; ``"receding"`` keeps the full horizon, and the robot slows as it
 nears the goal.
 """
 
@@ -60,9 +61,9 @@ class MPCResult:
     #: file ``run(out=...)`` rewrites after every step, until the loop ends
     status: str
     reason: str
-    states: list  # executed states, one row per executed sample (the start first)
+    states: list  # executed states (the start first): at each plan sample passed and each period's end
     times: list  # their times (s)
-    controls: list  # the controls applied, one row per executed interval
+    controls: list  # the controls applied, one row per piece between two executed states
     min_clearance: float  # exact geometry at the executed motion's sub-steps (mpc.refine per interval)
     steps: list = field(default_factory=list)  # one dict per re-plan (see RecedingHorizon.run)
     config: dict = field(default_factory=dict)
@@ -100,7 +101,8 @@ class MPCResult:
         t = self.timing()
         lines = [
             f"{'success' if self.success else 'FAILED'}: {self.status}" + (f" ({self.reason})" if self.reason else ""),
-            f"  {len(self.steps)} plans, {len(self.controls)} intervals executed, t = {self.times[-1]:.3g} s",
+            f"  {len(self.steps)} plans, {len(self.controls)} pieces executed (one per plan interval crossed), "
+            f"t = {self.times[-1]:.3g} s",
             "  executed motion: none"
             if not self.controls
             else f"  executed motion: min clearance {self.min_clearance:.4g} m at sub-steps (exact geometry), "
@@ -154,11 +156,16 @@ class RecedingHorizon:
             raise ConfigError(
                 "transcription.free_time", "a receding horizon is a fixed one", accepted="free_time = false with mpc"
             )
-        if self.options["apply"] > ocp.N:
-            raise ConfigError(
-                "mpc.apply", f"got {self.options['apply']} > N = {ocp.N}", accepted="at most the horizon's intervals"
-            )
         self.first_horizon = ocp.horizon  # transcription.horizon: the first plan's
+        #: seconds of a plan executed per step
+        self.period = self.options["period"] or self.options["apply"] * ocp.horizon / ocp.N
+        if self.period > ocp.horizon:
+            key = "mpc.period" if self.options["period"] else "mpc.apply"
+            raise ConfigError(
+                key,
+                f"a period of {self.period:g} s is longer than the plan (transcription.horizon = {ocp.horizon:g} s)",
+                accepted="a period within the first plan's horizon",
+            )
         x, goal = ca.SX.sym("x", robot.nx), ca.SX.sym("goal", np.asarray(scene.goal).size)
         self._goal_error = ca.Function("goal_error", [x, goal], [robot.terminal_constraint(x, goal)])
         away = self._goal_distance(np.asarray(scene.start, dtype=float))
@@ -196,7 +203,7 @@ class RecedingHorizon:
         and ``horizon`` (this re-plan's).
         """
         planner, opts = self.planner, self.options
-        scene0, a = planner.scene, opts["apply"]
+        scene0, period = planner.scene, self.period
         tolerance = self.config["certify"]["tolerance"]
         state = np.asarray(scene0.start, dtype=float)
         states, times, controls, steps = [state.tolist()], [0.0], [], []
@@ -208,21 +215,21 @@ class RecedingHorizon:
                 if stop is not None and stop():
                     raise KeyboardInterrupt
                 scene = dataclasses.replace(scene0, start=state, time=t, info=dict(scene0.info))
-                guess = self._shifted(plan) if opts["warm_start"] and plan else None
-                t0 = time.perf_counter()
                 horizon = self._horizon(t)
+                guess = self._shifted(plan, horizon) if opts["warm_start"] and plan else None
+                t0 = time.perf_counter()
                 solved = planner.solve(scene, warm_start=guess, horizon=horizon)
                 step_time = time.perf_counter() - t0
                 if solved.success:
                     plan = _Plan(solved, planner.final_x, planner.final_normals, t, horizon)
                     followed = "new plan"
-                elif plan is not None and plan.offset + a <= planner.ocp.N:
+                elif plan is not None and plan.elapsed + period <= plan.horizon * (1 + 1e-9):
                     followed = "previous plan"  # certified against the same, known motion of the obstacles
                 else:
                     status, reason = "no_safe_plan", f"step {index}: {solved.status} ({solved.reason}), none to follow"
                     steps.append(self._record(index, t, solved, step_time, "none", math.nan))
                     break
-                followed_plan = np.asarray(plan.result.trajectory)[plan.offset :].tolist()  # from where the robot is
+                followed_plan = self._remaining(plan)  # from where the robot is
                 seg_clearance = self._execute(plan, states, times, controls)
                 clearance = min(clearance, seg_clearance)
                 state, t = np.asarray(states[-1]), times[-1]
@@ -255,34 +262,65 @@ class RecedingHorizon:
         return result
 
     def _horizon(self, t: float) -> float:
-        """This re-plan's horizon: what is left of the first, down to ``mpc.min_horizon`` (shrinking), or all of it."""
+        """This re-plan's horizon: what is left of the first, down to ``mpc.min_horizon`` and one period
+        (shrinking), or all of it. What is left within rounding of a period is that period (k periods of
+        floating-point time need not add up to the first horizon exactly)."""
         first = self.first_horizon
         if self.options["horizon"] == "receding":
             return first
-        return max(first - t, min(self.options["min_horizon"], first))
+        floor = min(max(self.options["min_horizon"], self.period), first)
+        left = first - t
+        return max(left, floor) if abs(left - floor) > 1e-9 * first else floor
 
     def _execute(self, plan: _Plan, states: list, times: list, controls: list) -> float:
-        """Apply ``mpc.apply`` intervals of ``plan`` (appended to the lists); the exact clearance of that motion.
+        """Execute ``plan`` for one period from where the robot is on it (appended to the lists); the exact
+        clearance of that motion.
 
-        The motion is the transcription's own between samples (``OCP.interpolate``),
-        checked on ``mpc.refine`` sub-steps against the obstacles where they are then.
+        The motion is the transcription's own (``OCP.states_at``: within an interval as it integrates it),
+        checked on ``mpc.refine`` sub-steps of the period against the obstacles where they are at each instant.
+        Recorded: a state at each of the plan's samples passed and at the period's end, and the control held
+        up to each.
         """
-        ocp, a, refine = self.planner.ocp, self.options["apply"], self.options["refine"]
+        ocp, refine = self.planner.ocp, self.options["refine"]
         ocp.horizon = plan.horizon  # the plan's own, not the last re-plan's: it sets the plan's time steps
-        fine, fine_t = ocp.interpolate(plan.x, refine)
-        segment = slice(plan.offset * refine, (plan.offset + a) * refine + 1)
+        end = min(plan.elapsed + self.period, plan.horizon)
+        fine_t = np.linspace(plan.elapsed, end, refine + 1)
+        fine = ocp.states_at(plan.x, fine_t)
         ocp.scene = self.planner.scene  # its clock at 0: the times below are absolute
         screen = self.config["certify"]["screen"]
-        dist, _ = checked_distances(
-            ocp, fine[:, segment], self.planner.pipeline.certifier, screen, plan.start_time + fine_t[segment]
-        )
-        plan_states, plan_controls = np.asarray(plan.result.trajectory), np.asarray(plan.result.controls)
-        for k in range(plan.offset, plan.offset + a):
-            controls.append(plan_controls[k].tolist())
-            states.append(plan_states[k + 1].tolist())
-            times.append(plan.start_time + float(plan.result.times[k + 1]))
-        plan.offset += a
+        dist, _ = checked_distances(ocp, fine, self.planner.pipeline.certifier, screen, plan.start_time + fine_t)
+        # the pieces executed: up to each of the plan's samples inside the period, then to its end
+        dt = plan.horizon / ocp.N
+        inside = dt * np.arange(1, ocp.N)
+        inside = inside[(inside > plan.elapsed * (1 + 1e-9) + 1e-12) & (inside < end * (1 - 1e-9))]
+        breaks = np.append(inside, end)
+        ends = ocp.states_at(plan.x, breaks)
+        starts = np.concatenate([[plan.elapsed], breaks[:-1]])
+        for i, (start, stop) in enumerate(zip(starts, breaks, strict=True)):
+            controls.append(self._control_at(plan, float(start)).tolist())
+            states.append(ends[:, i].tolist())
+            times.append(plan.start_time + float(stop))
+        plan.elapsed = float(end)
         return float(dist.min()) if dist.size else math.inf
+
+    @staticmethod
+    def _control_at(plan: _Plan, elapsed) -> np.ndarray:
+        """The plan's controls held at plan times ``elapsed`` (zero beyond its horizon: the robot rests)."""
+        controls = np.asarray(plan.result.controls, dtype=float)
+        N = controls.shape[0]
+        position = np.atleast_1d(np.asarray(elapsed, dtype=float)) / (plan.horizon / N)
+        k = np.minimum(np.floor(position + 1e-9), N - 1).astype(int)
+        held = controls[k] * (position < N - 1e-9)[:, None]
+        return held[0] if np.ndim(elapsed) == 0 else held
+
+    def _remaining(self, plan: _Plan) -> list:
+        """The states of the plan followed from where the robot is on it: that point, then the samples after it."""
+        ocp = self.planner.ocp
+        ocp.horizon = plan.horizon  # the plan's time steps
+        here = ocp.states_at(plan.x, [plan.elapsed])[:, 0]
+        sample_times = np.asarray(plan.result.times, dtype=float)
+        later = np.asarray(plan.result.trajectory)[sample_times > plan.elapsed + 1e-9 * plan.horizon]
+        return [here.tolist(), *later.tolist()]
 
     def _result(self, status, reason, states, times, controls, clearance, steps) -> MPCResult:
         proven = [s["proven_clearance"] for s in steps if "proven_clearance" in s]
@@ -316,29 +354,33 @@ class RecedingHorizon:
             "clearance": clearance,
         }
 
-    def _shifted(self, plan: _Plan) -> InitialGuess:
-        """The plan from where the robot is now, and its hyperplanes, shifted; the tail holds at the goal."""
-        shift = plan.offset
-        states = np.asarray(plan.result.trajectory, dtype=float).T
-        controls = np.asarray(plan.result.controls, dtype=float).T
-        states = np.concatenate([states[:, shift:], np.repeat(states[:, -1:], shift, axis=1)], axis=1)
-        controls = np.concatenate([controls[:, shift:], np.zeros((controls.shape[0], shift))], axis=1)
+    def _shifted(self, plan: _Plan, horizon: float) -> InitialGuess:
+        """The plan from where the robot is on it, on the new plan's grid (``horizon``), and its hyperplanes,
+        shifted by the time elapsed; past the plan's end the robot rests at its goal. The controls are the
+        plan's, held at each new interval's start (measured: sqpmethod's warm re-plans took a median 2
+        iterations with them, 3 with the robot's own controls for the shifted states, the same as cold)."""
+        ocp = self.planner.ocp
+        N = ocp.N
+        grid = plan.elapsed + np.linspace(0.0, horizon, N + 1)
+        ocp.horizon = plan.horizon
+        states = ocp.states_at(plan.x, grid)
         normals = plan.normals
         if normals is not None:
-            normals = normals[np.minimum(np.arange(normals.shape[0]) + shift, normals.shape[0] - 1)]
-        return InitialGuess(states, controls, None, normals)
+            slot = np.floor(grid[: normals.shape[0]] / (plan.horizon / N) + 1e-9).astype(int)
+            normals = normals[np.minimum(slot, normals.shape[0] - 1)]
+        return InitialGuess(states, self._control_at(plan, grid[:-1]).T, None, normals)
 
 
 @dataclass
 class _Plan:
-    """The plan being followed: its result, primal vector, final normals, start time, horizon, intervals executed."""
+    """The plan being followed: its result, primal vector, final normals, start time, horizon, time executed."""
 
     result: Result
     x: np.ndarray
     normals: np.ndarray | None
     start_time: float
     horizon: float  # its fixed horizon (a shrinking horizon changes between plans)
-    offset: int = 0
+    elapsed: float = 0.0  # seconds of it executed
 
 
 def run_mpc(config: Config | Mapping | str, **kwargs) -> MPCResult:

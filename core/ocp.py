@@ -52,6 +52,9 @@ class OCP:
     #: samples as the transcription defines it, sample k exactly at column
     #: k * refine (certification reads the samples from it); set by the transcription.
     interpolator: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]] | None = None
+    #: (z, times) -> states (nx, len(times)): the trajectory at any times in [0, T] as the transcription defines it
+    #: (a sample exactly at its own time); set by the transcription (None: piecewise linear between samples).
+    state_evaluator: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     #: (scene, guess) -> None: the transcription's part of :meth:`load` (parameters, initial guess).
     scene_loader: Callable[[Scene, InitialGuess | None], None] | None = None
     #: scene -> None, run after the transcription's loader (formulations: initial hyperplanes, obstacle parameters).
@@ -85,6 +88,15 @@ class OCP:
             fine_t = np.linspace(times[0], times[-1], (len(times) - 1) * refine + 1)
             return np.vstack([np.interp(fine_t, times, row) for row in states]), fine_t
         return self.interpolator(z, refine)
+
+    def states_at(self, z: np.ndarray, times) -> np.ndarray:
+        """States (nx, len(times)) at trajectory times in [0, T] (clipped to it), between samples as the
+        transcription moves the robot (a closed loop executing a plan for a control period)."""
+        times = np.clip(np.atleast_1d(np.asarray(times, dtype=float)), 0.0, self.final_time(z))
+        if self.state_evaluator is None:
+            states, sample_times = self.state_values(z), self.sample_times(z)
+            return np.vstack([np.interp(times, sample_times, row) for row in states])
+        return self.state_evaluator(z, times)
 
     @property
     def n_samples(self) -> int:

@@ -48,7 +48,8 @@ def test_the_closed_loop_reaches_the_goal_without_ever_touching_an_obstacle(loop
     assert np.linalg.norm(np.asarray(loop.states[-1]) - np.asarray(loop.scene["goal"])) <= 0.05
     assert loop.min_clearance > 0
     assert executed_clearance(loop) >= -1e-6  # independent of sephyr's own check, between samples too
-    assert len(loop.controls) == len(loop.states) - 1 == len(loop.steps)  # apply = 1: one interval per plan
+    # a shrinking plan's intervals are shorter than the period (its first interval): a piece per interval crossed
+    assert len(loop.controls) == len(loop.states) - 1 > len(loop.steps)
 
 
 def test_the_robot_dodges_where_the_straight_line_would_be_hit(loop):
@@ -60,9 +61,10 @@ def test_every_step_is_recorded_with_its_solve_and_clearance(loop):
     step = loop.steps[3]
     keys = {"index", "time", "status", "iterations", "rounds", "solve_time_s", "step_time_s", "clearance", "horizon"}
     assert set(step) >= keys
-    # a shrinking horizon: 10 s first, then what is left of it; one interval (a twentieth) executed per plan
-    assert loop.steps[1]["time"] == pytest.approx(0.5) and loop.steps[2]["time"] == pytest.approx(0.5 + 9.5 / 20)
-    assert all(s["horizon"] == pytest.approx(max(10.0 - s["time"], 2.0)) for s in loop.steps)
+    # a shrinking horizon: 10 s first, then what is left of it; one period (the first plan's interval) per step
+    assert [s["time"] for s in loop.steps] == pytest.approx(0.5 * np.arange(len(loop.steps)))
+    assert all(s["horizon"] == pytest.approx(10.0 - s["time"]) for s in loop.steps)
+    assert loop.times[-1] == pytest.approx(10.0)  # arrives when first planned
     timing = loop.timing()
     assert timing["resolves"] == len(loop.steps) - 1
     assert timing["p99_solve_ms"] >= timing["median_solve_ms"] > 0
@@ -86,7 +88,7 @@ def test_a_shrinking_horizon_arrives_when_planned_a_receding_one_later():
         distance = np.linalg.norm(np.asarray(r.states) - np.asarray(r.scene["goal"]), axis=1)
         return np.asarray(r.times)[np.argmax(distance < within)]
 
-    assert arrival(shrinking) < 12.0 and arrival(receding) > 24.0  # measured: 10.8 s and 29.5 s (first plan: 10 s)
+    assert arrival(shrinking) < 10.5 and arrival(receding) > 24.0  # measured: 9.55 s and 29.5 s (first plan: 10 s)
     assert all(s["horizon"] == 10.0 for s in receding.steps)
     assert executed_clearance(shrinking) >= -1e-6
 
@@ -94,11 +96,11 @@ def test_a_shrinking_horizon_arrives_when_planned_a_receding_one_later():
 def test_following_an_earlier_plan_under_a_shrinking_horizon_keeps_that_plans_clock():
     """A failed re-plan keeps the last certified plan, whose time steps are its own horizon's, not the new one's.
 
-    Eight crossing rectangles (seed 11): Fatrop's re-plans fail 9 times (``Maximum_Rounds_Exceeded``) and the
-    robot follows the plan before. Checked by Coal on the executed states at their times (this caught the executed
+    Eight crossing rectangles (seed 23): 5 of Fatrop's re-plans fail (measured) and the robot follows the plan
+    before. Checked by Coal on the executed states at their times (this caught the executed
     motion being replayed on the new horizon's clock: a 7 cm "penetration" of a motion that was clear).
     """
-    config = sephyr.load_config(MOVING, ["scenario.seed=11", "scenario.obstacles=8", 'solver.name="fatrop"'])
+    config = sephyr.load_config(MOVING, ["scenario.seed=23", "scenario.obstacles=8", 'solver.name="fatrop"'])
     result = run_mpc(config)
     assert sum(s["followed"] == "previous plan" for s in result.steps) >= 3
     assert result.status == "goal_reached" and result.min_clearance >= 0.0
@@ -124,10 +126,29 @@ def test_a_horizon_for_a_free_time_transcription_is_refused():
 
 
 def test_two_intervals_per_plan():
-    result = run_mpc(sephyr.load_config(MOVING, ["mpc.apply=2", "mpc.steps=5", 'mpc.horizon="receding"']))
+    result = run_mpc(
+        sephyr.load_config(MOVING, ["mpc.period=0", "mpc.apply=2", "mpc.steps=5", 'mpc.horizon="receding"'])
+    )
     assert result.status == "step_budget_exhausted"
-    assert len(result.controls) == 2 * len(result.steps) == 10
+    assert len(result.controls) == 2 * len(result.steps) == 10  # a piece per interval executed
     assert result.times[-1] == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize("period", [0.3, 0.8])
+def test_a_period_across_and_within_intervals_arrives_on_time(period):
+    """A control period that is not a whole number of intervals: each step executes the plan for that long (the
+    pieces between its samples recorded), re-plans, and the shrinking horizon arrives when first planned (10 s),
+    within one period; the executed motion is clear by Coal between every recorded state."""
+    result = run_mpc(sephyr.load_config(MOVING, [f"mpc.period={period}"]))
+    assert result.success, result.summary()
+    steps = np.array([s["time"] for s in result.steps])
+    assert steps == pytest.approx(period * np.arange(len(steps)))
+    assert abs(result.times[-1] - 10.0) <= period + 1e-9
+    assert len(result.controls) == len(result.states) - 1 >= len(result.steps)
+    assert executed_clearance(result) >= -1e-6
+    # the pieces chain: each control moves the robot from one recorded state to the next (ṗ = v)
+    states, times, controls = (np.asarray(a) for a in (result.states, result.times, result.controls))
+    assert np.abs(states[:-1] + controls * np.diff(times)[:, None] - states[1:]).max() < 1e-6
 
 
 def test_a_first_plan_that_fails_stops_the_loop_with_no_safe_plan():
@@ -255,7 +276,7 @@ def test_an_error_mid_loop_writes_what_was_executed_and_says_error(tmp_path):
         loop.run(out=out)
     written = json.loads(out.read_text())
     assert written["status"] == "error" and "RuntimeError: a plugin's bug" in written["reason"]
-    assert len(written["steps"]) == 2 and len(written["controls"]) == 2
+    assert len(written["steps"]) == 2 and len(written["controls"]) == len(written["states"]) - 1 >= 2
 
 
 def test_a_goal_tolerance_that_ends_the_loop_at_once_is_refused():

@@ -91,6 +91,7 @@ class MultipleShooting(Transcription):
         )
         nlp.stages = self._stages(nlp, robot)
         ocp.interpolator = self._interpolator(ocp, robot)
+        ocp.state_evaluator = self._state_evaluator(ocp, robot)
         ocp.scene_loader = self._loader(ocp, robot)
         return ocp
 
@@ -172,6 +173,27 @@ class MultipleShooting(Transcription):
             return fine, np.linspace(0.0, T, self.N * refine + 1)
 
         return interpolate
+
+    def _state_evaluator(self, ocp: OCP, robot: Robot):
+        """At any time: the integrator run from the interval's first sample with its control for the time since.
+
+        A time within 1e-9 of an interval (relative) is that sample itself, so that executing a plan for whole
+        intervals lands on its samples exactly."""
+        step = integrator_step(robot, self.integrator, self.steps)
+        N = self.N
+
+        def states_at(z: np.ndarray, times: np.ndarray) -> np.ndarray:
+            X, U = ocp.state_values(z), ocp.control_values(z)
+            position = times / (ocp.final_time(z) / N)  # in intervals
+            nearest = np.rint(position)
+            on_sample = np.abs(position - nearest) <= 1e-9 * np.maximum(1.0, nearest)
+            k = np.minimum(np.floor(position), N - 1).astype(int)
+            tau = (position - k) * (ocp.final_time(z) / N)
+            out = np.asarray(step.map(len(times))(X[:, k], U[:, k], tau)).reshape(robot.nx, len(times))
+            out[:, on_sample] = X[:, nearest[on_sample].astype(int)]
+            return out
+
+        return states_at
 
 
 @hookimpl
