@@ -19,7 +19,7 @@ import time
 
 import casadi as ca
 import numpy as np
-from rockit import MultipleShooting, Ocp
+from rockit import FreeTime, MultipleShooting, Ocp
 from sephyr.bridges import RockitBridge, coupled_rockit
 from sephyr.shapes import Box, Circle, Polygon
 
@@ -57,9 +57,10 @@ PAPER_START, PAPER_GOAL = [0.0, 4.4444], [10.0, 5.5556]
 FOOTPRINT = np.array([[-0.3, -0.2], [0.3, -0.2], [0.3, 0.2], [-0.3, 0.2]])
 
 
-def vehicle(N: int = 40, T: float = 12.0):
-    """A differential-drive vehicle the user wrote: pose (x, y, θ), speed v and turn rate ω, bounded."""
-    ocp = Ocp(T=T)
+def vehicle(N: int = 40, T: float = 12.0, free_time: bool = False):
+    """A differential-drive vehicle the user wrote: pose (x, y, θ), speed v and turn rate ω, bounded; with
+    ``free_time`` the final time is a decision variable too (T its initial guess, plus T in the objective)."""
+    ocp = Ocp(T=FreeTime(T) if free_time else T)
     x, y, theta = ocp.state(), ocp.state(), ocp.state()
     v, omega = ocp.control(), ocp.control()
     ocp.set_der(x, v * ca.cos(theta))
@@ -70,6 +71,9 @@ def vehicle(N: int = 40, T: float = 12.0):
     ocp.subject_to(ocp.at_t0(ocp.x) == ca.vertcat(0.0, 0.0, 0.0))
     ocp.subject_to(ocp.at_tf(ocp.x) == ca.vertcat(8.0, 0.0, 0.0))
     ocp.add_objective(ocp.sum(v**2 + omega**2))
+    if free_time:
+        ocp.subject_to(ocp.T >= 1.0)
+        ocp.add_objective(ocp.T)
     ocp.set_initial(x, 8.0 * ocp.t / T)
     ocp.set_initial(v, 8.0 / T)
     ocp.solver("ipopt", IPOPT)

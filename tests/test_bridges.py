@@ -37,6 +37,17 @@ def coal_clearance(points: np.ndarray, radius: float, obstacles, displacements=N
     return worst
 
 
+#: examples/holonomic.toml's Ipopt options
+OWN_IPOPT = {"max_iter": 500, "constr_mult_init_max": 0.0}
+
+
+def disc_bridge(ocp, obstacles, config) -> RockitBridge:
+    """The paper's disc (radius 0.2, its centre the Ocp's state) on ``ocp``, swept."""
+    return RockitBridge(
+        ocp, lambda state: state.T, [Circle([0, 0], 0.2)], obstacles, between_samples="swept", config=config
+    )
+
+
 @pytest.fixture(scope="module")
 def own():
     planner = Planner(str(EXAMPLES / "holonomic.toml"))
@@ -59,7 +70,7 @@ def test_opti_bridge_solves_sephyrs_own_problem(own, between_samples):
         times=np.linspace(0.0, 10.0, X.shape[1]),
         substeps=substeps,
         substep_times=substep_times,
-        config={"solver": {"name": "ipopt", "options": {"max_iter": 500, "constr_mult_init_max": 0.0}}},
+        config={"solver": {"name": "ipopt", "options": OWN_IPOPT}},
     )
     sol = bridge.solve()
     # the same verdict: the sample-wise plan cuts a corner between samples, and both find it
@@ -125,14 +136,7 @@ def test_rockit_bridge_solves_sephyrs_own_problem(own):
     scene, result = own
     ocp, p = rockit_example["holonomic"](scene.start, scene.goal)
     ocp.solver("ipopt", {**rockit_example["IPOPT"], "ipopt.constr_mult_init_max": 0.0})
-    bridge = RockitBridge(
-        ocp,
-        lambda state: state.T,
-        [Circle([0.0, 0.0], 0.2)],
-        scene.obstacles,
-        between_samples="swept",
-        config={"solver": {"name": "ipopt", "options": {"max_iter": 500, "constr_mult_init_max": 0.0}}},
-    )
+    bridge = disc_bridge(ocp, scene.obstacles, {"solver": {"name": "ipopt", "options": OWN_IPOPT}})
     sol = bridge.solve()
     verdict = bridge.last
     assert verdict.success and verdict.iterations == result.iterations
@@ -196,15 +200,8 @@ def test_vehicle_example_runs_and_is_certified():
     assert "vehicle, bridged: Solve_Succeeded" in proc.stdout
 
 
-def test_vehicle_corners_checked_by_coal():
-    """The user's turning footprint: certified clear at its samples and rockit's sub-steps, and Coal agrees."""
-    ocp, pose = rockit_example["vehicle"]()
-    footprint, shape = rockit_example["footprint"], Polygon(rockit_example["FOOTPRINT"])
-    obstacles = rockit_example["VEHICLE_OBSTACLES"]
-    bridge = RockitBridge(ocp, footprint, [shape], obstacles, clearance=0.02, config=rockit_example["BRIDGE"])
-    sol = bridge.solve()
-    assert bridge.last.success
-    _, poses = sol.sample(pose, grid="integrator", refine=10)
+def footprint_clearance(poses: np.ndarray, obstacles) -> float:
+    """Smallest signed distance (Coal) of the example vehicle's footprint at poses (K, 3) from the obstacles."""
     corners = rockit_example["FOOTPRINT"]
     worst = np.inf
     for x, y, theta in poses:
@@ -212,8 +209,44 @@ def test_vehicle_corners_checked_by_coal():
         body = corners @ np.array([[c, s], [-s, c]]) + [x, y]
         for box in obstacles:
             worst = min(worst, signed_distance(body, 0.0, "polygon", box.vertices, 0.0, box.core))
+    return worst
+
+
+@pytest.mark.parametrize("free_time", [False, True])
+def test_vehicle_corners_checked_by_coal(free_time):
+    """The user's turning footprint: certified clear at its samples and rockit's sub-steps, and Coal agrees (with a
+    free final time too: the sub-steps' times are then expressions, read at the solution)."""
+    ocp, pose = rockit_example["vehicle"]()
+    if free_time:
+        ocp, pose = rockit_example["vehicle"](free_time=True)
+    footprint, shape = rockit_example["footprint"], Polygon(rockit_example["FOOTPRINT"])
+    obstacles = rockit_example["VEHICLE_OBSTACLES"]
+    bridge = RockitBridge(ocp, footprint, [shape], obstacles, clearance=0.02, config=rockit_example["BRIDGE"])
+    sol = bridge.solve()
+    assert bridge.last.success and bridge.last.certificate.between_samples["method"] == "sampled"
+    _, poses = sol.sample(pose, grid="integrator", refine=10)
+    worst = footprint_clearance(poses, obstacles)
     assert worst >= -1e-6
     assert bridge.last.certificate.min_clearance_continuous == pytest.approx(worst, abs=1e-6)
+    if free_time:
+        assert sol.value(ocp.T) != pytest.approx(12.0, abs=0.1)  # free: it moved from its guess
+        times, _ = sol.sample(pose, grid="integrator", refine=10)
+        assert bridge.last.certificate.worst_pair_continuous["time"] <= times[-1] + 1e-9
+
+
+@pytest.mark.parametrize("method", ["SingleShooting", "DirectCollocation"])
+def test_other_rockit_transcriptions(own, method):
+    """Any rockit method whose samples are known: certified (Coal at rockit's sub-steps) and near sephyr's optimum
+    (another transcription: another NLP)."""
+    scene, result = own
+    ocp, p = rockit_example["holonomic"](scene.start, scene.goal)
+    ocp.method(getattr(rockit, method)(N=30))
+    bridge = disc_bridge(ocp, scene.obstacles, rockit_example["BRIDGE"])
+    sol = bridge.solve()
+    assert bridge.last.success
+    assert bridge.last.objective == pytest.approx(result.objective, rel=0.01)
+    _, fine = sol.sample(p, grid="integrator", refine=10)
+    assert coal_clearance(fine, 0.2, scene.obstacles) >= -1e-6
 
 
 def test_sqpmethod_solves_in_rounds_through_the_bridge(own):

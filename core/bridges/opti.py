@@ -115,7 +115,9 @@ class OptiBridge:
     positions do not) or a :class:`~sephyr.shapes.Primitives`.
     ``obstacles``: sephyr shapes, where they are at time 0; ``motions``: one
     :class:`~sephyr.motion.Motion` or None per obstacle; ``times``: the
-    samples' times (K,), which moving obstacles need.  ``between_samples``:
+    samples' times (K,), which moving obstacles and sub-steps need (numbers,
+    or with static obstacles an expression of the Opti's variables: a free
+    final time).  ``between_samples``:
     ``'samples'`` (the paper) or ``'swept'`` (each interval's hull of a robot
     of circles or spheres: exact when the robot moves straight within an
     interval).  ``substeps``/``substep_times``: robot vertices at instants
@@ -136,10 +138,10 @@ class OptiBridge:
         obstacles: Sequence[Shape] = (),
         *,
         motions: Sequence[Motion | None] = (),
-        times: Sequence[float] | None = None,
+        times: Sequence[float] | ca.MX | None = None,
         between_samples: str = "samples",
         substeps: Sequence = (),
-        substep_times: Sequence[float] | None = None,
+        substep_times: Sequence[float] | ca.MX | None = None,
         clearance: float = 0.0,
         update: bool = True,
         config: Mapping | None = None,
@@ -169,12 +171,19 @@ class OptiBridge:
         self.between_samples = between_samples
         n_rows = layout.n * layout.vertices.shape[-2]
         K = len(vertices)
-        if K < 2 if between_samples == "swept" else K < 1:
+        self.n_samples = K
+        if K < (2 if between_samples == "swept" else 1):
             raise ConfigError("vertices", f"{K} samples", accepted="one expression per sample (two or more to sweep)")
         self.times = _times(times, K, "times", required=self.scene.moving)
         self.substep_times = _times(substep_times, len(substeps), "substep_times", required=len(substeps) > 0)
         if len(substeps) and self.times is None:
             raise ConfigError("times", "substeps are given without the samples' times", accepted="the K sample times")
+        if self.scene.moving and isinstance(self.times, ca.MX):
+            raise ConfigError(
+                "times",
+                "are expressions of the Opti's variables (a free final time), and moving obstacles need them fixed",
+                accepted="K numbers: a fixed horizon",
+            )
         slots = SweptSlots() if between_samples == "swept" else SampleSlots()
         cfg = self.config
         make = lambda kind, section, selector: instantiate(plugins, kind, section, section_of(cfg, section), selector)  # noqa: E731
@@ -197,7 +206,8 @@ class OptiBridge:
         flat = _flat_vertices(vertices, n_rows, layout.dim, "vertices")
         fine = _flat_vertices(substeps, n_rows, layout.dim, "substeps")
         try:
-            user = ca.Function("opti_problem", [opti.x, opti.p], [opti.f, opti.g, flat, fine]).expand()
+            clock = ca.vertcat(_as_column(self.times), _as_column(self.substep_times))
+            user = ca.Function("opti_problem", [opti.x, opti.p], [opti.f, opti.g, flat, fine, clock]).expand()
             self._bounds = ca.Function("opti_bounds", [opti.p], [opti.lbg, opti.ubg])
         except RuntimeError as exc:
             raise ConfigError(
@@ -206,7 +216,8 @@ class OptiBridge:
                 accepted="an Opti with an objective, whose expressions are CasADi operations (no Callback or "
                 "external function) and whose vertices depend on variables of its problem",
             ) from None
-        f, g, flat_sx, fine_sx = user(z, p)
+        f, g, flat_sx, fine_sx, clock_sx = user(z, p)
+        self._clock = ca.Function("bridge_times", [z, p], [clock_sx])  # read once per solve, by the certificate
         nlp.objective = f
         nlp.constraint("opti", g, -np.inf, np.inf)  # the user's bounds, set per solve (they may hold parameters)
         shape = (layout.n, layout.vertices.shape[-2], layout.dim)
@@ -297,15 +308,18 @@ class OptiBridge:
         if self.scene.obstacle_primitives.n == 0:
             nothing = {"method": "not_checked", "proved": True, "reason": "no obstacles"}
             return Certificate(math.inf, math.inf, True, False, self.certifier.name, between_samples=nothing)
-        at_samples = self._distances(self._vertices_at(x), self.times, screen)
-        sample_times = self.times if self.times is not None else np.arange(at_samples.shape[0], dtype=float)
+        clock = np.asarray(self._clock(x, self.nlp.parameter_values()), dtype=float).reshape(-1)
+        K = self.n_samples
+        sample_times = clock[:K] if self.times is not None else np.arange(K, dtype=float)
+        at_samples = self._distances(self._vertices_at(x), sample_times, screen)
         clearance = float(at_samples.min())
         free = clearance >= margin - tolerance
         worst = {**worst_of(at_samples, sample_times), "sample": int(np.argmin(at_samples.min(axis=(1, 2))))}
         between = {"method": "not_checked", "proved": False, "reason": "no substeps given"}
         continuous, worst_between = clearance, {**worst, "interval": worst["sample"]}
         if self.substep_times is not None:
-            fine = self._distances(self._substeps_at(x), self.substep_times, screen)
+            step_times = clock[K:]
+            fine = self._distances(self._substeps_at(x), step_times, screen)
             between = {
                 "method": "sampled",
                 "proved": False,
@@ -314,7 +328,7 @@ class OptiBridge:
             }
             if fine.min() < continuous:
                 continuous = float(fine.min())
-                worst_between = worst_of(fine, self.substep_times)
+                worst_between = worst_of(fine, step_times)
                 interval = np.searchsorted(sample_times, worst_between["time"], side="right") - 1
                 worst_between["interval"] = int(np.clip(interval, 0, len(sample_times) - 2))
         return Certificate(
@@ -362,17 +376,29 @@ def _scene(obstacles, motions, dim: int) -> Scene:
     return scene
 
 
-def _times(times, count: int, key: str, *, required: bool) -> np.ndarray | None:
+def _times(times, count: int, key: str, *, required: bool) -> np.ndarray | ca.MX | None:
+    """Times in seconds: numbers, or an MX column of the Opti's (a free final time's), or None when not given."""
     if times is None:
         if required:
             raise ConfigError(
                 key, "missing", accepted=f"{count} increasing times in seconds (moving obstacles need them)"
             )
         return None
+    if isinstance(times, ca.MX):
+        if times.numel() != count:
+            raise ConfigError(key, f"has {times.numel()} entries", accepted=f"{count} times in seconds")
+        try:
+            times = ca.evalf(times)
+        except RuntimeError:  # depends on variables: evaluated at the solution
+            return ca.vec(times)
     values = np.asarray(times, dtype=float).reshape(-1)
     if values.size != count or not np.all(np.isfinite(values)) or np.any(np.diff(values) < 0):
         raise ConfigError(key, f"got {values.size} values", accepted=f"{count} finite, non-decreasing times in seconds")
     return values
+
+
+def _as_column(times) -> ca.MX:
+    return ca.MX(0, 1) if times is None else ca.MX(times) if isinstance(times, ca.MX) else ca.MX(ca.DM(times))
 
 
 def _flat_vertices(vertices: Sequence, rows: int, dim: int, key: str) -> ca.MX:

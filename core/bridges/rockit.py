@@ -57,9 +57,9 @@ def transcribed_opti(ocp) -> ca.Opti:
     return opti
 
 
-def sampled(ocp, expr: ca.MX, grid: str, **kwargs) -> tuple[np.ndarray | None, list[ca.MX]]:
-    """``expr`` (a column) at each point of ``grid``: its times (None when they are decision variables) and one
-    column per point."""
+def sampled(ocp, expr: ca.MX, grid: str, **kwargs) -> tuple[np.ndarray | ca.MX, list[ca.MX]]:
+    """``expr`` (a column) at each point of ``grid``: its times (numbers, or an expression of the Opti's variables
+    for a free final time) and one column per point."""
     times, values = ocp.sample(expr, grid=grid, **kwargs)
     values = ca.MX(values)
     if values.shape[0] != expr.numel():  # rockit returns (points, n) or (n, points) by expression shape
@@ -67,7 +67,7 @@ def sampled(ocp, expr: ca.MX, grid: str, **kwargs) -> tuple[np.ndarray | None, l
     try:
         t = np.asarray(ca.evalf(times), dtype=float).reshape(-1)
     except RuntimeError:  # a free final time: the times are expressions of the Opti's variables
-        t = None
+        t = ca.vec(ca.MX(times))
     return t, [values[:, k] for k in range(values.shape[1])]
 
 
@@ -112,10 +112,10 @@ class RockitBridge:
         times, samples = sampled(ocp, flat, "control")
         substeps, substep_times = [], None
         refine = resolve_bridge(config or {}, plugins or default_manager())["certify"]["refine"]
-        if refine > 1 and times is not None:
+        if refine > 1:
             substep_times, fine = sampled(ocp, flat, "integrator", refine=refine)
             substeps = [ca.reshape(v, layout.dim, rows).T for v in fine]
-        if times is None and any(m is not None for m in motions):
+        if isinstance(times, ca.MX) and any(m is not None for m in motions):
             raise ConfigError(
                 "motions",
                 "moving obstacles need the samples' times, and this Ocp's final time is free",
@@ -146,26 +146,42 @@ class RockitBridge:
         return solution.OcpSolution(self.last, self.ocp)
 
 
-def coupled_rockit(ocp, vertices: Callable | ca.Function, robot, obstacles: Sequence[Shape]) -> list:
+def coupled_rockit(
+    ocp, vertices: Callable | ca.Function, robot, obstacles: Sequence[Shape], between_samples: str = "samples"
+) -> list:
     """The coupled formulation (paper Section IV) written into ``ocp``: per robot primitive and obstacle a plane
-    ``(w, b)``, a decision variable at every control-grid point, with ``w·p_r ≥ b + D`` for the robot's
-    vertices, ``w·p_o ≤ b`` for the obstacle's and ``‖w‖² ≤ 1``, on the control grid. Static obstacles only
-    (their vertices are constants). Returns the planes' variables ``[(w, b), ...]``, primitive-major."""
+    ``(w, b)`` of decision variables, with ``w·p_r ≥ b + D`` for the robot's vertices, ``w·p_o + r_o ≤ b`` for the
+    obstacle's and ``‖w‖² ≤ 1``. ``between_samples``: ``"samples"`` (a plane at every control-grid point, as in
+    rockit's own hyperplane example) or ``"swept"`` (a plane per interval, held by the robot's vertices at both
+    of its ends: each interval's hull, for a robot of circles or spheres). Static obstacles only (their vertices
+    are constants). Returns the planes' variables ``[(w, b), ...]``, primitive-major."""
     layout = robot_layout(robot)
+    if between_samples not in ("samples", "swept"):
+        raise ConfigError("between_samples", f"got {between_samples!r}", accepted="'samples' or 'swept'")
+    if between_samples == "swept" and any(core != "point" for core in layout.cores):
+        raise ConfigError(
+            "between_samples", "'swept' needs a robot of circles or spheres", accepted="'samples' for this robot"
+        )
     obstacle_primitives = Primitives.from_shapes(list(obstacles))
     v_per = layout.vertices.shape[-2]
     body = ca.MX(vertices(ocp.x))
     planes = []
     for j in range(layout.n):
         for l in range(obstacle_primitives.n):
-            w = ocp.variable(layout.dim, grid="control", include_last=True)
-            b = ocp.variable(grid="control", include_last=True)
-            for v in np.nonzero(layout.mask[j])[0]:
-                ocp.subject_to(ca.dot(w, body[j * v_per + v, :].T) >= b + float(layout.inflation[j]), grid="control")
+            if between_samples == "swept":  # a control: one plane per interval
+                w, b = ocp.control(layout.dim), ocp.control()
+                ends, grid = (body, ocp.next(body)), {}
+            else:
+                w = ocp.variable(layout.dim, grid="control", include_last=True)
+                b = ocp.variable(grid="control", include_last=True)
+                ends, grid = (body,), {"grid": "control"}
+            for end in ends:
+                for v in np.nonzero(layout.mask[j])[0]:
+                    ocp.subject_to(ca.dot(w, end[j * v_per + v, :].T) >= b + float(layout.inflation[j]), **grid)
             inflation = float(obstacle_primitives.inflation[l])
             for q in obstacle_primitives.vertices[l][obstacle_primitives.mask[l]]:
-                ocp.subject_to(ca.dot(w, ca.DM(q)) + inflation <= b, grid="control")
-            ocp.subject_to(ca.sumsqr(w) <= 1, grid="control")
+                ocp.subject_to(ca.dot(w, ca.DM(q)) + inflation <= b, **grid)
+            ocp.subject_to(ca.sumsqr(w) <= 1, **grid)
             ocp.set_initial(w, ca.DM.ones(layout.dim) / np.sqrt(layout.dim))
             planes.append((w, b))
     return planes
