@@ -148,16 +148,21 @@ def test_rockit_bridge_solves_sephyrs_own_problem(own):
     assert coal_clearance(fine, 0.2, scene.obstacles) >= -1e-6
 
 
-def test_coupled_rockit_is_the_same_problem_and_certified(own):
-    """The coupled formulation written into the same Ocp converges to a collision-free path (Coal) whose cost is
-    that of the decoupled one within a few per cent (the paper's Opt.)."""
+@pytest.mark.parametrize("between_samples", ["samples", "swept"])
+def test_coupled_rockit_is_the_same_problem_and_certified(own, between_samples):
+    """The coupled formulation written into the same Ocp converges to a collision-free path (Coal; swept: at
+    rockit's sub-steps too) whose cost is that of the decoupled one within a few per cent (the paper's Opt.)."""
     scene, result = own
     ocp, p = rockit_example["holonomic"](scene.start, scene.goal)
-    planes = coupled_rockit(ocp, lambda state: state.T, [Circle([0.0, 0.0], 0.2)], scene.obstacles)
+    disc = [Circle([0.0, 0.0], 0.2)]
+    planes = coupled_rockit(ocp, lambda state: state.T, disc, scene.obstacles, between_samples=between_samples)
     assert len(planes) == len(scene.obstacles)
     sol = ocp.solve()
     _, path = sol.sample(p, grid="control")
     assert coal_clearance(path, 0.2, scene.obstacles) >= -1e-6
+    if between_samples == "swept":
+        _, fine = sol.sample(p, grid="integrator", refine=10)
+        assert coal_clearance(fine, 0.2, scene.obstacles) >= -1e-6
     cost = float(np.sum(np.diff(path, axis=0) ** 2) / (10.0 / 30) ** 2)
     assert cost == pytest.approx(result.objective, rel=0.05)
 
