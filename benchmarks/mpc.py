@@ -9,6 +9,11 @@ certification of the plan and of the executed motion), plans that failed,
 the executed motion's exact clearance, whether the goal was reached, the
 plans per loop and the median arrival time (the first plan's: 10 s).
 
+``--disturbed K`` runs K crossing scenes (half m = 4, half m = 8) as planned, with
+execution noise, and with noise and obstacles on a random walk the planner only
+extrapolates (``DISTURBANCES``): the loops' statuses, the least executed
+clearance from the *true* obstacles, arrival and re-solve times.
+
 ``--scenes`` adds the loop over ``crossing_rectangles`` scenes (m = 4 and 8,
 seeds 0..SCENES-1) with Fatrop and with sqpmethod (hpipm): how many reach the
 goal, how close any executed motion came to an obstacle, and the re-solves'
@@ -37,6 +42,18 @@ VARIANTS = {
 }
 
 
+#: the closed loop as planned, with execution noise, and with noise and obstacles the planner only extrapolates
+DISTURBANCES = {
+    "exact": [],
+    "noise 2 cm": ["mpc.state_noise=0.02"],
+    "noise 2 cm, walk 0.1 m/s, extrapolated": [
+        "mpc.state_noise=0.02",
+        'mpc.prediction="constant_velocity"',
+        "mpc.obstacle_walk=0.1",
+    ],
+}
+
+
 def arrival(runs) -> float:
     """Median time the loops that reached the goal reached it (NaN: none did)."""
     times = [r.times[-1] for r in runs if r.success]
@@ -47,6 +64,13 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--scenes", type=int, default=0, help="also loop over this many seeds of m = 4 and 8")
+    parser.add_argument(
+        "--disturbed",
+        type=int,
+        default=0,
+        help="also loop over this many crossing scenes (half m = 4, half m = 8) "
+        "with execution noise and mispredicted obstacles (DISTURBANCES)",
+    )
     args = parser.parse_args(argv)
     print(describe_line())
     print(f"{MOVING.relative_to(ROOT)}: re-solve solver time median / p99 (ms), median iterations, median step (ms)")
@@ -56,7 +80,7 @@ def main(argv=None) -> int:
         for (name, warm), runs in rows.items():
             sets = [*VARIANTS[name], f"mpc.warm_start={'true' if warm else 'false'}"]
             runs.append(run_mpc(sephyr.load_config(MOVING, sets)))
-    for (name, warm), runs in rows.items():
+    for (name, warm), runs in rows.items() if args.repeats else ():
         resolves = [s for r in runs for s in r.steps[1:]]
         wall = np.array([s["solve_time_s"] for s in resolves]) * 1e3
         print(
@@ -84,6 +108,19 @@ def main(argv=None) -> int:
                 f"arrival late by at most {max((r.times[-1] for r in runs if r.success), default=math.nan) - 10:.2f} s",
                 flush=True,
             )
+    for name, sets in DISTURBANCES.items() if args.disturbed else ():
+        runs = []
+        for m in (4, 8):
+            for seed in range(args.disturbed // 2):
+                scene = [f"scenario.obstacles={m}", f"scenario.seed={seed}", f"mpc.seed={seed}"]
+                runs.append(run_mpc(sephyr.load_config(MOVING, [*sets, *scene])))
+        wall = np.array([st["solve_time_s"] for r in runs for st in r.steps[1:]]) * 1e3
+        statuses = {status: sum(r.status == status for r in runs) for status in sorted({r.status for r in runs})}
+        print(
+            f"  {name:34s} {len(runs)} loops: {statuses}; min clearance {min(r.min_clearance for r in runs):.3f} m; "
+            f"arrival {arrival(runs):.2f} s; re-solves {np.median(wall):.2f} / {np.percentile(wall, 99):.2f} ms",
+            flush=True,
+        )
     print(f"total {time.perf_counter() - t0:.0f} s")
     return 0
 

@@ -124,6 +124,30 @@ MPC_OPTIONS: dict[str, Option] = {
         "keeps the full horizon (the goal recedes with it and the robot slows near it)",
         choices=("shrinking", "receding"),
     ),
+    "state_noise": Option(
+        0.0,
+        "float",
+        "execution noise: over each period the robot's state drifts from its plan by a seeded random offset, "
+        "normal with this standard deviation per state entry (the state's units: m for holonomic2d), growing "
+        "linearly over the period; 0: the robot executes its plans exactly",
+        non_negative,
+    ),
+    "prediction": Option(
+        "exact",
+        "str",
+        "what each re-plan knows of the obstacles' motion: 'exact' (the true motion) or 'constant_velocity' (each "
+        "obstacle's pose and velocity at the re-plan's time, extrapolated); the executed motion is always "
+        "certified against the true obstacles",
+        choices=("exact", "constant_velocity"),
+    ),
+    "obstacle_walk": Option(
+        0.0,
+        "float",
+        "the true motion of every moving obstacle departs from the config's by a seeded random walk: the standard "
+        "deviation of its velocity change per period (m/s, each axis); needs prediction = 'constant_velocity'",
+        non_negative,
+    ),
+    "seed": Option(0, "int", "seed of the execution noise and of the obstacles' random walk", in_range(0, 2**31 - 1)),
     "min_horizon": Option(
         0.0,
         "float",

@@ -46,10 +46,12 @@ from .config import CERTIFY_OPTIONS, MPC_OPTIONS, Config, load_config
 from .errors import ConfigError
 from .files import write_text_atomically
 from .manager import PluginManager
+from .motion import Motion
 from .ocp import InitialGuess
 from .options import resolve_options
 from .planner import Planner
 from .result import Result, json_safe
+from .scene import Scene
 
 
 @dataclass
@@ -68,6 +70,9 @@ class MPCResult:
     steps: list = field(default_factory=list)  # one dict per re-plan (see RecedingHorizon.run)
     config: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)  # the scene at time 0
+    #: the obstacles as they really moved (``scene`` with each moving obstacle's true motion: a random walk's
+    #: waypoints under ``mpc.obstacle_walk``), which the executed motion was certified against
+    world: dict = field(default_factory=dict)
     #: a lower bound on the clearance at every instant of the executed motion: the least of the proven clearances
     #: of the plans followed (each covers its whole horizon, the executed part included); NaN where one was sampled
     proven_clearance: float = math.nan
@@ -107,7 +112,8 @@ class MPCResult:
             if not self.controls
             else f"  executed motion: min clearance {self.min_clearance:.4g} m at sub-steps (exact geometry), "
             + (
-                "not proved at every instant (a plan followed was only sampled between samples)"
+                "not proved at every instant (a plan followed was only sampled between samples, or the motion "
+                "executed departs from the plans: noise or mispredicted obstacles)"
                 if math.isnan(self.proven_clearance)
                 else f">= {self.proven_clearance:.4g} m at every instant (proved for every plan followed)"
                 if self.proven_clearance
@@ -166,6 +172,18 @@ class RecedingHorizon:
                 f"a period of {self.period:g} s is longer than the plan (transcription.horizon = {ocp.horizon:g} s)",
                 accepted="a period within the first plan's horizon",
             )
+        if self.options["obstacle_walk"] > 0 and self.options["prediction"] == "exact":
+            raise ConfigError(
+                "mpc.obstacle_walk",
+                "a random walk bends the obstacles' motion inside the plans' intervals, which no plan can take as "
+                "its exact prediction",
+                accepted="mpc.prediction = 'constant_velocity' with a random walk, or obstacle_walk = 0",
+            )
+        #: the obstacles as they really move (the config's motion, or it and a seeded random walk)
+        self.world = self._true_world()
+        o = self.options
+        #: the robot executes its plans exactly, among obstacles that move as planned: the plans' proofs hold
+        self.executes_plans_exactly = o["state_noise"] == 0 and o["prediction"] == "exact" and o["obstacle_walk"] == 0
         x, goal = ca.SX.sym("x", robot.nx), ca.SX.sym("goal", np.asarray(scene.goal).size)
         self._goal_error = ca.Function("goal_error", [x, goal], [robot.terminal_constraint(x, goal)])
         away = self._goal_distance(np.asarray(scene.start, dtype=float))
@@ -210,32 +228,34 @@ class RecedingHorizon:
         plan: _Plan | None = None
         clearance, t = math.inf, 0.0
         status, reason = "step_budget_exhausted", f"the goal was not reached in {opts['steps']} steps"
+        noise = np.random.default_rng(np.random.SeedSequence([opts["seed"], 0]))  # execution noise
         try:
             for index in range(opts["steps"]):
                 if stop is not None and stop():
                     raise KeyboardInterrupt
-                scene = dataclasses.replace(scene0, start=state, time=t, info=dict(scene0.info))
+                scene = self._predicted(state, t)
                 horizon = self._horizon(t)
                 guess = self._shifted(plan, horizon) if opts["warm_start"] and plan else None
                 t0 = time.perf_counter()
-                solved = planner.solve(scene, warm_start=guess, horizon=horizon)
+                solved = self._solve(index, scene, guess, horizon)
                 step_time = time.perf_counter() - t0
                 if solved.success:
                     plan = _Plan(solved, planner.final_x, planner.final_normals, t, horizon)
                     followed = "new plan"
                 elif plan is not None and plan.elapsed + period <= plan.horizon * (1 + 1e-9):
-                    followed = "previous plan"  # certified against the same, known motion of the obstacles
+                    followed = "previous plan"  # certified against the motion predicted then (the truth: exact)
                 else:
                     status, reason = "no_safe_plan", f"step {index}: {solved.status} ({solved.reason}), none to follow"
                     steps.append(self._record(index, t, solved, step_time, "none", math.nan))
                     break
                 followed_plan = self._remaining(plan)  # from where the robot is
-                seg_clearance = self._execute(plan, states, times, controls)
+                seg_clearance, drift = self._execute(plan, states, times, controls, noise)
                 clearance = min(clearance, seg_clearance)
                 state, t = np.asarray(states[-1]), times[-1]
                 record = self._record(index, scene.time, solved, step_time, followed, seg_clearance)
                 record["plan"], record["horizon"] = followed_plan, horizon
                 record["proven_clearance"] = plan.result.proven_clearance
+                record["drift"] = drift
                 steps.append(record)
                 if progress:
                     progress(record)
@@ -261,6 +281,19 @@ class RecedingHorizon:
             result.write(out)
         return result
 
+    def _solve(self, index: int, scene: Scene, guess, horizon: float):
+        """A re-plan; one whose start or goal the robot cannot stand on (an obstacle there, as predicted or
+        reached by noise) is a failed plan, not bad input, once the loop runs, or from the first plan on when
+        the obstacles are only predicted (the config's scene is then not what the planner sees)."""
+        try:
+            return self.planner.solve(scene, warm_start=guess, horizon=horizon)
+        except ConfigError as exc:
+            if exc.key not in ("scenario.start", "scenario.goal") or (
+                index == 0 and self.options["prediction"] == "exact"
+            ):
+                raise
+            return _Refused("endpoint_in_collision", f"{exc.key}: {exc.problem}")
+
     def _horizon(self, t: float) -> float:
         """This re-plan's horizon: what is left of the first, down to ``mpc.min_horizon`` and one period
         (shrinking), or all of it. What is left within rounding of a period is that period (k periods of
@@ -272,9 +305,14 @@ class RecedingHorizon:
         left = first - t
         return max(left, floor) if abs(left - floor) > 1e-9 * first else floor
 
-    def _execute(self, plan: _Plan, states: list, times: list, controls: list) -> float:
-        """Execute ``plan`` for one period from where the robot is on it (appended to the lists); the exact
-        clearance of that motion.
+    def _execute(self, plan: _Plan, states: list, times: list, controls: list, noise) -> tuple[float, float]:
+        """Execute ``plan`` for one period from where the robot is (appended to the lists); the exact clearance
+        of that motion from the true obstacles, and how far execution noise moved the robot off the plan.
+
+        Where the robot is off the plan (noise in an earlier period, then a failed re-plan), the plan's motion
+        is executed from where it is: shifted by the offset, which is the motion of the plan's controls for a
+        robot whose dynamics do not depend on its position (holonomic2d). ``mpc.state_noise`` adds a seeded
+        normal drift that grows linearly over the period.
 
         The motion is the transcription's own (``OCP.states_at``: within an interval as it integrates it),
         checked on ``mpc.refine`` sub-steps of the period against the obstacles where they are at each instant.
@@ -285,8 +323,17 @@ class RecedingHorizon:
         ocp.horizon = plan.horizon  # the plan's own, not the last re-plan's: it sets the plan's time steps
         end = min(plan.elapsed + self.period, plan.horizon)
         fine_t = np.linspace(plan.elapsed, end, refine + 1)
-        fine = ocp.states_at(plan.x, fine_t)
-        ocp.scene = self.planner.scene  # its clock at 0: the times below are absolute
+        planned = ocp.states_at(plan.x, fine_t)
+        offset = np.asarray(states[-1], dtype=float) - planned[:, 0]
+        sigma = self.options["state_noise"]
+        drift = noise.normal(0.0, sigma, planned.shape[0]) if sigma > 0 else np.zeros(planned.shape[0])
+
+        def executed(at: np.ndarray, plan_states: np.ndarray) -> np.ndarray:
+            ramp = (at - plan.elapsed) / (end - plan.elapsed) if end > plan.elapsed else np.zeros_like(at)
+            return plan_states + offset[:, None] + drift[:, None] * ramp[None, :]
+
+        fine = executed(fine_t, planned)
+        ocp.scene = self.world  # the true obstacles, their clock at 0: the times below are absolute
         screen = self.config["certify"]["screen"]
         dist, _ = checked_distances(ocp, fine, self.planner.pipeline.certifier, screen, plan.start_time + fine_t)
         # the pieces executed: up to each of the plan's samples inside the period, then to its end
@@ -294,14 +341,56 @@ class RecedingHorizon:
         inside = dt * np.arange(1, ocp.N)
         inside = inside[(inside > plan.elapsed * (1 + 1e-9) + 1e-12) & (inside < end * (1 - 1e-9))]
         breaks = np.append(inside, end)
-        ends = ocp.states_at(plan.x, breaks)
+        ends = executed(breaks, ocp.states_at(plan.x, breaks))
         starts = np.concatenate([[plan.elapsed], breaks[:-1]])
         for i, (start, stop) in enumerate(zip(starts, breaks, strict=True)):
             controls.append(self._control_at(plan, float(start)).tolist())
             states.append(ends[:, i].tolist())
             times.append(plan.start_time + float(stop))
         plan.elapsed = float(end)
-        return float(dist.min()) if dist.size else math.inf
+        return (float(dist.min()) if dist.size else math.inf), float(np.linalg.norm(drift))
+
+    def _true_world(self) -> Scene:
+        """The scene as it really moves: the config's, its moving obstacles each on a seeded random walk
+        (``mpc.obstacle_walk``: a normal velocity change per period) over the loop's whole time."""
+        scene, opts = self.planner.scene, self.options
+        if not opts["obstacle_walk"] or not scene.moving:
+            return scene
+        walk = np.random.default_rng(np.random.SeedSequence([opts["seed"], 1]))
+        span = opts["steps"] * self.period + self.first_horizon
+        grid = self.period * np.arange(math.ceil(span / self.period) + 1)
+        motions: list[Motion | None] = []
+        for motion in scene.motions:
+            if motion is None:
+                motions.append(None)
+                continue
+            velocity = np.cumsum(walk.normal(0.0, opts["obstacle_walk"], (len(grid) - 1, scene.dim)), axis=0)
+            offsets = np.concatenate([np.zeros((1, scene.dim)), np.cumsum(velocity * self.period, axis=0)])
+            bends = motion.breakpoints()
+            times = np.union1d(grid, bends[(bends > 0) & (bends < grid[-1])])
+            walked = np.column_stack([np.interp(times, grid, offsets[:, i]) for i in range(scene.dim)])
+            motions.append(Motion(waypoint_times=times, waypoint_offsets=motion.displacement(times) + walked))
+        return dataclasses.replace(scene, motions=motions, info=dict(scene.info))
+
+    def _predicted(self, state: np.ndarray, t: float) -> Scene:
+        """The scene a re-plan at time ``t`` solves: the robot where it is, the obstacles as ``mpc.prediction``
+        sees them (the true motion, or each obstacle's pose and velocity now, extrapolated)."""
+        scene0 = self.planner.scene
+        motions = self.world.motions
+        if self.options["prediction"] == "constant_velocity":
+            motions = [None if m is None else self._extrapolated(m, t) for m in motions]
+        return dataclasses.replace(scene0, start=state, time=t, info=dict(scene0.info), motions=list(motions))
+
+    def _extrapolated(self, motion: Motion, t: float) -> Motion:
+        """``motion`` as seen at ``t``: its displacement then, moving on at its velocity then (the one it has
+        just after ``t``), beyond any plan's end."""
+        here = motion.displacement([t])[0]
+        step = 1e-6 * self.period
+        velocity = (motion.displacement([t + step])[0] - here) / step
+        reach = self.first_horizon + self.period
+        return Motion(
+            waypoint_times=np.array([t, t + reach]), waypoint_offsets=np.stack([here, here + reach * velocity])
+        )
 
     @staticmethod
     def _control_at(plan: _Plan, elapsed) -> np.ndarray:
@@ -324,6 +413,8 @@ class RecedingHorizon:
 
     def _result(self, status, reason, states, times, controls, clearance, steps) -> MPCResult:
         proven = [s["proven_clearance"] for s in steps if "proven_clearance" in s]
+        if not self.executes_plans_exactly:  # the plans' proofs cover their own motion, not the one executed
+            proven = [math.nan]
         return MPCResult(
             proven_clearance=min(proven) if proven and not any(math.isnan(p) for p in proven) else math.nan,
             success=status == "goal_reached",
@@ -336,6 +427,7 @@ class RecedingHorizon:
             steps=list(steps),
             config=self.config.to_dict(),
             scene=self.planner.scene.to_dict(),
+            world=self.world.to_dict(),
         )
 
     @staticmethod
@@ -369,6 +461,19 @@ class RecedingHorizon:
             slot = np.floor(grid[: normals.shape[0]] / (plan.horizon / N) + 1e-9).astype(int)
             normals = normals[np.minimum(slot, normals.shape[0] - 1)]
         return InitialGuess(states, self._control_at(plan, grid[:-1]).T, None, normals)
+
+
+@dataclass
+class _Refused:
+    """A re-plan refused before solving, recorded as a failed plan."""
+
+    status: str
+    reason: str
+    success: bool = False
+    iterations: int = 0
+    wall_time_s: float = 0.0
+    objective: float = math.nan
+    solver_stats: dict = field(default_factory=dict)
 
 
 @dataclass

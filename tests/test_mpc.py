@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import statistics
 import subprocess
 import sys
@@ -20,13 +21,14 @@ MOVING = ROOT / "examples" / "moving.toml"
 
 
 def executed_clearance(result: MPCResult, refine: int = 10) -> float:
-    """Coal's distance of the executed motion (straight within an interval: ṗ = v) to the obstacles where they are."""
+    """Coal's distance of the executed motion (straight between recorded states: ṗ = v) to the obstacles where they
+    really are (the result's ``world``: the true motions)."""
     radius = result.config["robot"]["radius"]
     states, times = np.asarray(result.states), np.asarray(result.times)
     fine_t = np.linspace(times[0], times[-1], (len(times) - 1) * refine + 1)
     fine = np.column_stack([np.interp(fine_t, times, states[:, i]) for i in range(2)])
     best = np.inf
-    for i, table in enumerate(result.scene["obstacles"]):
+    for i, table in enumerate(result.world["obstacles"]):
         shape = shape_from_config({k: v for k, v in table.items() if k not in MOTION_KEYS}, f"o{i}")
         motion = motion_from_config(table, f"o{i}", 2)
         shifts = motion.displacement(fine_t) if motion else np.zeros_like(fine)
@@ -123,6 +125,36 @@ def test_a_horizon_for_a_free_time_transcription_is_refused():
     with pytest.raises(sephyr.ConfigError) as info:
         planner.solve(horizon=1.0)
     assert info.value.key == "horizon" and "free_time" in str(info.value)
+
+
+DISTURBED = ["mpc.state_noise=0.02", 'mpc.prediction="constant_velocity"', "mpc.obstacle_walk=0.1"]
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_noise_and_mispredicted_obstacles_are_judged_against_the_truth(seed):
+    """Execution noise and obstacles on a random walk the planner only extrapolates: the executed motion is checked
+    against the true obstacles, and Coal agrees with the loop's verdict; nothing is claimed proved."""
+    result = run_mpc(sephyr.load_config(MOVING, [*DISTURBED, f"mpc.seed={seed}"]))
+    truth = executed_clearance(result)
+    assert (result.status == "collision") == (truth < -1e-6), (result.status, truth)
+    assert result.min_clearance == pytest.approx(truth, abs=0.02)  # both sample the motion (10 sub-steps a period)
+    assert math.isnan(result.proven_clearance)
+    assert result.world["obstacles"] != result.scene["obstacles"]  # the walk is recorded: the truth checked
+    assert any(s["drift"] > 0 for s in result.steps)
+    again = run_mpc(sephyr.load_config(MOVING, [*DISTURBED, f"mpc.seed={seed}"]))
+    assert again.states == result.states  # seeded
+
+
+def test_constant_velocity_prediction_of_constant_velocity_obstacles_is_the_truth(loop):
+    predicted = run_mpc(sephyr.load_config(MOVING, ['mpc.prediction="constant_velocity"']))
+    assert predicted.success and len(predicted.steps) == len(loop.steps)
+    assert np.abs(np.asarray(predicted.states) - np.asarray(loop.states)).max() < 1e-6
+
+
+def test_a_random_walk_the_planner_would_know_exactly_is_refused_at_the_start():
+    with pytest.raises(sephyr.ConfigError) as info:
+        RecedingHorizon(sephyr.load_config(MOVING, ["mpc.obstacle_walk=0.1"]))
+    assert info.value.key == "mpc.obstacle_walk" and "constant_velocity" in str(info.value)
 
 
 def test_two_intervals_per_plan():
