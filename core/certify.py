@@ -237,9 +237,14 @@ def check_endpoints(ocp, backend: BroadPhaseBackend, tolerance: float, screen: f
             )
 
 
-def judge(out, cert: Certificate, between_samples: str) -> tuple[bool, str, str]:
+#: what keeps whole intervals clear in sephyr's own NLP (a bridge names its own way: ``judge(remedy=...)``)
+SWEPT_REMEDY = "formulation.between_samples = 'swept' keeps whole intervals clear"
+
+
+def judge(out, cert: Certificate, between_samples: str, remedy: str = SWEPT_REMEDY) -> tuple[bool, str, str]:
     """(success, status, reason) of a solve: the solver's verdict (``out``: a :class:`~sephyr.nlp.SolverOutput`)
-    unless exact geometry (``cert``) overrules it; ``between_samples``: ``certify.between_samples``."""
+    unless exact geometry (``cert``) overrules it; ``between_samples``: ``certify.between_samples``; ``remedy``:
+    what the reason suggests against a cut between samples."""
     success = out.success and cert.collision_free
     status, reason = out.status, out.reason
     if out.success and not cert.collision_free:
@@ -255,8 +260,7 @@ def judge(out, cert: Certificate, between_samples: str) -> tuple[bool, str, str]
         reason = (
             f"the solver converged ({out.status}) and the samples are clear, but between samples "
             f"{w['interval']} and {w['interval'] + 1} (t = {w['time']:.3g} s) the robot penetrates obstacle "
-            f"{w['obstacle']} by {-w['distance']:.3g} m; formulation.between_samples = 'swept' keeps whole "
-            "intervals clear, certify.between_samples = 'warn' accepts it"
+            f"{w['obstacle']} by {-w['distance']:.3g} m; {remedy}, certify.between_samples = 'warn' accepts it"
         )
     elif success and cert.unproven_between_samples and between_samples == "fail":
         success, status = False, "unproven_between_samples"
@@ -264,7 +268,7 @@ def judge(out, cert: Certificate, between_samples: str) -> tuple[bool, str, str]
         reason = (
             f"the solver converged ({out.status}) and the samples and sub-steps are clear, but between samples "
             f"{w['interval']} and {w['interval'] + 1} the clearance of robot primitive {w['robot_primitive']} "
-            f"from obstacle {w['obstacle']} is proved only >= {w['bound']:.3g} m; formulation.between_samples = "
-            "'swept' keeps whole intervals clear, certify.between_samples = 'warn' accepts it"
+            f"from obstacle {w['obstacle']} is proved only >= {w['bound']:.3g} m; {remedy}, "
+            "certify.between_samples = 'warn' accepts it"
         )
     return success, status, reason

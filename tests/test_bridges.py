@@ -239,6 +239,29 @@ def test_vehicle_corners_checked_by_coal(free_time):
         assert bridge.last.certificate.worst_pair_continuous["time"] <= times[-1] + 1e-9
 
 
+def test_a_corner_cut_between_samples_is_found_and_the_way_out_named():
+    """Without a clearance the turning footprint cuts a corner between its samples: the bridge's sub-steps find it
+    (Coal agrees at that instant), the status says so, and the reason names the bridge's own remedy."""
+    ocp, pose = rockit_example["vehicle"]()
+    obstacles = rockit_example["VEHICLE_OBSTACLES"]
+    bridge = RockitBridge(
+        ocp,
+        rockit_example["footprint"],
+        [Polygon(rockit_example["FOOTPRINT"])],
+        obstacles,
+        config=rockit_example["BRIDGE"],
+    )
+    sol = bridge.solve()
+    verdict = bridge.last
+    assert verdict.status == "inter_sample_collision" and not verdict.success
+    assert "clearance" in verdict.reason and "formulation." not in verdict.reason
+    _, poses = sol.sample(pose, grid="integrator", refine=10)
+    assert footprint_clearance(poses, obstacles) == pytest.approx(
+        verdict.certificate.min_clearance_continuous, abs=1e-7
+    )
+    assert verdict.certificate.min_clearance_continuous < 0 <= verdict.certificate.min_clearance
+
+
 @pytest.mark.parametrize("method", ["SingleShooting", "DirectCollocation"])
 def test_other_rockit_transcriptions(own, method):
     """Any rockit method whose samples are known: certified (Coal at rockit's sub-steps) and near sephyr's optimum

@@ -47,6 +47,11 @@ from ..slots import SampleSlots, SweptSlots, plane_rows
 #: what ``between_samples`` accepts in a bridge: the swept hull needs a body of circles or spheres (a segment's
 #: hull of both ends), which keeps the motion clear only if it is straight within an interval (the user's to say)
 BRIDGE_BETWEEN_SAMPLES = ("samples", "swept")
+#: what a bridged solve's reason suggests against a cut between samples
+BRIDGE_REMEDY = (
+    "between_samples = 'swept' keeps whole intervals clear for a robot of circles or spheres that moves straight; "
+    "for a body that turns, a clearance gives its corners room (the sub-steps check it)"
+)
 
 
 @dataclass
@@ -277,7 +282,7 @@ class OptiBridge:
         out: SolverOutput = self.solver.solve()
         certificate = self.certify(out.x)
         policy = self.config["certify"]["between_samples"]
-        success, status, reason = judge(out, certificate, policy)
+        success, status, reason = judge(out, certificate, policy, BRIDGE_REMEDY)
         if success and policy == "fail" and certificate.between_samples["method"] == "not_checked":
             success, status = False, "unchecked_between_samples"
             reason = (
