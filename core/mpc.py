@@ -9,7 +9,8 @@ start, the scene's clock, the warm start).  A step:
    hyperplanes shifted by the time executed (``mpc.warm_start``);
 2. if the plan is a success (certified collision-free by exact geometry),
    follow it; if not, keep following the last successful plan, which was
-   certified against the same, known obstacle motion; with none left, stop;
+   certified against the obstacle motion as predicted then (the true one,
+   unless ``mpc.prediction`` extrapolates); with none left, stop;
 3. execute the plan for one control period (``mpc.period``, default the
    first plan's interval): the robot moves as the transcription integrates
    it, across or within the plan's intervals, and that executed motion is
@@ -21,8 +22,10 @@ The robot's ``start`` must be its whole state (the holonomic robot): an arm
 in motion has a velocity that a scene's start cannot express.  Each re-plan's
 horizon is, by default, what is left of the first (``mpc.horizon =
 "shrinking"``, down to one period or ``mpc.min_horizon``), so the robot
-arrives when first planned; ``"receding"`` keeps the full horizon, and the robot slows as it
-nears the goal.
+arrives when first planned; ``"receding"`` keeps the full horizon, and the
+robot slows as it nears the goal.  ``mpc.state_noise``, ``mpc.prediction``
+and ``mpc.obstacle_walk`` make the world depart from the plans; the executed
+motion is then checked against the true obstacles.
 """
 
 from __future__ import annotations
@@ -66,7 +69,7 @@ class MPCResult:
     states: list  # executed states (the start first): at each plan sample passed and each period's end
     times: list  # their times (s)
     controls: list  # the controls applied, one row per piece between two executed states
-    min_clearance: float  # exact geometry at the executed motion's sub-steps (mpc.refine per interval)
+    min_clearance: float  # exact geometry at the executed motion's sub-steps (mpc.refine per period)
     steps: list = field(default_factory=list)  # one dict per re-plan (see RecedingHorizon.run)
     config: dict = field(default_factory=dict)
     scene: dict = field(default_factory=dict)  # the scene at time 0

@@ -315,6 +315,14 @@ def test_bad_input_names_its_key(own, change, key):
     assert error.value.key.startswith(key)
 
 
+def test_no_obstacles_is_a_success_with_nothing_to_check(own):
+    scene, _ = own
+    opti, X = opti_example["build"](scene.start, scene.goal)
+    sol = OptiBridge(opti, [X[:, k].T for k in range(X.shape[1])], [Circle([0, 0], 0.2)], []).solve()
+    assert sol.success and sol.status == "Solve_Succeeded" and sol.certificate.min_clearance == np.inf
+    assert sol.objective == pytest.approx(float(np.sum((scene.goal - scene.start) ** 2)) / (10.0 / 30) ** 2 / 30)
+
+
 def test_value_of_a_foreign_expression_is_a_clear_error(own):
     scene, _ = own
     opti, X = opti_example["build"](scene.start, scene.goal)

@@ -283,7 +283,8 @@ class OptiBridge:
         certificate = self.certify(out.x)
         policy = self.config["certify"]["between_samples"]
         success, status, reason = judge(out, certificate, policy, BRIDGE_REMEDY)
-        if success and policy == "fail" and certificate.between_samples["method"] == "not_checked":
+        unchecked = certificate.between_samples["method"] == "not_checked" and not certificate.between_samples["proved"]
+        if success and policy == "fail" and unchecked:
             success, status = False, "unchecked_between_samples"
             reason = (
                 f"the solver converged ({out.status}) and the samples are clear, but nothing was checked between "
