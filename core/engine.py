@@ -280,6 +280,14 @@ class HyperplaneEngine:
         self._last_vertices = sample_vertices.copy()
         self.stats.t_init_s += time.perf_counter() - t0
 
+    def paper_initial(self, sample_vertices: np.ndarray) -> HyperplaneBackend:
+        """The classifier for the initial planes along ``sample_vertices`` (K, Nr, v, d), by the paper's rule:
+        LS-SVM where the guess collides and the planes are per sample, else the collision-free one (swept: an
+        LS-SVM plane of a separated interval need not separate it)."""
+        if self.slots.swept:
+            return self.collision_free
+        return self.in_collision if (self.distances(sample_vertices) < 0).any() else self.collision_free
+
     def seed(self, sample_vertices: np.ndarray, normals: np.ndarray) -> None:
         """Start from given normals (a warm start, e.g. the previous solve's shifted) instead of classifying.
 

@@ -163,16 +163,7 @@ class OptiBridge:
         layout = robot_layout(robot)
         self.layout = layout
         self.scene = _scene(obstacles, motions, layout.dim)
-        if between_samples not in BRIDGE_BETWEEN_SAMPLES:
-            raise ConfigError(
-                "between_samples", f"got {between_samples!r}", accepted=" or ".join(map(repr, BRIDGE_BETWEEN_SAMPLES))
-            )
-        if between_samples == "swept" and any(core != "point" for core in layout.cores):
-            raise ConfigError(
-                "between_samples",
-                f"'swept' needs a robot of circles or spheres, got primitives {list(layout.cores)}",
-                accepted="'samples' (then substeps check between the samples)",
-            )
+        check_between_samples(between_samples, layout)
         self.between_samples = between_samples
         n_rows = layout.n * layout.vertices.shape[-2]
         K = len(vertices)
@@ -274,10 +265,7 @@ class OptiBridge:
         engine.reset(self.scene.obstacle_primitives, self._slot_obstacles(engine.slots))
         vertices0 = self._vertices_at(x0)
         if engine.shape[2]:
-            colliding = (engine.distances(vertices0) < 0).any()
-            engine.initialise(
-                vertices0, engine.in_collision if colliding and not engine.slots.swept else engine.collision_free
-            )
+            engine.initialise(vertices0, engine.paper_initial(vertices0))
         build = time.perf_counter() - t0
         out: SolverOutput = self.solver.solve()
         certificate = self.certify(out.x)
@@ -350,6 +338,20 @@ class OptiBridge:
 
     def _distances(self, vertices: np.ndarray, times: np.ndarray | None, screen: float) -> np.ndarray:
         return posed_distances(self.layout.with_vertices(vertices), self.scene, self.certifier, screen, times)[0]
+
+
+def check_between_samples(between_samples: str, layout: Primitives) -> None:
+    """A ConfigError unless ``between_samples`` is one of :data:`BRIDGE_BETWEEN_SAMPLES` and the robot can sweep."""
+    if between_samples not in BRIDGE_BETWEEN_SAMPLES:
+        raise ConfigError(
+            "between_samples", f"got {between_samples!r}", accepted=" or ".join(map(repr, BRIDGE_BETWEEN_SAMPLES))
+        )
+    if between_samples == "swept" and any(core != "point" for core in layout.cores):
+        raise ConfigError(
+            "between_samples",
+            f"'swept' needs a robot of circles or spheres, got primitives {list(layout.cores)}",
+            accepted="'samples' (then sub-steps check between the samples)",
+        )
 
 
 def robot_layout(robot) -> Primitives:

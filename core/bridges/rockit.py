@@ -29,7 +29,7 @@ from ..errors import ConfigError
 from ..manager import PluginManager, default_manager
 from ..motion import Motion
 from ..shapes import Primitives, Shape
-from .opti import BridgeSolution, OptiBridge, robot_layout
+from .opti import BridgeSolution, OptiBridge, check_between_samples, robot_layout
 
 
 def _rockit():
@@ -156,12 +156,7 @@ def coupled_rockit(
     of its ends: each interval's hull, for a robot of circles or spheres). Static obstacles only (their vertices
     are constants). Returns the planes' variables ``[(w, b), ...]``, primitive-major."""
     layout = robot_layout(robot)
-    if between_samples not in ("samples", "swept"):
-        raise ConfigError("between_samples", f"got {between_samples!r}", accepted="'samples' or 'swept'")
-    if between_samples == "swept" and any(core != "point" for core in layout.cores):
-        raise ConfigError(
-            "between_samples", "'swept' needs a robot of circles or spheres", accepted="'samples' for this robot"
-        )
+    check_between_samples(between_samples, layout)
     obstacle_primitives = Primitives.from_shapes(list(obstacles))
     v_per = layout.vertices.shape[-2]
     body = ca.MX(vertices(ocp.x))

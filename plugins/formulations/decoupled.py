@@ -89,9 +89,7 @@ class Decoupled(Formulation):
             return engine.in_collision
         if self.initial_backend == "collision_free":
             return engine.collision_free
-        if engine.slots.swept:
-            return engine.collision_free
-        return engine.in_collision if (engine.distances(vertices0) < 0).any() else engine.collision_free
+        return engine.paper_initial(vertices0)
 
 
 @hookimpl
