@@ -123,6 +123,29 @@ def test_coal_broad_phase_matches_analytic_in_batches():
     )
 
 
+@pytest.mark.parametrize("name", ["coal", "fcl"])
+def test_library_backends_grow_hulls_by_their_inflation(name):
+    """An inflated polygon (robot or obstacle) is its hull grown by the radius: the libraries build only the
+    hull, so the backend must take the radius off (it once certified a footprint 0.2 m closer than it is)."""
+    pytest.importorskip(name)
+    from sephyr.manager import default_manager
+
+    backend = default_manager().get("broad_phase", name)()
+    robot = Primitives.from_shapes([Polygon([[0, 0], [1, 0], [1, 1], [0, 1]], inflation=0.2), Circle([0, 0], 0.1)])
+    obstacles = Primitives.from_shapes(
+        [Polygon([[2, 0], [3, 0], [3, 1], [2, 1]], inflation=0.3), Box([0.5, 3], [1, 1])]
+    )
+    at_rest = robot.with_vertices(robot.vertices[None])
+    exact = np.array([[1.0 - 0.5, 1.5 - 0.2], [2.0 - 0.4, 2.5 - 0.1]])
+    np.testing.assert_allclose(pairwise(at_rest, obstacles)[0], exact, atol=1e-12)
+    np.testing.assert_allclose(backend.distances(at_rest, obstacles)[0], exact, atol=backend.tolerance)
+    # penetrating: the cores overlap by 0.4, the grown hulls by 0.4 + 0.2 + 0.3
+    moved = robot.vertices.copy()
+    moved[0] += [1.4, 0.0]
+    got = backend.distances(robot.with_vertices(moved[None]), obstacles)[0, 0, 0]
+    assert got == pytest.approx(-0.9, abs=backend.tolerance)
+
+
 def test_fcl_backend_keeps_robot_and_obstacle_objects_apart():
     """Same radius on the robot and an obstacle, mixed robot cores, and repeated calls with moved vertices."""
     from sephyr.plugins.broad_phase.fcl import FclBroadPhase

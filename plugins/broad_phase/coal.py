@@ -14,7 +14,7 @@ from sephyr.interfaces import BroadPhaseBackend
 from sephyr.options import Option, non_negative
 from sephyr.shapes import Primitives
 
-from .embedding import hull_points, hull_triangles, lift, rotation_z_to
+from .embedding import hull_points, hull_triangles, lift, rotation_z_to, unmodelled_inflation
 
 
 class CoalBroadPhase(BroadPhaseBackend):
@@ -90,7 +90,9 @@ class CoalBroadPhase(BroadPhaseBackend):
             g_o, T_obstacle = placed[l]
             result.clear()
             out[i] = coal.distance(posed[1], posed[2], g_o, T_obstacle, self._request, result)
-        return out
+        # a hull's inflation is not in its Coal geometry (spheres and capsules carry theirs): growing a convex set
+        # by r lowers its signed distance to any convex set by exactly r, penetrating or not
+        return out - unmodelled_inflation(robot)[pairs[1]] - unmodelled_inflation(obstacles)[pairs[2]]
 
     def _robot_geometry(self, robot: Primitives, j: int, vertices: np.ndarray):
         core = robot.cores[j]

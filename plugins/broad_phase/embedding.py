@@ -55,6 +55,13 @@ def hull_triangles(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return vertices, triangles
 
 
+def unmodelled_inflation(primitives) -> np.ndarray:
+    """Per primitive, the inflation its library geometry leaves out: all of it for hulls (polygons, boxes,
+    polytopes), none for points and segments (built as spheres and capsules of that radius)."""
+    hull = np.array([core not in ("point", "segment") for core in primitives.cores], dtype=bool)
+    return np.where(hull, primitives.inflation, 0.0)
+
+
 def rotation_z_to(direction: np.ndarray) -> np.ndarray:
     """A rotation whose z axis is ``direction`` (capsules are built along z)."""
     z = direction / np.linalg.norm(direction)

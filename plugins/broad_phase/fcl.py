@@ -14,7 +14,7 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.shapes import Primitives
 
-from .embedding import hull_points, hull_triangles, lift, rotation_z_to
+from .embedding import hull_points, hull_triangles, lift, rotation_z_to, unmodelled_inflation
 
 
 class FclBroadPhase(BroadPhaseBackend):
@@ -113,6 +113,8 @@ class FclBroadPhase(BroadPhaseBackend):
                         ("robot", j) if robot.cores[j] in swept else ("robot", j, k),
                     )
                     out[k, j, l] = fcl.distance(ro, ob, self._request, fcl.DistanceResult())
+        # closed-form pairs are points and segments, whose inflation unmodelled_inflation leaves alone
+        out -= unmodelled_inflation(robot)[:, None] + unmodelled_inflation(obstacles)[None, :]
         return out.reshape(lead + (robot.n, obstacles.n))
 
 
