@@ -108,8 +108,10 @@ def _vertices_faces(x: np.ndarray, y: np.ndarray, triangles: tuple | None = None
     features, so flat (degenerate) triangles are never candidates.
     """
     t0, t1, t2 = triangles or triangle_indices(y.shape[1])
-    a = y[:, t0]  # (P, T, 3)
-    v0, v1 = y[:, t1] - a, y[:, t2] - a
+    if np.shape(t0)[-1] == 0:
+        return _pick(np.full((len(x), 1), np.inf), x[:, :1], x[:, :1])
+    a = _gather(y, t0)  # (P, T, 3)
+    v0, v1 = _gather(y, t1) - a, _gather(y, t2) - a
     d00, d01, d11 = _dot(v0, v0), _dot(v0, v1), _dot(v1, v1)
     denom = d00 * d11 - d01 * d01
     flat = denom <= 1e-12 * d00 * d11
@@ -182,43 +184,152 @@ def closest_points(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray
     the result is some pair of boundary points, not a penetration: callers
     check separation (see :func:`separating_direction`).
     """
-    if a.shape[2] == 3 and b.shape[1] == 8 and len(a):
-        center, axes, half, is_box = _boxes(b)
-        pa, pb, dist = np.empty((len(a), 3)), np.empty((len(a), 3)), np.empty(len(a))
-        fast, rest = is_box, ~is_box
-        if fast.any() and a.shape[1] <= 2:  # a point or a segment: the box-frame minimiser
-            pa[fast], pb[fast], sq = _segment_box(a[fast, 0], a[fast, -1], center[fast], axes[fast], half[fast])
-            dist[fast] = np.sqrt(sq)
-        elif fast.any():  # a hull (a swept body): the box's true edges and faces only
-            pa[fast], pb[fast], dist[fast] = _general_closest_points(a[fast], b[fast], _BOX_EDGES, _BOX_TRIANGLES)
-        if rest.any():
-            pa[rest], pb[rest], dist[rest] = _general_closest_points(a[rest], b[rest])
-        return pa, pb, dist
-    return _general_closest_points(a, b)
+    if a.shape[2] != 3 or not len(a):
+        return general_closest_points(a, b)
+    pa, pb, dist = np.empty((len(a), 3)), np.empty((len(a), 3)), np.empty(len(a))
+    is_box = _boxes(b)[3] if b.shape[1] == 8 else np.zeros(len(b), dtype=bool)
+    if is_box.any() and a.shape[1] <= 2:  # a point or a segment: the box-frame minimiser
+        center, axes, half, _ = _boxes(b[is_box])
+        pa[is_box], pb[is_box], sq = _segment_box(a[is_box, 0], a[is_box, -1], center, axes, half)
+        dist[is_box] = np.sqrt(sq)
+        if is_box.all():
+            return pa, pb, dist
+    rows = np.nonzero(~is_box if a.shape[1] <= 2 else np.ones(len(a), dtype=bool))[0]
+    box = is_box[rows]
+    # a box's true edges and faces; any other set's hull faces (or every pair and triple of a small or flat one)
+    b_features = (
+        _features(b[rows])
+        if not box.any()
+        else _merged(
+            [(np.nonzero(box)[0], (_BOX_EDGES, _BOX_TRIANGLES))]
+            + [(np.nonzero(~box)[0][r], f) for r, f in _features_groups(b[rows[~box]])],
+            len(rows),
+            b.shape[1],
+        )
+    )
+    pa[rows], pb[rows], dist[rows] = general_closest_points(a[rows], b[rows], *b_features, *_features(a[rows]))
+    return pa, pb, dist
 
 
-def _general_closest_points(
+def _features(x: np.ndarray) -> tuple[tuple, tuple]:
+    """((edge starts, ends), (triangle corners)) of each set of ``x``: shared (1-D) or one row per set (2-D)."""
+    return _merged(_features_groups(x), len(x), x.shape[1])
+
+
+def _features_groups(x: np.ndarray) -> list[tuple[np.ndarray, tuple]]:
+    return hull_features(x) if x.shape[-1] == 3 and len(x) else [(np.arange(len(x)), (None, None))]
+
+
+def _merged(groups: list[tuple[np.ndarray, tuple]], P: int, v: int) -> tuple[tuple, tuple]:
+    """Groups' features as one set of index arrays: shared if one group has them all, else padded rows per set
+    (a repeated edge or triangle adds nothing)."""
+    full = [(rows, (f[0] or segment_indices(v), f[1] or triangle_indices(v))) for rows, f in groups if len(rows)]
+    if len(full) == 1:
+        return full[0][1]
+    E = max(len(f[0][0]) for _, f in full)
+    T = max(len(f[1][0]) for _, f in full)
+    edges = np.zeros((2, P, E), dtype=np.intp)
+    triangles = np.zeros((3, P, T), dtype=np.intp)
+    for rows, (e, t) in full:
+        for out, index, width in ((edges, e, E), (triangles, t, T)):
+            stacked = np.stack(index)  # (2 or 3, n)
+            padded = np.concatenate([stacked, np.repeat(stacked[:, :1], width - stacked.shape[1], axis=1)], axis=1)
+            out[:, rows] = padded[:, None, :] if len(stacked[0]) else 0
+    return (edges[0], edges[1]), (triangles[0], triangles[1], triangles[2])
+
+
+def _gather(points: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``points`` (P, v, d) at ``index``: (n,) shared by every set, or (P, n) per set."""
+    if index.ndim == 1:
+        return points[:, index]
+    return np.take_along_axis(points, index[:, :, None], axis=1)
+
+
+def hull_features(x: np.ndarray, tolerance: float = 1e-9) -> list[tuple[np.ndarray, tuple]]:
+    """Groups of the vertex sets ``x`` (P, v, 3) that share a triangulated hull: ``(rows, (edges, triangles))``.
+
+    Every segment and triangle of a set's vertices lies inside its hull, so
+    all of them are safe candidates (the ``(None, None)`` features: every pair
+    and triple), but a 12-vertex link has 220 triples where its hull has some
+    20 faces.  A set's hull (qhull) serves every other set of the call whose
+    vertices all lie behind each of its faces, oriented outward as in the
+    first (to ``tolerance`` of the scale): a closed surface of outward
+    supporting faces, so that set's hull boundary, which holds for any rigid
+    motion of a body, such as a link at every sample.  The next set outside it starts a group of its own.
+    Sets of four vertices or fewer, and flat ones, keep every pair and triple.
+    """
+    P, v = x.shape[:2]
+    every = (None, None)
+    if v <= 4 or P == 0:
+        return [(np.arange(P), every)]
+    scale = tolerance * max(1.0, float(np.abs(x).max()))
+    # a rigid motion keeps the distances between vertices: sets that share them to 1e-6 of the scale are tried
+    # against one hull first (a hint only: every set is still checked against the faces it gets)
+    spans = np.sqrt(_dot(x[:, 1:4] - x[:, :1], x[:, 1:4] - x[:, :1]))
+    _, hint = np.unique(np.round(spans / (1e-6 * max(1.0, float(np.abs(x).max())))), axis=0, return_inverse=True)
+    groups = []
+    for h in range(int(hint.max()) + 1):
+        groups += _shared_hulls(x, np.nonzero(hint.ravel() == h)[0], scale)
+    return groups
+
+
+def _shared_hulls(x: np.ndarray, left: np.ndarray, scale: float) -> list[tuple[np.ndarray, tuple]]:
+    """:func:`hull_features` of the sets ``x[left]``."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    every = (None, None)
+    groups = []
+    while len(left):
+        reference = x[left[0]]
+        try:
+            hull = ConvexHull(reference)
+        except QhullError:  # flat or degenerate: every pair and triple
+            groups.append((left[:1], every))
+            left = left[1:]
+            continue
+        triangles = hull.simplices.copy()
+        a, b, c = (reference[triangles[:, i]] for i in range(3))
+        inward = np.einsum("td,td->t", np.cross(b - a, c - a), hull.equations[:, :3]) < 0
+        triangles[inward] = triangles[inward][:, [0, 2, 1]]  # counter-clockwise seen from outside
+        t0, t1, t2 = triangles.T
+        sets = x[left]
+        normal = np.cross(sets[:, t1] - sets[:, t0], sets[:, t2] - sets[:, t0])  # (L, T, 3), outward if it holds
+        length = np.sqrt(_dot(normal, normal))
+        beyond = np.einsum("ltd,lvd->ltv", normal, sets) - _dot(normal, sets[:, t0])[:, :, None]
+        holds = ((beyond <= scale * length[:, :, None]).all(axis=(1, 2))) & (length > scale * scale).all(axis=1)
+        holds[0] = True
+        edges = np.unique(np.sort(np.concatenate([[t0, t1], [t1, t2], [t0, t2]], axis=1), axis=0), axis=1)
+        groups.append((left[holds], ((edges[0], edges[1]), (t0, t1, t2))))
+        left = left[~holds]
+    return groups
+
+
+def general_closest_points(
     a: np.ndarray,
     b: np.ndarray,
     b_segments: tuple[np.ndarray, np.ndarray] | None = None,
     b_triangles: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    a_segments: tuple[np.ndarray, np.ndarray] | None = None,
+    a_triangles: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every feature of ``a``'s vertices against ``b``'s: all pairs and triples, or ``b``'s own edges and faces."""
+    """Every feature of ``a``'s vertices against ``b``'s: all pairs and triples, or each set's own edges and faces
+    where given (:func:`hull_features`)."""
     va, d = a.shape[1], a.shape[2]
     vb = b.shape[1]
-    sa0, sa1 = segment_indices(va)
+    sa0, sa1 = a_segments or segment_indices(va)
     sb0, sb1 = b_segments or segment_indices(vb)
-    found = [_vertices_segments(a, b[:, sb0], b[:, sb1])]
+    a0, a1, b0, b1 = _gather(a, sa0), _gather(a, sa1), _gather(b, sb0), _gather(b, sb1)
+    found = [_vertices_segments(a, b0, b1)]
     if va > 1:
-        pb, pa, sq = _vertices_segments(b, a[:, sa0], a[:, sa1])
+        pb, pa, sq = _vertices_segments(b, a0, a1)
         found.append((pa, pb, sq))
     if d == 3:
         if va > 1 and vb > 1:
-            found.append(_segments_segments(a[:, sa0], a[:, sa1], b[:, sb0], b[:, sb1]))
+            found.append(_segments_segments(a0, a1, b0, b1))
         if vb > 2:
             found.append(_vertices_faces(a, b, b_triangles))
         if va > 2:
-            pb, pa, sq = _vertices_faces(b, a)
+            pb, pa, sq = _vertices_faces(b, a, a_triangles)
             found.append((pa, pb, sq))
     if len(found) == 1:
         pa, pb, sq = found[0]

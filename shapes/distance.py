@@ -11,7 +11,11 @@ penetration depth); the distance of separated cores is the smallest
 vertex-to-edge distance.
 3D: point and segment cores against point, segment and box cores (exact; the
 segment-box distance minimises the convex piecewise-quadratic squared distance
-over its breakpoints).  General 3D polytopes need the ``coal`` backend.
+over its breakpoints).  A robot core that is a hull (a box or a polytope, such
+as a simplified link mesh) takes the hull-to-hull kernel of
+:func:`sephyr.shapes.closest.hull_signed_distance` against any obstacle:
+exact while they are apart, a lower bound on the signed distance (never above
+it) where they overlap.  Polytope obstacles need the ``coal`` backend.
 """
 
 from __future__ import annotations
@@ -152,15 +156,19 @@ def pairwise_of(
     elif robot.dim == 2:
         core = core_distance_2d(a, obstacles.vertices[l])
     else:
-        _check_robot_3d(robot)
+        hull = np.array([c not in _SWEPT for c in robot.cores], dtype=bool)[j]
         seg0 = a[:, 0, :]
         seg1 = a[:, 1, :] if a.shape[-2] > 1 else seg0
         seg1 = np.where(np.array([robot.cores[i] == "segment" for i in j.tolist()], dtype=bool)[:, None], seg1, seg0)
         core = np.empty(len(k))
         kinds = np.array(obstacles.cores)[l]
         for kind in set(kinds.tolist()):
-            sel = kinds == kind
-            core[sel] = _segment_core_distance(seg0[sel], seg1[sel], obstacles.vertices[l[sel]], kind)
+            sel = (kinds == kind) & ~hull
+            if sel.any():
+                core[sel] = _segment_core_distance(seg0[sel], seg1[sel], obstacles.vertices[l[sel]], kind)
+        for body in np.unique(j[hull]):  # one body at a time, as in _pairwise_3d
+            sel = j == body
+            core[sel] = _hull_distance(a[sel], obstacles.vertices[l[sel]])
     out[:] = core - robot.inflation[j] - obstacles.inflation[l]
     return out
 
@@ -283,26 +291,39 @@ _SWEPT = ("point", "segment")
 
 
 def _pairwise_3d(robot: Primitives, obstacles: Primitives, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    _check_robot_3d(robot)
-    lead = a.shape[:-3] + (obstacles.n,)
-    out = np.empty(lead)
-    # robot cores as segments (a point is a segment of length 0)
-    seg0 = a[..., 0, :]
-    seg1 = _segment_end(a, robot)
-    for core in set(obstacles.cores):
-        idx = np.array([i for i, c in enumerate(obstacles.cores) if c == core])
-        out[..., idx] = _segment_core_distance(seg0, seg1, b[idx], core)
+    out = np.empty(a.shape[:-3] + (obstacles.n,))
+    hull = np.array([c not in _SWEPT for c in robot.cores], dtype=bool)
+    if not hull.all():  # robot cores as segments (a point is a segment of length 0)
+        swept = robot if not hull.any() else _select(robot, ~hull)
+        a_swept = a[..., ~hull, :, :, :]
+        seg0, seg1 = a_swept[..., 0, :], _segment_end(a_swept, swept)
+        part = np.empty(a_swept.shape[:-3] + (obstacles.n,))
+        for core in set(obstacles.cores):
+            idx = np.array([i for i, c in enumerate(obstacles.cores) if c == core])
+            part[..., idx] = _segment_core_distance(seg0, seg1, b[idx], core)
+        out[..., ~hull, :] = part
+    for j in np.nonzero(hull)[0]:  # one body at a time: its poses share one triangulated hull (closest.hull_features)
+        a_j = a[..., j, :, :, :]  # (..., 1, va, d)
+        grid = a_j.shape[:-3] + (len(b),)  # (..., No)
+        a_all = np.broadcast_to(a_j, grid + a_j.shape[-2:]).reshape((-1,) + a_j.shape[-2:])
+        b_all = np.broadcast_to(b, grid + b.shape[-2:]).reshape((-1,) + b.shape[-2:])
+        out[..., j, :] = _hull_distance(a_all, b_all).reshape(grid)
     return out
 
 
-def _check_robot_3d(robot: Primitives) -> None:
-    bad = [c for c in robot.cores if c not in _SWEPT]
-    if bad:
-        raise GeometryError(
-            "broad_phase.backend",
-            f"the analytic backend handles 3D robot primitives as spheres and capsules, got {bad[0]!r}",
-            accepted="spheres/capsules on the robot, or backend 'coal'",
-        )
+def _select(primitives: Primitives, keep: np.ndarray) -> Primitives:
+    return Primitives(
+        primitives.vertices[..., keep, :, :],
+        primitives.mask[keep],
+        primitives.inflation[keep],
+        tuple(c for c, k in zip(primitives.cores, keep, strict=True) if k),
+    )
+
+
+def _hull_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    from .closest import hull_signed_distance  # closest builds on this module's kernels
+
+    return hull_signed_distance(np.ascontiguousarray(a), np.ascontiguousarray(b))
 
 
 def _segment_core_distance(seg0: np.ndarray, seg1: np.ndarray, ob: np.ndarray, core: str) -> np.ndarray:

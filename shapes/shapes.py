@@ -299,16 +299,16 @@ class Polygon(Shape):
         object.__setattr__(self, "inflation", _radius(inflation, f"{key}.inflation"))
 
     def to_config(self) -> dict:
-        return {"shape": "polygon", "vertices": self.vertices.tolist()}
+        return _with_inflation({"shape": "polygon", "vertices": self.vertices.tolist()}, self.inflation)
 
 
 class Polytope(Shape):
-    """Convex polytope (3D) from its vertices; rejects interior points and flat sets."""
+    """Convex polytope (3D) from its vertices, grown by ``inflation``; rejects interior points and flat sets."""
 
     kind = "polytope"
     core = "polytope"
 
-    def __init__(self, vertices, *, key: str = "polytope"):
+    def __init__(self, vertices, *, key: str = "polytope", inflation: float = 0.0):
         from scipy.spatial import ConvexHull, QhullError
 
         pts = _points(vertices, 3, f"{key}.vertices")
@@ -334,10 +334,14 @@ class Polytope(Shape):
                 accepted="the vertices of a convex polytope, each once",
             )
         object.__setattr__(self, "vertices", pts)
-        object.__setattr__(self, "inflation", 0.0)
+        object.__setattr__(self, "inflation", _radius(inflation, f"{key}.inflation"))
 
     def to_config(self) -> dict:
-        return {"shape": "polytope", "vertices": self.vertices.tolist()}
+        return _with_inflation({"shape": "polytope", "vertices": self.vertices.tolist()}, self.inflation)
+
+
+def _with_inflation(table: dict, inflation: float) -> dict:
+    return {**table, "inflation": inflation} if inflation > 0 else table
 
 
 def _points(value, dim: int, key: str) -> np.ndarray:
@@ -389,8 +393,8 @@ _SHAPES = {
     "sphere": ("center", "radius"),
     "capsule": ("a", "b", "radius"),
     "box": ("center", "size", "rotation"),
-    "polygon": ("vertices",),
-    "polytope": ("vertices",),
+    "polygon": ("vertices", "inflation"),
+    "polytope": ("vertices", "inflation"),
 }
 
 
@@ -405,7 +409,7 @@ def shape_from_config(table, key: str) -> Shape:
     unknown = sorted(set(table) - allowed)
     if unknown:
         raise GeometryError(f"{key}.{unknown[0]}", f"unknown key for a {kind}", accepted=", ".join(sorted(allowed)))
-    optional = {"rotation"}
+    optional = {"rotation", "inflation"}
     for field in _SHAPES[kind]:
         if field not in table and field not in optional:
             raise GeometryError(f"{key}.{field}", f"missing for a {kind}", accepted=f"keys {', '.join(_SHAPES[kind])}")
@@ -418,5 +422,5 @@ def shape_from_config(table, key: str) -> Shape:
     if kind == "box":
         return Box(table["center"], table["size"], table.get("rotation"), key=key)
     if kind == "polygon":
-        return Polygon(table["vertices"], key=key)
-    return Polytope(table["vertices"], key=key)
+        return Polygon(table["vertices"], key=key, inflation=table.get("inflation", 0.0))
+    return Polytope(table["vertices"], key=key, inflation=table.get("inflation", 0.0))

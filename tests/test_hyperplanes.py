@@ -303,7 +303,7 @@ def test_box_fast_path_equals_the_general_kernel(seed, va):
     )
     robots = rng.normal(size=(n, va, 3)) * 0.3 + rng.normal(size=(n, 1, 3)) * 2.5
     fast = closest.closest_points(robots, boxes)
-    general = closest._general_closest_points(robots, boxes)
+    general = closest.general_closest_points(robots, boxes)
     assert closest._boxes(boxes)[3].all()
     apart = fast[2] > 1e-6  # the box-frame minimiser is exact inside too: 0 where they overlap
     np.testing.assert_allclose(fast[2][apart], general[2][apart], atol=1e-10)
@@ -326,7 +326,7 @@ def test_a_parallelepiped_is_not_taken_for_a_box():
     assert closest._boxes(np.stack([box, sheared]))[3].tolist() == [True, False]
     robot = np.array([[[2.0, 0.2, 0.1]], [[2.0, 0.2, 0.1]]])
     fast = closest.closest_points(robot, np.stack([box, sheared]))
-    general = closest._general_closest_points(robot, np.stack([box, sheared]))
+    general = closest.general_closest_points(robot, np.stack([box, sheared]))
     np.testing.assert_allclose(fast[2], general[2], atol=1e-12)
 
 

@@ -286,20 +286,129 @@ def test_ur5_among_moving_boxes_is_clear_of_each_where_it_is_then_by_pinocchio_a
     assert worst == pytest.approx(r.min_clearance, abs=1e-6)
 
 
-def test_urdf_geometry_sephyr_cannot_read_is_refused_naming_the_link(tmp_path):
-    # a box on link3 instead of its sphere: dropping it would certify motions through the real link
+def test_urdf_boxes_are_robot_primitives_and_the_skeleton_only_comes_when_asked_for(tmp_path):
+    # a 0.3 m box on link3 instead of its sphere: an obstacle 0.1 m inside it once passed as collision-free
     boxed = tmp_path / "boxed.urdf"
     boxed.write_text(TEST_ARM.read_text().replace('<sphere radius="0.05"/>', '<box size="0.3 0.3 0.3"/>'))
-    with pytest.raises(ConfigError, match=r"robot.geometry: link 'link3' of boxed.urdf has a Box"):
-        UrdfRobot(urdf=str(boxed), end_effector="tool")
+    robot = UrdfRobot(urdf=str(boxed), end_effector="tool")
+    box = next(shape for _, link, shape in robot.primitives if link == "link3")
+    assert box.kind == "polytope" and len(box.vertices) == 8 and box.inflation == 0.0
+    layout = robot.primitive_layout()
+    q = np.array([0.3, -0.4, 0.05, 0.2])
+    posed = layout.with_vertices(np.asarray(robot.vertex_function(np.concatenate([q, 0 * q]))).reshape(layout.n, -1, 3))
+    j = [p[1] for p in robot.primitives].index("link3")
+    centre = posed.vertices[j][layout.mask[j]].mean(axis=0)
+    inside = Primitives.from_shapes([Sphere(centre + [0.05, 0.0, 0.0], 0.01)])
+    for name in ("analytic", "coal"):
+        backend = PluginManager(blocked=[]).get("broad_phase", name)()
+        assert backend.distances(posed.with_vertices(posed.vertices[None]), inside)[0, j, 0] < -0.05
     bare = tmp_path / "bare.urdf"
     bare.write_text(re.sub(r"<collision>.*?</collision>", "", TEST_ARM.read_text()))
     with pytest.raises(ConfigError, match=r"has no collision geometry; accepted: robot\.capsules"):
         UrdfRobot(urdf=str(bare), end_effector="tool")
     skeleton = UrdfRobot(urdf=str(boxed), end_effector="tool", geometry="skeleton")  # only when asked for
     assert {s.kind for _, _, s in skeleton.primitives} == {"capsule"}
-    with pytest.raises(ConfigError, match=r"cannot load the collision geometry of ur5_robot\.urdf"):
-        UR5(geometry="urdf")  # its meshes: refused, not replaced by the skeleton
+
+
+def test_a_mesh_nobody_can_find_names_the_way_out(tmp_path):
+    meshed = tmp_path / "meshed.urdf"
+    meshed.write_text(
+        TEST_ARM.read_text().replace('<sphere radius="0.05"/>', '<mesh filename="package://nowhere/link.stl"/>')
+    )
+    with pytest.raises(ConfigError, match=r"cannot load the collision geometry of meshed\.urdf.*robot\.package_dirs"):
+        UrdfRobot(urdf=str(meshed), end_effector="tool")
+    with pytest.raises(ConfigError, match=r"robot\.package_dirs\[0\]: no folder"):
+        UrdfRobot(urdf=str(meshed), end_effector="tool", package_dirs=[str(tmp_path / "missing")])
+
+
+@pytest.mark.parametrize(
+    ("locked", "fragment"),
+    [
+        ({"j9": 0.0}, r"robot\.locked_joints\.j9: no one-degree-of-freedom joint 'j9'"),
+        ({"j3": "open"}, r"robot\.locked_joints\.j3: got 'open'"),
+        ({"j1": 99.0}, r"robot\.locked_joints\.j1: 99\.0 is outside the joint's limits"),
+    ],
+)
+def test_locked_joints_are_checked(locked, fragment):
+    with pytest.raises(ConfigError, match=fragment):
+        UrdfRobot(urdf=str(TEST_ARM), end_effector="tool", locked_joints=locked)
+
+
+def test_a_locked_joint_leaves_the_plan_and_stays_where_it_was_locked():
+    locked = UrdfRobot(urdf=str(TEST_ARM), end_effector="tool", locked_joints={"j3": 0.07})
+    full = UrdfRobot(urdf=str(TEST_ARM), end_effector="tool")
+    assert (locked.nv, full.nv) == (3, 4)
+    q = np.array([0.3, -0.4, 0.2])
+    np.testing.assert_allclose(locked.end_effector(q), full.end_effector(np.array([0.3, -0.4, 0.07, 0.2])), atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(locked.vertex_function(np.concatenate([q, 0 * q]))),
+        np.asarray(full.vertex_function(np.array([0.3, -0.4, 0.07, 0.2, 0, 0, 0, 0]))),
+        atol=1e-12,
+    )
+
+
+@pytest.fixture(scope="module")
+def panda():
+    from sephyr.plugins.robots.panda import Panda
+
+    return Panda()
+
+
+def test_the_panda_keeps_its_link_meshes_hand_and_fingers(panda):
+    links = [link for _, link, _ in panda.primitives]
+    assert links[:9] == [f"panda_link{i}" for i in range(8)] + ["panda_hand"]
+    assert links.count("panda_leftfinger") == links.count("panda_rightfinger") == 4  # the URDF's boxes
+    assert panda.nv == 7  # the fingers are locked
+    meshes = [s for _, _, s in panda.primitives[:9]]
+    assert all(len(s.vertices) <= 12 and 0 < s.inflation < 0.03 for s in meshes)
+    assert panda.chord_deviation(np.zeros((14, 2)), np.zeros((7, 1)), np.ones(1)) is not None  # all revolute
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_panda_primitives_cover_its_meshes_by_coal_on_the_meshes_themselves(panda, seed):
+    """Posed by Pinocchio (not sephyr's FK), each mesh is at least as far from a box as its primitive, and at
+    most the primitive's inflation (the simplification's error) farther."""
+    import coal
+
+    rng = np.random.default_rng(seed)
+    model = panda.full_model
+    geometry = pin.buildGeomFromUrdf(model, panda.urdf, pin.COLLISION, package_dirs=panda._package_dirs())
+    data, gdata = model.createData(), geometry.createData()
+    q_full = pin.neutral(model)
+    q = rng.uniform(panda.qmin, panda.qmax)
+    q_full[:7], q_full[7:] = q, 0.04
+    pin.updateGeometryPlacements(model, data, geometry, gdata, q_full)
+    box = Box(rng.uniform(-0.5, 0.5, 3), rng.uniform(0.05, 0.3, 3), list(rng.uniform(0, 90, 3)))
+    box_geometry = coal.Box(*(2 * np.asarray(box_half(box))))
+    box_pose = coal.Transform3s(box_frame_rotation(box), box.vertices.mean(axis=0))
+    layout = panda.primitive_layout()
+    posed = np.asarray(panda.vertex_function(np.concatenate([q, 0 * q]))).reshape(layout.n, -1, 3)
+    ours = (
+        PluginManager(blocked=[])
+        .get("broad_phase", "coal")()
+        .distances(layout.with_vertices(posed[None]), Primitives.from_shapes([box]))[0, :, 0]
+    )
+    for j, obj in enumerate(geometry.geometryObjects):
+        result = coal.DistanceResult()
+        mesh = coal.distance(obj.geometry, gdata.oMg[j], box_geometry, box_pose, coal.DistanceRequest(), result)
+        if mesh <= 0 or ours[j] <= 0:
+            assert ours[j] <= max(mesh, 0.0) + 1e-6  # touching the mesh always shows
+            continue
+        assert ours[j] <= mesh + 1e-6
+        assert ours[j] >= mesh - layout.inflation[j] - 1e-6
+
+
+def box_half(box: Box) -> np.ndarray:
+    from sephyr.shapes.shapes import box_frame
+
+    return box_frame(box.vertices[None])[2][0]
+
+
+def box_frame_rotation(box: Box) -> np.ndarray:
+    from sephyr.shapes.shapes import box_frame
+
+    return box_frame(box.vertices[None])[1][0].T
 
 
 def test_an_explicit_arm_scene_of_mixed_shapes_warns_nothing_and_draws_spheres_at_their_size(tmp_path):

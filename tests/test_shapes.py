@@ -291,3 +291,69 @@ def test_the_2d_segment_kernel_equals_the_general_one(obstacle, start, end, at_r
     fast = segment_distance_2d(p0[None, None], p1[None, None], PolygonEdges(obstacles))
     general = core_distance_2d(np.stack([p0, p1])[None, None], obstacles.vertices)
     assert fast[0, 0] == pytest.approx(general[0, 0], abs=1e-9)
+
+
+# -- hulls of many vertices: simplified covers and triangulated features ---------------
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(4, 14))
+def test_a_simplified_hull_lies_inside_and_its_inflation_covers_every_dropped_vertex_by_coal(seed, keep):
+    from sephyr.shapes.simplify import simplified_hull
+
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(int(rng.integers(5, 60)), 3)) * rng.uniform(0.05, 0.5, 3)
+    vertices, inflation = simplified_hull(points, keep)
+    assert len(vertices) <= keep
+    assert all(any(np.array_equal(v, p) for p in points) for v in vertices)  # a subset: the kept hull is inside
+    kept = Polytope(vertices)
+    worst = max(coal_reference.shape_distance(Sphere(p, 0.0), kept) for p in points)
+    assert worst <= inflation + 1e-9  # every point, hence the whole hull, within the grown kept hull
+    assert worst >= inflation - 1e-6  # and the radius is no bigger than it needs to be
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.booleans())
+def test_hull_distances_of_rigidly_moved_bodies_match_coal(seed, box_obstacle):
+    """Poses of one body share a triangulated hull (closest.hull_features); a deformed copy must not."""
+    rng = np.random.default_rng(seed)
+    body = _corners(rng.normal(size=(14, 3)) * [0.3, 0.15, 0.1])
+    poses = []
+    for _ in range(6):
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        R *= np.sign(np.linalg.det(R))
+        poses.append(body @ R.T + rng.uniform(-1, 1, 3))
+    poses.append(body * [1.6, 1.0, 0.5] + rng.uniform(-1, 1, 3))  # not a rigid motion of the others
+    if box_obstacle:
+        obstacle = Box(rng.uniform(-1, 1, 3), rng.uniform(0.1, 0.8, 3), list(rng.uniform(0, 90, 3)))
+    else:
+        obstacle = Polytope(_corners(rng.normal(size=(9, 3)) * 0.3 + rng.uniform(-1, 1, 3)))
+    vertices = np.stack(poses)
+    robot = Primitives(vertices, np.ones(vertices.shape[:2], bool), np.zeros(len(poses)), ("polytope",) * len(poses))
+    got = pairwise(robot, Primitives.from_shapes([obstacle]))[:, 0]
+    for pose, value in zip(poses, got, strict=True):
+        expected = coal_reference.shape_distance(Polytope(_corners(pose)), obstacle)
+        if expected > 1e-9:
+            assert value == pytest.approx(expected, abs=1e-7)
+        else:  # overlapping: a lower bound on the signed distance, never above it
+            assert value <= 1e-9
+
+
+def test_a_hull_triangulation_is_not_shared_with_a_set_it_does_not_bound():
+    """A cube with an apex over its top face, then the apex pushed inside: the first four vertices (the grouping
+    hint) are equal, but the first hull's faces would leave a dent where the second one's top is flat."""
+    from sephyr.shapes.closest import hull_features
+
+    cube = np.array([[x, y, z] for x in (0.0, 1.0) for y in (0.0, 1.0) for z in (0.0, 1.0)])
+    peaked = np.vstack([cube, [[0.5, 0.5, 1.3]]])
+    dented = np.vstack([cube, [[0.5, 0.5, 0.7]]])
+    groups = hull_features(np.stack([peaked, dented, peaked + 2.0]))
+    assert sorted(sorted(rows.tolist()) for rows, _ in groups) == [[0, 2], [1]]
+    vertices = np.stack([peaked, dented])
+    robot = Primitives(vertices, np.ones((2, 9), bool), np.zeros(2), ("polytope", "polytope"))
+    above = Primitives.from_shapes([Sphere([0.5, 0.5, 1.5], 0.1)])
+    np.testing.assert_allclose(pairwise(robot, above)[:, 0], [0.1, 0.4], atol=1e-12)
+
+
+def _corners(points: np.ndarray) -> np.ndarray:
+    from scipy.spatial import ConvexHull
+
+    return points[ConvexHull(points).vertices]

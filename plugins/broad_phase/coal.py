@@ -109,32 +109,45 @@ class CoalBroadPhase(BroadPhaseBackend):
             if key not in self._cache:
                 self._cache[key] = self._coal.Capsule(max(float(robot.inflation[j]), 1e-12), max(length, 1e-12))
             return self._cache[key], rotation_z_to(b - a) if length > 1e-12 else np.eye(3), (a + b) / 2
-        if core == "polygon" and v.shape[1] == 2:
-            return self._rigid_polygon(j, v, float(robot.inflation[j]))
-        return self._geometry(v, float(robot.inflation[j]), core)
+        return self._rigid_hull(j, v, float(robot.inflation[j]), core)
 
-    def _rigid_polygon(self, j: int, v: np.ndarray, inflation: float):
-        """A 2D polygon primitive's Coal hull, built once: a later pose that is a rigid motion of it moves it.
+    def _rigid_hull(self, j: int, v: np.ndarray, inflation: float, core: str):
+        """A hull primitive's Coal geometry, built once: a later pose that is a rigid motion of it moves it.
 
-        A footprint that turns is the same polygon at every sample; building
-        its hull (qhull) cost 2.5 ms a sample.  A pose that is no rigid
-        motion of the first (to 1e-9 of its size) gets a hull of its own.
+        A footprint that turns, or an arm's link mesh, is the same body at every
+        sample; building its hull (qhull) cost 2.5 ms a sample.  The motion is
+        the least-squares rigid fit (Kabsch); a pose it misses by more than
+        1e-9 of the body's size (a swept hull, a body that deforms) gets a
+        hull of its own.
         """
-        key = ("robot-polygon", j, len(v), inflation)
+        key = ("robot-hull", j, v.shape, inflation, core)
         if key in self._cache:
             reference, geometry = self._cache[key]
-            a, b = reference[1] - reference[0], v[1] - v[0]
-            angle = np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b)
-            c, s = np.cos(angle), np.sin(angle)
-            R = np.array([[c, -s], [s, c]])
-            t = v[0] - R @ reference[0]
-            if np.abs(reference @ R.T + t - v).max() <= 1e-9 * max(1.0, float(np.abs(v).max())):
-                rotation = np.eye(3)
-                rotation[:2, :2] = R
-                return geometry, rotation, np.append(t, 0.0)
-        geometry, rotation, translation = self._geometry(v, inflation, "polygon")
-        self._cache[key] = (v.copy(), geometry)
+            rotation, translation = rigid_fit(reference, v)
+            if np.abs(reference @ rotation.T + translation - v).max() <= 1e-9 * max(1.0, float(np.abs(v).max())):
+                return geometry, _as_3d(rotation), lift(translation[None])[0]
+        geometry, rotation, translation = self._geometry(v, inflation, core)
+        if key not in self._cache:
+            self._cache[key] = (v.copy(), geometry)
         return geometry, rotation, translation
+
+
+def rigid_fit(reference: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation R and translation t that best map ``reference`` onto ``points`` (Kabsch), rows as points."""
+    centre_r, centre_p = reference.mean(axis=0), points.mean(axis=0)
+    u, _, vt = np.linalg.svd((reference - centre_r).T @ (points - centre_p))
+    flip = np.eye(len(centre_r))
+    flip[-1, -1] = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    rotation = vt.T @ flip @ u.T
+    return rotation, centre_p - rotation @ centre_r
+
+
+def _as_3d(rotation: np.ndarray) -> np.ndarray:
+    if rotation.shape == (3, 3):
+        return rotation
+    out = np.eye(3)
+    out[:2, :2] = rotation
+    return out
 
 
 def convex(coal, points: np.ndarray):

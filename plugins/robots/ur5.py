@@ -2,35 +2,13 @@
 
 from __future__ import annotations
 
-from importlib import metadata
-
-from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.options import Option
 
+from .example_robot_data import example_robot_urdf
 from .urdf import UrdfRobot
 
 URDF_NAME = "ur_description/urdf/ur5_robot.urdf"
-
-
-def ur5_urdf() -> str:
-    """The installed UR5 URDF, found through the distribution's file list (the wheel has no Python module)."""
-    try:
-        files = metadata.files("example-robot-data") or []
-    except metadata.PackageNotFoundError:
-        raise ConfigError(
-            "robot.name",
-            "'ur5' needs the example-robot-data package",
-            accepted="pip install example-robot-data, or robot 'urdf' with your own file",
-        ) from None
-    for f in files:
-        if str(f).endswith(URDF_NAME):
-            return str(f.locate())
-    raise ConfigError(
-        "robot.name",
-        f"example-robot-data has no {URDF_NAME}",
-        accepted="an example-robot-data release that ships the UR5",
-    )
 
 
 class UR5(UrdfRobot):
@@ -55,7 +33,7 @@ class UR5(UrdfRobot):
     )
 
     def __init__(self, **options):
-        super().__init__(**{**options, "urdf": options.get("urdf") or ur5_urdf()})
+        super().__init__(**{**options, "urdf": options.get("urdf") or example_robot_urdf(URDF_NAME, "ur5")})
 
 
 @hookimpl

@@ -2,15 +2,20 @@
 
 Collision primitives are capsules and spheres on links, given in the link
 frame in the TOML, else (``geometry = "urdf"``) the URDF's collision
-cylinders, capsules and spheres (boxes and meshes are refused, naming the
-link: never dropped), or (``geometry = "skeleton"``) capsules laid along the
-kinematic skeleton (from each link's origin to each child joint, or to the
-end-effector frame).
+geometry: cylinders and capsules as capsules, spheres, boxes as their
+corners, meshes as their convex hull kept to ``mesh_vertices`` of its
+vertices and grown by the largest distance of a dropped one
+(:mod:`sephyr.shapes.simplify`: it covers the mesh); any other geometry is
+refused, naming the link, never dropped.  ``geometry = "skeleton"`` lays
+capsules along the kinematic skeleton (from each link's origin to each child
+joint, or to the end-effector frame).  Joints named in ``locked_joints`` are
+fixed at a value (Pinocchio's reduced model), such as a gripper's fingers.
 """
 
 from __future__ import annotations
 
-from functools import cached_property
+import re
+from functools import cache, cached_property
 from pathlib import Path
 
 import casadi as ca
@@ -18,9 +23,10 @@ import numpy as np
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Robot
-from sephyr.options import Option, non_negative, positive
+from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
-from sephyr.shapes import Capsule, Primitives, Sphere
+from sephyr.shapes import Capsule, Polytope, Primitives, Sphere
+from sephyr.shapes.simplify import simplified_hull
 
 from .kinematics import forward_kinematics, joint_specs, to_pinocchio_q
 
@@ -34,6 +40,21 @@ def _limit(value, n: int, key: str) -> np.ndarray | None:
     if arr.shape != (n,) or np.any(arr <= 0):
         raise ConfigError(key, f"got {value!r}", accepted=f"one positive number or {n} of them")
     return arr
+
+
+_BOX_CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+
+
+def _covering_hull(points: np.ndarray, max_vertices: int) -> tuple[np.ndarray, float]:
+    """(vertices, inflation) of a hull of at most ``max_vertices`` vertices that covers ``points``; memoised,
+    as every case of a study builds the same robot."""
+    vertices, inflation = _cached_hull(np.ascontiguousarray(points, dtype=float).tobytes(), max_vertices)
+    return vertices.copy(), inflation
+
+
+@cache
+def _cached_hull(points: bytes, max_vertices: int) -> tuple[np.ndarray, float]:
+    return simplified_hull(np.frombuffer(points).reshape(-1, 3), max_vertices)
 
 
 class UrdfRobot(Robot):
@@ -55,10 +76,30 @@ class UrdfRobot(Robot):
         "geometry": Option(
             "urdf",
             "str",
-            "collision primitives when robot.capsules is empty: 'urdf' (the URDF's collision cylinders, capsules and "
-            "spheres; a box, a mesh or geometry Pinocchio cannot load is refused, naming the link) or 'skeleton' "
-            "(capsules of skeleton_radius along the kinematic chain)",
+            "collision primitives when robot.capsules is empty: 'urdf' (the URDF's collision geometry: cylinders, "
+            "capsules, spheres, boxes, and meshes as simplified convex hulls that cover them; other geometry, or "
+            "geometry Pinocchio cannot load, is refused, naming the link) or 'skeleton' (capsules of "
+            "skeleton_radius along the kinematic chain)",
             choices=("urdf", "skeleton"),
+        ),
+        "mesh_vertices": Option(
+            12,
+            "int",
+            "most vertices kept of a collision mesh's convex hull; the hull is grown by the largest distance of a "
+            "dropped vertex, so it still covers the mesh (more: tighter, and more NLP rows)",
+            in_range(4, 256),
+        ),
+        "package_dirs": Option(
+            [],
+            "list",
+            "folders that hold the packages of the URDF's package:// mesh paths; the URDF's own ancestors and "
+            "ROS_PACKAGE_PATH are searched as well",
+        ),
+        "locked_joints": Option(
+            {},
+            "table",
+            "joints fixed at a value and left out of the plan, {name = value} (radians or metres), e.g. a gripper's "
+            "fingers",
         ),
         "skeleton_radius": Option(0.05, "float", "radius of the capsules of geometry = 'skeleton'", positive),
         "position_lower": Option([], "list", "lower joint limits overriding the URDF's (one value per joint)"),
@@ -80,10 +121,12 @@ class UrdfRobot(Robot):
         end_effector = self.config["end_effector"]  # not bound: end_effector() is the FK method
         self.pin = pin
         try:
-            self.model = pin.buildModelFromUrdf(str(path))
+            self.full_model = pin.buildModelFromUrdf(str(path))
         except (ValueError, RuntimeError) as exc:
             raise ConfigError("urdf", f"Pinocchio cannot read {path}: {exc}", accepted="a valid URDF") from None
         self.urdf_path = path.resolve()
+        self._locked = self._locked_configuration(self.locked_joints)
+        self.model = self._reduced(self.full_model)
         self.specs = joint_specs(self.model)
         self.nv = self.model.nv
         self.nx, self.nu = 2 * self.nv, self.nv
@@ -125,6 +168,43 @@ class UrdfRobot(Robot):
         self._chains = self._revolute_chains()
 
     # -- model -------------------------------------------------------------------
+    def _locked_configuration(self, locked) -> tuple[list[int], np.ndarray] | None:
+        """(joint ids, full configuration) of ``locked_joints``; None when nothing is locked."""
+        model = self.full_model
+        if not locked:
+            return None
+        q = self.pin.neutral(model)
+        ids = []
+        movable = [name for name in list(model.names)[1:] if model.joints[model.getJointId(name)].nq == 1]
+        for name, value in locked.items():
+            key = f"robot.locked_joints.{name}"
+            if name not in movable:
+                raise ConfigError(
+                    key,
+                    f"no one-degree-of-freedom joint {name!r} in {self.urdf_path.name}",
+                    accepted=", ".join(movable),
+                )
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                raise ConfigError(key, f"got {value!r}", accepted="a finite number (radians or metres)")
+            joint = model.getJointId(name)
+            lo, hi = model.lowerPositionLimit[model.idx_qs[joint]], model.upperPositionLimit[model.idx_qs[joint]]
+            if not lo - 1e-12 <= value <= hi + 1e-12:
+                raise ConfigError(key, f"{value} is outside the joint's limits", accepted=f"{lo} .. {hi}")
+            q[model.idx_qs[joint]] = value
+            ids.append(joint)
+        if len(ids) == model.njoints - 1:
+            raise ConfigError("robot.locked_joints", "every joint is locked", accepted="at least one joint left free")
+        return ids, q
+
+    def _reduced(self, model, geometry=None):
+        """``model`` (and ``geometry``) with the locked joints fixed; unchanged when none is locked."""
+        if self._locked is None:
+            return model if geometry is None else (model, geometry)
+        ids, q = self._locked
+        if geometry is None:
+            return self.pin.buildReducedModel(model, ids, q)
+        return self.pin.buildReducedModel(model, geometry, ids, q)
+
     def _position_limits(self):
         lo = np.full(self.nv, -np.inf)
         hi = np.full(self.nv, np.inf)
@@ -181,41 +261,65 @@ class UrdfRobot(Robot):
         return out
 
     def _urdf_primitives(self) -> list:
-        """The URDF's collision geometry as capsules and spheres; anything else is refused, never dropped."""
+        """The URDF's collision geometry as robot primitives; what has no convex cover is refused, never dropped."""
         import coal
 
         way_out = "robot.capsules = [{link, a, b, radius}, ...] for these links, or robot.geometry = 'skeleton'"
         try:
-            geometry = self.pin.buildGeomFromUrdf(self.model, str(self.urdf_path), self.pin.COLLISION)
+            geometry = self.pin.buildGeomFromUrdf(
+                self.full_model, str(self.urdf_path), self.pin.COLLISION, package_dirs=self._package_dirs()
+            )
         except (ValueError, RuntimeError) as exc:
             raise ConfigError(
                 "robot.geometry",
                 f"Pinocchio cannot load the collision geometry of {self.urdf_path.name}: {exc}",
-                accepted=way_out,
+                accepted=f"robot.package_dirs = [the folder holding the URDF's packages], or {way_out}",
             ) from None
+        _, geometry = self._reduced(self.full_model, geometry)
         out = []
         for obj in geometry.geometryObjects:
             g, M = obj.geometry, obj.placement
             R, t = np.array(M.rotation), np.array(M.translation)
             link = self.model.frames[obj.parentFrame].name
-            if isinstance(g, (coal.Capsule, coal.Cylinder)):
+            key = f"robot.geometry ({link}: {obj.name})"
+            if isinstance(g, (coal.Capsule, coal.Cylinder)):  # a cylinder's capsule covers it
                 half = float(g.halfLength)
                 a, b = R @ [0, 0, -half] + t, R @ [0, 0, half] + t
-                out.append((int(obj.parentJoint), link, Capsule(a, b, float(g.radius))))
+                shape = Capsule(a, b, float(g.radius), key=key)
             elif isinstance(g, coal.Sphere):
-                out.append((int(obj.parentJoint), link, Sphere(t, float(g.radius))))
-            else:  # a box or a mesh: a silent drop would certify motions through the real link
-                name = type(g).__name__
-                kind = "a mesh" if name.startswith(("BVHModel", "Convex")) else f"a {name}"
+                shape = Sphere(t, float(g.radius), key=key)
+            elif isinstance(g, coal.Box):
+                shape = Polytope(_BOX_CORNERS * np.asarray(g.halfSide) @ R.T + t, key=key)
+            elif isinstance(g, (coal.BVHModelBase, coal.ConvexBase)):
+                points = np.asarray(g.vertices() if isinstance(g, coal.BVHModelBase) else g.points()) @ R.T + t
+                vertices, inflation = _covering_hull(points, self.mesh_vertices)
+                shape = Polytope(vertices, inflation=inflation, key=key)
+            else:  # a silent drop would certify motions through the real link
                 raise ConfigError(
                     "robot.geometry",
-                    f"link {link!r} of {self.urdf_path.name} has {kind} as collision geometry ({obj.name}), which "
-                    "sephyr does not turn into robot primitives yet",
-                    accepted=way_out,
+                    f"link {link!r} of {self.urdf_path.name} has a {type(g).__name__} as collision geometry "
+                    f"({obj.name}), which sephyr has no convex cover for",
+                    accepted="cylinders, capsules, spheres, boxes and meshes; or " + way_out,
                 )
+            out.append((int(obj.parentJoint), link, shape))
         if not out:
             raise ConfigError("robot.geometry", f"{self.urdf_path.name} has no collision geometry", accepted=way_out)
         return out
+
+    def _package_dirs(self) -> list[str]:
+        """``package_dirs``, then for every ``package://NAME/`` of the URDF the parent of an ancestor named NAME."""
+        given = self.package_dirs
+        if not all(isinstance(d, str) for d in given):
+            raise ConfigError("robot.package_dirs", f"got {given!r}", accepted="a list of folder paths")
+        for i, folder in enumerate(given):
+            if not Path(folder).expanduser().is_dir():
+                raise ConfigError(f"robot.package_dirs[{i}]", f"no folder {folder!r}", accepted="existing folders")
+        found = [str(Path(d).expanduser().resolve()) for d in given]
+        names = set(re.findall(r"package://([^/\"']+)/", self.urdf_path.read_text(errors="replace")))
+        for ancestor in self.urdf_path.parents:
+            if ancestor.name in names and str(ancestor.parent) not in found:
+                found.append(str(ancestor.parent))
+        return found
 
     def _skeleton(self, radius: float) -> list:
         out = []
@@ -318,10 +422,12 @@ class UrdfRobot(Robot):
         q = x[: self.nv]
         poses = forward_kinematics(self.model, self.specs, q)
         rows = []
+        width = self._layout.vertices.shape[1]
         for joint, _, shape in self.primitives:
             R, p = poses[joint]
-            v = shape.vertices if len(shape.vertices) == 2 else np.vstack([shape.vertices, shape.vertices])
-            for vertex in v:
+            # padded as the layout is: the last vertex repeated (the rows' mask leaves the copies out)
+            padded = np.vstack([shape.vertices, np.repeat(shape.vertices[-1:], width - len(shape.vertices), axis=0)])
+            for vertex in padded:
                 rows.append((p + R @ ca.DM(vertex)).T)
         return ca.vertcat(*rows)
 
