@@ -434,3 +434,25 @@ def test_an_explicit_arm_scene_of_mixed_shapes_warns_nothing_and_draws_spheres_a
         result = sephyr.solve(config)
         result.plot(tmp_path / "arm.png")
     assert result.success and (tmp_path / "arm.png").stat().st_size > 0
+
+
+def test_the_goal_configuration_is_searched_clear_of_the_obstacles():
+    """A redundant arm reaches most points in several ways: the IK restarts past one inside a box (seed 1,
+    pair 2 of the Panda's boxes put the first one 7 cm deep) rather than reporting the scene as bad input."""
+    from sephyr.pipeline import build
+    from sephyr.shapes.distance import pairwise
+
+    config = sephyr.load_config(ROOT / "examples" / "panda.toml", ["scenario.seed=1", "scenario.pair=2"])
+    pipe = build(config)
+    robot, scene = pipe.robot, pipe.scenario.build(pipe.robot)
+    layout = robot.primitive_layout()
+
+    def depth(q):
+        posed = np.asarray(robot.vertex_function(np.concatenate([q, 0 * q]))).reshape(layout.n, -1, 3)
+        return pairwise(layout.with_vertices(posed), scene.obstacle_primitives).min()
+
+    first = robot.inverse_kinematics(scene.goal, np.asarray(scene.start, float))
+    assert depth(first) < -0.05
+    chosen = robot.initial_guess(scene, np.array([0.0, 1.0]))[: robot.nv, -1]
+    assert depth(chosen) > 0.0
+    np.testing.assert_allclose(robot.end_effector(chosen), scene.goal, atol=1e-8)

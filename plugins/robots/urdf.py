@@ -26,6 +26,7 @@ from sephyr.interfaces import Robot
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
 from sephyr.shapes import Capsule, Polytope, Primitives, Sphere
+from sephyr.shapes.distance import pairwise
 from sephyr.shapes.simplify import simplified_hull
 
 from .kinematics import forward_kinematics, joint_specs, to_pinocchio_q
@@ -445,7 +446,7 @@ class UrdfRobot(Robot):
 
     def initial_guess(self, scene: Scene, fractions: np.ndarray) -> np.ndarray:
         q0 = np.asarray(scene.start, float)
-        qf = self.inverse_kinematics(scene.goal, q0)
+        qf = self.inverse_kinematics(scene.goal, q0, accept=self._clear_of(scene))
         q = q0[:, None] + (qf - q0)[:, None] * fractions[None, :]
         return np.vstack([q, np.zeros_like(q)])
 
@@ -496,8 +497,26 @@ class UrdfRobot(Robot):
         self.pin.framesForwardKinematics(self.model, data, self.pinocchio_q(q))
         return np.array(data.oMf[self.ee_frame].translation)
 
-    def inverse_kinematics(self, goal, seed: np.ndarray, *, restarts: int = 20, rng_seed: int = 0) -> np.ndarray:
-        """Damped least squares on the end-effector position, from ``seed`` then random restarts."""
+    def _clear_of(self, scene: Scene):
+        """q -> whether the arm at q clears the scene's static obstacles (exact distances); None if they move."""
+        if scene.moving or scene.obstacle_primitives.n == 0:
+            return None
+        layout, obstacles = self._layout, scene.obstacle_primitives
+
+        def clear(q: np.ndarray) -> bool:
+            posed = np.asarray(self.vertex_function(np.concatenate([q, np.zeros(self.nv)]))).reshape(layout.n, -1, 3)
+            return bool(pairwise(layout.with_vertices(posed), obstacles).min() > 0.0)
+
+        return clear
+
+    def inverse_kinematics(
+        self, goal, seed: np.ndarray, *, restarts: int = 20, rng_seed: int = 0, accept=None
+    ) -> np.ndarray:
+        """Damped least squares on the end-effector position, from ``seed`` then random restarts.
+
+        ``accept(q)``: whether a solution will do (e.g. clear of the obstacles); the restarts go on past one that
+        will not, and the first solution found is the answer when none will (the endpoint check then says why).
+        """
         pin = self.pin
         goal = np.asarray(goal, float)
         data = self.model.createData()
@@ -505,16 +524,22 @@ class UrdfRobot(Robot):
         lo = np.where(np.isfinite(self.qmin), self.qmin, -np.pi)
         hi = np.where(np.isfinite(self.qmax), self.qmax, np.pi)
         starts = [np.clip(np.asarray(seed, float), lo, hi)] + [rng.uniform(lo, hi) for _ in range(restarts)]
+        first = None
         for q in starts:
             for _ in range(200):
                 pq = self.pinocchio_q(q)
                 pin.framesForwardKinematics(self.model, data, pq)
                 err = goal - np.array(data.oMf[self.ee_frame].translation)
                 if np.linalg.norm(err) < self.ik_tolerance:
-                    return q
+                    if accept is None or accept(q):
+                        return q
+                    first = q if first is None else first
+                    break
                 J = pin.computeFrameJacobian(self.model, data, pq, self.ee_frame, pin.LOCAL_WORLD_ALIGNED)[:3]
                 dq = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(3), err)
                 q = np.clip(q + dq, lo, hi)
+        if first is not None:
+            return first
         raise ConfigError(
             "scenario.goal",
             f"{goal.tolist()} is out of reach of {self.urdf_path.name} (IK did not converge from {restarts + 1} "
