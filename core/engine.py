@@ -18,6 +18,7 @@ other way round, see docs/method.md).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -64,6 +65,11 @@ class HyperplaneStats:
     t_update_s: float = 0.0  # whole updates: distances, classifiers, filters
     t_init_s: float = 0.0
     qp_failures: list = field(default_factory=list)  # reasons, first few
+    #: a fixed budget of plane rows (sephyr.plane_budget): rows per (slot, robot primitive), None for all
+    budget: int | None = None
+    budget_reassigned: int = 0  # rows handed to another obstacle
+    budget_overflows: int = 0  # assignments with more obstacles within the filters' reach than rows
+    budget_unassigned_slack: float = math.nan  # least slack of a pair without a row, at the last assignment
 
     def summary(self) -> dict:
         keys = (
@@ -79,6 +85,10 @@ class HyperplaneStats:
             "t_qp_s",
             "t_update_s",
             "t_init_s",
+            "budget",
+            "budget_reassigned",
+            "budget_overflows",
+            "budget_unassigned_slack",
         )
         out = {k: getattr(self, k) for k in keys}
         out["qp_failures"] = self.qp_failures[:5]
@@ -331,7 +341,7 @@ class HyperplaneEngine:
         eligible = dist <= threshold
         if self.filters.eligible == "distance_or_slack":
             # the slack never exceeds the distance: it adds the pairs whose plane binds though the obstacle is far
-            eligible |= self._slack(robot_vertices) <= threshold
+            eligible |= self.slack(robot_vertices) <= threshold
         near = np.nonzero(eligible)
         if len(near[0]):
             w_new, ok = self._classify(backend, near, robot_vertices, penetrating=dist[near] < 0)
@@ -345,7 +355,7 @@ class HyperplaneEngine:
         self.stats.t_update_s += time.perf_counter() - t0
         return in_collision
 
-    def _slack(self, robot_vertices: np.ndarray) -> np.ndarray:
+    def slack(self, robot_vertices: np.ndarray) -> np.ndarray:
         """Least ``w·p + offset − D`` over each pair's real vertices (slots, Nr, No): its constraint's slack."""
         values = (self.w[:, :, None, :, :] * robot_vertices[:, :, :, None, :]).sum(axis=-1)  # (S, Nr, v, No)
         values = values + self.offset[:, :, None, :] - self.layout.inflation[None, :, None, None]

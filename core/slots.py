@@ -377,16 +377,19 @@ def row_margin(margins, slot: int, j: int):
     return 0.0 if margins is None else margins.margin(slot, j)
 
 
-def plane_rows(engine, vertices, planes, margins=None):
+def plane_rows(engine, vertices, planes, margins=None, planes_per_primitive: int | None = None):
     """The decoupled formulation's rows ``w·p + b − (D_j + δ) ≥ 0``, one column of SX or MX (Section V).
 
     ``engine``: the :class:`~sephyr.engine.HyperplaneEngine` whose planes ``planes`` holds (its
     :meth:`~sephyr.engine.HyperplaneEngine.values`: every normal, then every offset); ``vertices``: the robot's
     vertices at each sample, each (Nr * v, d) as the robot's primitive layout orders them; ``margins``: what the
-    rows keep beyond D (:func:`row_margin`; None: nothing). Row order: slot, its samples, robot primitive, vertex,
-    obstacle.
+    rows keep beyond D (:func:`row_margin`; None: nothing); ``planes_per_primitive``: planes per slot and robot
+    primitive, one per obstacle by default, fewer under a :class:`~sephyr.plane_budget.PlaneBudget` (whose
+    values ``planes`` then holds). Row order: slot, its samples, robot primitive, vertex, obstacle (or budget
+    row).
     """
     K, Nr, No = engine.shape
+    No = No if planes_per_primitive is None else planes_per_primitive
     d = engine.layout.dim
     mask = engine.sample_robot.mask
     v_per = mask.shape[-1]

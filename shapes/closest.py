@@ -30,6 +30,8 @@ from .distance import _dot, segment_box_local_closest  # _dot: by components, ch
 from .shapes import box_frame
 
 _EPS = 1e-300  # guards divisions by squared lengths of degenerate features
+#: feature pairs tried in one vectorised call at most (~50 doubles each live at once): more go in chunks of pairs
+_MOST_CANDIDATES = 400_000
 #: the core of a set taken as the hull of its vertices in any order (a rotating body swept over an interval)
 HULL = "hull"
 
@@ -318,6 +320,24 @@ def general_closest_points(
     vb = b.shape[1]
     sa0, sa1 = a_segments or segment_indices(va)
     sb0, sb1 = b_segments or segment_indices(vb)
+    ta = (a_triangles or triangle_indices(va))[0] if d == 3 else np.zeros(0)
+    tb = (b_triangles or triangle_indices(vb))[0] if d == 3 else np.zeros(0)
+    ea, eb, fa, fb = (np.shape(i)[-1] for i in (sa0, sb0, ta, tb))
+    candidates = va * eb + vb * ea + ea * eb + va * fb + vb * fa
+    if len(a) > 1 and len(a) * candidates > _MOST_CANDIDATES:  # bound the temporaries: pairs in chunks
+        step = max(1, _MOST_CANDIDATES // candidates)
+        parts = [
+            general_closest_points(
+                a[i : i + step],
+                b[i : i + step],
+                *(
+                    tuple(x if np.ndim(x) == 1 else x[i : i + step] for x in f) if f is not None else None
+                    for f in (b_segments, b_triangles, a_segments, a_triangles)
+                ),
+            )
+            for i in range(0, len(a), step)
+        ]
+        return tuple(np.concatenate([part[n] for part in parts]) for n in range(3))
     a0, a1, b0, b1 = _gather(a, sa0), _gather(a, sa1), _gather(b, sb0), _gather(b, sb1)
     found = [_vertices_segments(a, b0, b1)]
     if va > 1:

@@ -357,3 +357,15 @@ def _corners(points: np.ndarray) -> np.ndarray:
     from scipy.spatial import ConvexHull
 
     return points[ConvexHull(points).vertices]
+
+
+def test_closest_points_in_chunks_of_pairs_equal_one_call(monkeypatch):
+    from sephyr.shapes import closest
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(40, 10, 3))
+    b = rng.normal(size=(40, 8, 3)) * 0.3 + 3.0
+    whole = closest.general_closest_points(a, b)
+    monkeypatch.setattr(closest, "_MOST_CANDIDATES", 5000)
+    for got, expected in zip(closest.general_closest_points(a, b), whole, strict=True):
+        np.testing.assert_array_equal(got, expected)

@@ -16,7 +16,16 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option
+from sephyr.plane_budget import PlaneBudget
 from sephyr.slots import BETWEEN_SAMPLES, plane_rows, slots_for
+
+
+def _plane_budget(value) -> str | None:
+    ok = value == "all" or (isinstance(value, int) and not isinstance(value, bool) and value >= 1)
+    return None if ok else _plane_budget.accepted
+
+
+_plane_budget.accepted = "'all' or a whole number >= 1"
 
 
 class Decoupled(Formulation):
@@ -38,6 +47,14 @@ class Decoupled(Formulation):
             "update the hyperplanes between iterations (false: keep the initial ones, an ablation baseline)",
         ),
         "between_samples": BETWEEN_SAMPLES,
+        "plane_budget": Option(
+            "all",
+            "any",
+            "plane rows per robot primitive and slot: 'all' (one per obstacle, the paper) or a number B; the rows "
+            "go to the B obstacles whose planes bind most and the NLP's size no longer grows with the obstacles "
+            "(sephyr.plane_budget; B at least the obstacle count means all)",
+            _plane_budget,
+        ),
         "frozen_finish": Option(
             False,
             "bool",
@@ -68,13 +85,25 @@ class Decoupled(Formulation):
         ocp.on_load(lambda scene: self._initialise(ocp, engine))
         if No == 0:
             return
-        planes = nlp.live_parameter("hyperplanes", K * Nr * No * (d + 1), engine.values)
+        budget = (
+            None if self.plane_budget == "all" or self.plane_budget >= No else PlaneBudget(engine, self.plane_budget)
+        )
+        self._budget = budget
+        engine.stats.budget = None if budget is None else budget.per_primitive
+        columns = No if budget is None else budget.per_primitive
+        values = engine.values if budget is None else budget.values
+        planes = nlp.live_parameter("hyperplanes", K * Nr * columns * (d + 1), values)
         vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]  # each (Nr * v, d)
-        rows = plane_rows(engine, vertices, planes, engine.slots.margins(ocp))
+        rows = plane_rows(engine, vertices, planes, engine.slots.margins(ocp), columns)
         nlp.constraint("collision", rows, 0.0, np.inf)
         if self.update:
             vertices_at = ocp.vertex_evaluator()
-            nlp.on_iteration(lambda z: engine.update(vertices_at(z)))  # the engine maps samples to its slots
+            nlp.on_iteration(lambda z: self._update(engine, vertices_at(z)))  # the engine maps samples to its slots
+
+    def _update(self, engine: HyperplaneEngine, sample_vertices: np.ndarray) -> None:
+        engine.update(sample_vertices)
+        if self._budget is not None:
+            self._budget.assign(sample_vertices)
 
     def _initialise(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         """Hyperplanes along the initial guess of this solve (a warm start's own, when it brings them)."""
@@ -83,6 +112,10 @@ class Decoupled(Formulation):
             engine.seed(vertices0, ocp.guess.normals)
         else:
             engine.initialise(vertices0, self._initial(engine, vertices0))
+        budget = getattr(self, "_budget", None)
+        if budget is not None:
+            engine.stats.budget = budget.per_primitive  # a new scene resets the engine's statistics
+            budget.assign(vertices0)
 
     def _initial(self, engine: HyperplaneEngine, vertices0: np.ndarray):
         if self.initial_backend == "in_collision":

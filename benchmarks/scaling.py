@@ -1,0 +1,127 @@
+"""Cost against the number of obstacles: all plane rows against a fixed budget (run: python benchmarks/scaling.py).
+
+Sections (``--section``, default all):
+
+* ``paper`` — the paper's 2D scenes with m = 10 rectangles (``examples/holonomic.toml``, random rectangles),
+  held-out seeds 10.. (``--seeds``) x 10 start/goal pairs: coupled, decoupled with every row, and decoupled with
+  ``formulation.plane_budget`` = 1, 2 and 3, both with swept hyperplanes (the example's default) and sample-only.
+  One built :class:`sephyr.Planner` per variant and structure (the build is out of the timings), solves
+  interleaved, ``--repeats`` of each, the median kept.
+* ``maps`` — larger maps at the paper's density (W x W m, m = W²/10 rectangles, N = 3W): build and solve time,
+  iterations and success of decoupled all-rows against the budget, for W = 10, 20, 40 (``--widths``).
+
+Prints medians, ratios against the baseline of the same run, and the objective's gap to all rows (only cases
+both solve). The machine is described on the first line; compare ratios within one run only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+from pathlib import Path
+
+import sephyr
+from sephyr.studies.provenance import describe_line
+
+ROOT = Path(__file__).resolve().parents[1]
+HOLONOMIC = ROOT / "examples" / "holonomic.toml"
+SAMPLE_ONLY = ['formulation.between_samples="samples"', 'certify.between_samples="warn"']
+
+
+def median(values) -> float:
+    values = [v for v in values if v == v]
+    return statistics.median(values) if values else float("nan")
+
+
+def variants(mode: list[str]) -> dict[str, list[str]]:
+    return {
+        "coupled": ['formulation.name="coupled"', *mode],
+        "decoupled, all rows": [*mode],
+        **{f"decoupled, budget {b}": [*mode, f"formulation.plane_budget={b}"] for b in (1, 2, 3)},
+    }
+
+
+def paper(args) -> None:
+    print("## The paper's 2D scenes, m = 10, build excluded (one planner per variant)")
+    scenes = [
+        ["scenario.obstacles=10", f"scenario.seed={seed}", f"scenario.pair={pair}"]
+        for seed in range(10, 10 + args.seeds)
+        for pair in range(10)
+    ]
+    for label, mode in (("swept (the example's default)", []), ("sample-only", SAMPLE_ONLY)):
+        names = variants(mode)
+        caches = {name: sephyr.PlannerCache(size=4) for name in names}
+        runs = {name: [[] for _ in scenes] for name in names}
+        for name, extra in names.items():  # build and warm up outside the timings
+            caches[name].solve(sephyr.load_config(HOLONOMIC, [*scenes[0], *extra]))
+        for _ in range(args.repeats):
+            for i, scene in enumerate(scenes):
+                for name, extra in names.items():
+                    runs[name][i].append(caches[name].solve(sephyr.load_config(HOLONOMIC, [*scene, *extra])))
+        print(f"\n{label}: {len(scenes)} scenes, median of {args.repeats} solves each")
+        print(
+            f"  {'variant':<24}{'wall ms':>9}{'/coupled':>10}{'/all rows':>11}{'iter':>6}{'Opt. gap %':>12}"
+            f"{'success':>9}{'overflows':>11}"
+        )
+        walls = {name: median(median(1e3 * r.wall_time_s for r in reps) for reps in per) for name, per in runs.items()}
+        every = runs["decoupled, all rows"]
+        for name, per in runs.items():
+            first = [reps[0] for reps in per]
+            both = [(r, a[0]) for r, a in zip(first, every, strict=True) if r.success and a[0].success]
+            gaps = [100 * (r.objective - a.objective) / abs(a.objective) for r, a in both]
+            print(
+                f"  {name:<24}{walls[name]:>9.2f}{walls[name] / walls['coupled']:>10.2f}"
+                f"{walls[name] / walls['decoupled, all rows']:>11.2f}{median(r.iterations for r in first):>6.0f}"
+                f"{median(gaps) if gaps else float('nan'):>+12.3f}{sum(r.success for r in first):>6}/{len(first):<3}"
+                f"{sum(r.hyperplanes.get('budget_overflows', 0) > 0 for r in first):>8}"
+            )
+
+
+def maps(args) -> None:
+    print("\n## Larger maps at the paper's density: W x W m, m = W²/10 rectangles, N = 3W (swept, build included)")
+    print(f"  {'W':>3}{'m':>5}{'N':>5}  {'variant':<20}{'build s':>9}{'solve s':>9}{'iter':>6}{'success':>9}")
+    for width in args.widths:
+        m, n = width * width // 10, 3 * width
+        for name, extra in (("all rows", []), ("budget 2", ["formulation.plane_budget=2"])):
+            builds, solves, iters, ok = [], [], [], 0
+            for seed in range(10, 10 + args.map_seeds):
+                config = sephyr.load_config(
+                    HOLONOMIC,
+                    [
+                        f"scenario.obstacles={m}",
+                        f"scenario.workspace={float(width)}",
+                        f"scenario.seed={seed}",
+                        "scenario.pair=5",
+                        f"transcription.N={n}",
+                        f"transcription.horizon={float(width)}",
+                        *extra,
+                    ],
+                )
+                result = sephyr.solve(config)
+                builds.append(result.build_time_s)
+                solves.append(result.wall_time_s)
+                iters.append(result.iterations)
+                ok += result.success
+            print(
+                f"  {width:>3}{m:>5}{n:>5}  {name:<20}{median(builds):>9.2f}{median(solves):>9.3f}"
+                f"{median(iters):>6.0f}{ok:>6}/{args.map_seeds}"
+            )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--section", choices=("paper", "maps", "all"), default="all")
+    parser.add_argument("--seeds", type=int, default=2, help="held-out environment seeds of the paper section")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--widths", type=int, nargs="+", default=[10, 20, 40])
+    parser.add_argument("--map-seeds", type=int, default=3)
+    args = parser.parse_args()
+    print(describe_line())
+    if args.section in ("paper", "all"):
+        paper(args)
+    if args.section in ("maps", "all"):
+        maps(args)
+
+
+if __name__ == "__main__":
+    main()

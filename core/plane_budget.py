@@ -1,0 +1,84 @@
+"""A fixed number of hyperplane rows per robot primitive and slot, whatever the number of obstacles.
+
+A decoupled row ``w·p + b ≥ D`` never names its obstacle: the obstacle is
+only the data of its plane.  So the NLP can hold ``B`` planes per slot and
+robot primitive instead of one per obstacle, and its size, its build and the
+solver's factorisation no longer grow with the map.  The engine still keeps
+a plane for every pair; at every update :class:`PlaneBudget` hands the ``B``
+rows of each (slot, primitive) to the obstacles whose planes bind most: the
+least slack ``w·p + b − D`` at the current iterate (a plane's slack never
+exceeds its pair's distance, so the nearest obstacles come first, and a far
+pair whose stale plane still binds keeps its row, as it would keep its row in
+the all-rows NLP).  A row keeps its obstacle while that obstacle stays among
+the ``B`` (the solver's slack and multiplier of a row are not handed to
+another obstacle without need).
+
+What it keeps:
+
+* An obstacle without a row is unconstrained until it gets one.  Wherever
+  every pair without a row has a positive slack at the solution, the solution
+  is one of the all-rows NLP (its constraints there are inactive): recorded
+  as ``budget_unassigned_slack`` (the least such slack, NaN with no pair left
+  out).
+* When more than ``B`` obstacles of a (slot, primitive) lie within the
+  filters' reach (``broad_phase_ls``, ``broad_phase_qp``) at an update, the
+  farther ones wait for a row: counted in ``budget_overflows``.
+* Success is decided as always by exact distances to every obstacle
+  (:mod:`sephyr.certify`), never by the rows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .engine import HyperplaneEngine
+
+
+class PlaneBudget:
+    """Which obstacle each of the ``per_primitive`` plane rows of every (slot, robot primitive) stands for."""
+
+    def __init__(self, engine: HyperplaneEngine, per_primitive: int):
+        K, Nr, No = engine.shape
+        if not 1 <= per_primitive < No:
+            raise ValueError(f"a budget of {per_primitive} planes for {No} obstacles")
+        self.engine = engine
+        self.per_primitive = per_primitive
+        #: (K, Nr, B): the obstacle of each row
+        self.assigned = np.broadcast_to(np.arange(per_primitive), (K, Nr, per_primitive)).copy()
+        self._values: np.ndarray | None = None
+        self._slot, self._primitive = np.indices((K, Nr))
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(slots, robot primitives, rows per primitive): the rows' layout, as the engine's shape is the pairs'."""
+        K, Nr, _ = self.engine.shape
+        return K, Nr, self.per_primitive
+
+    def values(self) -> np.ndarray:
+        """Live-parameter vector of the rows' planes: every normal (row-major), then every offset."""
+        if self._values is None:
+            k, j = self._slot[:, :, None], self._primitive[:, :, None]
+            w = self.engine.w[k, j, self.assigned]
+            offset = self.engine.offset[k, j, self.assigned]
+            self._values = np.concatenate([w.reshape(-1), offset.reshape(-1)])
+        return self._values
+
+    def assign(self, sample_vertices: np.ndarray) -> None:
+        """Give the rows to the obstacles of least slack at these robot vertices (K samples, Nr, v, d)."""
+        engine = self.engine
+        B = self.per_primitive
+        slack = engine.slack(engine.slots.vertices(sample_vertices))  # (K, Nr, No)
+        wanted = np.zeros(slack.shape, dtype=bool)
+        np.put_along_axis(wanted, np.argpartition(slack, B - 1, axis=2)[:, :, :B], True, axis=2)
+        kept = np.take_along_axis(wanted, self.assigned, axis=2)  # (K, Nr, B)
+        for k, j in zip(*np.nonzero(~kept.all(axis=2)), strict=True):
+            newcomers = np.setdiff1d(np.nonzero(wanted[k, j])[0], self.assigned[k, j][kept[k, j]])
+            self.assigned[k, j][~kept[k, j]] = newcomers
+        stats = engine.stats
+        stats.budget_reassigned += int((~kept).sum())
+        reach = max(engine.filters.broad_phase_ls, engine.filters.broad_phase_qp)
+        stats.budget_overflows += int(((slack <= reach).sum(axis=2) > B).any())
+        left_out = np.ones(slack.shape, dtype=bool)
+        np.put_along_axis(left_out, self.assigned, False, axis=2)
+        stats.budget_unassigned_slack = float(slack[left_out].min())
+        self._values = None

@@ -1,0 +1,105 @@
+"""A fixed budget of plane rows (formulation.plane_budget): which obstacles get rows, and what it keeps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sephyr
+from conftest import ROOT
+from sephyr.engine import Filters, HyperplaneEngine
+from sephyr.errors import ConfigError
+from sephyr.plane_budget import PlaneBudget
+from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
+from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
+from sephyr.plugins.hyperplanes.lssvm import LSSVM
+from sephyr.shapes import Box, Circle, Primitives
+
+SCENE_OF_TEN = ["scenario.obstacles=10", "scenario.seed=11", "scenario.pair=3"]
+
+
+def engine_among_boxes(samples: int = 2) -> HyperplaneEngine:
+    robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
+    boxes = [Box([x, 0.0], [0.5, 0.5]) for x in (1.0, 2.0, 3.0, 4.0, 5.0)]
+    return HyperplaneEngine(
+        robot,
+        Primitives.from_shapes(boxes),
+        samples,
+        LSSVM(tau=1000.0),
+        ClosestPoints(),
+        AnalyticBroadPhase(),
+        Filters.default(broad_phase_ls=0.6, broad_phase_qp=0.6, trust_region_deg=0.0),
+    )
+
+
+def at(*points):
+    return np.array(points, float).reshape(len(points), 1, 1, 2)
+
+
+def test_rows_go_to_the_planes_of_least_slack_and_keep_their_obstacle_while_it_stays():
+    engine = engine_among_boxes()
+    x = at([1.5, 1.0], [3.5, 1.0])  # sample 0 over boxes 0 and 1, sample 1 over boxes 2 and 3
+    engine.initialise(x, engine.collision_free)
+    budget = PlaneBudget(engine, 2)
+    budget.assign(x)
+    assert sorted(budget.assigned[0, 0].tolist()) == [0, 1] and sorted(budget.assigned[1, 0].tolist()) == [2, 3]
+    values = budget.values()
+    normals = values[: 2 * 2 * 2].reshape(2, 1, 2, 2)
+    for k in range(2):
+        for row, l in enumerate(budget.assigned[k, 0]):
+            np.testing.assert_array_equal(normals[k, 0, row], engine.w[k, 0, l])
+            assert values[8 + 2 * k + row] == engine.offset[k, 0, l]
+    assert engine.stats.budget_reassigned == 2  # both rows of sample 1 left boxes 0 and 1
+    before = budget.assigned.copy()
+    moved = x + [0.1, 0.0]  # sample 0 nearer box 1, still over boxes 0 and 1: no row changes hands
+    engine.update(moved)
+    budget.assign(moved)
+    np.testing.assert_array_equal(budget.assigned, before)
+    assert engine.stats.budget_reassigned == 2
+    moved = at([4.5, 1.0], [3.5, 1.0])  # sample 0 moves over boxes 3 and 4: both its rows change hands
+    engine.update(moved)
+    budget.assign(moved)
+    assert sorted(budget.assigned[0, 0].tolist()) == [3, 4] and engine.stats.budget_reassigned == 4
+    np.testing.assert_array_equal(budget.assigned[1, 0], before[1, 0])
+    assert engine.stats.budget_unassigned_slack > 0.0
+
+
+def test_more_obstacles_within_reach_than_rows_is_counted():
+    engine = engine_among_boxes(samples=1)
+    x = at([2.5, 0.3])  # between boxes 1 and 2, 0.055 from each: two obstacles within reach of one row
+    engine.initialise(x, engine.collision_free)
+    budget = PlaneBudget(engine, 1)
+    budget.assign(x)
+    assert engine.stats.budget_overflows == 1
+
+
+def holonomic(*extra):
+    return sephyr.load_config(ROOT / "examples" / "holonomic.toml", [*SCENE_OF_TEN, *extra])
+
+
+def collision_rows(config) -> int:
+    planner = sephyr.Planner(config)
+    return planner.ocp.nlp.constraint_blocks["collision"].size
+
+
+@pytest.mark.parametrize("between_samples", ["samples", "swept"])
+def test_a_budget_of_two_planes_solves_the_paper_scene_of_ten_as_all_rows_do(between_samples):
+    mode = [f'formulation.between_samples="{between_samples}"', 'certify.between_samples="warn"']
+    every = sephyr.solve(holonomic(*mode))
+    budget = sephyr.solve(holonomic(*mode, "formulation.plane_budget=2"))
+    assert every.success and budget.success, (every.summary(), budget.summary())
+    # not the same iterates (Ipopt's barrier sees every row), so not to the last digit: the planes follow them
+    assert budget.objective == pytest.approx(every.objective, rel=2e-3)
+    assert budget.hyperplanes["budget"] == 2 and every.hyperplanes["budget"] is None
+    assert budget.hyperplanes["budget_unassigned_slack"] > 0.0  # the left-out rows would be inactive
+    assert collision_rows(holonomic(*mode, "formulation.plane_budget=2")) * 5 == collision_rows(holonomic(*mode))
+
+
+def test_a_budget_of_at_least_the_obstacle_count_is_all_rows():
+    assert sephyr.solve(holonomic("formulation.plane_budget=10")).hyperplanes["budget"] is None
+
+
+@pytest.mark.parametrize("value", [0, "some", 1.5, True])
+def test_a_bad_budget_names_its_key(value):
+    text = f'"{value}"' if isinstance(value, str) else str(value).lower()
+    with pytest.raises(ConfigError, match=r"formulation\.plane_budget.*accepted: 'all' or a whole number >= 1"):
+        sephyr.solve(holonomic(f"formulation.plane_budget={text}"))
