@@ -9,9 +9,8 @@ rows of each (slot, primitive) to the obstacles whose planes bind most: the
 least slack ``w·p + b − D`` at the current iterate (a plane's slack never
 exceeds its pair's distance, so the nearest obstacles come first, and a far
 pair whose stale plane still binds keeps its row, as it would keep its row in
-the all-rows NLP).  A row keeps its obstacle while that obstacle stays among
-the ``B`` (the solver's slack and multiplier of a row are not handed to
-another obstacle without need).
+the all-rows NLP).  A row keeps its obstacle until an obstacle within the
+filters' reach with less slack needs it (:meth:`PlaneBudget.assign`).
 
 What it keeps:
 
@@ -46,6 +45,7 @@ class PlaneBudget:
         #: (K, Nr, B): the obstacle of each row
         self.assigned = np.broadcast_to(np.arange(per_primitive), (K, Nr, per_primitive)).copy()
         self._values: np.ndarray | None = None
+        self._assigned_once = False
         self._slot, self._primitive = np.indices((K, Nr))
 
     @property
@@ -64,21 +64,38 @@ class PlaneBudget:
         return self._values
 
     def assign(self, sample_vertices: np.ndarray) -> None:
-        """Give the rows to the obstacles of least slack at these robot vertices (K samples, Nr, v, d)."""
+        """Hand rows to obstacles at these robot vertices (K samples, Nr, v, d).
+
+        The first time, each (slot, primitive) takes the ``B`` obstacles of
+        least slack.  Afterwards a row changes hands only for an obstacle
+        within the filters' reach that has none, and only from the obstacle of
+        largest slack that has one, if that slack is larger: the solver's row
+        (its slack variable and multiplier) stays with its obstacle while
+        nothing nearer needs it (handing rows around among far obstacles
+        doubled Ipopt's iterations on the UR5).
+        """
         engine = self.engine
         B = self.per_primitive
         slack = engine.slack(engine.slots.vertices(sample_vertices))  # (K, Nr, No)
-        wanted = np.zeros(slack.shape, dtype=bool)
-        np.put_along_axis(wanted, np.argpartition(slack, B - 1, axis=2)[:, :, :B], True, axis=2)
-        kept = np.take_along_axis(wanted, self.assigned, axis=2)  # (K, Nr, B)
-        for k, j in zip(*np.nonzero(~kept.all(axis=2)), strict=True):
-            newcomers = np.setdiff1d(np.nonzero(wanted[k, j])[0], self.assigned[k, j][kept[k, j]])
-            self.assigned[k, j][~kept[k, j]] = newcomers
-        stats = engine.stats
-        stats.budget_reassigned += int((~kept).sum())
         reach = max(engine.filters.broad_phase_ls, engine.filters.broad_phase_qp)
-        stats.budget_overflows += int(((slack <= reach).sum(axis=2) > B).any())
+        holds = np.zeros(slack.shape, dtype=bool)
+        np.put_along_axis(holds, self.assigned, True, axis=2)
+        if not self._assigned_once:
+            self.assigned = np.argpartition(slack, B - 1, axis=2)[:, :, :B]
+            self._assigned_once = True
+            engine.stats.budget_reassigned += int((~np.take_along_axis(holds, self.assigned, axis=2)).sum())
+        else:
+            waiting = (slack <= reach) & ~holds
+            for k, j in zip(*np.nonzero(waiting.any(axis=2)), strict=True):
+                rows, own = self.assigned[k, j], slack[k, j]
+                for newcomer in np.nonzero(waiting[k, j])[0][np.argsort(own[waiting[k, j]])]:
+                    worst = int(np.argmax(own[rows]))
+                    if own[rows[worst]] <= own[newcomer]:
+                        break
+                    rows[worst] = newcomer
+                    engine.stats.budget_reassigned += 1
+        engine.stats.budget_overflows += int(((slack <= reach).sum(axis=2) > B).any())
         left_out = np.ones(slack.shape, dtype=bool)
         np.put_along_axis(left_out, self.assigned, False, axis=2)
-        stats.budget_unassigned_slack = float(slack[left_out].min())
+        engine.stats.budget_unassigned_slack = float(slack[left_out].min())
         self._values = None

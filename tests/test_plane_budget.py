@@ -87,8 +87,9 @@ def test_a_budget_of_two_planes_solves_the_paper_scene_of_ten_as_all_rows_do(bet
     every = sephyr.solve(holonomic(*mode))
     budget = sephyr.solve(holonomic(*mode, "formulation.plane_budget=2"))
     assert every.success and budget.success, (every.summary(), budget.summary())
-    # not the same iterates (Ipopt's barrier sees every row), so not to the last digit: the planes follow them
-    assert budget.objective == pytest.approx(every.objective, rel=2e-3)
+    # not the same iterates (Ipopt's barrier sees every row), and the planes follow the iterates: a nearby local
+    # optimum (0.1-0.25 % here; the spread over scenes is in docs/scaling.md)
+    assert budget.objective == pytest.approx(every.objective, rel=5e-3)
     assert budget.hyperplanes["budget"] == 2 and every.hyperplanes["budget"] is None
     assert budget.hyperplanes["budget_unassigned_slack"] > 0.0  # the left-out rows would be inactive
     assert collision_rows(holonomic(*mode, "formulation.plane_budget=2")) * 5 == collision_rows(holonomic(*mode))
