@@ -48,12 +48,6 @@ class PlaneBudget:
         self._assigned_once = False
         self._slot, self._primitive = np.indices((K, Nr))
 
-    @property
-    def shape(self) -> tuple[int, int, int]:
-        """(slots, robot primitives, rows per primitive): the rows' layout, as the engine's shape is the pairs'."""
-        K, Nr, _ = self.engine.shape
-        return K, Nr, self.per_primitive
-
     def values(self) -> np.ndarray:
         """Live-parameter vector of the rows' planes: every normal (row-major), then every offset."""
         if self._values is None:

@@ -82,14 +82,14 @@ class Decoupled(Formulation):
         nlp = ocp.nlp
         K, Nr, No = engine.shape
         d = engine.layout.dim
-        ocp.on_load(lambda scene: self._initialise(ocp, engine))
+        budget = (
+            None
+            if No == 0 or self.plane_budget == "all" or self.plane_budget >= No
+            else PlaneBudget(engine, self.plane_budget)
+        )
+        ocp.on_load(lambda scene: self._initialise(ocp, engine, budget))
         if No == 0:
             return
-        budget = (
-            None if self.plane_budget == "all" or self.plane_budget >= No else PlaneBudget(engine, self.plane_budget)
-        )
-        self._budget = budget
-        engine.stats.budget = None if budget is None else budget.per_primitive
         columns = No if budget is None else budget.per_primitive
         values = engine.values if budget is None else budget.values
         planes = nlp.live_parameter("hyperplanes", K * Nr * columns * (d + 1), values)
@@ -98,21 +98,15 @@ class Decoupled(Formulation):
         nlp.constraint("collision", rows, 0.0, np.inf)
         if self.update:
             vertices_at = ocp.vertex_evaluator()
-            nlp.on_iteration(lambda z: self._update(engine, vertices_at(z)))  # the engine maps samples to its slots
+            nlp.on_iteration(lambda z: _update(engine, budget, vertices_at(z)))  # the engine maps samples to slots
 
-    def _update(self, engine: HyperplaneEngine, sample_vertices: np.ndarray) -> None:
-        engine.update(sample_vertices)
-        if self._budget is not None:
-            self._budget.assign(sample_vertices)
-
-    def _initialise(self, ocp: OCP, engine: HyperplaneEngine) -> None:
+    def _initialise(self, ocp: OCP, engine: HyperplaneEngine, budget: PlaneBudget | None) -> None:
         """Hyperplanes along the initial guess of this solve (a warm start's own, when it brings them)."""
         vertices0 = ocp.initial_vertices()
         if ocp.guess is not None and ocp.guess.normals is not None:
             engine.seed(vertices0, ocp.guess.normals)
         else:
             engine.initialise(vertices0, self._initial(engine, vertices0))
-        budget = getattr(self, "_budget", None)
         if budget is not None:
             engine.stats.budget = budget.per_primitive  # a new scene resets the engine's statistics
             budget.assign(vertices0)
@@ -123,6 +117,12 @@ class Decoupled(Formulation):
         if self.initial_backend == "collision_free":
             return engine.collision_free
         return engine.paper_initial(vertices0)
+
+
+def _update(engine: HyperplaneEngine, budget: PlaneBudget | None, sample_vertices: np.ndarray) -> None:
+    engine.update(sample_vertices)
+    if budget is not None:
+        budget.assign(sample_vertices)
 
 
 @hookimpl

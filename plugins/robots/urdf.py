@@ -15,7 +15,7 @@ fixed at a value (Pinocchio's reduced model), such as a gripper's fingers.
 from __future__ import annotations
 
 import re
-from functools import cache, cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -53,7 +53,7 @@ def _covering_hull(points: np.ndarray, max_vertices: int) -> tuple[np.ndarray, f
     return vertices.copy(), inflation
 
 
-@cache
+@lru_cache(maxsize=256)
 def _cached_hull(points: bytes, max_vertices: int) -> tuple[np.ndarray, float]:
     return simplified_hull(np.frombuffer(points).reshape(-1, 3), max_vertices)
 
