@@ -13,7 +13,7 @@ O(v²) features per set in 2D and O(v³) in 3D: a few for the paper's points
 and 2D boxes, but 56 triangles and 28 edges for a 3D box.  So a 3D point or
 segment against a box (the arms' capsules among cuboids) takes a fast path:
 in the box's own frame, the segment point closest to the box minimises a
-convex piecewise quadratic (:func:`sephyr.shapes.distance.segment_box_local_closest`)
+convex piecewise quadratic (:func:`sephyr.shapes.kernels.segment_box_local_closest`)
 and the box point is its clamp.  Boxes are recognised from their vertices
 (the corner order of :class:`~sephyr.shapes.Box`, orthonormal axes);
 anything else takes the general path.
@@ -26,7 +26,7 @@ from itertools import combinations
 
 import numpy as np
 
-from .distance import _dot, segment_box_local_closest  # _dot: by components, cheaper than a reduction here
+from .kernels import _dot, segment_box_local_closest  # _dot: by components, cheaper than a reduction here
 from .shapes import box_frame
 
 _EPS = 1e-300  # guards divisions by squared lengths of degenerate features
