@@ -54,6 +54,12 @@ def triangle_indices(v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return i, j, k
 
 
+def triangle_edges(t0: np.ndarray, t1: np.ndarray, t2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end vertex index of every edge of the triangles (t0, t1, t2), each edge once."""
+    edges = np.unique(np.sort(np.concatenate([[t0, t1], [t1, t2], [t0, t2]], axis=1), axis=0), axis=1)
+    return edges[0], edges[1]
+
+
 def _unit_interval(t: np.ndarray) -> np.ndarray:
     return np.minimum(np.maximum(t, 0.0), 1.0)  # np.clip costs several times more on small arrays
 
@@ -300,8 +306,7 @@ def _shared_hulls(x: np.ndarray, left: np.ndarray, scale: float) -> list[tuple[n
         beyond = np.einsum("ltd,lvd->ltv", normal, sets) - _dot(normal, sets[:, t0])[:, :, None]
         holds = ((beyond <= scale * length[:, :, None]).all(axis=(1, 2))) & (length > scale * scale).all(axis=1)
         holds[0] = True
-        edges = np.unique(np.sort(np.concatenate([[t0, t1], [t1, t2], [t0, t2]], axis=1), axis=0), axis=1)
-        groups.append((left[holds], ((edges[0], edges[1]), (t0, t1, t2))))
+        groups.append((left[holds], (triangle_edges(t0, t1, t2), (t0, t1, t2))))
         left = left[~holds]
     return groups
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .closest import general_closest_points, triangle_indices
+from .closest import general_closest_points, triangle_edges, triangle_indices
 
 
 def distances_to_hull(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
@@ -38,10 +38,8 @@ def distances_to_hull(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
         triangles, facets = triangle_indices(len(vertices)), None
     else:
         triangles, facets = tuple(hull.simplices.T), hull.equations
-    t0, t1, t2 = triangles
-    edges = np.unique(np.sort(np.concatenate([[t0, t1], [t1, t2], [t0, t2]], axis=1), axis=0), axis=1)
     batch = np.broadcast_to(vertices, (len(points),) + vertices.shape)
-    _, _, dist = general_closest_points(points[:, None, :], batch, (edges[0], edges[1]), triangles)
+    _, _, dist = general_closest_points(points[:, None, :], batch, triangle_edges(*triangles), triangles)
     if facets is None:
         return dist
     scale = 1e-12 * max(1.0, float(np.abs(vertices).max()))
