@@ -277,3 +277,22 @@ def test_coal_moves_a_turning_footprints_hull_instead_of_rebuilding_it():
     backend._geometry = lambda vertices, inflation, core: built.append(core) or build(vertices, inflation, core)
     backend.distances(posed, obstacles)
     assert built.count("polygon") == 2  # the first pose's hull, then the stretched one's
+
+
+def test_coal_moves_a_translated_obstacle_hull_instead_of_rebuilding_it():
+    # a moving obstacle is a new obstacle set at every certified time: one hull serves them all, with the
+    # distances of a hull built per set; a set that is not a translation of it (a sweep) gets its own
+    rng = np.random.default_rng(4)
+    robot = Primitives.from_shapes([Circle([0.0, 0.0], 0.2), Polygon([[0.5, 0.0], [0.9, 0.1], [0.6, 0.4]])])
+    robot = robot.with_vertices(robot.vertices[None])
+    base = Polygon([[1.0, 0.5], [1.6, 0.4], [1.8, 1.0], [1.1, 1.2]])
+    sets = [Primitives.from_shapes([base.transformed(np.eye(2), o)]) for o in rng.uniform(-2, 2, (30, 2))]
+    sets.append(Primitives.from_shapes([Polygon(base.vertices * [1.3, 1.0])]))  # no translation of the others
+    backend, built = CoalBroadPhase(), []
+    build = backend._geometry
+    backend._geometry = lambda vertices, inflation, core: built.append(core) or build(vertices, inflation, core)
+    cached = np.array([backend.distances(robot, s)[0] for s in sets])
+    fresh = np.array([CoalBroadPhase().distances(robot, s)[0] for s in sets])
+    np.testing.assert_allclose(cached, fresh, atol=1e-9)
+    np.testing.assert_allclose(cached, np.array([pairwise(robot, s)[0] for s in sets]), atol=1e-6)
+    assert built.count("polygon") == 1 + 1 + 1  # the robot's, the first obstacle set's, the stretched one's

@@ -52,9 +52,16 @@ class CoalBroadPhase(BroadPhaseBackend):
         if self._obstacles is not obstacles:
             self._obstacles, self._obstacle_geometry = obstacles, {}
         if l not in self._obstacle_geometry:
-            self._obstacle_geometry[l] = self._geometry(
-                obstacles.vertices[l][obstacles.mask[l]], float(obstacles.inflation[l]), obstacles.cores[l]
+            vertices, inflation, core = (
+                obstacles.vertices[l][obstacles.mask[l]],
+                float(obstacles.inflation[l]),
+                obstacles.cores[l],
             )
+            if core in ("point", "segment"):
+                self._obstacle_geometry[l] = self._geometry(vertices, inflation, core)
+            else:  # an obstacle translates (a moving box is a new obstacle set at every certified time)
+                key = ("obstacle-hull", l, vertices.shape, inflation, core)
+                self._obstacle_geometry[l] = self._moved_hull(key, vertices, inflation, core, translation_fit)
         return self._obstacle_geometry[l]
 
     def _geometry(self, vertices: np.ndarray, inflation: float, core: str):
@@ -109,21 +116,21 @@ class CoalBroadPhase(BroadPhaseBackend):
             if key not in self._cache:
                 self._cache[key] = self._coal.Capsule(max(float(robot.inflation[j]), 1e-12), max(length, 1e-12))
             return self._cache[key], rotation_z_to(b - a) if length > 1e-12 else np.eye(3), (a + b) / 2
-        return self._rigid_hull(j, v, float(robot.inflation[j]), core)
+        key = ("robot-hull", j, v.shape, float(robot.inflation[j]), core)
+        return self._moved_hull(key, v, float(robot.inflation[j]), core, rigid_fit)
 
-    def _rigid_hull(self, j: int, v: np.ndarray, inflation: float, core: str):
-        """A hull primitive's Coal geometry, built once: a later pose that is a rigid motion of it moves it.
+    def _moved_hull(self, key: tuple, v: np.ndarray, inflation: float, core: str, fit):
+        """A hull primitive's Coal geometry, built once per ``key``: a later set that ``fit`` maps it onto moves it.
 
         A footprint that turns, or an arm's link mesh, is the same body at every
-        sample; building its hull (qhull) cost 2.5 ms a sample.  The motion is
-        the least-squares rigid fit (Kabsch); a pose it misses by more than
-        1e-9 of the body's size (a swept hull, a body that deforms) gets a
-        hull of its own.
+        sample (``rigid_fit``), a moving obstacle the same at every certified time
+        (``translation_fit``); building a hull (qhull) cost 1-2.5 ms a pose.  A
+        set the fit misses by more than 1e-9 of the body's size (a swept hull, a
+        body that deforms, another scene's obstacle) gets a hull of its own.
         """
-        key = ("robot-hull", j, v.shape, inflation, core)
         if key in self._cache:
             reference, geometry = self._cache[key]
-            rotation, translation = rigid_fit(reference, v)
+            rotation, translation = fit(reference, v)
             if np.abs(reference @ rotation.T + translation - v).max() <= 1e-9 * max(1.0, float(np.abs(v).max())):
                 return geometry, _as_3d(rotation), lift(translation[None])[0]
         geometry, rotation, translation = self._geometry(v, inflation, core)
@@ -140,6 +147,11 @@ def rigid_fit(reference: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np
     flip[-1, -1] = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
     rotation = vt.T @ flip @ u.T
     return rotation, centre_p - rotation @ centre_r
+
+
+def translation_fit(reference: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The translation that best maps ``reference`` onto ``points`` (rows as points), with the identity."""
+    return np.eye(reference.shape[1]), points.mean(axis=0) - reference.mean(axis=0)
 
 
 def _as_3d(rotation: np.ndarray) -> np.ndarray:
