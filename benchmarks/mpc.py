@@ -71,14 +71,24 @@ def main(argv=None) -> int:
         help="also loop over this many crossing scenes (half m = 4, half m = 8) "
         "with execution noise and mispredicted obstacles (DISTURBANCES)",
     )
+    parser.add_argument(
+        "--horizon",
+        choices=("shrinking", "receding"),
+        default="shrinking",
+        help="mpc.horizon of every loop (default: shrinking, the shipped default)",
+    )
     args = parser.parse_args(argv)
+    horizon = [f'mpc.horizon="{args.horizon}"']
     print(describe_line())
-    print(f"{MOVING.relative_to(ROOT)}: re-solve solver time median / p99 (ms), median iterations, median step (ms)")
+    print(
+        f"{MOVING.relative_to(ROOT)}, mpc.horizon = {args.horizon}: re-solve solver time median / p99 (ms), "
+        "median iterations, median step (ms)"
+    )
     rows = {(name, warm): [] for name in VARIANTS for warm in (True, False)}
     t0 = time.perf_counter()
     for _ in range(args.repeats):
         for (name, warm), runs in rows.items():
-            sets = [*VARIANTS[name], f"mpc.warm_start={'true' if warm else 'false'}"]
+            sets = [*VARIANTS[name], *horizon, f"mpc.warm_start={'true' if warm else 'false'}"]
             runs.append(run_mpc(sephyr.load_config(MOVING, sets)))
     for (name, warm), runs in rows.items() if args.repeats else ():
         resolves = [s for r in runs for s in r.steps[1:]]
@@ -96,7 +106,11 @@ def main(argv=None) -> int:
     for name in ("fatrop", "sqpmethod (hpipm)") if args.scenes else ():
         for m in (4, 8):
             runs = [
-                run_mpc(sephyr.load_config(MOVING, [*VARIANTS[name], f"scenario.obstacles={m}", f"scenario.seed={s}"]))
+                run_mpc(
+                    sephyr.load_config(
+                        MOVING, [*VARIANTS[name], *horizon, f"scenario.obstacles={m}", f"scenario.seed={s}"]
+                    )
+                )
                 for s in range(args.scenes)
             ]
             wall = np.array([st["solve_time_s"] for r in runs for st in r.steps[1:]]) * 1e3
@@ -113,7 +127,7 @@ def main(argv=None) -> int:
         for m in (4, 8):
             for seed in range(args.disturbed // 2):
                 scene = [f"scenario.obstacles={m}", f"scenario.seed={seed}", f"mpc.seed={seed}"]
-                runs.append(run_mpc(sephyr.load_config(MOVING, [*sets, *scene])))
+                runs.append(run_mpc(sephyr.load_config(MOVING, [*sets, *horizon, *scene])))
         wall = np.array([st["solve_time_s"] for r in runs for st in r.steps[1:]]) * 1e3
         statuses = {status: sum(r.status == status for r in runs) for status in sorted({r.status for r in runs})}
         print(

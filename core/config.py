@@ -121,7 +121,9 @@ MPC_OPTIONS: dict[str, Option] = {
         "str",
         "'shrinking': each re-plan's horizon is what is left of the first (transcription.horizon), down to "
         "min_horizon (at least one period), so the robot arrives when first planned; 'receding': every re-plan "
-        "keeps the full horizon (the goal recedes with it and the robot slows near it)",
+        "keeps the full horizon, and reaches the goal by the same time (what is left of the first plan's, at "
+        "least min_horizon) and rests there for the rest of it, so the robot arrives when first planned and each "
+        "plan shows it can stay",
         choices=("shrinking", "receding"),
     ),
     "state_noise": Option(
@@ -151,8 +153,9 @@ MPC_OPTIONS: dict[str, Option] = {
     "min_horizon": Option(
         0.0,
         "float",
-        "the shortest horizon a shrinking re-plan gets (s), never less than one period: below it the horizon "
-        "recedes (0: one period, so that the robot arrives when first planned)",
+        "the shortest horizon a shrinking re-plan gets, or time a receding one gets to reach the goal (s), never "
+        "less than one period: below it the arrival recedes (0: one period, so that the robot arrives when first "
+        "planned)",
         non_negative,
     ),
 }

@@ -22,8 +22,10 @@ The robot's ``start`` must be its whole state (the holonomic robot): an arm
 in motion has a velocity that a scene's start cannot express.  Each re-plan's
 horizon is, by default, what is left of the first (``mpc.horizon =
 "shrinking"``, down to one period or ``mpc.min_horizon``), so the robot
-arrives when first planned; ``"receding"`` keeps the full horizon, and the
-robot slows as it nears the goal.  ``mpc.state_noise``, ``mpc.prediction``
+arrives when first planned; ``"receding"`` keeps the full horizon, but each
+re-plan must reach the goal by the same time and rest there to the end of
+its horizon (``Planner.solve(rest_from=...)``), so the robot arrives when first
+planned as well and every plan shows that it can stay.  ``mpc.state_noise``, ``mpc.prediction``
 and ``mpc.obstacle_walk`` make the world depart from the plans; the executed
 motion is then checked against the true obstacles.
 """
@@ -187,6 +189,8 @@ class RecedingHorizon:
         o = self.options
         #: the robot executes its plans exactly, among obstacles that move as planned: the plans' proofs hold
         self.executes_plans_exactly = o["state_noise"] == 0 and o["prediction"] == "exact" and o["obstacle_walk"] == 0
+        if self.options["horizon"] == "receding":
+            self._check_rest(robot, scene)
         x, goal = ca.SX.sym("x", robot.nx), ca.SX.sym("goal", np.asarray(scene.goal).size)
         self._goal_error = ca.Function("goal_error", [x, goal], [robot.terminal_constraint(x, goal)])
         away = self._goal_distance(np.asarray(scene.start, dtype=float))
@@ -197,6 +201,31 @@ class RecedingHorizon:
                 "terminal constraint's residual): the loop would end at once, 'goal reached' without moving",
                 accepted=f"a tolerance below {away:.4g}",
             )
+
+    @staticmethod
+    def _check_rest(robot, scene: Scene) -> None:
+        """A receding re-plan rests the robot at the goal with zero controls: they must be allowed and hold it still
+        (checked at the start: holonomic2d's dynamics are its controls)."""
+        ulb, uub = (np.broadcast_to(np.asarray(b, dtype=float), (robot.nu,)) for b in robot.control_bounds())
+        zero = np.zeros(robot.nu)
+        drift = np.asarray(ca.Function("f", [], [robot.dynamics(ca.DM(scene.start), ca.DM(zero))])()["o0"]).ravel()
+        if np.any(ulb > 0) or np.any(uub < 0) or not np.allclose(drift, 0.0):
+            raise ConfigError(
+                "mpc.horizon",
+                f"robot {robot.name!r} cannot rest at its goal with zero controls, which a receding re-plan holds "
+                "it to after its arrival",
+                accepted="'shrinking' for this robot",
+            )
+
+    def _rest_from(self, t: float) -> float | None:
+        """When a receding re-plan at ``t`` rests at the goal (seconds into it): once what is left of the first
+        horizon has passed (at least min_horizon and a period; the first plan's end for the first plan); None when
+        shrinking."""
+        if self.options["horizon"] != "receding":
+            return None
+        first = self.first_horizon
+        floor = min(max(self.options["min_horizon"], self.period), first)
+        return max(first - t, floor)
 
     def _goal_distance(self, state: np.ndarray) -> float:
         """The residual of the robot's terminal constraint at ``state``: how far from the goal it is."""
@@ -220,8 +249,9 @@ class RecedingHorizon:
         certification), ``objective``, ``followed`` ("new plan" or "previous
         plan"), ``clearance`` (exact, at the sub-steps of the motion it executed),
         ``proven_clearance`` (the followed plan's: a lower bound at every instant),
-        ``plan`` (the states of the plan followed, from where the robot was)
-        and ``horizon`` (this re-plan's).
+        ``plan`` (the states of the plan followed, from where the robot was),
+        ``horizon`` (this re-plan's) and ``rest_from`` (when a receding re-plan
+        had the robot at rest at the goal; NaN otherwise).
         """
         planner, opts = self.planner, self.options
         scene0, period = planner.scene, self.period
@@ -240,7 +270,8 @@ class RecedingHorizon:
                 horizon = self._horizon(t)
                 guess = self._shifted(plan, horizon) if opts["warm_start"] and plan else None
                 t0 = time.perf_counter()
-                solved = self._solve(index, scene, guess, horizon)
+                rest_from = self._rest_from(t)
+                solved = self._solve(index, scene, guess, horizon, rest_from)
                 step_time = time.perf_counter() - t0
                 if solved.success:
                     plan = _Plan(solved, planner.final_x, planner.final_normals, t, horizon)
@@ -257,6 +288,7 @@ class RecedingHorizon:
                 state, t = np.asarray(states[-1]), times[-1]
                 record = self._record(index, scene.time, solved, step_time, followed, seg_clearance)
                 record["plan"], record["horizon"] = followed_plan, horizon
+                record["rest_from"] = math.nan if rest_from is None else scene.time + rest_from
                 record["proven_clearance"] = plan.result.proven_clearance
                 record["drift"] = drift
                 steps.append(record)
@@ -284,12 +316,12 @@ class RecedingHorizon:
             result.write(out)
         return result
 
-    def _solve(self, index: int, scene: Scene, guess, horizon: float):
+    def _solve(self, index: int, scene: Scene, guess, horizon: float, rest_from: float | None):
         """A re-plan; one whose start or goal the robot cannot stand on (an obstacle there, as predicted or
         reached by noise) is a failed plan, not bad input, once the loop runs, or from the first plan on when
         the obstacles are only predicted (the config's scene is then not what the planner sees)."""
         try:
-            return self.planner.solve(scene, warm_start=guess, horizon=horizon)
+            return self.planner.solve(scene, warm_start=guess, horizon=horizon, rest_from=rest_from)
         except ConfigError as exc:
             if exc.key not in ("scenario.start", "scenario.goal") or (
                 index == 0 and self.options["prediction"] == "exact"

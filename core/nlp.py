@@ -89,6 +89,18 @@ class NLP:
             self._x0[i] = x[start : start + block.size].copy()
             start += block.size
 
+    def variable_bounds(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds of variable block ``name`` (flat, column-major; copies)."""
+        i = list(self.variable_blocks).index(name)
+        return self._lbx[i].copy(), self._ubx[i].copy()
+
+    def set_variable_bounds(self, name: str, lb, ub) -> None:
+        """New bounds for variable block ``name`` (flat, column-major): per-solve data, the structure stays."""
+        i = list(self.variable_blocks).index(name)
+        n = self.variable_blocks[name].size
+        self._lbx[i] = np.broadcast_to(np.asarray(lb, float).reshape(-1), (n,)).copy()
+        self._ubx[i] = np.broadcast_to(np.asarray(ub, float).reshape(-1), (n,)).copy()
+
     def set_initial(self, name: str, value) -> None:
         i = list(self.variable_blocks).index(name)
         block = self.variable_blocks[name]

@@ -72,6 +72,23 @@ class OCP:
     def on_load(self, hook: Callable[[Scene], None]) -> None:
         self.scene_hooks.append(hook)
 
+    def rest_from(self, sample: int | None) -> None:
+        """Zero controls from ``sample`` on in this solve (a receding horizon's rest at the goal: the terminal
+        constraint then holds from that sample, for a robot that zero controls hold still); None: the
+        transcription's own bounds. Bounds are per-solve data: the NLP's structure stays. States are left free
+        (pinned too, they made the stages over-determined: Fatrop refuses that)."""
+        nlp, name, nu = self.nlp, self.control_block, self.robot.nu
+        built = self.__dict__.setdefault("_built_control_bounds", nlp.variable_bounds(name))
+        lb, ub = (bound.copy() for bound in built)
+        if sample is not None:
+            held = slice(sample * nu, None)  # column-major: interval k's controls from k * nu on
+            lb[held] = ub[held] = 0.0
+            block = nlp.variable_blocks[name]
+            start = nlp.bounds()["x0"][block.start : block.start + block.size]
+            start[held] = 0.0  # solvers that do not project the initial guess into its bounds start there
+            nlp.set_initial(name, start)
+        nlp.set_variable_bounds(name, lb, ub)
+
     def final_time(self, z: np.ndarray) -> float:
         return float(self.nlp.value(z, self.time_block)[0]) if self.time_block else float(self.horizon)
 

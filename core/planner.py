@@ -117,6 +117,7 @@ class Planner:
         warm_start: Result | InitialGuess | None = None,
         config: Config | None = None,
         horizon: float | None = None,
+        rest_from: float | None = None,
         progress: Callable[[dict], None] | None = None,
     ) -> Result:
         """Solve ``scene`` (default: the config's), with ``start``/``goal``/``obstacles`` replaced where given.
@@ -126,7 +127,10 @@ class Planner:
         config's own is recorded as an ``explicit`` scenario.  ``horizon``:
         this solve's fixed horizon (s) instead of the config's (a shrinking
         horizon), recorded as ``transcription.horizon``; a transcription
-        whose horizon is free or built in refuses it. ``progress``: called after
+        whose horizon is free or built in refuses it. ``rest_from``: zero controls from
+        the first sample at or after this many seconds into the plan, so a robot
+        that zero controls hold still is at the goal from then on (a receding
+        horizon's arrival, then rest: ``sephyr mpc``). ``progress``: called after
         each solver iteration with ``{"iteration", "objective", "infeasibility"}``
         (solvers that report iterations: Ipopt, sqpmethod). Concurrent calls wait
         for each other.
@@ -134,11 +138,11 @@ class Planner:
         with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
             self.solver.watch = progress
             try:
-                return self._solve(scene, start, goal, obstacles, warm_start, config, horizon)
+                return self._solve(scene, start, goal, obstacles, warm_start, config, horizon, rest_from)
             finally:
                 self.solver.watch = None
 
-    def _solve(self, scene, start, goal, obstacles, warm_start, config, horizon) -> Result:
+    def _solve(self, scene, start, goal, obstacles, warm_start, config, horizon, rest_from) -> Result:
         t0 = time.perf_counter()
         own = scene is None and start is None and goal is None and obstacles is None
         if scene is not None and not isinstance(scene, Scene):
@@ -170,14 +174,20 @@ class Planner:
                 )
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
         ocp.horizon = self._horizon if horizon is None else self._check_horizon(horizon)
+        rest_sample = self._rest_sample(rest_from)
         ocp.scene = scene  # the slots' obstacles below are this scene's, at its sample times
         engine.reset(scene.obstacle_primitives, slot_obstacles(engine.slots, ocp) if scene.moving else None)
         try:
-            ocp.load(scene, _initial_guess(warm_start))  # the initial hyperplanes: plugins run here
+            guess = _initial_guess(warm_start)
+            if guess is None and rest_sample is not None:  # the straight line, arriving when the rest begins
+                fractions = np.minimum(np.arange(ocp.N + 1) / rest_sample, 1.0)
+                guess = InitialGuess(self.robot.initial_guess(scene, fractions))
+            ocp.load(scene, guess)  # the initial hyperplanes: plugins run here
         except PluginFailure as exc:
             failure = exc
         else:
             failure = None
+        ocp.rest_from(rest_sample)
         cert_options = self.config["certify"]
         tolerance = cert_options["tolerance"]
         check_endpoints(ocp, pipe.certifier, tolerance, cert_options["screen"])
@@ -202,6 +212,23 @@ class Planner:
         self.final_x = out.x
         self.final_normals = pipe.formulation.final_normals(ocp, engine, out.x)
         return self._result(scene, out, build_time, resolved, finish)
+
+    def _rest_sample(self, rest_from: float | None) -> int | None:
+        """The first sample at or after ``rest_from`` seconds into the plan (None: no rest)."""
+        if rest_from is None:
+            return None
+        ocp = self.ocp
+        if ocp.time_block:
+            raise ConfigError(
+                "rest_from",
+                "a rest needs the samples' times, which a free final time makes unknown",
+                accepted="transcription.free_time = false",
+            )
+        if not (isinstance(rest_from, (int, float)) and 0 < rest_from <= ocp.horizon * (1 + 1e-9)):
+            raise ConfigError(
+                "rest_from", f"got {rest_from!r}", accepted=f"seconds in (0, the horizon: {ocp.horizon:g}]"
+            )
+        return min(math.ceil(rest_from / (ocp.horizon / ocp.N) - 1e-9), ocp.N)
 
     def _check_horizon(self, horizon: float) -> float:
         if self.ocp.horizon_parameter is None:

@@ -14,6 +14,7 @@ import sephyr
 from conftest import ROOT
 from sephyr.motion import MOTION_KEYS, motion_from_config
 from sephyr.mpc import MPCResult, RecedingHorizon, run_mpc
+from sephyr.plugins.robots.holonomic2d import Holonomic2D
 from sephyr.shapes import shape_from_config
 
 coal_reference = pytest.importorskip("coal_reference")
@@ -81,18 +82,24 @@ def test_warm_starts_cut_the_sqp_iterations():
     assert median(warm) < median(cold)
 
 
-def test_a_shrinking_horizon_arrives_when_planned_a_receding_one_later():
-    shrinking = run_mpc(sephyr.load_config(MOVING))
-    receding = run_mpc(sephyr.load_config(MOVING, ['mpc.horizon="receding"']))
-    assert shrinking.success and receding.success
-
-    def arrival(r, within=0.5):
-        distance = np.linalg.norm(np.asarray(r.states) - np.asarray(r.scene["goal"]), axis=1)
-        return np.asarray(r.times)[np.argmax(distance < within)]
-
-    assert arrival(shrinking) < 10.5 and arrival(receding) > 24.0  # measured: 9.55 s and 29.5 s (first plan: 10 s)
+@pytest.mark.parametrize("solver", ["fatrop", "ipopt", "sqpmethod"])
+def test_a_receding_horizon_arrives_when_first_planned_and_every_plan_rests_at_the_goal(solver):
+    """The receding horizon keeps the full 10 s, must reach the goal by the first plan's time and rest there to its
+    end (zero controls): the loop arrives at 10 s, as the shrinking one does (it used to reach the goal at 52 s),
+    and every plan it followed sits at the goal from its rest on."""
+    sets = [f'solver.name="{solver}"', 'mpc.horizon="receding"']
+    receding = run_mpc(sephyr.load_config(MOVING, sets))
+    assert receding.success, receding.summary()
+    assert receding.times[-1] == pytest.approx(10.0)
     assert all(s["horizon"] == 10.0 for s in receding.steps)
-    assert executed_clearance(shrinking) >= -1e-6
+    goal = np.asarray(receding.scene["goal"])
+    for step in (s for s in receding.steps[1:] if s["followed"] == "new plan"):
+        assert step["rest_from"] == pytest.approx(max(10.0, step["time"] + 0.5))
+        # the plan from where the robot was: samples every 0.5 s after the step's time; those at or after the rest
+        at = step["time"] + 0.5 * np.arange(len(step["plan"]))
+        resting = np.asarray(step["plan"])[at >= step["rest_from"] - 1e-9]
+        assert len(resting) and np.abs(resting - goal).max() < 1e-6
+    assert executed_clearance(receding) >= -1e-6
 
 
 def test_following_an_earlier_plan_under_a_shrinking_horizon_keeps_that_plans_clock():
@@ -118,6 +125,37 @@ def test_a_solve_with_its_own_horizon_is_a_fresh_build_with_that_horizon():
     assert shorter.trajectory == fresh.trajectory and shorter.objective == fresh.objective
     assert shorter.config["transcription"]["horizon"] == 8.0 and shorter.times[-1] == pytest.approx(8.0)
     assert planner.solve().times[-1] == pytest.approx(10.0)  # the next solve is the config's again
+
+
+def test_a_solve_that_rests_from_a_time_holds_its_controls_at_zero_from_the_next_sample_then_lets_go():
+    # Ipopt: the solve after is bit for bit the one before (Fatrop's differs by 3e-6 m after a solve with
+    # fixed controls: it keeps some state of its own between solves)
+    planner = sephyr.Planner(sephyr.load_config(MOVING, ['solver.name="ipopt"']))
+    free = planner.solve()
+    rested = planner.solve(rest_from=6.2)  # samples every 0.5 s: at rest from 6.5 s, sample 13
+    assert rested.success, rested.reason
+    controls, states = np.asarray(rested.controls), np.asarray(rested.trajectory)
+    assert np.all(controls[13:] == 0.0) and np.abs(controls[12]).max() > 1e-3
+    assert np.abs(states[13:] - np.asarray(rested.scene["goal"])).max() < 1e-6  # at the goal from 6.5 s
+    assert rested.objective > free.objective  # the same motion in 6.5 s instead of 10 costs more
+    again = planner.solve()  # the bounds are the transcription's again
+    assert again.trajectory == free.trajectory and again.objective == free.objective
+    for bad in (0.0, -1.0, 10.5, float("nan"), "6"):
+        with pytest.raises(sephyr.ConfigError) as info:
+            planner.solve(rest_from=bad)
+        assert info.value.key == "rest_from"
+
+
+def test_a_receding_horizon_is_refused_for_a_robot_that_zero_controls_do_not_hold_still():
+    class Drifting(Holonomic2D):  # a current pushes it along x
+        def dynamics(self, x, u):
+            return u + np.array([0.1, 0.0])
+
+    scene = sephyr.Planner(sephyr.load_config(MOVING)).scene
+    RecedingHorizon._check_rest(Holonomic2D(), scene)
+    with pytest.raises(sephyr.ConfigError) as info:
+        RecedingHorizon._check_rest(Drifting(), scene)
+    assert info.value.key == "mpc.horizon" and "shrinking" in str(info.value)
 
 
 def test_a_horizon_for_a_free_time_transcription_is_refused():
