@@ -48,6 +48,10 @@ class OCP:
     #: the NLP parameter holding a fixed horizon, so that a solve may change it (``Planner.solve(horizon=...)``);
     #: None: the horizon is built into the NLP, or free
     horizon_parameter: str | None = None
+    #: the current solve's rest: zero controls from the first sample at or after this time (s), 0: none
+    rest_from: float = 0.0
+    #: whether the transcription honours ``rest_from`` (``Planner.solve(rest_from=...)``)
+    rests: bool = False
     #: (z, refine) -> (states (nx, N*refine + 1), times): the trajectory between
     #: samples as the transcription defines it, sample k exactly at column
     #: k * refine (certification reads the samples from it); set by the transcription.
@@ -71,23 +75,6 @@ class OCP:
 
     def on_load(self, hook: Callable[[Scene], None]) -> None:
         self.scene_hooks.append(hook)
-
-    def rest_from(self, sample: int | None) -> None:
-        """Zero controls from ``sample`` on in this solve (a receding horizon's rest at the goal: the terminal
-        constraint then holds from that sample, for a robot that zero controls hold still); None: the
-        transcription's own bounds. Bounds are per-solve data: the NLP's structure stays. States are left free
-        (pinned too, they made the stages over-determined: Fatrop refuses that)."""
-        nlp, name, nu = self.nlp, self.control_block, self.robot.nu
-        built = self.__dict__.setdefault("_built_control_bounds", nlp.variable_bounds(name))
-        lb, ub = (bound.copy() for bound in built)
-        if sample is not None:
-            held = slice(sample * nu, None)  # column-major: interval k's controls from k * nu on
-            lb[held] = ub[held] = 0.0
-            block = nlp.variable_blocks[name]
-            start = nlp.bounds()["x0"][block.start : block.start + block.size]
-            start[held] = 0.0  # solvers that do not project the initial guess into its bounds start there
-            nlp.set_initial(name, start)
-        nlp.set_variable_bounds(name, lb, ub)
 
     def final_time(self, z: np.ndarray) -> float:
         return float(self.nlp.value(z, self.time_block)[0]) if self.time_block else float(self.horizon)

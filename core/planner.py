@@ -85,6 +85,7 @@ class Planner:
         self.final_x: np.ndarray | None = None
         self.final_normals: np.ndarray | None = None
         self._horizon = self.ocp.horizon  # the config's: a solve with its own horizon does not keep it
+        self._rest_from = self.ocp.rest_from  # the same for a rest
         self._build_time = time.perf_counter() - t0  # charged to the first solve
         self._resolved = self._recorded(self.config.to_dict())
 
@@ -127,10 +128,11 @@ class Planner:
         config's own is recorded as an ``explicit`` scenario.  ``horizon``:
         this solve's fixed horizon (s) instead of the config's (a shrinking
         horizon), recorded as ``transcription.horizon``; a transcription
-        whose horizon is free or built in refuses it. ``rest_from``: zero controls from
-        the first sample at or after this many seconds into the plan, so a robot
-        that zero controls hold still is at the goal from then on (a receding
-        horizon's arrival, then rest: ``sephyr mpc``). ``progress``: called after
+        whose horizon is free or built in refuses it. ``rest_from``: this solve's
+        ``transcription.rest_from``, zero controls from the first sample at or
+        after this many seconds into the plan, so a robot that zero controls hold
+        still is at the goal from then on (a receding horizon's arrival, then
+        rest: ``sephyr mpc``); recorded in the result's config. ``progress``: called after
         each solver iteration with ``{"iteration", "objective", "infeasibility"}``
         (solvers that report iterations: Ipopt, sqpmethod). Concurrent calls wait
         for each other.
@@ -174,20 +176,15 @@ class Planner:
                 )
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
         ocp.horizon = self._horizon if horizon is None else self._check_horizon(horizon)
-        rest_sample = self._rest_sample(rest_from)
+        ocp.rest_from = self._rest_from if rest_from is None else self._check_rest(rest_from)
         ocp.scene = scene  # the slots' obstacles below are this scene's, at its sample times
         engine.reset(scene.obstacle_primitives, slot_obstacles(engine.slots, ocp) if scene.moving else None)
         try:
-            guess = _initial_guess(warm_start)
-            if guess is None and rest_sample is not None:  # the straight line, arriving when the rest begins
-                fractions = np.minimum(np.arange(ocp.N + 1) / rest_sample, 1.0)
-                guess = InitialGuess(self.robot.initial_guess(scene, fractions))
-            ocp.load(scene, guess)  # the initial hyperplanes: plugins run here
+            ocp.load(scene, _initial_guess(warm_start))  # the initial hyperplanes: plugins run here
         except PluginFailure as exc:
             failure = exc
         else:
             failure = None
-        ocp.rest_from(rest_sample)
         cert_options = self.config["certify"]
         tolerance = cert_options["tolerance"]
         check_endpoints(ocp, pipe.certifier, tolerance, cert_options["screen"])
@@ -205,6 +202,8 @@ class Planner:
                 }
         if horizon is not None:
             resolved["transcription"]["horizon"] = float(horizon)
+        if rest_from is not None:
+            resolved["transcription"]["rest_from"] = float(rest_from)
         out = self.solver.solve() if failure is None else _plugin_failure(ocp, failure)
         finish: dict = {}
         if failure is None and pipe.formulation.wants_frozen_finish(out, engine):
@@ -213,22 +212,22 @@ class Planner:
         self.final_normals = pipe.formulation.final_normals(ocp, engine, out.x)
         return self._result(scene, out, build_time, resolved, finish)
 
-    def _rest_sample(self, rest_from: float | None) -> int | None:
-        """The first sample at or after ``rest_from`` seconds into the plan (None: no rest)."""
-        if rest_from is None:
-            return None
+    def _check_rest(self, rest_from: float) -> float:
         ocp = self.ocp
-        if ocp.time_block:
+        if not ocp.rests:
             raise ConfigError(
                 "rest_from",
-                "a rest needs the samples' times, which a free final time makes unknown",
-                accepted="transcription.free_time = false",
+                "this transcription cannot rest the robot"
+                + (" (its final time is free: transcription.free_time = true)" if ocp.time_block else ""),
+                accepted="multiple_shooting with free_time = false",
             )
-        if not (isinstance(rest_from, (int, float)) and 0 < rest_from <= ocp.horizon * (1 + 1e-9)):
+        if isinstance(rest_from, bool) or not (
+            isinstance(rest_from, (int, float)) and 0 <= rest_from <= ocp.horizon * (1 + 1e-9)
+        ):
             raise ConfigError(
-                "rest_from", f"got {rest_from!r}", accepted=f"seconds in (0, the horizon: {ocp.horizon:g}]"
+                "rest_from", f"got {rest_from!r}", accepted=f"seconds in [0, the horizon: {ocp.horizon:g}]; 0: no rest"
             )
-        return min(math.ceil(rest_from / (ocp.horizon / ocp.N) - 1e-9), ocp.N)
+        return float(rest_from)
 
     def _check_horizon(self, horizon: float) -> float:
         if self.ocp.horizon_parameter is None:

@@ -138,12 +138,27 @@ def test_a_solve_that_rests_from_a_time_holds_its_controls_at_zero_from_the_next
     assert np.all(controls[13:] == 0.0) and np.abs(controls[12]).max() > 1e-3
     assert np.abs(states[13:] - np.asarray(rested.scene["goal"])).max() < 1e-6  # at the goal from 6.5 s
     assert rested.objective > free.objective  # the same motion in 6.5 s instead of 10 costs more
+    assert rested.config["transcription"]["rest_from"] == 6.2  # the result reproduces:
+    assert sephyr.Planner(sephyr.load_config(rested.config)).solve().trajectory == rested.trajectory
     again = planner.solve()  # the bounds are the transcription's again
     assert again.trajectory == free.trajectory and again.objective == free.objective
-    for bad in (0.0, -1.0, 10.5, float("nan"), "6"):
+    for bad in (-1.0, 10.5, float("nan"), "6", True):
         with pytest.raises(sephyr.ConfigError) as info:
             planner.solve(rest_from=bad)
         assert info.value.key == "rest_from"
+
+
+@pytest.mark.parametrize(
+    ("sets", "words"),
+    [
+        (["transcription.rest_from=12.0"], "horizon of 10 s"),
+        (["transcription.rest_from=5.0", "transcription.free_time=true"], "free final time"),
+    ],
+)
+def test_a_rest_outside_the_fixed_horizon_is_refused_naming_the_key(sets, words):
+    with pytest.raises(sephyr.ConfigError) as info:
+        sephyr.Planner(sephyr.load_config(MOVING, sets))
+    assert info.value.key.endswith("rest_from") and words in str(info.value)
 
 
 def test_a_receding_horizon_is_refused_for_a_robot_that_zero_controls_do_not_hold_still():

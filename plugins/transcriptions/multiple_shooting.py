@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 from sephyr.errors import ConfigError
@@ -44,12 +46,27 @@ class MultipleShooting(Transcription):
         ),
         "free_time": Option(False, "bool", "make T a decision variable and add time_weight * T to the objective"),
         "time_weight": Option(1.0, "float", "weight of T in the objective when free_time", non_negative),
+        "rest_from": Option(
+            0.0,
+            "float",
+            "zero controls from the first sample at or after this time (s) to the horizon's end: the robot rests, "
+            "at the goal for a robot that zero controls hold still; 0: never (sephyr mpc's receding horizon sets "
+            "it per re-plan)",
+            non_negative,
+        ),
         "min_horizon": Option(0.01, "float", "lower bound on T when free_time", positive),
         "max_horizon": Option(1000.0, "float", "upper bound on T when free_time", positive),
     }
 
     def __init__(self, **options):
         super().__init__(**options)
+        if self.rest_from and (self.free_time or self.rest_from > self.horizon):
+            raise ConfigError(
+                "rest_from",
+                f"got {self.rest_from:g} s with "
+                + ("a free final time" if self.free_time else f"a horizon of {self.horizon:g} s"),
+                accepted="a time within the fixed horizon (free_time = false), or 0",
+            )
         if self.free_time and not self.min_horizon <= self.horizon <= self.max_horizon:
             raise ConfigError(
                 "horizon",
@@ -88,6 +105,8 @@ class MultipleShooting(Transcription):
             time_block="T" if self.free_time else None,
             info={"integrator": self.integrator},
             horizon_parameter=None if self.free_time else "horizon",
+            rest_from=self.rest_from,
+            rests=not self.free_time,
         )
         nlp.stages = self._stages(nlp, robot)
         ocp.interpolator = self._interpolator(ocp, robot)
@@ -109,8 +128,8 @@ class MultipleShooting(Transcription):
 
     def _loader(self, ocp: OCP, robot: Robot):
         """Per solve: start, goal (and fixed horizon) parameters, and the initial guess (straight line, or warm)."""
-        fractions = np.linspace(0.0, 1.0, self.N + 1)
         nlp = ocp.nlp
+        control_bounds = nlp.variable_bounds("U")
 
         def load(scene: Scene, guess: InitialGuess | None) -> None:
             nlp.set_parameter("start", robot.initial_state(scene))
@@ -118,8 +137,16 @@ class MultipleShooting(Transcription):
             if not self.free_time:
                 nlp.set_parameter("horizon", ocp.horizon)
             T0 = ocp.horizon
-            if guess is None:
-                states = robot.initial_guess(scene, fractions)
+            # the rest: zero controls from its first sample on (bounds are per-solve data: the NLP stays);
+            # states stay free: pinned as well, they over-determined the stages, which Fatrop refuses
+            rest = self.N
+            if ocp.rest_from:
+                rest = min(math.ceil(ocp.rest_from / (ocp.horizon / self.N) - 1e-9), self.N)
+            lb, ub = (bound.copy() for bound in control_bounds)
+            lb[rest * robot.nu :] = ub[rest * robot.nu :] = 0.0
+            nlp.set_variable_bounds("U", lb, ub)
+            if guess is None:  # the straight line, arriving when the rest begins (Fatrop failed from a full one)
+                states = robot.initial_guess(scene, np.minimum(np.arange(self.N + 1) / max(rest, 1), 1.0))
                 controls = robot.initial_controls(states, T0 / self.N)
             else:
                 states = np.asarray(guess.states, dtype=float)
@@ -142,6 +169,8 @@ class MultipleShooting(Transcription):
                         f"controls of shape {controls.shape}",
                         accepted=f"({robot.nu}, {self.N}): one column per interval",
                     )
+            controls = np.array(controls, dtype=float)
+            controls[:, rest:] = 0.0  # solvers that do not project the initial guess into its bounds start there
             nlp.set_initial("X", states)
             nlp.set_initial("U", controls)
             if self.free_time:
