@@ -10,8 +10,9 @@ grown by ``inflation + δ_j``.  The distance from that hull to an obstacle,
 minus the growth, is therefore a lower bound on the clearance throughout the
 motion.  Obstacles that translate are handled in their own frame: the robot's
 vertices relative to a linearly moving obstacle have the same chords' error,
-and a waypoint inside the motion adds the (exact) distance of the obstacle's
-path from its own chord there.
+and where the obstacle's path bends inside a motion (a waypoint), the hull
+takes the robot's vertices at both ends minus the obstacle's translation at
+each waypoint too.
 
 Where an interval's bound does not reach the required clearance, the proof
 retries on sub-steps (the transcription's own integrator in 10, 40, 160
@@ -171,9 +172,10 @@ def _hull_bounds(vertices, deviation, times, s, j, l, scene, layout, obstacle_sp
     grow = layout.inflation[j] + obstacles.inflation[l] + deviation[s, j]
     if scene.moving:  # the obstacle's frame: subtract where it has moved to at either end
         shift = scene.displacements(times)  # (K, No, d)
+        ends = a.copy()
         a[:, :v] -= shift[s, l][:, None, :]
         a[:, v:] -= shift[s + 1, l][:, None, :]
-        grow = grow + _path_deviation(scene, times, s, l)
+        a = _with_bends(a, ends, scene, times, s, l)
     o_centre, o_radius = obstacle_spheres
     centre = a.mean(axis=1)
     radius = np.sqrt(((a - centre[:, None]) ** 2).sum(axis=-1)).max(axis=1)
@@ -186,20 +188,30 @@ def _hull_bounds(vertices, deviation, times, s, j, l, scene, layout, obstacle_sp
     return out
 
 
-def _path_deviation(scene, times, s, l) -> np.ndarray:
-    """How far each obstacle ``l``'s path leaves its chord during sub-step ``s`` (at its waypoints there: exact)."""
-    out = np.zeros(len(s))
+def _with_bends(relative, ends, scene, times, s, l) -> np.ndarray:
+    """The relative vertices of sub-steps in which obstacle ``l``'s path bends: both ends' vertices minus every
+    translation of the obstacle there (its ends' and each waypoint's inside).
+
+    On each piece between two bends the obstacle moves linearly, so a vertex's path relative to it stays within
+    δ of the hull of the vertex at both ends minus the obstacle's translation at the piece's ends; each of those
+    lies in the hull of the vertex at both ends of the sub-step minus each translation (its chord point is a
+    convex combination of the two ends), and so the whole relative path does.  Sub-steps without a bend keep
+    their two relative poses (their copies repeat them: the hull is unchanged).
+    """
     t = scene.time + np.asarray(times, dtype=float)
-    for obstacle, motion in enumerate(scene.motions):
-        if motion is None or not len(motion.breakpoints()):
-            continue
-        sel = np.nonzero(l == obstacle)[0]
-        ta, tb = t[s[sel]], t[s[sel] + 1]
-        da, db = motion.displacement(ta), motion.displacement(tb)
-        for b in motion.breakpoints():
-            inside = (ta < b) & (b < tb)
-            if inside.any():
-                f = ((b - ta) / (tb - ta))[:, None]
-                off = np.sqrt(((motion.displacement(b) - (da + f * (db - da))) ** 2).sum(axis=-1))
-                out[sel] = np.maximum(out[sel], np.where(inside, off, 0.0))
-    return out
+    ta, tb = t[s], t[s + 1]
+    inside = [
+        [(obstacle, b) for b in motion.breakpoints() if np.any((l == obstacle) & (ta < b) & (b < tb))]
+        for obstacle, motion in enumerate(scene.motions)
+        if motion is not None
+    ]
+    bends = [bend for per_obstacle in inside for bend in per_obstacle]
+    if not bends:
+        return relative
+    copies = [relative]
+    for obstacle, b in bends:
+        here = (l == obstacle) & (ta < b) & (b < tb)
+        moved = relative.copy()
+        moved[here] = ends[here] - scene.motions[obstacle].displacement(b)[0][None, None, :]
+        copies.append(moved)
+    return np.concatenate(copies, axis=1)

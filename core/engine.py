@@ -146,7 +146,7 @@ class HyperplaneEngine:
         #: what the classifiers and distances see of the obstacle (``slot_primitives`` unless swept relatively)
         self.classified_primitives = self.slot_primitives
         self._sweeps = None
-        if slot_obstacles is not None and self.slots.relative_sweeps:
+        if slot_obstacles is not None and self.slots.classifies_relatively(slot_obstacles):
             self._relative(obstacles, slot_obstacles)
         self.frozen = False  # True: updates do nothing (the planner's frozen finish)
         self.w = np.zeros(self.shape + (self.layout.dim,))
@@ -211,7 +211,7 @@ class HyperplaneEngine:
         if not self.cull or circles_2d:
             every = np.nonzero(np.ones(self.shape, dtype=bool))
             return self._exact(robot, every).reshape(self.shape)
-        if self.slots.relative_sweeps and not self.moving:
+        if self.slots.hull_of_poses and not self.moving:
             lower = self._hull_lower_bounds(robot_vertices)
         else:
             centre = _centroids(robot)

@@ -255,6 +255,11 @@ class Formulation(Plugin):
         """Which samples each hyperplane constrains (:mod:`sephyr.slots`): by default one slot per sample."""
         return SampleSlots()
 
+    def check_motion(self, ocp: OCP, engine: HyperplaneEngine, scene: Scene, sample_times: np.ndarray) -> None:
+        """Refuse (``ConfigError``) obstacle motions that this built formulation cannot take at these sample times
+        (seconds from ``scene.time``), before any solve meets them: ``sephyr mpc`` asks it for every re-plan's
+        grid when the loop starts. Default: it takes any."""
+
 
 class NLPSolver(Plugin):
     """Solves an :class:`~sephyr.nlp.NLP`; failures come back as results.

@@ -186,6 +186,7 @@ class RecedingHorizon:
             )
         #: the obstacles as they really move (the config's motion, or it and a seeded random walk)
         self.world = self._true_world()
+        self._check_grids()
         o = self.options
         #: the robot executes its plans exactly, among obstacles that move as planned: the plans' proofs hold
         self.executes_plans_exactly = o["state_noise"] == 0 and o["prediction"] == "exact" and o["obstacle_walk"] == 0
@@ -201,6 +202,26 @@ class RecedingHorizon:
                 "terminal constraint's residual): the loop would end at once, 'goal reached' without moving",
                 accepted=f"a tolerance below {away:.4g}",
             )
+
+    def _check_grids(self) -> None:
+        """What a re-plan's grid would refuse is refused now, not at step k: the formulation checks the obstacle
+        motions (as each re-plan will see them) at the sample times of every step's horizon (a shrinking one
+        moves its grid off waypoints that lay on the first)."""
+        planner = self.planner
+        ocp, formulation = planner.ocp, planner.pipeline.formulation
+        start = np.asarray(planner.scene.start, dtype=float)
+        for index in range(self.options["steps"]):
+            t = index * self.period
+            grid = np.linspace(0.0, self._horizon(t), ocp.N + 1)
+            try:
+                formulation.check_motion(ocp, planner.engine, self._predicted(start, t), grid)
+            except ConfigError as exc:
+                raise ConfigError(
+                    exc.key,
+                    f"the re-plan at t = {t:g} s (step {index}): {exc.problem}",
+                    accepted=exc.accepted,
+                    suggestion=exc.suggestion,
+                ) from None
 
     @staticmethod
     def _check_rest(robot, scene: Scene) -> None:

@@ -44,8 +44,8 @@ class SampleSlots:
     """One slot per sample (the paper's formulation)."""
 
     swept = False
-    #: moving obstacles are classified in their own frame (:meth:`sephyr.engine.HyperplaneEngine._relative`)
-    relative_sweeps = False
+    #: a slot's robot primitive is the hull of its vertices at two poses (the engine bounds its distances from theirs)
+    hull_of_poses = False
 
     def count(self, n_samples: int) -> int:
         return n_samples
@@ -77,6 +77,10 @@ class SampleSlots:
             scene.obstacle_vertices_at(sample_times), np.broadcast_to(o.mask, (K,) + o.mask.shape), o.inflation, o.cores
         )
 
+    def classifies_relatively(self, slot_obstacles: Primitives) -> bool:
+        """Whether the engine classifies these slot obstacles in their own frame (``HyperplaneEngine._relative``)."""
+        return False
+
     def obstacle_points(self, scene, sample_times: np.ndarray) -> np.ndarray:
         """Each slot's obstacle points for constraints (K, No, v, d): the vertices at the sample's time."""
         return scene.obstacle_vertices_at(sample_times)
@@ -87,7 +91,7 @@ class SweptSlots:
     """One slot per interval k → k+1: the hull of the robot primitive at both ends."""
 
     swept = True
-    relative_sweeps = False  # its 2D Minkowski polygons have kernels of their own
+    hull_of_poses = False  # a circle's hull over an interval is a capsule, with kernels of its own
 
     def count(self, n_samples: int) -> int:
         return n_samples - 1
@@ -119,9 +123,16 @@ class SweptSlots:
         circle's hull is a capsule (core ``segment``), a polygon's the polygon
         swept along the displacement (the Minkowski sum with a segment, in
         counter-clockwise order; vertices repeated where the sweep adds none
-        are masked).  2D circles and polygons only, and motions whose velocity
-        is constant within every interval.
+        are masked).  2D circles and polygons only.
+
+        Where an obstacle's path bends inside an interval (a waypoint between
+        two samples), the hull of its two end poses would not hold it: every
+        interval's obstacle is then the blocks of :func:`sweep_points` (its
+        vertices at both ends and at each waypoint inside), which the engine
+        classifies in the obstacle's own frame (:meth:`classifies_relatively`).
         """
+        if bends_inside(scene, sample_times):
+            return sweep_blocks(scene, sample_times)
         o = scene.obstacle_primitives
         check_sweepable(scene, sample_times)
         at = scene.obstacle_vertices_at(sample_times)  # (K, No, v, d)
@@ -141,8 +152,13 @@ class SweptSlots:
                 cores.append("polygon")
         return Primitives(vertices, mask, o.inflation, tuple(cores))
 
+    def classifies_relatively(self, slot_obstacles: Primitives) -> bool:
+        """Whether the engine classifies these slot obstacles in their own frame: the blocks of a path that bends."""
+        return all(core == HULL for core in slot_obstacles.cores)
+
     def obstacle_points(self, scene, sample_times: np.ndarray) -> np.ndarray:
-        """Each interval's obstacle points for constraints (K − 1, No, 2v, d): the vertices at both ends."""
+        """Each interval's obstacle points for constraints (K − 1, No, 2v, d): the vertices at both ends (the
+        coupled formulation's, whose NLP holds that many: a path that bends inside an interval is refused)."""
         check_sweepable(scene, sample_times)
         at = scene.obstacle_vertices_at(sample_times)
         return np.concatenate([at[:-1], at[1:]], axis=2)
@@ -191,7 +207,22 @@ def check_sweepable(scene, sample_times: np.ndarray) -> None:
 
 
 def check_linear_within(scene, sample_times: np.ndarray) -> None:
-    """Every moving obstacle translates linearly within every interval (no waypoint strictly inside one).
+    """Every moving obstacle translates linearly within every interval (no waypoint strictly inside one)."""
+    inside = bends_inside(scene, sample_times)
+    if inside:
+        l, b = inside
+        raise ConfigError(
+            f"scenario.obstacles[{l}].waypoints",
+            f"the velocity changes at t = {b:g} s, inside a sample interval: the coupled formulation's swept rows "
+            "hold the obstacle at the interval's two ends only",
+            accepted="waypoint times on the sample grid, the decoupled formulation (which takes any waypoints), "
+            "or formulation.between_samples = 'samples'",
+        )
+
+
+def bends_inside(scene, sample_times: np.ndarray) -> tuple[int, float] | None:
+    """The first obstacle whose path bends strictly inside an interval, and when (None: every one moves linearly
+    within every interval).
 
     A waypoint within a few rounding errors of a sample is on the grid: 0.4 + 24 · 0.4 is 10.000000000000002,
     and a waypoint at 10 s was refused. The hull then misses at most the speed change times that slack
@@ -204,12 +235,8 @@ def check_linear_within(scene, sample_times: np.ndarray) -> None:
         breaks = motion.breakpoints() if motion else ()
         inside = [b for b in breaks if np.any((t[:-1] + slack < b) & (b < t[1:] - slack))]
         if inside:
-            raise ConfigError(
-                f"scenario.obstacles[{l}].waypoints",
-                f"the velocity changes at t = {inside[0]:g} s, inside a sample interval: its hull over the interval "
-                "would not hold the obstacle",
-                accepted="waypoint times on the sample grid, or formulation.between_samples = 'samples'",
-            )
+            return l, float(inside[0])
+    return None
 
 
 def _swept_polygon(vertices: np.ndarray, mask: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -271,7 +298,7 @@ class HullSlots(SweptSlots):
     classifiers take as they are.
     """
 
-    relative_sweeps = True
+    hull_of_poses = True
     #: δ is read at the iterate before the one the rows constrain: the margin is this multiple of it
     cover: float = 1.25
     #: the largest margin (m): early iterates move fast, and an uncapped margin that grows with their speed
@@ -306,41 +333,54 @@ class HullSlots(SweptSlots):
         return ChordMargins(ocp, self.cover, self.cap)
 
     def moving_obstacles(self, scene, sample_times: np.ndarray) -> Primitives:
-        """Each interval's obstacles, (K − 1, No, (2 + B) v, d): the hull of :meth:`obstacle_points`, any dimension."""
-        at = self.obstacle_points(scene, sample_times)
-        o = scene.obstacle_primitives
-        mask = np.tile(o.mask, (1, at.shape[2] // o.mask.shape[1]))
-        return Primitives(at, np.broadcast_to(mask, at.shape[:-1]), o.inflation, (HULL,) * o.n)
+        """Each interval's obstacles, (K − 1, No, (2 + B) v, d): the blocks of :func:`sweep_points`, any dimension."""
+        return sweep_blocks(scene, sample_times)
+
+    def classifies_relatively(self, slot_obstacles: Primitives) -> bool:
+        return True
 
     def obstacle_points(self, scene, sample_times: np.ndarray) -> np.ndarray:
-        """Each interval's obstacle points (K − 1, No, (2 + B) v, d): its vertices at both ends of the interval and
-        where it is at each waypoint time inside it.
+        """Each interval's obstacle points (K − 1, No, (2 + B) v, d): :func:`sweep_points`."""
+        return sweep_points(scene, sample_times)
 
-        The hull of those holds the obstacle over the whole interval, however
-        its piecewise-linear path bends there.  B is the most waypoints one
-        interval holds, so the layout is the same for every interval (unused
-        places repeat the start).
-        """
-        at = scene.obstacle_vertices_at(sample_times)
-        points = [at[:-1], at[1:]]
-        t = scene.time + np.asarray(sample_times, dtype=float)
-        inside = [
-            [(l, b, (t[:-1] < b) & (b < t[1:])) for b in motion.breakpoints()] if motion is not None else []
-            for l, motion in enumerate(scene.motions)
-        ]
-        per_interval = [sum(mask for _, _, mask in bends) for bends in inside if bends]
-        B = int(max((np.max(n) for n in per_interval), default=0))
-        if B:
-            base = scene.obstacle_primitives.vertices
-            bends = np.repeat(at[:-1][:, :, None], B, axis=2)  # (K − 1, No, B, v, d)
-            for l, motion in enumerate(scene.motions):
-                used = np.zeros(len(t) - 1, dtype=int)
-                for _, b, mask in inside[l]:
-                    k = np.nonzero(mask)[0]
-                    bends[k, l, used[k]] = base[l] + motion.displacement(b)[0]
-                    used[k] += 1
-            points.append(bends.reshape(at.shape[0] - 1, at.shape[1], -1, at.shape[-1]))
-        return np.concatenate(points, axis=2)
+
+def sweep_blocks(scene, sample_times: np.ndarray) -> Primitives:
+    """Each interval's obstacles, (K − 1, No, (2 + B) v, d): :func:`sweep_points` as hulls (core ``HULL``)."""
+    at = sweep_points(scene, sample_times)
+    o = scene.obstacle_primitives
+    mask = np.tile(o.mask, (1, at.shape[2] // o.mask.shape[1]))
+    return Primitives(at, np.broadcast_to(mask, at.shape[:-1]), o.inflation, (HULL,) * o.n)
+
+
+def sweep_points(scene, sample_times: np.ndarray) -> np.ndarray:
+    """Each interval's obstacle points (K − 1, No, (2 + B) v, d): its vertices at both ends of the interval and
+    where it is at each waypoint time inside it.
+
+    The hull of those holds the obstacle over the whole interval, however
+    its piecewise-linear path bends there.  B is the most waypoints one
+    interval holds, so the layout is the same for every interval (unused
+    places repeat the start).
+    """
+    at = scene.obstacle_vertices_at(sample_times)
+    points = [at[:-1], at[1:]]
+    t = scene.time + np.asarray(sample_times, dtype=float)
+    inside = [
+        [(l, b, (t[:-1] < b) & (b < t[1:])) for b in motion.breakpoints()] if motion is not None else []
+        for l, motion in enumerate(scene.motions)
+    ]
+    per_interval = [sum(mask for _, _, mask in bends) for bends in inside if bends]
+    B = int(max((np.max(n) for n in per_interval), default=0))
+    if B:
+        base = scene.obstacle_primitives.vertices
+        bends = np.repeat(at[:-1][:, :, None], B, axis=2)  # (K − 1, No, B, v, d)
+        for l, motion in enumerate(scene.motions):
+            used = np.zeros(len(t) - 1, dtype=int)
+            for _, b, mask in inside[l]:
+                k = np.nonzero(mask)[0]
+                bends[k, l, used[k]] = base[l] + motion.displacement(b)[0]
+                used[k] += 1
+        points.append(bends.reshape(at.shape[0] - 1, at.shape[1], -1, at.shape[-1]))
+    return np.concatenate(points, axis=2)
 
 
 class ChordMargins:

@@ -134,6 +134,35 @@ def test_the_proven_clearance_is_below_every_dense_sample(kind, seed):
         assert proof.proven_clearance >= dense.min() - speed * T / ocp.N / DENSE - 1e-9
 
 
+@pytest.mark.parametrize("kind", ["holonomic2d", "unicycle"])
+@settings(max_examples=12, deadline=None)
+@given(seed=SEEDS)
+def test_the_proven_clearance_among_obstacles_whose_paths_bend_between_samples_is_below_every_dense_sample(kind, seed):
+    """Obstacles on random piecewise-linear paths, their waypoints anywhere in time (inside intervals, several in
+    one): the bound takes the robot relative to each translation at a waypoint, and must stay below exact
+    distances at 200 sub-steps per interval, each obstacle where its path puts it then."""
+    rng = np.random.default_rng(seed)
+    planner = _planner(kind)
+    ocp = planner.ocp
+    X, U, T = _random_motion(kind, rng)
+    obstacles = []
+    for shape in ({"shape": "box", "size": [0.6, 0.4]}, {"shape": "circle", "radius": 0.3}):
+        times = np.sort(rng.uniform(0.0, T, 4))
+        offsets = np.cumsum(rng.uniform(-1.5, 1.5, (4, 2)), axis=0)
+        centre = rng.uniform(1.0, 9.0, 2).tolist()
+        obstacles.append({**shape, "center": centre, "waypoints": np.column_stack([times, offsets]).tolist()})
+    scene = sephyr.Planner(scene_config(obstacles, start=(0.0, 0.0), goal=(10.0, 0.0))).scene
+    ocp.scene = scene
+    ocp.nlp.set_initial("X", X)
+    ocp.nlp.set_initial("U", U)
+    z = ocp.nlp.bounds()["x0"]
+    proof = prove_clearance(ocp, z, refine=10, margin=0.0, tolerance=1e-6)
+    assert proof.method == "bound"
+    fine, times = ocp.interpolate(z, DENSE)
+    dense = distances(ocp, fine, AnalyticBroadPhase(), times=times)
+    assert proof.proven_clearance <= dense.min() + 1e-9
+
+
 WALL = {"shape": "box", "center": [5.1, 0.0], "size": [0.05, 4.0]}
 
 

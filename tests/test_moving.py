@@ -161,15 +161,45 @@ def test_moving_obstacles_need_a_fixed_horizon():
     assert info.value.key == "transcription.free_time"
 
 
-def test_a_velocity_change_inside_a_swept_interval_is_refused():
+def test_a_velocity_change_inside_a_swept_interval_is_taken_by_the_decoupled_formulation_refused_by_the_coupled():
     config = crossing(transcription={"name": "multiple_shooting", "N": 20, "horizon": 10.0})
     config["scenario"]["obstacles"][2]["waypoints"] = [[0.0, 0.0, 0.0], [5.25, 0.0, -1.0]]  # dt = 0.5: inside
+    result = sephyr.Planner(config).solve()
+    assert result.success, result.summary()
+    assert exact_clearance_over_time(result) >= -1e-6
+    config["formulation"] = {"name": "coupled"}  # its NLP holds the obstacle at the interval's two ends
     with pytest.raises(sephyr.ConfigError) as info:
         sephyr.Planner(config)
-    assert info.value.key == "scenario.obstacles[2].waypoints"
-    config["formulation"] = {"name": "decoupled", "between_samples": "samples"}
+    assert info.value.key == "scenario.obstacles[2].waypoints" and "decoupled" in str(info.value)
+    config["formulation"] = {"name": "coupled", "between_samples": "samples"}
     result = sephyr.Planner(config).solve()  # the sample-wise planes take any motion: it builds and solves
     assert result.solver_status == "Solve_Succeeded" and result.collision_free
+
+
+def test_an_obstacle_that_darts_across_the_path_and_back_within_one_interval_is_avoided_then():
+    """Between the samples at 5.0 s and 5.5 s the box darts down onto the robot's straight path and back: at both
+    samples it is 1.2 m off the path. The swept hull of its two end poses would not see it (the straight line is
+    clear at every sample); the hull of its poses at the ends and at the waypoint does, and the plan keeps clear of
+    it at every instant (Coal at 5.25 s itself, and on a fine grid)."""
+    dart = {"shape": "box", "center": [2.1, 1.2], "size": [0.4, 0.4]}
+    dart["waypoints"] = [[5.0, 0.0, 0.0], [5.25, 0.0, -1.2], [5.5, 0.0, 0.0]]
+    config = scene_config([dart], start=(0.0, 0.0), goal=(4.0, 0.0))
+    config["transcription"] = {"name": "multiple_shooting", "N": 20, "horizon": 10.0}
+    planner = sephyr.Planner(config)
+    straight = planner.solve(warm_start=None)
+    assert straight.success, straight.summary()
+    assert straight.proven_clearance >= -1e-6 and straight.between_samples
+    at = (
+        np.interp(5.25, straight.times, np.asarray(straight.trajectory)[:, 0]),
+        np.interp(5.25, straight.times, np.asarray(straight.trajectory)[:, 1]),
+    )
+    box = Box([2.1, 0.0], [0.4, 0.4])
+    radius = straight.config["robot"]["radius"]
+    assert coal_reference.signed_distance(np.array([at]), radius, "point", box.vertices, 0.0, box.core) >= -1e-6
+    assert exact_clearance_over_time(straight, refine=40) >= -1e-6
+    # the straight line, which the ends' hull would have let through, is hit at 5.25 s
+    line = 4.0 * 5.25 / 10.0
+    assert coal_reference.signed_distance(np.array([[line, 0.0]]), radius, "point", box.vertices, 0.0, box.core) < -0.1
 
 
 def test_crossing_rectangles_cross_the_path_within_their_window():

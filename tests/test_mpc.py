@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 import sephyr
-from conftest import ROOT
+from conftest import ROOT, scene_config
 from sephyr.motion import MOTION_KEYS, motion_from_config
 from sephyr.mpc import MPCResult, RecedingHorizon, run_mpc
 from sephyr.plugins.robots.holonomic2d import Holonomic2D
@@ -159,6 +159,24 @@ def test_a_rest_outside_the_fixed_horizon_is_refused_naming_the_key(sets, words)
     with pytest.raises(sephyr.ConfigError) as info:
         sephyr.Planner(sephyr.load_config(MOVING, sets))
     assert info.value.key.endswith("rest_from") and words in str(info.value)
+
+
+def test_a_waypoint_a_later_re_plan_puts_inside_an_interval_is_refused_when_the_loop_starts_not_at_that_step():
+    """On the first grid (0.5 s) the box bends at a sample; the shrinking horizon's second grid (from 0.3 s, steps
+    of 0.485 s) has it inside an interval, which the coupled formulation's swept rows cannot hold: refused when the
+    loop is built, naming the step. The decoupled formulation takes it, and the loop runs to the goal."""
+    box = {"shape": "box", "center": [2.0, 1.5], "size": [0.4, 0.4], "waypoints": [[0.0, 0.0, 0.0], [5.0, 0.0, -1.0]]}
+    config = scene_config([box], start=(0.0, 0.0), goal=(4.0, 0.0))
+    config["transcription"] = {"name": "multiple_shooting", "N": 20, "horizon": 10.0}
+    config["mpc"] = {"period": 0.3}
+    config["formulation"] = {"name": "coupled"}
+    with pytest.raises(sephyr.ConfigError) as info:
+        RecedingHorizon(sephyr.load_config(config))
+    assert info.value.key == "scenario.obstacles[0].waypoints" and "t = 0.3 s (step 1)" in str(info.value)
+    config["formulation"] = {"name": "decoupled"}
+    result = run_mpc(sephyr.load_config(config))
+    assert result.success, result.summary()
+    assert executed_clearance(result) >= -1e-6
 
 
 def test_a_receding_horizon_is_refused_for_a_robot_that_zero_controls_do_not_hold_still():

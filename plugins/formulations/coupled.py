@@ -16,6 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 from sephyr.engine import HyperplaneEngine
+from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
@@ -100,9 +101,28 @@ class Coupled(Formulation):
             return engine.w.copy()
         return ocp.nlp.value(x, "W").reshape(engine.w.shape)  # W is (d, pairs) column-major: pair-major rows
 
+    def check_motion(self, ocp: OCP, engine: HyperplaneEngine, scene, sample_times: np.ndarray) -> None:
+        """The NLP holds each slot's obstacle points as parameters, as many as it was built with: a scene whose
+        obstacles bend inside more intervals' worth of points (swept hull slots) is refused, naming the way out."""
+        if not engine.moving or engine.obstacles.n == 0:
+            return
+        points = engine.slots.obstacle_points(scene, sample_times)  # the slots refuse what they cannot hold
+        built = ocp.nlp.parameter_blocks["obstacle_vertices"].size
+        if points.size != built:
+            per_slot, held = points.shape[2], built // (points.shape[0] * points.shape[1] * points.shape[3])
+            raise ConfigError(
+                "scenario.obstacles",
+                f"the obstacles' waypoints inside the intervals need {per_slot} points per obstacle and interval, "
+                f"where this NLP was built with {held}",
+                accepted="waypoints that fall inside the intervals alike (or on the grid) for every solve, the "
+                "decoupled formulation (which takes any), or formulation.between_samples = 'samples'",
+            )
+
     def _load(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         """This solve's obstacles, and its initial hyperplanes along the initial guess."""
         nlp, obstacles = ocp.nlp, engine.obstacles
+        if engine.moving:
+            self.check_motion(ocp, engine, ocp.scene, ocp.horizon_sample_times())
         nlp.set_parameter("obstacle_vertices", self._obstacle_points(ocp, engine).reshape(-1))
         nlp.set_parameter("obstacle_inflation", obstacles.inflation)
         if ocp.guess is not None and ocp.guess.normals is not None:  # a warm start's hyperplanes
