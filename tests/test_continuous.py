@@ -119,19 +119,11 @@ def test_the_proven_clearance_is_below_every_dense_sample(kind, seed):
     planner = _planner(kind)
     ocp = planner.ocp
     X, U, T = _random_motion(kind, np.random.default_rng(seed))
-    ocp.nlp.set_initial("X", X)
-    ocp.nlp.set_initial("U", U)
-    if ocp.time_block:
-        ocp.nlp.set_initial("T", T)
-    z = ocp.nlp.bounds()["x0"]
-    proof = prove_clearance(ocp, z, refine=10, margin=0.0, tolerance=1e-6)
-    assert proof.method == "bound"
-    fine, times = ocp.interpolate(z, DENSE)
-    dense = distances(ocp, fine, AnalyticBroadPhase(), times=times)
-    assert proof.proven_clearance <= dense.min() + 1e-9
+    proof, dense = _proof_and_dense_minimum(ocp, X, U, T, ocp.scene)
+    assert proof.proven_clearance <= dense + 1e-9
     if kind == "holonomic2d" and np.isfinite(proof.proven_clearance):  # exact: no chord error to give away
         speed = np.abs(U).max() * np.sqrt(2)
-        assert proof.proven_clearance >= dense.min() - speed * T / ocp.N / DENSE - 1e-9
+        assert proof.proven_clearance >= dense - speed * T / ocp.N / DENSE - 1e-9
 
 
 @pytest.mark.parametrize("kind", ["holonomic2d", "unicycle"])
@@ -152,15 +144,27 @@ def test_the_proven_clearance_among_obstacles_whose_paths_bend_between_samples_i
         centre = rng.uniform(1.0, 9.0, 2).tolist()
         obstacles.append({**shape, "center": centre, "waypoints": np.column_stack([times, offsets]).tolist()})
     scene = sephyr.Planner(scene_config(obstacles, start=(0.0, 0.0), goal=(10.0, 0.0))).scene
+    proof, dense = _proof_and_dense_minimum(ocp, X, U, T, scene)
+    assert proof.proven_clearance <= dense + 1e-9
+
+
+def _proof_and_dense_minimum(ocp, X, U, T, scene):
+    """The proof of the motion (X, U, T) among ``scene``'s obstacles, and the exact minimum at DENSE sub-steps;
+    the OCP (a cached planner's) keeps its own scene afterwards."""
+    own = ocp.scene
     ocp.scene = scene
-    ocp.nlp.set_initial("X", X)
-    ocp.nlp.set_initial("U", U)
-    z = ocp.nlp.bounds()["x0"]
-    proof = prove_clearance(ocp, z, refine=10, margin=0.0, tolerance=1e-6)
-    assert proof.method == "bound"
-    fine, times = ocp.interpolate(z, DENSE)
-    dense = distances(ocp, fine, AnalyticBroadPhase(), times=times)
-    assert proof.proven_clearance <= dense.min() + 1e-9
+    try:
+        ocp.nlp.set_initial("X", X)
+        ocp.nlp.set_initial("U", U)
+        if ocp.time_block:
+            ocp.nlp.set_initial("T", T)
+        z = ocp.nlp.bounds()["x0"]
+        proof = prove_clearance(ocp, z, refine=10, margin=0.0, tolerance=1e-6)
+        assert proof.method == "bound"
+        fine, times = ocp.interpolate(z, DENSE)
+        return proof, float(distances(ocp, fine, AnalyticBroadPhase(), times=times).min())
+    finally:
+        ocp.scene = own
 
 
 WALL = {"shape": "box", "center": [5.1, 0.0], "size": [0.05, 4.0]}
