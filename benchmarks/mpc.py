@@ -15,7 +15,8 @@ extrapolates (``DISTURBANCES``): the loops' statuses, the least executed
 clearance from the *true* obstacles, arrival and re-solve times.
 
 ``--scenes`` adds the loop over ``crossing_rectangles`` scenes (m = 4 and 8,
-seeds 0..SCENES-1) with Fatrop and with sqpmethod (hpipm): how many reach the
+seeds 0..SCENES-1) with Fatrop, with sqpmethod (hpipm) and with its real-time
+iterations (one QP a re-plan, ``mpc.real_time``): how many reach the
 goal, how close any executed motion came to an obstacle, and the re-solves'
 timing over all loops.
 """
@@ -39,6 +40,9 @@ VARIANTS = {
     "sqpmethod (hpipm)": ['solver.name="sqpmethod"', 'solver.qpsol="hpipm"'],
     "sqpmethod (qpoases)": ['solver.name="sqpmethod"', 'solver.qpsol="qpoases"'],
     "ipopt": ['solver.name="ipopt"'],
+    # real-time iterations: one QP a re-plan from the shifted plan (warm only: a cold one is refused)
+    "sqpmethod (hpipm) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="hpipm"', "mpc.real_time=true"],
+    "sqpmethod (qpoases) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="qpoases"', "mpc.real_time=true"],
 }
 
 
@@ -84,7 +88,12 @@ def main(argv=None) -> int:
         f"{MOVING.relative_to(ROOT)}, mpc.horizon = {args.horizon}: re-solve solver time median / p99 (ms), "
         "median iterations, median step (ms)"
     )
-    rows = {(name, warm): [] for name in VARIANTS for warm in (True, False)}
+    rows = {
+        (name, warm): []
+        for name in VARIANTS
+        for warm in (True, False)
+        if warm or "mpc.real_time=true" not in VARIANTS[name]
+    }
     t0 = time.perf_counter()
     for _ in range(args.repeats):
         for (name, warm), runs in rows.items():
@@ -103,7 +112,7 @@ def main(argv=None) -> int:
             f"steps {statistics.median(len(r.steps) for r in runs):g}  arrival {arrival(runs):.2f} s",
             flush=True,
         )
-    for name in ("fatrop", "sqpmethod (hpipm)") if args.scenes else ():
+    for name in ("fatrop", "sqpmethod (hpipm)", "sqpmethod (hpipm) RTI") if args.scenes else ():
         for m in (4, 8):
             runs = [
                 run_mpc(

@@ -150,6 +150,14 @@ MPC_OPTIONS: dict[str, Option] = {
         non_negative,
     ),
     "seed": Option(0, "int", "seed of the execution noise and of the obstacles' random walk", in_range(0, 2**31 - 1)),
+    "real_time": Option(
+        False,
+        "bool",
+        "real-time iterations: after the first plan (solved to convergence), each re-plan is one iteration of the "
+        "solver (sqpmethod: one QP) from the shifted plan and its hyperplanes, followed only when it is a motion "
+        "and exact geometry certifies it, else the last certified plan; needs warm_start and a solver with "
+        "real_time()",
+    ),
     "min_horizon": Option(
         0.0,
         "float",

@@ -276,6 +276,11 @@ class NLPSolver(Plugin):
         """Build and solve once."""
         return self.build(nlp).solve()
 
+    def real_time(self) -> NLPSolver | None:
+        """This solver set to stop after one iteration per solve (a real-time iteration, as acados' RTI: one QP
+        from the warm start), for ``sephyr mpc``'s ``mpc.real_time``; None: it has none (the default)."""
+        return None
+
 
 class BuiltSolver(ABC):
     """A constructed solver for one NLP structure.

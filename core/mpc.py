@@ -27,7 +27,10 @@ re-plan must reach the goal by the same time and rest there to the end of
 its horizon (``Planner.solve(rest_from=...)``), so the robot arrives when first
 planned as well and every plan shows that it can stay.  ``mpc.state_noise``, ``mpc.prediction``
 and ``mpc.obstacle_walk`` make the world depart from the plans; the executed
-motion is then checked against the true obstacles.
+motion is then checked against the true obstacles.  ``mpc.real_time`` makes
+every re-plan after the first one iteration of the solver from the shifted
+plan (sqpmethod: one QP, as acados' real-time iterations), followed under the
+same rule as any plan: only when it is a motion and certified.
 """
 
 from __future__ import annotations
@@ -192,6 +195,14 @@ class RecedingHorizon:
         self.executes_plans_exactly = o["state_noise"] == 0 and o["prediction"] == "exact" and o["obstacle_walk"] == 0
         if self.options["horizon"] == "receding":
             self._check_rest(robot, scene)
+        if self.options["real_time"]:
+            if not self.options["warm_start"]:
+                raise ConfigError(
+                    "mpc.real_time",
+                    "a real-time iteration is one step from the previous plan, which mpc.warm_start = false drops",
+                    accepted="mpc.warm_start = true with real_time",
+                )
+            self.planner.real_time_solver()  # built now: a solver without one is refused before the first step
         x, goal = ca.SX.sym("x", robot.nx), ca.SX.sym("goal", np.asarray(scene.goal).size)
         self._goal_error = ca.Function("goal_error", [x, goal], [robot.terminal_constraint(x, goal)])
         away = self._goal_distance(np.asarray(scene.start, dtype=float))
@@ -272,7 +283,8 @@ class RecedingHorizon:
         ``proven_clearance`` (the followed plan's: a lower bound at every instant),
         ``plan`` (the states of the plan followed, from where the robot was),
         ``horizon`` (this re-plan's) and ``rest_from`` (when a receding re-plan
-        had the robot at rest at the goal; NaN otherwise).
+        had the robot at rest at the goal; NaN otherwise) and ``real_time``
+        (whether it was a real-time iteration).
         """
         planner, opts = self.planner, self.options
         scene0, period = planner.scene, self.period
@@ -292,7 +304,8 @@ class RecedingHorizon:
                 guess = self._shifted(plan, horizon) if opts["warm_start"] and plan else None
                 t0 = time.perf_counter()
                 rest_from = self._rest_from(t)
-                solved = self._solve(index, scene, guess, horizon, rest_from)
+                real_time = opts["real_time"] and guess is not None  # the first plan is solved to convergence
+                solved = self._solve(index, scene, guess, horizon, rest_from, real_time)
                 step_time = time.perf_counter() - t0
                 if solved.success:
                     plan = _Plan(solved, planner.final_x, planner.final_normals, t, horizon)
@@ -310,6 +323,7 @@ class RecedingHorizon:
                 record = self._record(index, scene.time, solved, step_time, followed, seg_clearance)
                 record["plan"], record["horizon"] = followed_plan, horizon
                 record["rest_from"] = math.nan if rest_from is None else scene.time + rest_from
+                record["real_time"] = real_time
                 record["proven_clearance"] = plan.result.proven_clearance
                 record["drift"] = drift
                 steps.append(record)
@@ -337,12 +351,14 @@ class RecedingHorizon:
             result.write(out)
         return result
 
-    def _solve(self, index: int, scene: Scene, guess, horizon: float, rest_from: float | None):
+    def _solve(self, index: int, scene: Scene, guess, horizon: float, rest_from: float | None, real_time: bool):
         """A re-plan; one whose start or goal the robot cannot stand on (an obstacle there, as predicted or
         reached by noise) is a failed plan, not bad input, once the loop runs, or from the first plan on when
         the obstacles are only predicted (the config's scene is then not what the planner sees)."""
         try:
-            return self.planner.solve(scene, warm_start=guess, horizon=horizon, rest_from=rest_from)
+            return self.planner.solve(
+                scene, warm_start=guess, horizon=horizon, rest_from=rest_from, real_time=real_time
+            )
         except ConfigError as exc:
             if exc.key not in ("scenario.start", "scenario.goal") or (
                 index == 0 and self.options["prediction"] == "exact"

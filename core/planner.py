@@ -65,6 +65,8 @@ class Planner:
         self.robot = robot
         self.scene = self.scene_from(self.config)
         self.ocp = pipe.transcription.transcribe(robot, self.scene)
+        #: the transcription's constraint rows (dynamics, start, goal): where they hold, the states are a motion
+        self._motion_rows = self.ocp.nlp.n_constraints
         check_moving(self.scene, self.ocp)
         slots = pipe.formulation.slots(robot)
         self.engine = HyperplaneEngine(
@@ -80,6 +82,7 @@ class Planner:
         )
         pipe.formulation.apply(self.ocp, self.engine)
         self.solver = pipe.solver.build(self.ocp.nlp)
+        self._real_time_solver = None  # built on first use (``real_time_solver``)
         self.signature = scene_signature(self.scene)
         #: the primal vector and the normals (slots, Nr, No, d) the last solve ended with: a re-plan's (sephyr.mpc)
         self.final_x: np.ndarray | None = None
@@ -119,6 +122,7 @@ class Planner:
         config: Config | None = None,
         horizon: float | None = None,
         rest_from: float | None = None,
+        real_time: bool = False,
         progress: Callable[[dict], None] | None = None,
     ) -> Result:
         """Solve ``scene`` (default: the config's), with ``start``/``goal``/``obstacles`` replaced where given.
@@ -132,19 +136,56 @@ class Planner:
         ``transcription.rest_from``, zero controls from the first sample at or
         after this many seconds into the plan, so a robot that zero controls hold
         still is at the goal from then on (a receding horizon's arrival, then
-        rest: ``sephyr mpc``); recorded in the result's config. ``progress``: called after
+        rest: ``sephyr mpc``); recorded in the result's config. ``real_time``: one
+        iteration of :meth:`real_time_solver` from the warm start; its iterate is a
+        success (status ``real_time_iterate``) when it is a motion (the
+        transcription's constraints and the bounds hold to ``certify.tolerance``)
+        and exact geometry certifies it as any plan (``sephyr mpc``'s
+        ``mpc.real_time``); recorded as ``solver_stats["real_time"]``. ``progress``: called after
         each solver iteration with ``{"iteration", "objective", "infeasibility"}``
         (solvers that report iterations: Ipopt, sqpmethod). Concurrent calls wait
         for each other.
         """
         with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
-            self.solver.watch = progress
+            solver = self.real_time_solver() if real_time else self.solver
+            solver.watch = progress
             try:
-                return self._solve(scene, start, goal, obstacles, warm_start, config, horizon, rest_from)
+                return self._solve(scene, start, goal, obstacles, warm_start, config, horizon, rest_from, solver)
             finally:
-                self.solver.watch = None
+                solver.watch = None
 
-    def _solve(self, scene, start, goal, obstacles, warm_start, config, horizon, rest_from) -> Result:
+    def real_time_solver(self):
+        """The solver plugin's real-time variant (:meth:`~sephyr.interfaces.NLPSolver.real_time`), built once on this
+        planner's NLP; a ``ConfigError`` keyed ``solver.name`` when the plugin has none."""
+        if self._real_time_solver is None:
+            variant = self.pipeline.solver.real_time()
+            if variant is None:
+                raise ConfigError(
+                    "solver.name",
+                    f"{self.pipeline.solver.name!r} has no real-time iteration (one iteration per solve)",
+                    accepted="a solver plugin whose real_time() gives one (docs/moving.md)",
+                )
+            self._real_time_solver = variant.build(self.ocp.nlp)
+        return self._real_time_solver
+
+    def _iterate_verdict(self, out: SolverOutput) -> SolverOutput:
+        """A real-time iterate is a plan when its states are a motion: the transcription's rows and the variable
+        bounds hold to ``certify.tolerance`` (the collision rows need not: exact geometry judges the plan)."""
+        if out.success:
+            return out  # it converged in one iteration
+        bounds, n = self.ocp.nlp.bounds(), self._motion_rows
+        g, x = np.asarray(out.g[:n], dtype=float), np.asarray(out.x, dtype=float)
+        parts = (bounds["lbg"][:n] - g, g - bounds["ubg"][:n], bounds["lbx"] - x, x - bounds["ubx"])
+        violation = max(float(np.max(p, initial=0.0)) for p in parts)
+        if any(np.isnan(p).any() for p in parts):
+            violation = math.nan
+        stats = {**out.stats, "motion_violation": violation}
+        if violation <= self.config["certify"]["tolerance"]:
+            return dataclasses.replace(out, success=True, status="real_time_iterate", reason="", stats=stats)
+        reason = f"the iterate is no motion: the transcription's constraints are violated by {violation:.3g}"
+        return dataclasses.replace(out, reason=reason, stats=stats)
+
+    def _solve(self, scene, start, goal, obstacles, warm_start, config, horizon, rest_from, solver) -> Result:
         t0 = time.perf_counter()
         own = scene is None and start is None and goal is None and obstacles is None
         if scene is not None and not isinstance(scene, Scene):
@@ -204,9 +245,13 @@ class Planner:
             resolved["transcription"]["horizon"] = float(horizon)
         if rest_from is not None:
             resolved["transcription"]["rest_from"] = float(rest_from)
-        out = self.solver.solve() if failure is None else _plugin_failure(ocp, failure)
+        real_time = solver is not self.solver
+        out = solver.solve() if failure is None else _plugin_failure(ocp, failure)
         finish: dict = {}
-        if failure is None and pipe.formulation.wants_frozen_finish(out, engine):
+        if failure is None and real_time:
+            out = self._iterate_verdict(out)
+            out.stats["real_time"] = True
+        elif failure is None and pipe.formulation.wants_frozen_finish(out, engine):
             out, finish = self._frozen_finish(out)
         self.final_x = out.x
         self.final_normals = pipe.formulation.final_normals(ocp, engine, out.x)

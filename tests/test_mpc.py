@@ -8,12 +8,14 @@ import statistics
 import subprocess
 import sys
 
+import casadi as ca
 import numpy as np
 import pytest
 import sephyr
 from conftest import ROOT, scene_config
 from sephyr.motion import MOTION_KEYS, motion_from_config
 from sephyr.mpc import MPCResult, RecedingHorizon, run_mpc
+from sephyr.nlp import SolverOutput
 from sephyr.plugins.robots.holonomic2d import Holonomic2D
 from sephyr.shapes import shape_from_config
 
@@ -177,6 +179,51 @@ def test_a_waypoint_a_later_re_plan_puts_inside_an_interval_is_refused_when_the_
     result = run_mpc(sephyr.load_config(config))
     assert result.success, result.summary()
     assert executed_clearance(result) >= -1e-6
+
+
+@pytest.mark.parametrize("qpsol", ["hpipm", "qpoases"])
+def test_real_time_iterations_take_one_qp_a_re_plan_and_follow_only_certified_motions(qpsol):
+    sets = ['solver.name="sqpmethod"', f'solver.qpsol="{qpsol}"', "mpc.real_time=true"]
+    result = run_mpc(sephyr.load_config(MOVING, sets))
+    assert result.success and result.times[-1] == pytest.approx(10.0), result.summary()
+    first, *rest = result.steps
+    assert not first["real_time"] and all(s["real_time"] and s["iterations"] == 1 for s in rest)
+    assert all(s["followed"] == "new plan" or not s["success"] for s in result.steps)
+    assert executed_clearance(result) >= -1e-6
+    assert result.proven_clearance >= -1e-6  # every plan followed was proved at every instant
+
+
+def test_a_real_time_iterate_is_a_plan_only_where_its_states_are_a_motion():
+    planner = sephyr.Planner(sephyr.load_config(MOVING, ['solver.name="sqpmethod"']))
+    planner.solve()  # loads the scene: its straight-line guess is a motion (ṗ = v, from start to goal)
+    nlp = planner.ocp.nlp
+    x = nlp.bounds()["x0"]
+    motion_rows = nlp.constraint_blocks["goal"].start + nlp.constraint_blocks["goal"].size  # the transcription's
+    motion = ca.Function("g", [nlp.x, nlp.p], [nlp.g[:motion_rows]])
+
+    def g(z):  # the collision rows past them: zero (their planes are live values, judged by exact geometry instead)
+        return np.concatenate([np.asarray(motion(z, nlp.parameter_values())).ravel(), np.zeros(nlp.n_constraints)])
+
+    unconverged = SolverOutput(x, 1.0, g(x), False, "Maximum_Iterations_Exceeded", 1, 0.001)
+    verdict = planner._iterate_verdict(unconverged)
+    assert verdict.success and verdict.status == "real_time_iterate" and verdict.stats["motion_violation"] < 1e-9
+    broken = x.copy()
+    broken[nlp.variable_blocks["X"].start + 10] += 0.01  # a state off its dynamics
+    verdict = planner._iterate_verdict(
+        SolverOutput(broken, 1.0, g(broken), False, "Maximum_Iterations_Exceeded", 1, 0.001)
+    )
+    assert not verdict.success and "no motion" in verdict.reason
+    assert verdict.stats["motion_violation"] == pytest.approx(0.01)
+
+
+@pytest.mark.parametrize(
+    ("sets", "key"),
+    [(['solver.name="fatrop"'], "solver.name"), (['solver.name="sqpmethod"', "mpc.warm_start=false"], "mpc.real_time")],
+)
+def test_real_time_iterations_without_a_real_time_solver_or_warm_start_are_refused_at_the_start(sets, key):
+    with pytest.raises(sephyr.ConfigError) as info:
+        RecedingHorizon(sephyr.load_config(MOVING, [*sets, "mpc.real_time=true"]))
+    assert info.value.key == key
 
 
 def test_a_receding_horizon_is_refused_for_a_robot_that_zero_controls_do_not_hold_still():
