@@ -43,6 +43,7 @@ VARIANTS = {
     # real-time iterations: one QP a re-plan from the shifted plan (warm only: a cold one is refused)
     "sqpmethod (hpipm) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="hpipm"', "mpc.real_time=true"],
     "sqpmethod (qpoases) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="qpoases"', "mpc.real_time=true"],
+    "sqpmethod (daqp) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="daqp"', "mpc.real_time=true"],
 }
 
 
