@@ -468,10 +468,12 @@ class NlpsolSolver(BuiltSolver):
             int(stats.get("iter_count", 0)),
         )
 
-    def solve(self) -> SolverOutput:
+    def solve(self, duals: dict | None = None) -> SolverOutput:
+        """``duals``: the multipliers to start from (an earlier solve's :attr:`last_duals` on this NLP)."""
         if self.rounds > 1:
-            return solve_in_rounds(self)
-        return self.solve_once()[0]
+            return solve_in_rounds(self, duals)
+        out, self.last_duals = self.solve_once(duals)
+        return out
 
     def solve_once(self, duals: dict | None = None) -> tuple[SolverOutput, dict | None]:
         """One solver run from the NLP's current initial guess; (output, its raw multipliers for a warm start)."""
@@ -524,7 +526,7 @@ def _t(stats: dict, name: str) -> float:
     return float(stats.get(f"t_wall_{name}", 0.0) or 0.0)
 
 
-def solve_in_rounds(solver: NlpsolSolver) -> SolverOutput:
+def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOutput:
     """Solve until the hyperplanes stop moving: Algorithm 1 with updates between solves, not only iterations.
 
     A round solves the NLP from the last round's solution with the
@@ -535,16 +537,18 @@ def solve_in_rounds(solver: NlpsolSolver) -> SolverOutput:
     (relative, infinity norm) from the previous round's, so that planes which
     still flicker cannot change it; else after ``rounds`` rounds, status
     ``Maximum_Rounds_Exceeded``.  Iterations and wall time add up over the
-    rounds; ``stats["rounds"]`` counts them.
+    rounds; ``stats["rounds"]`` counts them.  ``duals``: the first round's
+    multipliers (default zero); the solver's ``last_duals`` are the last
+    round's.
     """
     nlp, buffered = solver.nlp, solver.buffered
     guess = nlp.bounds()["x0"]
     outputs: list[SolverOutput] = []
-    duals = None
     t_hooks = 0.0
     try:
         for _ in range(solver.rounds):
-            out, raw = solver.solve_once(duals if solver.warm_duals else None)
+            out, raw = solver.solve_once(duals)
+            solver.last_duals = raw
             outputs.append(out)
             if out.status in ("exception", "plugin_error", "iteration_hook_failed") or not nlp.live:
                 break
@@ -565,7 +569,7 @@ def solve_in_rounds(solver: NlpsolSolver) -> SolverOutput:
                 if step <= solver.round_tolerance * (1.0 + np.abs(out.x).max(initial=0.0)):
                     break
             nlp.set_initial_vector(out.x)
-            duals = raw
+            duals = raw if solver.warm_duals else None
         else:
             last = outputs[-1]
             outputs[-1] = dataclasses.replace(

@@ -150,6 +150,12 @@ MPC_OPTIONS: dict[str, Option] = {
         non_negative,
     ),
     "seed": Option(0, "int", "seed of the execution noise and of the obstacles' random walk", in_range(0, 2**31 - 1)),
+    "warm_duals": Option(
+        True,
+        "bool",
+        "with warm_start, start each re-plan from the previous plan's multipliers too, where the solver takes them "
+        "(Ipopt: warm_start_init_point with mu_init 1e-6; sqpmethod: its first round's; Fatrop: none)",
+    ),
     "real_time": Option(
         False,
         "bool",

@@ -276,6 +276,11 @@ class NLPSolver(Plugin):
         """Build and solve once."""
         return self.build(nlp).solve()
 
+    def warm_started(self) -> NLPSolver | None:
+        """This solver set to start from an earlier solve's multipliers (its built solver's ``solve(duals=...)``),
+        for warm-started re-plans (``mpc.warm_duals``); None: it takes none (the default)."""
+        return None
+
     def real_time(self) -> NLPSolver | None:
         """This solver set to stop after one iteration per solve (a real-time iteration, as acados' RTI: one QP
         from the warm start), for ``sephyr mpc``'s ``mpc.real_time``; None: it has none (the default)."""
@@ -291,10 +296,14 @@ class BuiltSolver(ABC):
     """
 
     watch: Callable[[dict], None] | None = None
+    #: the multipliers the last solve ended with, in the solver's own order (None: not kept), which a solver
+    #: built from :meth:`NLPSolver.warm_started` takes back as ``solve(duals=...)``
+    last_duals: dict | None = None
 
     @abstractmethod
     def solve(self) -> SolverOutput:
-        """Solve from the NLP's current initial guess, bounds and parameter values."""
+        """Solve from the NLP's current initial guess, bounds and parameter values (a solver built from
+        :meth:`NLPSolver.warm_started` also takes ``duals``: an earlier solve's :attr:`last_duals`)."""
 
 
 class Executor(Plugin):

@@ -283,8 +283,9 @@ class RecedingHorizon:
         ``proven_clearance`` (the followed plan's: a lower bound at every instant),
         ``plan`` (the states of the plan followed, from where the robot was),
         ``horizon`` (this re-plan's) and ``rest_from`` (when a receding re-plan
-        had the robot at rest at the goal; NaN otherwise) and ``real_time``
-        (whether it was a real-time iteration).
+        had the robot at rest at the goal; NaN otherwise), ``real_time``
+        (whether it was a real-time iteration) and ``warm_duals`` (whether the
+        solver started from the previous plan's multipliers).
         """
         planner, opts = self.planner, self.options
         scene0, period = planner.scene, self.period
@@ -308,7 +309,7 @@ class RecedingHorizon:
                 solved = self._solve(index, scene, guess, horizon, rest_from, real_time)
                 step_time = time.perf_counter() - t0
                 if solved.success:
-                    plan = _Plan(solved, planner.final_x, planner.final_normals, t, horizon)
+                    plan = _Plan(solved, planner.final_x, planner.final_normals, t, horizon, planner.final_duals)
                     followed = "new plan"
                 elif plan is not None and plan.elapsed + period <= plan.horizon * (1 + 1e-9):
                     followed = "previous plan"  # certified against the motion predicted then (the truth: exact)
@@ -324,6 +325,7 @@ class RecedingHorizon:
                 record["plan"], record["horizon"] = followed_plan, horizon
                 record["rest_from"] = math.nan if rest_from is None else scene.time + rest_from
                 record["real_time"] = real_time
+                record["warm_duals"] = bool(solved.solver_stats.get("warm_duals", False))
                 record["proven_clearance"] = plan.result.proven_clearance
                 record["drift"] = drift
                 steps.append(record)
@@ -532,7 +534,8 @@ class RecedingHorizon:
         if normals is not None:
             slot = np.floor(grid[: normals.shape[0]] / (plan.horizon / N) + 1e-9).astype(int)
             normals = normals[np.minimum(slot, normals.shape[0] - 1)]
-        return InitialGuess(states, self._control_at(plan, grid[:-1]).T, None, normals)
+        duals = plan.duals if self.options["warm_duals"] else None  # as they are: same NLP, same rows
+        return InitialGuess(states, self._control_at(plan, grid[:-1]).T, None, normals, duals)
 
 
 @dataclass
@@ -550,13 +553,15 @@ class _Refused:
 
 @dataclass
 class _Plan:
-    """The plan being followed: its result, primal vector, final normals, start time, horizon, time executed."""
+    """The plan being followed: its result, primal vector, final normals, start time, horizon, multipliers, time
+    executed."""
 
     result: Result
     x: np.ndarray
     normals: np.ndarray | None
     start_time: float
     horizon: float  # its fixed horizon (a shrinking horizon changes between plans)
+    duals: dict | None = None  # the solver's multipliers at its end (unshifted: a dual warm start's)
     elapsed: float = 0.0  # seconds of it executed
 
 

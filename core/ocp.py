@@ -23,12 +23,16 @@ class InitialGuess:
     ``normals`` (slots, Nr, No, d): the hyperplanes to start from (e.g. a
     previous solve's, shifted) instead of classifying the initial guess; the
     offsets follow from the obstacles as they are in the scene solved.
+    ``duals``: the multipliers of an earlier solve of the same planner (its
+    ``final_duals``), for solvers that start from them
+    (:meth:`~sephyr.interfaces.NLPSolver.warm_started`; others ignore them).
     """
 
     states: np.ndarray
     controls: np.ndarray | None = None
     final_time: float | None = None
     normals: np.ndarray | None = None
+    duals: dict | None = None
 
 
 @dataclass

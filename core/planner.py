@@ -83,10 +83,13 @@ class Planner:
         pipe.formulation.apply(self.ocp, self.engine)
         self.solver = pipe.solver.build(self.ocp.nlp)
         self._real_time_solver = None  # built on first use (``real_time_solver``)
+        self._warm_solver = None  # built on first use (``warm_solver``)
         self.signature = scene_signature(self.scene)
-        #: the primal vector and the normals (slots, Nr, No, d) the last solve ended with: a re-plan's (sephyr.mpc)
+        #: the primal vector, the normals (slots, Nr, No, d) and the solver's multipliers (None: not kept) the last
+        #: solve ended with: a re-plan's warm start (sephyr.mpc)
         self.final_x: np.ndarray | None = None
         self.final_normals: np.ndarray | None = None
+        self.final_duals: dict | None = None
         self._horizon = self.ocp.horizon  # the config's: a solve with its own horizon does not keep it
         self._rest_from = self.ocp.rest_from  # the same for a rest
         self._build_time = time.perf_counter() - t0  # charged to the first solve
@@ -141,16 +144,22 @@ class Planner:
         success (status ``real_time_iterate``) when it is a motion (the
         transcription's constraints and the bounds hold to ``certify.tolerance``)
         and exact geometry certifies it as any plan (``sephyr mpc``'s
-        ``mpc.real_time``); recorded as ``solver_stats["real_time"]``. ``progress``: called after
+        ``mpc.real_time``); recorded as ``solver_stats["real_time"]``. A warm start's
+        ``duals`` go to the solver's :meth:`warm_solver` (recorded as
+        ``solver_stats["warm_duals"]``), or nowhere if it has none. ``progress``: called after
         each solver iteration with ``{"iteration", "objective", "infeasibility"}``
         (solvers that report iterations: Ipopt, sqpmethod). Concurrent calls wait
         for each other.
         """
         with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
-            solver = self.real_time_solver() if real_time else self.solver
+            guess = _initial_guess(warm_start)
+            duals = guess.duals if guess is not None and not real_time else None
+            solver = self.real_time_solver() if real_time else self.warm_solver() if duals else None
+            if solver is None:  # no dual warm start to give, or no solver that takes one
+                solver, duals = self.solver, None
             solver.watch = progress
             try:
-                return self._solve(scene, start, goal, obstacles, warm_start, config, horizon, rest_from, solver)
+                return self._solve(scene, start, goal, obstacles, guess, config, horizon, rest_from, solver, duals)
             finally:
                 solver.watch = None
 
@@ -167,6 +176,16 @@ class Planner:
                 )
             self._real_time_solver = variant.build(self.ocp.nlp)
         return self._real_time_solver
+
+    def warm_solver(self):
+        """The solver plugin's variant that starts from given multipliers (:meth:`NLPSolver.warm_started`), built
+        once on this planner's NLP (the plugin's own built solver when it is the plugin itself); None: none."""
+        if self._warm_solver is None:
+            variant = self.pipeline.solver.warm_started()
+            if variant is None:
+                return None
+            self._warm_solver = self.solver if variant is self.pipeline.solver else variant.build(self.ocp.nlp)
+        return self._warm_solver
 
     def _iterate_verdict(self, out: SolverOutput) -> SolverOutput:
         """A real-time iterate is a plan when its states are a motion: the transcription's rows and the variable
@@ -185,7 +204,7 @@ class Planner:
         reason = f"the iterate is no motion: the transcription's constraints are violated by {violation:.3g}"
         return dataclasses.replace(out, reason=reason, stats=stats)
 
-    def _solve(self, scene, start, goal, obstacles, warm_start, config, horizon, rest_from, solver) -> Result:
+    def _solve(self, scene, start, goal, obstacles, guess, config, horizon, rest_from, solver, duals) -> Result:
         t0 = time.perf_counter()
         own = scene is None and start is None and goal is None and obstacles is None
         if scene is not None and not isinstance(scene, Scene):
@@ -221,7 +240,7 @@ class Planner:
         ocp.scene = scene  # the slots' obstacles below are this scene's, at its sample times
         engine.reset(scene.obstacle_primitives, slot_obstacles(engine.slots, ocp) if scene.moving else None)
         try:
-            ocp.load(scene, _initial_guess(warm_start))  # the initial hyperplanes: plugins run here
+            ocp.load(scene, guess)  # the initial hyperplanes: plugins run here
         except PluginFailure as exc:
             failure = exc
         else:
@@ -245,8 +264,13 @@ class Planner:
             resolved["transcription"]["horizon"] = float(horizon)
         if rest_from is not None:
             resolved["transcription"]["rest_from"] = float(rest_from)
-        real_time = solver is not self.solver
-        out = solver.solve() if failure is None else _plugin_failure(ocp, failure)
+        real_time = solver is self._real_time_solver
+        if failure is not None:
+            out = _plugin_failure(ocp, failure)
+        else:
+            out = solver.solve() if duals is None else solver.solve(duals=duals)
+            if duals is not None:
+                out.stats["warm_duals"] = True
         finish: dict = {}
         if failure is None and real_time:
             out = self._iterate_verdict(out)
@@ -255,6 +279,7 @@ class Planner:
             out, finish = self._frozen_finish(out)
         self.final_x = out.x
         self.final_normals = pipe.formulation.final_normals(ocp, engine, out.x)
+        self.final_duals = solver.last_duals if failure is None and not finish else None
         return self._result(scene, out, build_time, resolved, finish)
 
     def _check_rest(self, rest_from: float) -> float:

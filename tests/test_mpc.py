@@ -193,6 +193,39 @@ def test_real_time_iterations_take_one_qp_a_re_plan_and_follow_only_certified_mo
     assert result.proven_clearance >= -1e-6  # every plan followed was proved at every instant
 
 
+def test_ipopt_warm_started_from_the_previous_plans_multipliers_takes_at_most_half_the_cold_iterations():
+    median = lambda r: statistics.median(s["iterations"] for s in r.steps[1:])  # noqa: E731
+    loops = {
+        name: run_mpc(sephyr.load_config(MOVING, ['solver.name="ipopt"', *sets]))
+        for name, sets in {
+            "duals": [],
+            "primal": ["mpc.warm_duals=false"],
+            "cold": ["mpc.warm_start=false"],
+        }.items()
+    }
+    assert all(loop.success for loop in loops.values())
+    assert all(s["warm_duals"] for s in loops["duals"].steps[1:]) and not loops["duals"].steps[0]["warm_duals"]
+    assert not any(s["warm_duals"] for s in loops["primal"].steps)
+    assert median(loops["duals"]) <= 0.5 * median(loops["cold"])  # measured: 5 against 12 (primal alone: 10)
+    assert median(loops["duals"]) < median(loops["primal"])
+    assert executed_clearance(loops["duals"]) >= -1e-6
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
+def test_a_solve_from_an_optimum_and_its_multipliers_stays_there(solver):
+    planner = sephyr.Planner(sephyr.load_config(MOVING, [f'solver.name="{solver}"']))
+    first = planner.solve()
+    guess = sephyr.InitialGuess(
+        np.asarray(first.trajectory).T, np.asarray(first.controls).T, None, planner.final_normals, planner.final_duals
+    )
+    again = planner.solve(warm_start=guess)
+    assert again.success and again.objective == pytest.approx(first.objective, rel=1e-6)
+    if solver == "ipopt":  # it takes them back
+        assert again.solver_stats["warm_duals"] and again.iterations <= 3 < first.iterations
+    else:  # Fatrop has no dual warm start: they are left out, and said so by their absence
+        assert planner.final_duals is not None and "warm_duals" not in again.solver_stats
+
+
 def test_a_real_time_iterate_is_a_plan_only_where_its_states_are_a_motion():
     planner = sephyr.Planner(sephyr.load_config(MOVING, ['solver.name="sqpmethod"']))
     planner.solve()  # loads the scene: its straight-line guess is a motion (ṗ = v, from start to goal)

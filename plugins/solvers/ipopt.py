@@ -13,6 +13,17 @@ from sephyr.nlp import NLP
 from sephyr.options import Option, in_range
 
 HSL_SOLVERS = {"ma27", "ma57", "ma77", "ma86", "ma97"}
+
+#: Ipopt's warm start from a previous solve's primal and dual point: a barrier parameter near the end of a solve
+#: and small pushes off the bounds (measured on examples/moving.toml's closed loop, unshifted multipliers: median
+#: 4 iterations a re-plan with mu_init 1e-6, 7 with 1e-4, 9 with 1e-3, against 10 from the primal point alone)
+WARM_START = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-6,
+    "warm_start_bound_push": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+}
 HSL_LIBRARIES = ("hsl", "coinhsl")
 
 
@@ -50,6 +61,10 @@ class Ipopt(NLPSolver):
 
     def build(self, nlp: NLP) -> IpoptSolver:
         return IpoptSolver(nlp, self.ipopt_options)
+
+    def warm_started(self) -> Ipopt:
+        """Ipopt from the given multipliers (WARM_START; the user's own options win)."""
+        return Ipopt(**{**self.config, "options": {**WARM_START, **self.config["options"]}})
 
 
 class IpoptSolver(NlpsolSolver):

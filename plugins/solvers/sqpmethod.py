@@ -116,6 +116,10 @@ class Sqpmethod(NLPSolver):
     def build(self, nlp: NLP) -> SqpSolver:
         return SqpSolver(nlp, self)
 
+    def warm_started(self) -> Sqpmethod:
+        """sqpmethod takes multipliers as they are: itself."""
+        return self
+
     def real_time(self) -> Sqpmethod:
         """One SQP iteration (one QP) per solve, in one round: the hyperplanes move after it, for the next."""
         return Sqpmethod(**{**self.config, "rounds": 1, "options": {**self.config["options"], "max_iter": 1}})
