@@ -357,7 +357,12 @@ class HyperplaneEngine:
 
     def slack(self, robot_vertices: np.ndarray) -> np.ndarray:
         """Least ``w·p + offset − D`` over each pair's real vertices (slots, Nr, No): its constraint's slack."""
-        values = (self.w[:, :, None, :, :] * robot_vertices[:, :, :, None, :]).sum(axis=-1)  # (S, Nr, v, No)
+        # one coordinate at a time: the products and sums of ``(w * p).sum(axis=-1)`` in the same order (bit for
+        # bit the same), without its (S, Nr, v, No, d) temporary (a map of 2 000 obstacles: 18 -> 4 ms a call)
+        w, p = self.w[:, :, None, :, :], robot_vertices[:, :, :, None, :]
+        values = w[..., 0] * p[..., 0]  # (S, Nr, v, No)
+        for c in range(1, w.shape[-1]):
+            values = values + w[..., c] * p[..., c]
         values = values + self.offset[:, :, None, :] - self.layout.inflation[None, :, None, None]
         return np.where(self.layout.mask[None, :, :, None], values, np.inf).min(axis=2)
 
