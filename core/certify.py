@@ -22,7 +22,11 @@ from .continuous import BetweenSamples, prove_clearance
 from .errors import ConfigError
 from .interfaces import BroadPhaseBackend
 from .shapes import GeometryError, Primitives
-from .shapes.distance import pairwise, pairwise_of
+from .shapes.distance import pairwise_near, pairwise_of
+
+#: the certificate's distances are exact within this distance (m) of an obstacle at least, in grids so large that the
+#: rest is culled (``shapes.distance.pairwise_near``); ``certify.screen`` widens it
+EXACT_REACH = 1.0
 
 
 @dataclass
@@ -143,7 +147,7 @@ def posed_distances(
         index = lambda pairs: (pairs[0], pairs[1], pairs[0] * scene.obstacle_primitives.n + pairs[2])  # noqa: E731
     try:
         if every is None:
-            dist = pairwise(robot, obstacles)
+            dist = pairwise_near(robot, obstacles, max(EXACT_REACH, screen))
         else:
             dist = pairwise_of(robot, obstacles, index(every)).reshape(K, robot.n, -1)
     except GeometryError:

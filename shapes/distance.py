@@ -98,6 +98,44 @@ def pairwise(robot: Primitives, obstacles: Primitives, edges: PolygonEdges | Non
     return core - robot.inflation[:, None] - obstacles.inflation[None, :]
 
 
+#: a pair grid larger than this is culled by bounding spheres before the exact kernels (:func:`pairwise_near`)
+CULL_PAIRS = 200_000
+
+
+def pairwise_near(robot: Primitives, obstacles: Primitives, reach: float) -> np.ndarray:
+    """:func:`pairwise` where it matters, bounding spheres elsewhere: signed distances (K, Nr, No).
+
+    Exact for every pair whose bounding spheres come within ``reach``, and
+    for every pair whose spheres come nearer than the least exact distance
+    found (so the least distance of the grid, and every verdict within
+    ``reach``, are exact); every other pair holds its spheres' lower bound,
+    which exceeds both.  Grids of at most :data:`CULL_PAIRS` pairs are computed
+    whole.  A map of 2 000 obstacles certified at 1 201 sub-steps: 2.4 million
+    pairs, of which a few thousand come near.
+    """
+    K, Nr = robot.vertices.shape[:2]
+    if K * Nr * obstacles.n <= CULL_PAIRS:
+        return pairwise(robot, obstacles)
+    r_centre = (robot.vertices * robot.mask[..., None]).sum(axis=-2) / robot.mask.sum(axis=-1)[:, None]
+    rel = robot.vertices - r_centre[..., None, :]
+    r_radius = np.sqrt(np.where(robot.mask, (rel * rel).sum(axis=-1), 0.0).max(axis=-1)) + robot.inflation
+    o_centre = (obstacles.vertices * obstacles.mask[..., None]).sum(axis=-2) / obstacles.mask.sum(axis=-1)[:, None]
+    rel = obstacles.vertices - o_centre[:, None, :]
+    o_radius = np.sqrt(np.where(obstacles.mask, (rel * rel).sum(axis=-1), 0.0).max(axis=-1)) + obstacles.inflation
+    gap = r_centre[:, :, None, :] - o_centre[None, None, :, :]
+    lower = np.sqrt((gap * gap).sum(axis=-1)) - r_radius[:, :, None] - o_radius[None, None, :]
+    dist, done = lower.copy(), np.zeros(lower.shape, dtype=bool)
+    todo = lower <= reach
+    if not todo.any():
+        todo = lower <= lower.min()
+    while (todo & ~done).any():
+        pairs = np.nonzero(todo & ~done)
+        dist[pairs] = pairwise_of(robot, obstacles, pairs)
+        done |= todo
+        todo = lower <= dist[done].min()  # a pair whose spheres come nearer could be nearer still
+    return dist
+
+
 def pairwise_of(
     robot: Primitives,
     obstacles: Primitives,

@@ -296,3 +296,26 @@ def test_coal_moves_a_translated_obstacle_hull_instead_of_rebuilding_it():
     np.testing.assert_allclose(cached, fresh, atol=1e-9)
     np.testing.assert_allclose(cached, np.array([pairwise(robot, s)[0] for s in sets]), atol=1e-6)
     assert built.count("polygon") == 1 + 1 + 1  # the robot's, the first obstacle set's, the stretched one's
+
+
+def test_a_certificate_of_a_large_grid_is_exact_near_the_obstacles_and_a_lower_bound_far_from_them():
+    """Beyond CULL_PAIRS pairs the far ones keep their bounding spheres' bound: every pair within reach and the
+    least distance are those of the whole exact grid, and no culled value exceeds its exact one."""
+    from sephyr.shapes.distance import CULL_PAIRS, pairwise_near
+
+    rng = np.random.default_rng(5)
+    centres = rng.uniform(0.0, 60.0, (1500, 2))
+    obstacles = Primitives.from_shapes(
+        [Box(c, s) for c, s in zip(centres, rng.uniform(0.2, 1.5, (1500, 2)), strict=True)]
+    )
+    path = np.linspace([1.0, 1.0], [59.0, 50.0], 160)
+    robot = Primitives.from_shapes([Circle([0.0, 0.0], 0.3)])
+    robot = robot.with_vertices(path[:, None, None, :])
+    assert path.shape[0] * obstacles.n > CULL_PAIRS
+    exact = pairwise(robot, obstacles)
+    near = pairwise_near(robot, obstacles, 1.0)
+    within = exact <= 1.0
+    np.testing.assert_array_equal(near[within], exact[within])
+    assert near.min() == exact.min()
+    assert np.all(near <= exact + 1e-12) and np.all(near[~within] > 1.0 - 1e-12)
+    assert (near != exact).mean() > 0.9  # most of the grid was never computed exactly
