@@ -263,7 +263,14 @@ class BufferedSolve:
         for name, value in self.view.inputs(nlp.bounds()).items():
             self._in[name][:] = value
         for name in ("lam_x0", "lam_g0"):
-            self._in[name][:] = 0.0 if duals is None else duals[name]
+            value = 0.0 if duals is None else np.asarray(duals.get(name, ()), dtype=float)
+            if duals is not None and value.shape != self._in[name].shape:
+                raise ConfigError(
+                    "warm_start.duals",
+                    f"{name} of shape {value.shape}",
+                    accepted=f"{self._in[name].size} values: a solve's multipliers on this planner (final_duals)",
+                )
+            self._in[name][:] = value
         self._in["p"][: self.n_static] = nlp.parameter_values()
         self._write_live()
         self._live_at_start = self._live_written

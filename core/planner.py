@@ -154,7 +154,11 @@ class Planner:
         with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
             guess = _initial_guess(warm_start)
             duals = guess.duals if guess is not None and not real_time else None
-            solver = self.real_time_solver() if real_time else self.warm_solver() if duals else None
+            if duals is not None and not isinstance(duals, Mapping):
+                raise ConfigError(
+                    "warm_start.duals", f"got a {type(duals).__name__}", accepted="a planner's final_duals (a dict)"
+                )
+            solver = self.real_time_solver() if real_time else self.warm_solver() if duals is not None else None
             if solver is None:  # no dual warm start to give, or no solver that takes one
                 solver, duals = self.solver, None
             solver.watch = progress

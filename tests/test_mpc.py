@@ -226,6 +226,15 @@ def test_a_solve_from_an_optimum_and_its_multipliers_stays_there(solver):
         assert planner.final_duals is not None and "warm_duals" not in again.solver_stats
 
 
+@pytest.mark.parametrize("duals", [[1.0, 2.0], {"lam_x0": np.zeros(3), "lam_g0": np.zeros(3)}, {}])
+def test_multipliers_of_another_shape_are_refused_naming_the_key(duals):
+    planner = sephyr.Planner(sephyr.load_config(MOVING, ['solver.name="ipopt"']))
+    first = planner.solve()
+    with pytest.raises(sephyr.ConfigError) as info:
+        planner.solve(warm_start=sephyr.InitialGuess(np.asarray(first.trajectory).T, duals=duals))
+    assert info.value.key == "warm_start.duals"
+
+
 def test_a_real_time_iterate_is_a_plan_only_where_its_states_are_a_motion():
     planner = sephyr.Planner(sephyr.load_config(MOVING, ['solver.name="sqpmethod"']))
     planner.solve()  # loads the scene: its straight-line guess is a motion (ṗ = v, from start to goal)
