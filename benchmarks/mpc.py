@@ -10,7 +10,8 @@ the executed motion's exact clearance, whether the goal was reached, the
 plans per loop and the median arrival time (the first plan's: 10 s).
 
 ``--disturbed K`` runs K crossing scenes (half m = 4, half m = 8) as planned, with
-execution noise, and with noise and obstacles on a random walk the planner only
+execution noise, with obstacles on a random walk the planner knows exactly (paths
+that bend inside the plans' intervals), and with noise and a walk the planner only
 extrapolates (``DISTURBANCES``): the loops' statuses, the least executed
 clearance from the *true* obstacles, arrival and re-solve times.
 
@@ -51,6 +52,7 @@ VARIANTS = {
 DISTURBANCES = {
     "exact": [],
     "noise 2 cm": ["mpc.state_noise=0.02"],
+    "walk 0.1 m/s, known exactly": ["mpc.obstacle_walk=0.1"],
     "noise 2 cm, walk 0.1 m/s, extrapolated": [
         "mpc.state_noise=0.02",
         'mpc.prediction="constant_velocity"',

@@ -146,7 +146,8 @@ MPC_OPTIONS: dict[str, Option] = {
         0.0,
         "float",
         "the true motion of every moving obstacle departs from the config's by a seeded random walk: the standard "
-        "deviation of its velocity change per period (m/s, each axis); needs prediction = 'constant_velocity'",
+        "deviation of its velocity change per period (m/s, each axis); with prediction = 'exact' every re-plan knows "
+        "the walk (the coupled formulation, which cannot take its bends inside intervals, is refused at the start)",
         non_negative,
     ),
     "seed": Option(0, "int", "seed of the execution noise and of the obstacles' random walk", in_range(0, 2**31 - 1)),

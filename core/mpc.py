@@ -180,19 +180,13 @@ class RecedingHorizon:
                 f"a period of {self.period:g} s is longer than the plan (transcription.horizon = {ocp.horizon:g} s)",
                 accepted="a period within the first plan's horizon",
             )
-        if self.options["obstacle_walk"] > 0 and self.options["prediction"] == "exact":
-            raise ConfigError(
-                "mpc.obstacle_walk",
-                "a random walk bends the obstacles' motion inside the plans' intervals, which no plan can take as "
-                "its exact prediction",
-                accepted="mpc.prediction = 'constant_velocity' with a random walk, or obstacle_walk = 0",
-            )
         #: the obstacles as they really move (the config's motion, or it and a seeded random walk)
         self.world = self._true_world()
         self._check_grids()
         o = self.options
-        #: the robot executes its plans exactly, among obstacles that move as planned: the plans' proofs hold
-        self.executes_plans_exactly = o["state_noise"] == 0 and o["prediction"] == "exact" and o["obstacle_walk"] == 0
+        #: the robot executes its plans exactly, among obstacles that move as planned (a random walk known exactly
+        #: included): the plans' proofs hold
+        self.executes_plans_exactly = o["state_noise"] == 0 and o["prediction"] == "exact"
         if self.options["horizon"] == "receding":
             self._check_rest(robot, scene)
         if self.options["real_time"]:

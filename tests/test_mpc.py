@@ -311,10 +311,22 @@ def test_constant_velocity_prediction_of_constant_velocity_obstacles_is_the_trut
     assert np.abs(np.asarray(predicted.states) - np.asarray(loop.states)).max() < 1e-6
 
 
-def test_a_random_walk_the_planner_would_know_exactly_is_refused_at_the_start():
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_random_walk_the_planner_knows_exactly_is_never_touched_and_its_plans_proofs_hold(seed):
+    """The walk bends the obstacles' paths every period, inside the shrinking plans' intervals: the decoupled
+    formulation takes the bends, so the robot, executing its certified plans exactly, never touches the true
+    obstacles (Coal), and the plans' proofs cover what was executed."""
+    result = run_mpc(sephyr.load_config(MOVING, ["mpc.obstacle_walk=0.1", f"mpc.seed={seed}"]))
+    assert result.status in ("goal_reached", "no_safe_plan"), result.summary()
+    assert any("waypoints" in o for o in result.world["obstacles"])
+    assert executed_clearance(result) >= -1e-6
+    assert result.proven_clearance >= -1e-6
+
+
+def test_a_random_walk_known_exactly_is_refused_at_the_start_by_the_coupled_formulation():
     with pytest.raises(sephyr.ConfigError) as info:
-        RecedingHorizon(sephyr.load_config(MOVING, ["mpc.obstacle_walk=0.1"]))
-    assert info.value.key == "mpc.obstacle_walk" and "constant_velocity" in str(info.value)
+        RecedingHorizon(sephyr.load_config(MOVING, ["mpc.obstacle_walk=0.1", 'formulation.name="coupled"']))
+    assert info.value.key.endswith(".waypoints") and "step" in str(info.value)
 
 
 def test_two_intervals_per_plan():
