@@ -132,6 +132,7 @@ class SweptSlots:
         classifies in the obstacle's own frame (:meth:`classifies_relatively`).
         """
         if bends_inside(scene, sample_times):
+            check_sweepable_shapes(scene)
             return sweep_blocks(scene, sample_times)
         o = scene.obstacle_primitives
         check_sweepable(scene, sample_times)
@@ -190,6 +191,11 @@ class SweptSlots:
 def check_sweepable(scene, sample_times: np.ndarray) -> None:
     """Swept slots of moving obstacles: 2D circles or polygons, each moving linearly within every interval."""
     check_linear_within(scene, sample_times)
+    check_sweepable_shapes(scene)
+
+
+def check_sweepable_shapes(scene) -> None:
+    """Swept slots of moving obstacles: a 2D scene, its moving obstacles circles or polygons."""
     if scene.dim != 2:
         raise ConfigError(
             "formulation.between_samples",
