@@ -366,6 +366,7 @@ def test_the_panda_keeps_its_link_meshes_hand_and_fingers(panda):
 
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**31 - 1))
+@example(42844)  # Coal's default GJK tolerance put a finger's box 1.8e-6 m nearer than the mesh it covers
 def test_panda_primitives_cover_its_meshes_by_coal_on_the_meshes_themselves(panda, seed):
     """Posed by Pinocchio (not sephyr's FK), each mesh is at least as far from a box as its primitive, and at
     most the primitive's inflation (the simplification's error) farther."""
@@ -389,9 +390,11 @@ def test_panda_primitives_cover_its_meshes_by_coal_on_the_meshes_themselves(pand
         .get("broad_phase", "coal")()
         .distances(layout.with_vertices(posed[None]), Primitives.from_shapes([box]))[0, :, 0]
     )
+    request = coal.DistanceRequest()  # as tight as the backend's: the default's GJK tolerance gave 1.8e-6 m off
+    request.gjk_tolerance = request.epa_tolerance = 1e-10
     for j, obj in enumerate(geometry.geometryObjects):
         result = coal.DistanceResult()
-        mesh = coal.distance(obj.geometry, gdata.oMg[j], box_geometry, box_pose, coal.DistanceRequest(), result)
+        mesh = coal.distance(obj.geometry, gdata.oMg[j], box_geometry, box_pose, request, result)
         if mesh <= 0 or ours[j] <= 0:
             assert ours[j] <= max(mesh, 0.0) + 1e-6  # touching the mesh always shows
             continue
