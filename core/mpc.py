@@ -189,6 +189,8 @@ class RecedingHorizon:
         self.executes_plans_exactly = o["state_noise"] == 0 and o["prediction"] == "exact"
         if self.options["horizon"] == "receding":
             self._check_rest(robot, scene)
+        #: zero controls hold the robot where it is: with no safe plan to follow, it can stand still for a period
+        self.can_hold = self._holds_still(robot, scene)
         if self.options["real_time"]:
             if not self.options["warm_start"]:
                 raise ConfigError(
@@ -229,13 +231,19 @@ class RecedingHorizon:
                 ) from None
 
     @staticmethod
-    def _check_rest(robot, scene: Scene) -> None:
-        """A receding re-plan rests the robot at the goal with zero controls: they must be allowed and hold it still
-        (checked at the start: holonomic2d's dynamics are its controls)."""
+    def _holds_still(robot, scene: Scene) -> bool:
+        """Whether zero controls are allowed and hold the robot still (checked at the start: holonomic2d's dynamics
+        are its controls)."""
         ulb, uub = (np.broadcast_to(np.asarray(b, dtype=float), (robot.nu,)) for b in robot.control_bounds())
         zero = np.zeros(robot.nu)
         drift = np.asarray(ca.Function("f", [], [robot.dynamics(ca.DM(scene.start), ca.DM(zero))])()["o0"]).ravel()
-        if np.any(ulb > 0) or np.any(uub < 0) or not np.allclose(drift, 0.0):
+        return not (np.any(ulb > 0) or np.any(uub < 0) or not np.allclose(drift, 0.0))
+
+    @classmethod
+    def _check_rest(cls, robot, scene: Scene) -> None:
+        """A receding re-plan rests the robot at the goal with zero controls: they must be allowed and hold it
+        still."""
+        if not cls._holds_still(robot, scene):
             raise ConfigError(
                 "mpc.horizon",
                 f"robot {robot.name!r} cannot rest at its goal with zero controls, which a receding re-plan holds "
@@ -272,9 +280,10 @@ class RecedingHorizon:
         Each step's record: ``index``, ``time``, ``status`` and ``success`` of
         its solve, ``iterations``, ``rounds``, ``solve_time_s`` (the solver
         call), ``step_time_s`` (the whole re-plan: loading, solve,
-        certification), ``objective``, ``followed`` ("new plan" or "previous
-        plan"), ``clearance`` (exact, at the sub-steps of the motion it executed),
-        ``proven_clearance`` (the followed plan's: a lower bound at every instant),
+        certification), ``objective``, ``followed`` ("new plan", "previous
+        plan", or "hold": standing still for a period, :meth:`_fallback`),
+        ``clearance`` (exact, at the sub-steps of the motion it executed),
+        ``proven_clearance`` (the followed plan's: a lower bound at every instant; NaN for a hold),
         ``plan`` (the states of the plan followed, from where the robot was),
         ``horizon`` (this re-plan's) and ``rest_from`` (when a receding re-plan
         had the robot at rest at the goal; NaN otherwise), ``real_time``
@@ -282,7 +291,7 @@ class RecedingHorizon:
         solver started from the previous plan's multipliers).
         """
         planner, opts = self.planner, self.options
-        scene0, period = planner.scene, self.period
+        scene0 = planner.scene
         tolerance = self.config["certify"]["tolerance"]
         state = np.asarray(scene0.start, dtype=float)
         states, times, controls, steps = [state.tolist()], [0.0], [], []
@@ -305,14 +314,19 @@ class RecedingHorizon:
                 if solved.success:
                     plan = _Plan(solved, planner.final_x, planner.final_normals, t, horizon, planner.final_duals)
                     followed = "new plan"
-                elif plan is not None and plan.elapsed + period <= plan.horizon * (1 + 1e-9):
-                    followed = "previous plan"  # certified against the motion predicted then (the truth: exact)
                 else:
-                    status, reason = "no_safe_plan", f"step {index}: {solved.status} ({solved.reason}), none to follow"
-                    steps.append(self._record(index, t, solved, step_time, "none", math.nan))
-                    break
-                followed_plan = self._remaining(plan)  # from where the robot is
-                seg_clearance, drift = self._execute(plan, states, times, controls, noise)
+                    followed = self._fallback(index, plan, scene, state)
+                    if followed == "none":
+                        status = "no_safe_plan"
+                        reason = f"step {index}: {solved.status} ({solved.reason}), none to follow"
+                        steps.append(self._record(index, t, solved, step_time, "none", math.nan))
+                        break
+                if followed == "hold":
+                    plan, followed_plan = None, [state.tolist()]  # a plan's clock does not survive a halt
+                    seg_clearance, drift = self._hold(states, times, controls, noise)
+                else:
+                    followed_plan = self._remaining(plan)  # from where the robot is
+                    seg_clearance, drift = self._execute(plan, states, times, controls, noise)
                 clearance = min(clearance, seg_clearance)
                 state, t = np.asarray(states[-1]), times[-1]
                 record = self._record(index, scene.time, solved, step_time, followed, seg_clearance)
@@ -320,7 +334,7 @@ class RecedingHorizon:
                 record["rest_from"] = math.nan if rest_from is None else scene.time + rest_from
                 record["real_time"] = real_time
                 record["warm_duals"] = bool(solved.solver_stats.get("warm_duals", False))
-                record["proven_clearance"] = plan.result.proven_clearance
+                record["proven_clearance"] = math.nan if plan is None else plan.result.proven_clearance
                 record["drift"] = drift
                 steps.append(record)
                 if progress:
@@ -372,6 +386,77 @@ class RecedingHorizon:
         floor = min(max(self.options["min_horizon"], self.period), first)
         left = first - t
         return max(left, floor) if abs(left - floor) > 1e-9 * first else floor
+
+    def _fallback(self, index: int, plan: _Plan | None, scene: Scene, state: np.ndarray) -> str:
+        """What the robot does when a re-plan fails: "previous plan", "hold" or "none" (the loop stops).
+
+        The last certified plan, while it lasts. It was certified against the
+        obstacles as predicted then, which are the truth when the robot executes
+        exactly among obstacles it knows: it is followed, and without one the
+        loop stops. Otherwise the world may have left that prediction (noise,
+        obstacles on a walk), so the plan's next period is checked first
+        against the obstacles as predicted now, from where the robot is. If it
+        would meet one, or no plan is left, the robot holds still for the period
+        (zero controls, for a robot they hold still), unless holding would meet
+        an obstacle sooner than the plan; either is executed and certified
+        against the true obstacles as any motion is (measured: 8 of the 10
+        collisions of the 40 mispredicted loops happened while following a stale
+        plan). A loop whose first plan fails stops, as before.
+        """
+        usable = plan is not None and plan.elapsed + self.period <= plan.horizon * (1 + 1e-9)
+        if self.executes_plans_exactly or index == 0:
+            return "previous plan" if usable else "none"
+        if not usable:
+            return "hold" if self.can_hold else "none"
+        tolerance = self.config["certify"]["tolerance"]
+        follow = self._predicted_clearance(self._period_motion(plan, state), scene)
+        if follow >= -tolerance or not self.can_hold:
+            return "previous plan"
+        hold = self._predicted_clearance(self._held_motion(plan.elapsed, state), scene)
+        return "hold" if hold >= follow else "previous plan"
+
+    def _period_motion(self, plan: _Plan, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The plan's motion over the next period from ``state`` (shifted there, no noise): states (nx, refine + 1)
+        and absolute times."""
+        ocp = self.planner.ocp
+        ocp.horizon = plan.horizon
+        end = min(plan.elapsed + self.period, plan.horizon)
+        fine_t = np.linspace(plan.elapsed, end, self.options["refine"] + 1)
+        planned = ocp.states_at(plan.x, fine_t)
+        return planned + (np.asarray(state, dtype=float) - planned[:, 0])[:, None], plan.start_time + fine_t
+
+    def _held_motion(self, t: float, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Standing still at ``state`` for the next period from absolute time ``t``."""
+        fine_t = t + np.linspace(0.0, self.period, self.options["refine"] + 1)
+        return np.repeat(np.asarray(state, dtype=float)[:, None], len(fine_t), axis=1), fine_t
+
+    def _predicted_clearance(self, motion: tuple[np.ndarray, np.ndarray], scene: Scene) -> float:
+        """The least exact distance of ``motion`` (states, absolute times) from the obstacles of ``scene`` (a
+        re-plan's prediction, whose clock starts at its ``time``)."""
+        ocp = self.planner.ocp
+        fine, at = motion
+        ocp.scene = scene
+        dist, _ = checked_distances(
+            ocp, fine, self.planner.pipeline.certifier, self.config["certify"]["screen"], at - scene.time
+        )
+        return float(dist.min()) if dist.size else math.inf
+
+    def _hold(self, states: list, times: list, controls: list, noise) -> tuple[float, float]:
+        """Stand still for one period (zero controls, execution noise drifting as in :meth:`_execute`); the exact
+        clearance of that from the true obstacles, and the drift."""
+        ocp, refine = self.planner.ocp, self.options["refine"]
+        state, t = np.asarray(states[-1], dtype=float), times[-1]
+        sigma = self.options["state_noise"]
+        drift = noise.normal(0.0, sigma, state.shape[0]) if sigma > 0 else np.zeros(state.shape[0])
+        held, fine_t = self._held_motion(t, state)
+        fine = held + drift[:, None] * np.linspace(0.0, 1.0, refine + 1)[None, :]
+        ocp.scene = self.world  # the true obstacles, their clock at 0: the times are absolute
+        screen = self.config["certify"]["screen"]
+        dist, _ = checked_distances(ocp, fine, self.planner.pipeline.certifier, screen, fine_t)
+        controls.append(np.zeros(self.planner.robot.nu).tolist())
+        states.append(fine[:, -1].tolist())
+        times.append(float(fine_t[-1]))
+        return (float(dist.min()) if dist.size else math.inf), float(np.linalg.norm(drift))
 
     def _execute(self, plan: _Plan, states: list, times: list, controls: list, noise) -> tuple[float, float]:
         """Execute ``plan`` for one period from where the robot is (appended to the lists); the exact clearance

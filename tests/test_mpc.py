@@ -323,6 +323,23 @@ def test_a_random_walk_the_planner_knows_exactly_is_never_touched_and_its_plans_
     assert result.proven_clearance >= -1e-6
 
 
+def test_with_no_plan_it_can_trust_the_robot_holds_still_and_that_too_is_certified_against_the_true_obstacles():
+    """Noise and a walk the planner only extrapolates (m = 4, seed 3, measured): a re-plan fails, and the plan
+    left would meet an obstacle as predicted now, so the robot stands still for a period (zero controls, moved
+    by the noise only); what it executed is judged against the true obstacles as any motion, by Coal too."""
+    sets = ["mpc.state_noise=0.02", 'mpc.prediction="constant_velocity"', "mpc.obstacle_walk=0.1"]
+    result = run_mpc(sephyr.load_config(MOVING, [*sets, "scenario.obstacles=4", "scenario.seed=3", "mpc.seed=3"]))
+    holds = [s for s in result.steps if s["followed"] == "hold"]
+    assert holds, [s["followed"] for s in result.steps]
+    times, controls = np.asarray(result.times), np.asarray(result.controls)
+    for step in holds:
+        piece = int(np.argmin(np.abs(times - step["time"])))  # the piece that starts when the step does
+        assert np.all(controls[piece] == 0.0) and times[piece + 1] - times[piece] == pytest.approx(0.5)
+        assert np.isnan(step["proven_clearance"])
+    assert executed_clearance(result) == pytest.approx(result.min_clearance, abs=1e-6)
+    assert math.isnan(result.proven_clearance)  # nothing is claimed of a world that left the plans
+
+
 def test_a_random_walk_known_exactly_is_refused_at_the_start_by_the_coupled_formulation():
     with pytest.raises(sephyr.ConfigError) as info:
         RecedingHorizon(sephyr.load_config(MOVING, ["mpc.obstacle_walk=0.1", 'formulation.name="coupled"']))
