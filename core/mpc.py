@@ -364,15 +364,14 @@ class RecedingHorizon:
     def _solve(self, index: int, scene: Scene, guess, horizon: float, rest_from: float | None, real_time: bool):
         """A re-plan; one whose start or goal the robot cannot stand on (an obstacle there, as predicted or
         reached by noise) is a failed plan, not bad input, once the loop runs, or from the first plan on when
-        the obstacles are only predicted (the config's scene is then not what the planner sees)."""
+        the planner does not see the config's scene (obstacles only predicted, or on a walk it knows)."""
         try:
             return self.planner.solve(
                 scene, warm_start=guess, horizon=horizon, rest_from=rest_from, real_time=real_time
             )
         except ConfigError as exc:
-            if exc.key not in ("scenario.start", "scenario.goal") or (
-                index == 0 and self.options["prediction"] == "exact"
-            ):
+            own_scene = self.options["prediction"] == "exact" and self.world is self.planner.scene
+            if exc.key not in ("scenario.start", "scenario.goal") or (index == 0 and own_scene):
                 raise
             return _Refused("endpoint_in_collision", f"{exc.key}: {exc.problem}")
 
