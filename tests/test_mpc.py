@@ -340,6 +340,14 @@ def test_with_no_plan_it_can_trust_the_robot_holds_still_and_that_too_is_certifi
     assert math.isnan(result.proven_clearance)  # nothing is claimed of a world that left the plans
 
 
+def test_a_first_plan_whose_goal_a_walk_known_exactly_blocks_is_a_failed_plan_not_bad_input():
+    # m = 4, seed 10 (found by benchmarks/mpc.py, which stopped on the ConfigError): by the first plan's end the
+    # walk has put an obstacle on the goal, which the config's own scene keeps clear
+    sets = ["mpc.obstacle_walk=0.1", "scenario.obstacles=4", "scenario.seed=10", "mpc.seed=10", "mpc.steps=1"]
+    result = run_mpc(sephyr.load_config(MOVING, sets))
+    assert result.status == "no_safe_plan" and result.steps[0]["status"] == "endpoint_in_collision"
+
+
 def test_a_random_walk_known_exactly_is_refused_at_the_start_by_the_coupled_formulation():
     with pytest.raises(sephyr.ConfigError) as info:
         RecedingHorizon(sephyr.load_config(MOVING, ["mpc.obstacle_walk=0.1", 'formulation.name="coupled"']))
