@@ -30,6 +30,7 @@ from .interfaces import BroadPhaseBackend, HyperplaneBackend, HyperplaneBatch
 from .options import resolve_options
 from .shapes import Primitives
 from .shapes.closest import HULL
+from .shapes.distance import centroids, vertex_radii
 from .slots import SampleSlots, Slots
 
 
@@ -155,8 +156,8 @@ class HyperplaneEngine:
         self._last_vertices: np.ndarray | None = None
         self._values: np.ndarray | None = None  # cache: read at every constraint evaluation
         o = self.slot_primitives
-        self._obstacle_centroid = _centroids(o)
-        self._obstacle_radius = _radii(o.vertices, o.mask, self._obstacle_centroid) + o.inflation
+        self._obstacle_centroid = centroids(o)
+        self._obstacle_radius = vertex_radii(o.vertices, o.mask, self._obstacle_centroid) + o.inflation
 
     def _relative(self, obstacles: Primitives, slot_obstacles: Primitives) -> None:
         """Moving obstacles of hull slots, classified in their own frame.
@@ -214,8 +215,8 @@ class HyperplaneEngine:
         if self.slots.hull_of_poses and not self.moving:
             lower = self._hull_lower_bounds(robot_vertices)
         else:
-            centre = _centroids(robot)
-            radius = _radii(robot_vertices, self.layout.mask, centre) + self.layout.inflation
+            centre = centroids(robot)
+            radius = vertex_radii(robot_vertices, self.layout.mask, centre) + self.layout.inflation
             No = self.obstacles.n
             o_centre = self._obstacle_centroid.reshape(-1, No, self.layout.dim)[:, None]  # (1 or slots, 1, No, d)
             o_radius = self._obstacle_radius.reshape(-1, No)[:, None]
@@ -485,20 +486,6 @@ class HyperplaneEngine:
         return np.where((norm > 1e-12)[:, None], direction / np.where(norm > 1e-12, norm, 1.0)[:, None], unit)
 
     # -- diagnostics ------------------------------------------------------------------
-
-
-def _radii(vertices: np.ndarray, mask: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """Largest distance from ``centre`` (..., n, d) to a real vertex of each set (..., n, v, d)."""
-    rel = vertices - centre[..., None, :]
-    return np.sqrt(np.where(mask, (rel * rel).sum(axis=-1), 0.0).max(axis=-1))
-
-
-def _centroids(p: Primitives) -> np.ndarray:
-    """Mean of each primitive's real vertices: (..., n, d) from vertices (..., n, v, d)."""
-    if p.n == 0:
-        return np.zeros(p.vertices.shape[:-3] + (0, p.dim))
-    m = p.mask.astype(float)
-    return np.einsum("nv,...nvd->...nd", m, p.vertices) / m.sum(axis=1)[:, None]
 
 
 def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: float) -> list[dict]:

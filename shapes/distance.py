@@ -98,6 +98,20 @@ def pairwise(robot: Primitives, obstacles: Primitives, edges: PolygonEdges | Non
     return core - robot.inflation[:, None] - obstacles.inflation[None, :]
 
 
+def vertex_radii(vertices: np.ndarray, mask: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Largest distance from ``centre`` (..., n, d) to a real vertex of each set (..., n, v, d)."""
+    rel = vertices - centre[..., None, :]
+    return np.sqrt(np.where(mask, (rel * rel).sum(axis=-1), 0.0).max(axis=-1))
+
+
+def centroids(p: Primitives) -> np.ndarray:
+    """Mean of each primitive's real vertices: (..., n, d) from vertices (..., n, v, d)."""
+    if p.n == 0:
+        return np.zeros(p.vertices.shape[:-3] + (0, p.dim))
+    m = p.mask.astype(float)
+    return np.einsum("nv,...nvd->...nd", m, p.vertices) / m.sum(axis=1)[:, None]
+
+
 #: a pair grid larger than this is culled by bounding spheres before the exact kernels (:func:`pairwise_near`)
 CULL_PAIRS = 200_000
 
@@ -116,12 +130,9 @@ def pairwise_near(robot: Primitives, obstacles: Primitives, reach: float) -> np.
     K, Nr = robot.vertices.shape[:2]
     if K * Nr * obstacles.n <= CULL_PAIRS:
         return pairwise(robot, obstacles)
-    r_centre = (robot.vertices * robot.mask[..., None]).sum(axis=-2) / robot.mask.sum(axis=-1)[:, None]
-    rel = robot.vertices - r_centre[..., None, :]
-    r_radius = np.sqrt(np.where(robot.mask, (rel * rel).sum(axis=-1), 0.0).max(axis=-1)) + robot.inflation
-    o_centre = (obstacles.vertices * obstacles.mask[..., None]).sum(axis=-2) / obstacles.mask.sum(axis=-1)[:, None]
-    rel = obstacles.vertices - o_centre[:, None, :]
-    o_radius = np.sqrt(np.where(obstacles.mask, (rel * rel).sum(axis=-1), 0.0).max(axis=-1)) + obstacles.inflation
+    r_centre, o_centre = centroids(robot), centroids(obstacles)
+    r_radius = vertex_radii(robot.vertices, robot.mask, r_centre) + robot.inflation
+    o_radius = vertex_radii(obstacles.vertices, obstacles.mask, o_centre) + obstacles.inflation
     gap = r_centre[:, :, None, :] - o_centre[None, None, :, :]
     lower = np.sqrt((gap * gap).sum(axis=-1)) - r_radius[:, :, None] - o_radius[None, None, :]
     dist, done = lower.copy(), np.zeros(lower.shape, dtype=bool)
