@@ -195,23 +195,26 @@ def _with_bends(relative, ends, scene, times, s, l) -> np.ndarray:
     On each piece between two bends the obstacle moves linearly, so a vertex's path relative to it stays within
     δ of the hull of the vertex at both ends minus the obstacle's translation at the piece's ends; each of those
     lies in the hull of the vertex at both ends of the sub-step minus each translation (its chord point is a
-    convex combination of the two ends), and so the whole relative path does.  Sub-steps without a bend keep
-    their two relative poses (their copies repeat them: the hull is unchanged).
+    convex combination of the two ends), and so the whole relative path does.  Each sub-step takes only its own
+    waypoints; the others, and those with fewer, repeat their two relative poses (the hull is unchanged).
     """
     t = scene.time + np.asarray(times, dtype=float)
     ta, tb = t[s], t[s + 1]
-    inside = [
-        [(obstacle, b) for b in motion.breakpoints() if np.any((l == obstacle) & (ta < b) & (b < tb))]
-        for obstacle, motion in enumerate(scene.motions)
-        if motion is not None
-    ]
-    bends = [bend for per_obstacle in inside for bend in per_obstacle]
+    bends: list[tuple[int, np.ndarray]] = []  # (row, the obstacle's translation at a waypoint inside its sub-step)
+    for obstacle, motion in enumerate(scene.motions):
+        breaks = motion.breakpoints() if motion is not None else ()
+        if not len(breaks):
+            continue
+        rows = np.nonzero(l == obstacle)[0]
+        inside = (ta[rows, None] < breaks[None, :]) & (breaks[None, :] < tb[rows, None])  # (rows, waypoints)
+        for row, waypoint in zip(*np.nonzero(inside), strict=True):
+            bends.append((int(rows[row]), motion.displacement(breaks[waypoint])[0]))
     if not bends:
         return relative
-    copies = [relative]
-    for obstacle, b in bends:
-        here = (l == obstacle) & (ta < b) & (b < tb)
-        moved = relative.copy()
-        moved[here] = ends[here] - scene.motions[obstacle].displacement(b)[0][None, None, :]
-        copies.append(moved)
-    return np.concatenate(copies, axis=1)
+    count = np.bincount([row for row, _ in bends], minlength=len(s))
+    extra = np.repeat(relative[:, None], int(count.max()), axis=1)  # (Q, B, 2v, d): copies change nothing
+    used = np.zeros(len(s), dtype=int)
+    for row, shift in bends:
+        extra[row, used[row]] = ends[row] - shift[None, :]
+        used[row] += 1
+    return np.concatenate([relative, extra.reshape(len(s), -1, relative.shape[-1])], axis=1)
