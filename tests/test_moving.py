@@ -176,6 +176,30 @@ def test_a_velocity_change_inside_a_swept_interval_is_taken_by_the_decoupled_for
     assert result.solver_status == "Solve_Succeeded" and result.collision_free
 
 
+def test_the_coupled_formulation_refuses_a_scene_whose_bends_need_more_points_than_it_was_built_with():
+    """Hull slots (a turning rectangle) hold each obstacle at both ends of an interval and at every waypoint
+    inside; the coupled NLP was built for the config's constant velocities (none inside), so a scene whose path
+    bends inside an interval is refused, naming the way out, not a numpy error."""
+    import dataclasses
+
+    planner = sephyr.Planner(
+        sephyr.load_config(ROOT / "examples" / "unicycle_moving.toml", ['formulation.name="coupled"'])
+    )
+    scene = planner.scene
+    bent = [
+        None
+        if m is None
+        else Motion(
+            waypoint_times=np.array([0.0, 5.25, 10.0]),
+            waypoint_offsets=m.displacement([0.0, 5.25, 10.0]) * [[1.0], [0.5], [1.0]],
+        )
+        for m in scene.motions
+    ]
+    with pytest.raises(sephyr.ConfigError) as info:
+        planner.solve(dataclasses.replace(scene, motions=bent, info=dict(scene.info)))
+    assert info.value.key == "scenario.obstacles" and "decoupled" in str(info.value)
+
+
 def test_an_obstacle_that_darts_across_the_path_and_back_within_one_interval_is_avoided_then():
     """Between the samples at 5.0 s and 5.5 s the box darts down onto the robot's straight path and back: at both
     samples it is 1.2 m off the path. The swept hull of its two end poses would not see it (the straight line is

@@ -104,9 +104,11 @@ class Coupled(Formulation):
     def check_motion(self, ocp: OCP, engine: HyperplaneEngine, scene, sample_times: np.ndarray) -> None:
         """The NLP holds each slot's obstacle points as parameters, as many as it was built with: a scene whose
         obstacles bend inside more intervals' worth of points (swept hull slots) is refused, naming the way out."""
-        if not engine.moving or engine.obstacles.n == 0:
-            return
-        points = engine.slots.obstacle_points(scene, sample_times)  # the slots refuse what they cannot hold
+        if engine.moving and engine.obstacles.n:
+            self._check_held(ocp, engine.slots.obstacle_points(scene, sample_times))  # the slots refuse the rest
+
+    @staticmethod
+    def _check_held(ocp: OCP, points: np.ndarray) -> None:
         built = ocp.nlp.parameter_blocks["obstacle_vertices"].size
         if points.size != built:
             per_slot, held = points.shape[2], built // (points.shape[0] * points.shape[1] * points.shape[3])
@@ -121,9 +123,10 @@ class Coupled(Formulation):
     def _load(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         """This solve's obstacles, and its initial hyperplanes along the initial guess."""
         nlp, obstacles = ocp.nlp, engine.obstacles
-        if engine.moving:
-            self.check_motion(ocp, engine, ocp.scene, ocp.horizon_sample_times())
-        nlp.set_parameter("obstacle_vertices", self._obstacle_points(ocp, engine).reshape(-1))
+        points = self._obstacle_points(ocp, engine)
+        if engine.moving and obstacles.n:
+            self._check_held(ocp, points)
+        nlp.set_parameter("obstacle_vertices", points.reshape(-1))
         nlp.set_parameter("obstacle_inflation", obstacles.inflation)
         if ocp.guess is not None and ocp.guess.normals is not None:  # a warm start's hyperplanes
             engine.seed(ocp.initial_vertices(), ocp.guess.normals)
