@@ -115,7 +115,10 @@ def checked_distances(
     ``backend`` (Coal: a Python loop over pairs) computes the pairs that the
     vectorised analytic kernel — exact too, checked against Coal in the
     tests — puts within ``screen`` (all of them with an infinite screen); the
-    far pairs keep the analytic values. Where both apply, a pair's distance
+    far pairs keep the analytic values. Static grids of more than
+    ``shapes.distance.CULL_PAIRS`` pairs are exact within ``max(EXACT_REACH,
+    screen)`` and at their least distance only; farther pairs hold their
+    bounding spheres' lower bound (:func:`~sephyr.shapes.distance.pairwise_near`). Where both apply, a pair's distance
     is the *smaller* of the two, so no certifier, built-in or third-party,
     can certify a pair that the analytic kernel finds colliding (a backend
     that reports 100 m is caught); the gap is returned (None: not

@@ -408,10 +408,12 @@ class RecedingHorizon:
         if not usable:
             return "hold" if self.can_hold else "none"
         tolerance = self.config["certify"]["tolerance"]
-        follow = self._predicted_clearance(self._period_motion(plan, state), scene)
+        fine, at = self._period_motion(plan, state)
+        follow = self._clearance(fine, at - scene.time, scene)
         if follow >= -tolerance or not self.can_hold:
             return "previous plan"
-        hold = self._predicted_clearance(self._held_motion(plan.elapsed, state), scene)
+        fine, at = self._held_motion(plan.elapsed, state)
+        hold = self._clearance(fine, at - scene.time, scene)
         return "hold" if hold >= follow else "previous plan"
 
     def _period_motion(self, plan: _Plan, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -429,33 +431,28 @@ class RecedingHorizon:
         fine_t = t + np.linspace(0.0, self.period, self.options["refine"] + 1)
         return np.repeat(np.asarray(state, dtype=float)[:, None], len(fine_t), axis=1), fine_t
 
-    def _predicted_clearance(self, motion: tuple[np.ndarray, np.ndarray], scene: Scene) -> float:
-        """The least exact distance of ``motion`` (states, absolute times) from the obstacles of ``scene`` (a
-        re-plan's prediction, whose clock starts at its ``time``)."""
+    def _clearance(self, fine: np.ndarray, times: np.ndarray, scene: Scene) -> float:
+        """The least exact distance of the states ``fine`` from the obstacles of ``scene`` at ``times`` on the
+        scene's own clock: the true world's starts at 0, a re-plan's prediction at its ``time``."""
         ocp = self.planner.ocp
-        fine, at = motion
         ocp.scene = scene
-        dist, _ = checked_distances(
-            ocp, fine, self.planner.pipeline.certifier, self.config["certify"]["screen"], at - scene.time
-        )
+        dist, _ = checked_distances(ocp, fine, self.planner.pipeline.certifier, self.config["certify"]["screen"], times)
         return float(dist.min()) if dist.size else math.inf
 
     def _hold(self, states: list, times: list, controls: list, noise) -> tuple[float, float]:
         """Stand still for one period (zero controls, execution noise drifting as in :meth:`_execute`); the exact
         clearance of that from the true obstacles, and the drift."""
-        ocp, refine = self.planner.ocp, self.options["refine"]
+        refine = self.options["refine"]
         state, t = np.asarray(states[-1], dtype=float), times[-1]
         sigma = self.options["state_noise"]
         drift = noise.normal(0.0, sigma, state.shape[0]) if sigma > 0 else np.zeros(state.shape[0])
         held, fine_t = self._held_motion(t, state)
         fine = held + drift[:, None] * np.linspace(0.0, 1.0, refine + 1)[None, :]
-        ocp.scene = self.world  # the true obstacles, their clock at 0: the times are absolute
-        screen = self.config["certify"]["screen"]
-        dist, _ = checked_distances(ocp, fine, self.planner.pipeline.certifier, screen, fine_t)
+        clearance = self._clearance(fine, fine_t, self.world)  # the true obstacles: absolute times
         controls.append(np.zeros(self.planner.robot.nu).tolist())
         states.append(fine[:, -1].tolist())
         times.append(float(fine_t[-1]))
-        return (float(dist.min()) if dist.size else math.inf), float(np.linalg.norm(drift))
+        return clearance, float(np.linalg.norm(drift))
 
     def _execute(self, plan: _Plan, states: list, times: list, controls: list, noise) -> tuple[float, float]:
         """Execute ``plan`` for one period from where the robot is (appended to the lists); the exact clearance
@@ -484,10 +481,7 @@ class RecedingHorizon:
             ramp = (at - plan.elapsed) / (end - plan.elapsed) if end > plan.elapsed else np.zeros_like(at)
             return plan_states + offset[:, None] + drift[:, None] * ramp[None, :]
 
-        fine = executed(fine_t, planned)
-        ocp.scene = self.world  # the true obstacles, their clock at 0: the times below are absolute
-        screen = self.config["certify"]["screen"]
-        dist, _ = checked_distances(ocp, fine, self.planner.pipeline.certifier, screen, plan.start_time + fine_t)
+        clearance = self._clearance(executed(fine_t, planned), plan.start_time + fine_t, self.world)  # absolute
         # the pieces executed: up to each of the plan's samples inside the period, then to its end
         dt = plan.horizon / ocp.N
         inside = dt * np.arange(1, ocp.N)
@@ -500,7 +494,7 @@ class RecedingHorizon:
             states.append(ends[:, i].tolist())
             times.append(plan.start_time + float(stop))
         plan.elapsed = float(end)
-        return (float(dist.min()) if dist.size else math.inf), float(np.linalg.norm(drift))
+        return clearance, float(np.linalg.norm(drift))
 
     def _true_world(self) -> Scene:
         """The scene as it really moves: the config's, its moving obstacles each on a seeded random walk
