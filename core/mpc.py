@@ -412,7 +412,7 @@ class RecedingHorizon:
         follow = self._clearance(fine, at - scene.time, scene)
         if follow >= -tolerance or not self.can_hold:
             return "previous plan"
-        fine, at = self._held_motion(plan.elapsed, state)
+        fine, at = self._held_motion(plan.start_time + plan.elapsed, state)  # absolute: the scene's clock below
         hold = self._clearance(fine, at - scene.time, scene)
         return "hold" if hold >= follow else "previous plan"
 
