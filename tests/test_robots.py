@@ -111,6 +111,30 @@ def test_inverse_kinematics(robot):
         robot.inverse_kinematics([5.0, 5.0, 5.0], np.zeros(robot.nv), restarts=2)
 
 
+def test_the_goal_configuration_turns_no_joint_a_whole_turn_more_than_needed():
+    """The UR5's joints span two turns: a random restart's solution is moved by whole turns to the angles
+    nearest the start (seed 2, pair 7 of its boxes turned the base 6.6 rad where 0.3 rad did, and the motion
+    then cut a box between samples)."""
+    from sephyr.pipeline import build
+
+    config = sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.seed=2", "scenario.pair=7"])
+    pipe = build(config)
+    robot, scene = pipe.robot, pipe.scenario.build(pipe.robot)
+    start = np.asarray(scene.start, float)
+    chosen = robot.initial_guess(scene, np.array([0.0, 1.0]))[: robot.nv, -1]
+    np.testing.assert_allclose(robot.end_effector(chosen), scene.goal, atol=1e-8)
+    wide = (robot.qmax - robot.qmin) > 2 * np.pi + 1e-6  # the elbow spans exactly one turn
+    assert wide.any()
+    assert np.all(np.abs(chosen - start)[wide] <= np.pi + 1e-9)
+    rng = np.random.default_rng(5)
+    for _ in range(20):  # any angle comes back to the one nearest the seed, within the limits
+        q = rng.uniform(robot.qmin, robot.qmax)
+        turned = robot._nearest_turns(q, start, robot.qmin, robot.qmax)
+        np.testing.assert_allclose(robot.end_effector(turned), robot.end_effector(q), atol=1e-12)
+        assert np.all(np.abs(turned - start)[wide] <= np.pi + 1e-9)
+        assert np.all(turned >= robot.qmin) and np.all(turned <= robot.qmax)
+
+
 # -- broad-phase backends agree ---------------------------------------------------------
 coord = st.floats(-1.0, 1.0)
 point = st.tuples(coord, coord, coord)

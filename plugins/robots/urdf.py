@@ -497,6 +497,20 @@ class UrdfRobot(Robot):
         self.pin.framesForwardKinematics(self.model, data, self.pinocchio_q(q))
         return np.array(data.oMf[self.ee_frame].translation)
 
+    def _nearest_turns(self, q: np.ndarray, seed: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """``q`` with each revolute angle moved by whole turns to the one nearest ``seed``'s within [lo, hi]."""
+        q = np.array(q, dtype=float)
+        for spec in self.specs:
+            if spec.kind != "revolute":
+                continue
+            i = spec.idx_v
+            turned = q[i] + 2.0 * np.pi * np.round((seed[i] - q[i]) / (2.0 * np.pi))
+            for candidate in (turned, turned - 2.0 * np.pi, turned + 2.0 * np.pi):  # the nearest that fits
+                if lo[i] <= candidate <= hi[i]:
+                    q[i] = candidate
+                    break
+        return q
+
     def _clear_of(self, scene: Scene):
         """q -> whether the arm at q clears the scene's static obstacles (exact distances); None if they move."""
         if scene.moving or scene.obstacle_primitives.n == 0:
@@ -513,6 +527,10 @@ class UrdfRobot(Robot):
         self, goal, seed: np.ndarray, *, restarts: int = 20, rng_seed: int = 0, accept=None
     ) -> np.ndarray:
         """Damped least squares on the end-effector position, from ``seed`` then random restarts.
+
+        A revolute joint whose range spans more than a turn ends at the angle, of those a whole turn apart, nearest
+        ``seed``'s: the same pose, without the turns a random restart adds (a UR5's base then turned 6.6 rad
+        where 0.3 rad reached the same configuration, and the motion cut an obstacle between samples).
 
         ``accept(q)``: whether a solution will do (e.g. clear of the obstacles); the restarts go on past one that
         will not, and the first solution found is the answer when none will (the endpoint check then says why).
@@ -531,6 +549,7 @@ class UrdfRobot(Robot):
                 pin.framesForwardKinematics(self.model, data, pq)
                 err = goal - np.array(data.oMf[self.ee_frame].translation)
                 if np.linalg.norm(err) < self.ik_tolerance:
+                    q = self._nearest_turns(q, starts[0], lo, hi)
                     if accept is None or accept(q):
                         return q
                     first = q if first is None else first
