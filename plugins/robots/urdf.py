@@ -497,6 +497,20 @@ class UrdfRobot(Robot):
         self.pin.framesForwardKinematics(self.model, data, self.pinocchio_q(q))
         return np.array(data.oMf[self.ee_frame].translation)
 
+    def _solve_position(self, goal: np.ndarray, q: np.ndarray, lo, hi, data) -> np.ndarray | None:
+        """Damped least squares from ``q`` to a configuration whose end effector is at ``goal``; None if it stalls."""
+        pin = self.pin
+        for _ in range(200):
+            pq = self.pinocchio_q(q)
+            pin.framesForwardKinematics(self.model, data, pq)
+            err = goal - np.array(data.oMf[self.ee_frame].translation)
+            if np.linalg.norm(err) < self.ik_tolerance:
+                return q
+            J = pin.computeFrameJacobian(self.model, data, pq, self.ee_frame, pin.LOCAL_WORLD_ALIGNED)[:3]
+            dq = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(3), err)
+            q = np.clip(q + dq, lo, hi)
+        return None
+
     def _nearest_turns(self, q: np.ndarray, seed: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """``q`` with each revolute angle moved by whole turns to the one nearest ``seed``'s within [lo, hi]."""
         q = np.array(q, dtype=float)
@@ -532,31 +546,32 @@ class UrdfRobot(Robot):
         ``seed``'s: the same pose, without the turns a random restart adds (a UR5's base then turned 6.6 rad
         where 0.3 rad reached the same configuration, and the motion cut an obstacle between samples).
 
-        ``accept(q)``: whether a solution will do (e.g. clear of the obstacles); the restarts go on past one that
-        will not, and the first solution found is the answer when none will (the endpoint check then says why).
+        ``accept(q)``: whether a solution will do (e.g. clear of the obstacles).  The solution from ``seed`` is the
+        answer when it will; else every restart runs, and the answer is the accepted solution nearest ``seed``
+        (the straight-line guess then swings the arm least: the first accepted restart swung the Panda's base
+        5.2 rad on seed 2, pair 9 of its boxes); the first solution found when none is accepted (the endpoint
+        check then says why).
         """
-        pin = self.pin
         goal = np.asarray(goal, float)
         data = self.model.createData()
         rng = np.random.default_rng(rng_seed)
         lo = np.where(np.isfinite(self.qmin), self.qmin, -np.pi)
         hi = np.where(np.isfinite(self.qmax), self.qmax, np.pi)
-        starts = [np.clip(np.asarray(seed, float), lo, hi)] + [rng.uniform(lo, hi) for _ in range(restarts)]
-        first = None
-        for q in starts:
-            for _ in range(200):
-                pq = self.pinocchio_q(q)
-                pin.framesForwardKinematics(self.model, data, pq)
-                err = goal - np.array(data.oMf[self.ee_frame].translation)
-                if np.linalg.norm(err) < self.ik_tolerance:
-                    q = self._nearest_turns(q, starts[0], lo, hi)
-                    if accept is None or accept(q):
-                        return q
-                    first = q if first is None else first
-                    break
-                J = pin.computeFrameJacobian(self.model, data, pq, self.ee_frame, pin.LOCAL_WORLD_ALIGNED)[:3]
-                dq = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(3), err)
-                q = np.clip(q + dq, lo, hi)
+        seed = np.clip(np.asarray(seed, float), lo, hi)
+        starts = [seed] + [rng.uniform(lo, hi) for _ in range(restarts)]
+        first, accepted = None, []
+        for start in starts:
+            q = self._solve_position(goal, start, lo, hi, data)
+            if q is None:
+                continue
+            q = self._nearest_turns(q, seed, lo, hi)
+            if accept is None or accept(q):
+                if start is seed:
+                    return q
+                accepted.append(q)
+            first = q if first is None else first
+        if accepted:
+            return min(accepted, key=lambda q: float(np.linalg.norm(q - seed)))
         if first is not None:
             return first
         raise ConfigError(
