@@ -170,6 +170,12 @@ class RecedingHorizon:
             raise ConfigError(
                 "transcription.free_time", "a receding horizon is a fixed one", accepted="free_time = false with mpc"
             )
+        if self.planner.engine.slots.then_swept:
+            raise ConfigError(
+                "formulation.between_samples",
+                "a closed loop warm-starts every re-plan on one NLP, and 'samples_then_swept' solves on two",
+                accepted="'swept', 'samples' or 'auto' with mpc",
+            )
         self.first_horizon = ocp.horizon  # transcription.horizon: the first plan's
         #: seconds of a plan executed per step
         self.period = self.options["period"] or self.options["apply"] * ocp.horizon / ocp.N

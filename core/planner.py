@@ -84,6 +84,7 @@ class Planner:
         self.solver = pipe.solver.build(self.ocp.nlp)
         self._real_time_solver = None  # built on first use (``real_time_solver``)
         self._warm_solver = None  # built on first use (``warm_solver``)
+        self._swept: Planner | None = None  # built on first use (``_then_swept``)
         self.signature = scene_signature(self.scene)
         #: the primal vector, the normals (slots, Nr, No, d) and the solver's multipliers (None: not kept) the last
         #: solve ended with: a re-plan's warm start (sephyr.mpc)
@@ -149,7 +150,12 @@ class Planner:
         ``solver_stats["warm_duals"]``), or nowhere if it has none. ``progress``: called after
         each solver iteration with ``{"iteration", "objective", "infeasibility"}``
         (solvers that report iterations: Ipopt, sqpmethod). Concurrent calls wait
-        for each other.
+        for each other. With ``formulation.between_samples = "samples_then_swept"``
+        (``auto``'s choice for a robot that turns), a plan that is not a success
+        is solved again with swept hyperplanes on a second planner (built on first
+        use), from the plan when it converged clear at the samples; the result is
+        that solve's, with both solves' iterations and times, and its ``finish``
+        says so (``first_status``, ``then = "swept"``).
         """
         with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
             guess = _initial_guess(warm_start)
@@ -163,9 +169,63 @@ class Planner:
                 solver, duals = self.solver, None
             solver.watch = progress
             try:
-                return self._solve(scene, start, goal, obstacles, guess, config, horizon, rest_from, solver, duals)
+                result = self._solve(scene, start, goal, obstacles, guess, config, horizon, rest_from, solver, duals)
             finally:
                 solver.watch = None
+            if self.engine.slots.then_swept and not real_time and not result.success:
+                result = self._then_swept(
+                    result, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress
+                )
+            return result
+
+    def _then_swept(self, first: Result, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress):
+        """``first`` (sample-wise hyperplanes) was not proved clear: solve again with swept ones, from ``first``
+        when it converged clear at the samples (else from this solve's own start), on a second planner built
+        on first use.  The result is the swept solve's, with both solves' counts and times and this planner's
+        config; ``finish`` records the first's status and iterations.
+        """
+        if self._swept is None:
+            data = self.config.to_dict()
+            data["formulation"]["between_samples"] = "swept"
+            self._swept = Planner(data, plugins=self.plugins)
+        if first.status == "inter_sample_collision":
+            warm = _initial_guess(first)
+        else:  # the multipliers and planes of another NLP do not fit the swept one
+            warm = None if guess is None else dataclasses.replace(guess, normals=None, duals=None)
+        second = self._swept.solve(
+            scene,
+            start=start,
+            goal=goal,
+            obstacles=obstacles,
+            warm_start=warm,
+            config=config,
+            horizon=horizon,
+            rest_from=rest_from,
+            progress=progress,
+        )
+        self.final_x = self.final_normals = self.final_duals = None  # another NLP's: no warm start for this one
+        iterations, wall = first.iterations + second.iterations, first.wall_time_s + second.wall_time_s
+        return dataclasses.replace(
+            second,
+            reason=second.reason
+            and f"with sample-wise hyperplanes {first.status}; then with swept ones: {second.reason}",
+            iterations=iterations,
+            wall_time_s=wall,
+            wall_per_iter_s=wall / max(iterations, 1),
+            build_time_s=first.build_time_s + second.build_time_s,
+            n_ls=first.n_ls + second.n_ls,
+            n_qp=first.n_qp + second.n_qp,
+            t_ls_s=first.t_ls_s + second.t_ls_s,
+            t_qp_s=first.t_qp_s + second.t_qp_s,
+            n_qp_fallback=first.n_qp_fallback + second.n_qp_fallback,
+            config=first.config,
+            finish={
+                "first_status": first.status,
+                "first_iterations": first.iterations,
+                "then": "swept",
+                **({"swept_finish": second.finish} if second.finish else {}),
+            },
+        )
 
     def real_time_solver(self):
         """The solver plugin's real-time variant (:meth:`~sephyr.interfaces.NLPSolver.real_time`), built once on this

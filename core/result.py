@@ -50,7 +50,8 @@ class Result:
     worst_pair: dict = field(default_factory=dict)
     certificate: dict = field(default_factory=dict)
     active_hyperplanes: list = field(default_factory=list)  # final planes of pairs within the broad-phase threshold
-    #: a frozen finish (the formulation's ``wants_frozen_finish``): the first solve's status and iterations
+    #: a frozen finish (the formulation's ``wants_frozen_finish``) or a swept re-solve (``"then": "swept"``): the
+    #: first solve's status and iterations
     finish: dict = field(default_factory=dict)
     #: a lower bound on the clearance at every instant (sephyr.continuous); NaN where it was only sampled
     proven_clearance: float = math.nan
@@ -59,7 +60,8 @@ class Result:
 
     @property
     def first_solver_status(self) -> str | None:
-        """The status of the solve before a frozen finish, or None when there was none."""
+        """The status of the solve before a frozen finish or a swept re-solve (``finish["then"] == "swept"``:
+        ``formulation.between_samples = "samples_then_swept"``), or None when there was none."""
         return self.finish.get("first_status")
 
     def __repr__(self) -> str:  # the dataclass repr would print the whole trajectory

@@ -30,8 +30,10 @@ BETWEEN_SAMPLES = Option(
     "str",
     "what the hyperplanes keep clear: 'samples' (the paper: only the samples), 'swept' (the hull of each "
     "interval's two ends; for bodies that turn, grown by the robot's chord-deviation bound: collision-free "
-    "between samples), 'auto' (swept for every robot that bounds its motion, else samples)",
-    choices=("auto", "samples", "swept"),
+    "between samples), 'samples_then_swept' (samples first; where exact geometry does not prove that plan clear "
+    "between samples, swept from it), 'auto' (swept for a robot that moves straight, samples_then_swept for one "
+    "that turns and bounds its motion, else samples)",
+    choices=("auto", "samples", "swept", "samples_then_swept"),
 )
 """The option both built-in formulations declare (``formulation.between_samples``)."""
 
@@ -41,8 +43,14 @@ _SWEPT_CORE = {"point": "segment"}
 
 @dataclass(frozen=True)
 class SampleSlots:
-    """One slot per sample (the paper's formulation)."""
+    """One slot per sample (the paper's formulation).
 
+    ``then_swept``: a plan that exact geometry does not prove clear between
+    samples is solved again with swept slots, from it
+    (``between_samples = "samples_then_swept"``, :meth:`sephyr.planner.Planner.solve`).
+    """
+
+    then_swept: bool = False
     swept = False
     #: a slot's robot primitive is the hull of its vertices at two poses (the engine bounds its distances from theirs)
     hull_of_poses = False
@@ -92,6 +100,7 @@ class SweptSlots:
 
     swept = True
     hull_of_poses = False  # a circle's hull over an interval is a capsule, with kernels of its own
+    then_swept = False
 
     def count(self, n_samples: int) -> int:
         return n_samples - 1
@@ -467,15 +476,22 @@ def slots_for(between_samples: str, robot, key: str = "formulation.between_sampl
 
     Swept: a robot of circles or spheres that moves straight gets the exact
     hulls of :class:`SweptSlots`; any other robot that bounds its motion the
-    grown hulls of :class:`HullSlots`.
+    grown hulls of :class:`HullSlots`.  ``auto`` gives the first swept slots,
+    the second sample slots that go on to swept ones where the plan is not
+    proved (measured on the UR5 and the Panda: the grown hulls, from the
+    start, found worse local optima and cost 2.5x the sample-wise solve;
+    docs/between_samples.md).
     """
     cores = robot.primitive_layout().cores
     straight = all(c in _SWEPT_CORE for c in cores) and robot.moves_straight
     if between_samples == "samples":
         return SampleSlots()
-    if straight:
+    if straight and between_samples != "samples_then_swept":
         return SweptSlots()
-    if bounds_its_motion(robot):
+    bounded = straight or bounds_its_motion(robot)
+    if bounded and between_samples in ("auto", "samples_then_swept"):
+        return SampleSlots(then_swept=True)
+    if bounded:
         return HullSlots()
     if between_samples == "auto":
         return SampleSlots()

@@ -275,7 +275,7 @@ def test_hull_slots_keep_a_turning_rectangle_clear_in_both_formulations():
     raw = tomllib.loads((ROOT / "examples" / "holonomic.toml").read_text())
     raw["robot"] = {"name": "unicycle"}
     for name in ("decoupled", "coupled"):
-        raw["formulation"] = {"name": name}
+        raw["formulation"] = {"name": name, "between_samples": "swept"}
         planner = sephyr.Planner(sephyr.load_config(raw))
         assert type(planner.engine.slots).__name__ == "HullSlots"
         result = planner.solve()
@@ -284,6 +284,49 @@ def test_hull_slots_keep_a_turning_rectangle_clear_in_both_formulations():
         sample_only = sephyr.solve(sephyr.load_config(raw))
         assert sample_only.status == "inter_sample_collision"  # the turning corners cut between samples
         assert abs(result.objective - sample_only.objective) <= 0.01 * sample_only.objective
+
+
+def test_auto_plans_a_turning_body_sample_wise_then_swept_where_that_plan_is_not_proved():
+    """A turning rectangle's sample-wise plan cuts between samples: the default goes on to swept hyperplanes
+    from it, and the result is that solve's, proved, with both solves counted; a holonomic robot is swept at once,
+    and one without a bound keeps its samples."""
+    from sephyr.slots import SampleSlots, SweptSlots, slots_for
+
+    raw = tomllib.loads((ROOT / "examples" / "holonomic.toml").read_text())
+    raw["robot"] = {"name": "unicycle"}
+    planner = sephyr.Planner(sephyr.load_config(raw))
+    assert planner.engine.slots == SampleSlots(then_swept=True)
+    result = planner.solve()
+    assert result.success and result.between_samples == "bound" and result.proven_clearance >= -1e-6
+    assert result.finish["then"] == "swept" and result.first_solver_status == "inter_sample_collision"
+    first = sephyr.solve(
+        sephyr.load_config({**raw, "formulation": {"name": "decoupled", "between_samples": "samples"}})
+    )
+    assert first.status == "inter_sample_collision" and result.finish["first_iterations"] == first.iterations
+    assert result.iterations > first.iterations and result.wall_time_s > first.wall_time_s
+    assert result.config["formulation"]["between_samples"] == "auto"  # the result reproduces the cascade
+    assert planner.final_x is None and planner.final_normals is None  # the swept NLP's: no warm start for this one
+    again = planner.solve()  # the second planner is kept
+    assert again.success and again.objective == pytest.approx(result.objective, rel=1e-6)
+    assert slots_for("auto", Holonomic2D(radius=0.2)) == SweptSlots()
+    assert slots_for("samples_then_swept", Holonomic2D(radius=0.2)) == SampleSlots(then_swept=True)
+    assert slots_for("auto", NoBound(radius=0.2)) == SampleSlots()
+    with pytest.raises(sephyr.ConfigError, match="no bound"):
+        slots_for("samples_then_swept", NoBound(radius=0.2))
+
+
+def test_a_proved_sample_wise_plan_is_the_answer():
+    config = sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=2"])  # its sample-wise plan is proved
+    result = sephyr.solve(config)
+    assert result.success and result.between_samples == "bound" and not result.finish
+
+
+def test_a_closed_loop_refuses_two_nlps():
+    config = sephyr.load_config(ROOT / "examples" / "moving.toml", ['formulation.between_samples="samples_then_swept"'])
+    from sephyr.mpc import RecedingHorizon
+
+    with pytest.raises(sephyr.ConfigError, match=r"formulation\.between_samples: a closed loop"):
+        RecedingHorizon(config)
 
 
 def test_the_closed_loop_follows_only_proved_plans_and_reports_their_bound():

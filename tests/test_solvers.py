@@ -60,7 +60,9 @@ def test_the_ur5_example_solves_with_ipopt_and_fatrop_and_is_certified(solver):
 
 def test_sqpmethod_on_the_ur5_reports_what_it_reached_and_certifies_it():
     """It does not converge on the arm (docs/solvers.md: 102 s uncapped); capped, it is a certified failure."""
-    result = solve(UR5, "sqpmethod", "solver.options.max_iter=3", "solver.rounds=1")
+    result = solve(
+        UR5, "sqpmethod", "solver.options.max_iter=3", "solver.rounds=1", 'formulation.between_samples="swept"'
+    )
     assert not result.success and result.status != "Solve_Succeeded"
     assert result.certificate["backend"] and result.iterations <= 3
     assert np.isfinite(result.min_clearance)
