@@ -36,6 +36,9 @@ from .result import Result
 from .scene import Scene, check_obstacles, check_scene_limits, endpoint, scene_signature
 from .shapes import Shape
 
+#: the counts and times a result of several solves sums (besides iterations and wall time)
+_SUMMED = ("build_time_s", "n_ls", "n_qp", "t_ls_s", "t_qp_s", "n_qp_fallback")
+
 
 class Planner:
     """One built NLP and solver for a config's structure; :meth:`solve` as often as needed.
@@ -179,52 +182,57 @@ class Planner:
             return result
 
     def _then_swept(self, first: Result, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress):
-        """``first`` (sample-wise hyperplanes) was not proved clear: solve again with swept ones, from ``first``
-        when it converged clear at the samples (else from this solve's own start), on a second planner built
-        on first use.  The result is the swept solve's, with both solves' counts and times and this planner's
-        config; ``finish`` records the first's status and iterations.
+        """``first`` (sample-wise hyperplanes) was not proved clear: solve again with swept ones on a second
+        planner (built on first use), from ``first`` when it converged clear at the samples, and where that
+        fails, or ``first`` did not converge, from this solve's own start.  The result is the last swept solve's,
+        with every solve's counts and times and this planner's config; ``finish`` records the first's status
+        and iterations (and the warm swept solve's status when a cold one followed it).
+
+        Measured on the 18 of 60 UR5 scenes whose sample-wise plan cut (docs/between_samples.md): from that
+        plan, 16 swept solves were proved; from the start 16 too, but not the same: one of the two the warm
+        solve lost, the cold one proved.
         """
         if self._swept is None:
             data = self.config.to_dict()
             data["formulation"]["between_samples"] = "swept"
             self._swept = Planner(data, plugins=self.plugins)
+        own_start = None if guess is None else dataclasses.replace(guess, normals=None, duals=None)  # another NLP's
+
+        def swept(warm):
+            return self._swept.solve(
+                scene,
+                start=start,
+                goal=goal,
+                obstacles=obstacles,
+                warm_start=warm,
+                config=config,
+                horizon=horizon,
+                rest_from=rest_from,
+                progress=progress,
+            )
+
+        solves = [first]
+        finish = {"first_status": first.status, "first_iterations": first.iterations, "then": "swept"}
         if first.status == "inter_sample_collision":
-            warm = _initial_guess(first)
-        else:  # the multipliers and planes of another NLP do not fit the swept one
-            warm = None if guess is None else dataclasses.replace(guess, normals=None, duals=None)
-        second = self._swept.solve(
-            scene,
-            start=start,
-            goal=goal,
-            obstacles=obstacles,
-            warm_start=warm,
-            config=config,
-            horizon=horizon,
-            rest_from=rest_from,
-            progress=progress,
-        )
+            solves.append(swept(_initial_guess(first)))
+            if not solves[-1].success:
+                finish["warm_status"] = solves[-1].status
+        if len(solves) == 1 or not solves[-1].success:
+            solves.append(swept(own_start))
+        last = solves[-1]
+        if last.finish:
+            finish["swept_finish"] = last.finish
         self.final_x = self.final_normals = self.final_duals = None  # another NLP's: no warm start for this one
-        iterations, wall = first.iterations + second.iterations, first.wall_time_s + second.wall_time_s
+        iterations, wall = sum(r.iterations for r in solves), sum(r.wall_time_s for r in solves)
         return dataclasses.replace(
-            second,
-            reason=second.reason
-            and f"with sample-wise hyperplanes {first.status}; then with swept ones: {second.reason}",
+            last,
+            reason=last.reason and f"with sample-wise hyperplanes {first.status}; then with swept ones: {last.reason}",
             iterations=iterations,
             wall_time_s=wall,
             wall_per_iter_s=wall / max(iterations, 1),
-            build_time_s=first.build_time_s + second.build_time_s,
-            n_ls=first.n_ls + second.n_ls,
-            n_qp=first.n_qp + second.n_qp,
-            t_ls_s=first.t_ls_s + second.t_ls_s,
-            t_qp_s=first.t_qp_s + second.t_qp_s,
-            n_qp_fallback=first.n_qp_fallback + second.n_qp_fallback,
+            **{k: sum(getattr(r, k) for r in solves) for k in _SUMMED},
             config=first.config,
-            finish={
-                "first_status": first.status,
-                "first_iterations": first.iterations,
-                "then": "swept",
-                **({"swept_finish": second.finish} if second.finish else {}),
-            },
+            finish=finish,
         )
 
     def real_time_solver(self):
