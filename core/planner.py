@@ -156,9 +156,10 @@ class Planner:
         for each other. With ``formulation.between_samples = "samples_then_swept"``
         (``auto``'s choice for a robot that turns), a plan that is not a success
         is solved again with swept hyperplanes on a second planner (built on first
-        use), from the plan when it converged clear at the samples; the result is
-        that solve's, with both solves' iterations and times, and its ``finish``
-        says so (``first_status``, ``then = "swept"``).
+        use), from the plan when it converged clear at the samples, and from the
+        start where that fails; the result is the last solve's, with every solve's
+        iterations and times, and its ``finish`` says so (``first_status``,
+        ``then = "swept"``).
         """
         with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
             guess = _initial_guess(warm_start)

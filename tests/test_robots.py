@@ -234,9 +234,11 @@ def test_ur5_coupled_formulation_works_unchanged():
 
 
 def test_ur5_defaults_keep_whole_intervals_clear_and_prove_it():
-    # the same pair in the default swept mode: hulls of both ends grown by the arm's chord margin
+    # by default this pair's sample-wise plan cuts, so swept hyperplanes (hulls of both ends grown by the arm's
+    # chord margin) solve it again from that plan
     result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=3"]))
     assert result.success and result.between_samples == "bound", result.summary()
+    assert result.finish["then"] == "swept" and result.first_solver_status == "inter_sample_collision"
     assert result.proven_clearance >= -1e-6 and not result.inter_sample_collision
     sample_only = sephyr.solve(
         sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=3", 'formulation.between_samples="samples"'])
