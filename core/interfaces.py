@@ -251,8 +251,10 @@ class Formulation(Plugin):
         """
         return engine.w.copy()
 
-    def slots(self, robot: Robot) -> Slots:
-        """Which samples each hyperplane constrains (:mod:`sephyr.slots`): by default one slot per sample."""
+    def slots(self, robot: Robot, scene: Scene) -> Slots:
+        """Which samples each hyperplane constrains (:mod:`sephyr.slots`), for ``robot`` in ``scene`` (the
+        planner's own; other scenes it solves share its structure, moving obstacles included): by default one
+        slot per sample."""
         return SampleSlots()
 
     def check_motion(self, ocp: OCP, engine: HyperplaneEngine, scene: Scene, sample_times: np.ndarray) -> None:

@@ -71,7 +71,7 @@ class Planner:
         #: the transcription's constraint rows (dynamics, start, goal): where they hold, the states are a motion
         self._motion_rows = self.ocp.nlp.n_constraints
         check_moving(self.scene, self.ocp)
-        slots = pipe.formulation.slots(robot)
+        slots = pipe.formulation.slots(robot, self.scene)
         self.engine = HyperplaneEngine(
             robot.primitive_layout(),
             self.scene.obstacle_primitives,

@@ -31,8 +31,9 @@ BETWEEN_SAMPLES = Option(
     "what the hyperplanes keep clear: 'samples' (the paper: only the samples), 'swept' (the hull of each "
     "interval's two ends; for bodies that turn, grown by the robot's chord-deviation bound: collision-free "
     "between samples), 'samples_then_swept' (samples first; where exact geometry does not prove that plan clear "
-    "between samples, swept from it), 'auto' (swept for a robot that moves straight, samples_then_swept for one "
-    "that turns and bounds its motion, else samples)",
+    "between samples, swept from it), 'auto' (swept for a robot that moves straight and, among moving "
+    "obstacles, for one that turns and bounds its motion; samples_then_swept for that one among still obstacles; "
+    "else samples)",
     choices=("auto", "samples", "swept", "samples_then_swept"),
 )
 """The option both built-in formulations declare (``formulation.between_samples``)."""
@@ -471,16 +472,18 @@ def bounds_its_motion(robot) -> bool:
     return robot.chord_deviation(np.zeros((robot.nx, 2)), np.zeros((robot.nu, 1)), np.zeros(1)) is not None
 
 
-def slots_for(between_samples: str, robot, key: str = "formulation.between_samples") -> Slots:
-    """The slots ``between_samples`` asks for, for ``robot`` (a :class:`~sephyr.interfaces.Robot`).
+def slots_for(between_samples: str, robot, scene=None, key: str = "formulation.between_samples") -> Slots:
+    """The slots ``between_samples`` asks for, for ``robot`` (a :class:`~sephyr.interfaces.Robot`) in ``scene``.
 
     Swept: a robot of circles or spheres that moves straight gets the exact
     hulls of :class:`SweptSlots`; any other robot that bounds its motion the
-    grown hulls of :class:`HullSlots`.  ``auto`` gives the first swept slots,
-    the second sample slots that go on to swept ones where the plan is not
-    proved (measured on the UR5 and the Panda: the grown hulls, from the
-    start, found worse local optima and cost 2.5x the sample-wise solve;
-    docs/between_samples.md).
+    grown hulls of :class:`HullSlots`.  ``auto`` gives the first swept slots;
+    the second, among still obstacles, sample slots that go on to swept ones
+    where the plan is not proved (measured on the UR5 and the Panda: the grown
+    hulls, from the start, found worse local optima and cost 2.5x the
+    sample-wise solve), and among moving ones (``scene.moving``) the grown
+    hulls from the start: there nearly every sample-wise plan cut a moving
+    box, and the second solve cost more than it saved (docs/between_samples.md).
     """
     cores = robot.primitive_layout().cores
     straight = all(c in _SWEPT_CORE for c in cores) and robot.moves_straight
@@ -489,7 +492,8 @@ def slots_for(between_samples: str, robot, key: str = "formulation.between_sampl
     if straight and between_samples != "samples_then_swept":
         return SweptSlots()
     bounded = straight or bounds_its_motion(robot)
-    if bounded and between_samples in ("auto", "samples_then_swept"):
+    moving = scene is not None and scene.moving
+    if bounded and (between_samples == "samples_then_swept" or (between_samples == "auto" and not moving)):
         return SampleSlots(then_swept=True)
     if bounded:
         return HullSlots()

@@ -315,6 +315,19 @@ def test_auto_plans_a_turning_body_sample_wise_then_swept_where_that_plan_is_not
         slots_for("samples_then_swept", NoBound(radius=0.2))
 
 
+def test_among_moving_obstacles_a_turning_body_is_swept_from_the_start():
+    """Among moving obstacles nearly every sample-wise plan of a turning body cuts one: ``auto`` grows the hulls
+    at once (docs/between_samples.md); among still ones it solves sample-wise first."""
+    from sephyr.slots import HullSlots
+
+    raw = tomllib.loads((ROOT / "examples" / "moving.toml").read_text())
+    raw["robot"] = {"name": "unicycle"}
+    planner = sephyr.Planner(sephyr.load_config(raw))
+    assert isinstance(planner.engine.slots, HullSlots)
+    still = sephyr.Planner(sephyr.load_config({**raw, "scenario": {"name": "random_rectangles", "obstacles": 2}}))
+    assert still.engine.slots.then_swept
+
+
 def test_a_proved_sample_wise_plan_is_the_answer():
     config = sephyr.load_config(ROOT / "examples" / "ur5.toml", ["scenario.pair=2"])  # its sample-wise plan is proved
     result = sephyr.solve(config)

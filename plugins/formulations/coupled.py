@@ -44,8 +44,8 @@ class Coupled(Formulation):
         "between_samples": BETWEEN_SAMPLES,
     }
 
-    def slots(self, robot):
-        return slots_for(self.between_samples, robot)
+    def slots(self, robot, scene):
+        return slots_for(self.between_samples, robot, scene)
 
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         nlp = ocp.nlp

@@ -75,8 +75,8 @@ class Decoupled(Formulation):
     def wants_frozen_finish(self, out, engine: HyperplaneEngine) -> bool:
         return self.frozen_finish and self.update and engine.stats.n_updates > 0 and out.status in self.FINISH_AFTER
 
-    def slots(self, robot):
-        return slots_for(self.between_samples, robot)
+    def slots(self, robot, scene):
+        return slots_for(self.between_samples, robot, scene)
 
     def apply(self, ocp: OCP, engine: HyperplaneEngine) -> None:
         nlp = ocp.nlp
