@@ -450,18 +450,28 @@ def plane_rows(engine, vertices, planes, margins=None, planes_per_primitive: int
     mask = engine.sample_robot.mask
     v_per = mask.shape[-1]
     W, B = planes[: K * Nr * No * d], planes[K * Nr * No * d :]
-    rows = []
+    # every row at once, one coordinate at a time: a CasADi call per row (or per sample and primitive) cost
+    # 0.13 s (0.08 s) of a 0.45 s build (m = 160, N = 120, budget 2); the same sums, so the same values
+    real = [np.nonzero(mask[j])[0] for j in range(Nr)]
+    row_vertex, row_pair, row_primitive = [], [], []  # per row: its vertex, its plane, its (slot, primitive)
     for slot in range(K):
         for k in engine.slots.samples(slot):
-            V = vertices[k]
             for j in range(Nr):
-                clearance = float(engine.layout.inflation[j]) + row_margin(margins, slot, j)
-                for v in np.nonzero(mask[j])[0]:
-                    pv = V[j * v_per + v, :]
-                    for l in range(No):
-                        pair = (slot * Nr + j) * No + l
-                        rows.append(ca.dot(pv.T, W[pair * d : (pair + 1) * d]) + B[pair] - clearance)
-    return ca.vertcat(*rows)
+                for v in real[j]:
+                    row_vertex += [(k * Nr + j) * v_per + v] * No
+                    row_pair += range((slot * Nr + j) * No, (slot * Nr + j + 1) * No)
+                    row_primitive += [slot * Nr + j] * No
+    if not row_pair:
+        return ca.vertcat()
+    points = ca.vertcat(*vertices)  # (samples * Nr * v, d)
+    normals = ca.reshape(W, d, K * Nr * No)  # column: one plane's normal
+    clearance = ca.DM(np.tile(np.asarray(engine.layout.inflation, dtype=float), K))  # per (slot, primitive)
+    if margins is not None:
+        clearance = clearance + ca.vertcat(*(row_margin(margins, slot, j) for slot in range(K) for j in range(Nr)))
+    dot = points[row_vertex, 0] * normals[0, row_pair].T
+    for c in range(1, d):
+        dot = dot + points[row_vertex, c] * normals[c, row_pair].T
+    return dot + B[row_pair] - clearance[row_primitive]
 
 
 Slots = SampleSlots | SweptSlots | HullSlots

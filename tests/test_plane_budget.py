@@ -104,3 +104,43 @@ def test_a_bad_budget_names_its_key(value):
     text = f'"{value}"' if isinstance(value, str) else str(value).lower()
     with pytest.raises(ConfigError, match=r"formulation\.plane_budget.*accepted: 'all' or a whole number >= 1"):
         sephyr.solve(holonomic(f"formulation.plane_budget={text}"))
+
+
+@pytest.mark.parametrize(
+    "example, overrides",
+    [
+        ("holonomic.toml", ["formulation.plane_budget=2"]),
+        ("unicycle.toml", ['formulation.between_samples="swept"']),  # grown hulls: a chord margin per row
+        ("ur5.toml", ['formulation.between_samples="samples"']),  # six primitives of two vertices
+    ],
+)
+def test_the_rows_are_each_vertex_against_each_plane_of_its_slot(monkeypatch, example, overrides):
+    """``plane_rows`` builds every row in a few vectorised calls; row by row it is ``w·p + b − (D_j + δ)`` in the
+    documented order (slot, its samples, primitive, vertex, plane), evaluated here against that formula."""
+    import casadi as ca
+    import sephyr.plugins.formulations.decoupled as decoupled
+    from sephyr.slots import plane_rows, row_margin
+
+    seen = {}
+    monkeypatch.setattr(decoupled, "plane_rows", lambda *args: seen.setdefault("rows", (args, plane_rows(*args)))[1])
+    sephyr.Planner(sephyr.load_config(ROOT / "examples" / example, overrides))
+    (engine, vertices, planes, margins, columns), rows = seen["rows"]
+    K, Nr, _ = engine.shape
+    d, mask = engine.layout.dim, engine.sample_robot.mask
+    W, B = planes[: K * Nr * columns * d], planes[K * Nr * columns * d :]
+    expected = [
+        ca.dot(vertices[k][j * mask.shape[-1] + v, :].T, W[((slot * Nr + j) * columns + p) * d :][:d])
+        + B[(slot * Nr + j) * columns + p]
+        - (float(engine.layout.inflation[j]) + row_margin(margins, slot, j))
+        for slot in range(K)
+        for k in engine.slots.samples(slot)
+        for j in range(Nr)
+        for v in np.nonzero(mask[j])[0]
+        for p in range(columns)
+    ]
+    symbols = ca.symvar(ca.vertcat(rows, *expected))
+    both = ca.Function("both", symbols, [rows, ca.vertcat(*expected)])
+    values = [np.random.default_rng(i).normal(size=s.shape) for i, s in enumerate(symbols)]
+    got, want = (np.asarray(x).ravel() for x in both(*values))
+    assert len(got) == len(want) > 0
+    np.testing.assert_array_equal(got, want)
