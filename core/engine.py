@@ -8,7 +8,8 @@ vertex ``p`` of primitive ``j`` is ``w·p + offset ≥ D_j``.
 
 One update: exact distances for all pairs (one broad-phase call; in 3D only
 for the pairs whose bounding spheres come within the filters' reach, the
-others keep the spheres' lower bound, which decides the same) → is the
+others keep the spheres' lower bound, which decides the same; on grids of
+many pairs only for the pairs of a neighbour list, :mod:`sephyr.neighbour_lists`) → is the
 trajectory in collision? → LS-SVM (in collision) or QP-SVM (collision-free)
 for the pairs within the broad-phase threshold → normalise, shift offsets →
 trust region: a pair whose normal turned by at most ``trust_region_deg``
@@ -27,6 +28,7 @@ import numpy as np
 from .config import FILTER_OPTIONS
 from .errors import PluginFailure
 from .interfaces import BroadPhaseBackend, HyperplaneBackend, HyperplaneBatch
+from .neighbour_lists import NeighbourList
 from .options import resolve_options
 from .shapes import Primitives
 from .shapes.closest import HULL
@@ -158,6 +160,12 @@ class HyperplaneEngine:
         o = self.slot_primitives
         self._obstacle_centroid = centroids(o)
         self._obstacle_radius = vertex_radii(o.vertices, o.mask, self._obstacle_centroid) + o.inflation
+        reach = max(self.filters.broad_phase_ls, self.filters.broad_phase_qp)
+        #: grids of many pairs keep neighbour lists (:mod:`sephyr.neighbour_lists`): of the pairs whose distance
+        #: bound, and of those whose plane's slack, may be within the filters' reach
+        self._near = NeighbourList(self.layout.mask, reach, self.skin) if self._listed else None
+        self._binding = NeighbourList(self.layout.mask, reach, self.skin) if self._listed else None
+        self._changed = np.zeros(self.shape, dtype=bool)  # planes stored since the slack list's pass
 
     def _relative(self, obstacles: Primitives, slot_obstacles: Primitives) -> None:
         """Moving obstacles of hull slots, classified in their own frame.
@@ -193,6 +201,15 @@ class HyperplaneEngine:
     #: no more than culling (30-45 µs): in 3D the exact kernels cost ~1.7 µs per pair (UR5: 660 pairs, 1.1 ms
     #: per update), and swept 2D slots (segments) ~0.6 µs (300 pairs: 190 µs)
     cull: bool = True
+    #: grids of at least this many pairs cull through neighbour lists (2D circles included), with a skin of
+    #: ``skin`` metres; measured (the same solves either way): at 2 400 pairs (m = 40, N = 60) they saved
+    #: nothing, at 19 200 (m = 160, N = 120, budget 2) a quarter of the swept solve and half the sample-only one
+    lists_from: int = 5_000
+    skin: float = 0.5
+
+    @property
+    def _listed(self) -> bool:
+        return self.cull and math.prod(self.shape) >= self.lists_from
 
     def distances(self, sample_vertices: np.ndarray) -> np.ndarray:
         """Signed distances (slots, Nr, No) from robot vertices at every sample (K, Nr, v, d).
@@ -206,26 +223,41 @@ class HyperplaneEngine:
 
     def _distances(self, robot_vertices: np.ndarray) -> np.ndarray:
         robot = self.layout.with_vertices(robot_vertices)
-        circles_2d = self.layout.dim == 2 and robot_vertices.shape[-2] == 1
-        if self.obstacles.n == 0 or ((not self.cull or circles_2d) and not self.moving):
+        whole_grid = not self.cull or (self.layout.dim == 2 and robot_vertices.shape[-2] == 1 and not self._listed)
+        if self.obstacles.n == 0 or (whole_grid and not self.moving):
             return self.broad_phase.distances(robot, self.obstacles)
-        if not self.cull or circles_2d:
+        if whole_grid:
             every = np.nonzero(np.ones(self.shape, dtype=bool))
             return self._exact(robot, every).reshape(self.shape)
-        if self.slots.hull_of_poses and not self.moving:
-            lower = self._hull_lower_bounds(robot_vertices)
-        else:
-            centre = centroids(robot)
-            radius = vertex_radii(robot_vertices, self.layout.mask, centre) + self.layout.inflation
-            No = self.obstacles.n
-            o_centre = self._obstacle_centroid.reshape(-1, No, self.layout.dim)[:, None]  # (1 or slots, 1, No, d)
-            o_radius = self._obstacle_radius.reshape(-1, No)[:, None]
-            gap = centre[:, :, None, :] - o_centre
-            lower = np.sqrt((gap * gap).sum(axis=-1)) - radius[:, :, None] - o_radius
-        candidates = np.nonzero(lower <= max(self.filters.broad_phase_ls, self.filters.broad_phase_qp))
+        reach = max(self.filters.broad_phase_ls, self.filters.broad_phase_qp)
+        moved = self._near.moved(robot_vertices) if self._near is not None else None
+        if moved is None:
+            lower = self._lower_bounds(robot, robot_vertices)
+            if self._near is not None:
+                self._near.refresh(robot_vertices, lower)
+            candidates = np.nonzero(lower <= reach)
+        else:  # every unlisted pair is still beyond the reach
+            lower = self._near.beyond(moved, self.shape)
+            k, j, l = self._near.pairs
+            bound = self._near.values - moved[k, j]
+            lower[k, j, l] = bound
+            close = bound <= reach
+            candidates = (k[close], j[close], l[close])
         if len(candidates[0]):
             lower[candidates] = self._exact(robot, candidates)
         return lower
+
+    def _lower_bounds(self, robot: Primitives, robot_vertices: np.ndarray) -> np.ndarray:
+        """A lower bound on every pair's distance (slots, Nr, No): the poses' own for hulls, else spheres'."""
+        if self.slots.hull_of_poses and not self.moving:
+            return self._hull_lower_bounds(robot_vertices)
+        centre = centroids(robot)
+        radius = vertex_radii(robot_vertices, self.layout.mask, centre) + self.layout.inflation
+        No = self.obstacles.n
+        o_centre = self._obstacle_centroid.reshape(-1, No, self.layout.dim)[:, None]  # (1 or slots, 1, No, d)
+        o_radius = self._obstacle_radius.reshape(-1, No)[:, None]
+        gap = centre[:, :, None, :] - o_centre
+        return np.sqrt((gap * gap).sum(axis=-1)) - radius[:, :, None] - o_radius
 
     def _hull_lower_bounds(self, robot_vertices: np.ndarray) -> np.ndarray:
         """Lower bounds (slots, Nr, No) on the distance of each hull of two poses, from the poses' own distances.
@@ -357,7 +389,27 @@ class HyperplaneEngine:
         return in_collision
 
     def slack(self, robot_vertices: np.ndarray) -> np.ndarray:
-        """Least ``w·p + offset − D`` over each pair's real vertices (slots, Nr, No): its constraint's slack."""
+        """Least ``w·p + offset − D`` over each pair's real vertices (slots, Nr, No): its constraint's slack.
+
+        Exact wherever it may be within the filters' reach; on grids with
+        neighbour lists, elsewhere a lower bound above the reach (which
+        decides the same).  :meth:`slack_of` is exact for any pairs.
+        """
+        moved = self._binding.moved(robot_vertices) if self._binding is not None else None
+        if moved is None:
+            values = self._every_slack(robot_vertices)
+            if self._binding is not None:
+                self._binding.refresh(robot_vertices, values)
+                self._changed[...] = False
+            return values
+        values = self._binding.beyond(moved, self.shape)
+        again = self._changed.copy()  # planes stored since the pass, and the listed pairs
+        again[self._binding.pairs] = True
+        pairs = np.nonzero(again)
+        values[pairs] = self.slack_of(pairs, robot_vertices)
+        return values
+
+    def _every_slack(self, robot_vertices: np.ndarray) -> np.ndarray:
         # one coordinate at a time: the products and sums of ``(w * p).sum(axis=-1)`` in the same order (bit for
         # bit the same), without its (S, Nr, v, No, d) temporary (a map of 2 000 obstacles: 18 -> 4 ms a call)
         w, p = self.w[:, :, None, :, :], robot_vertices[:, :, :, None, :]
@@ -366,6 +418,16 @@ class HyperplaneEngine:
             values = values + w[..., c] * p[..., c]
         values = values + self.offset[:, :, None, :] - self.layout.inflation[None, :, None, None]
         return np.where(self.layout.mask[None, :, :, None], values, np.inf).min(axis=2)
+
+    def slack_of(self, pairs: tuple, robot_vertices: np.ndarray) -> np.ndarray:
+        """:meth:`slack` of ``pairs`` (k, j, l) only, exactly (the same sums, so the same values)."""
+        k, j, l = pairs
+        w, p = self.w[k, j, l][:, None, :], robot_vertices[k, j]  # (P, 1, d), (P, v, d)
+        values = w[..., 0] * p[..., 0]
+        for c in range(1, w.shape[-1]):
+            values = values + w[..., c] * p[..., c]
+        values = values + self.offset[k, j, l][:, None] - self.layout.inflation[j][:, None]
+        return np.where(self.layout.mask[j], values, np.inf).min(axis=1)
 
     # -- pieces: ``pairs`` are index arrays (k, j, l) ------------------------------------
     def _pair_data(self, pairs: tuple, robot_vertices: np.ndarray):
@@ -473,6 +535,7 @@ class HyperplaneEngine:
         support = (w[:, None, :] * o.vertices[i]).sum(axis=-1).max(axis=1)  # padding repeats a real vertex
         self.w[pairs] = w
         self.offset[pairs] = -(support + o.inflation[i])
+        self._changed[pairs] = True
         self._values = None
 
     def _fallback_direction(self, pairs: tuple, robot_vertices: np.ndarray) -> np.ndarray:

@@ -18,7 +18,8 @@ What it keeps:
   every pair without a row has a positive slack at the solution, the solution
   is one of the all-rows NLP (its constraints there are inactive): recorded
   as ``budget_unassigned_slack`` (the least such slack, NaN with no pair left
-  out).
+  out; on grids with neighbour lists a lower bound on it where no pair left
+  out is within the lists' reach).
 * When more than ``B`` obstacles of a (slot, primitive) lie within the
   filters' reach (``broad_phase_ls``, ``broad_phase_qp``) at an update, the
   farther ones wait for a row: counted in ``budget_overflows``.
@@ -70,7 +71,11 @@ class PlaneBudget:
         """
         engine = self.engine
         B = self.per_primitive
-        slack = engine.slack(engine.slots.vertices(sample_vertices))  # (K, Nr, No)
+        vertices = engine.slots.vertices(sample_vertices)
+        slack = engine.slack(vertices)  # (K, Nr, No): exact wherever it may be within reach
+        held = (self._slot[:, :, None], self._primitive[:, :, None], self.assigned)
+        held = tuple(np.broadcast_to(a, self.assigned.shape).reshape(-1) for a in held)
+        slack[held] = engine.slack_of(held, vertices)  # the rows' own exactly: a row leaves the one of most slack
         reach = max(engine.filters.broad_phase_ls, engine.filters.broad_phase_qp)
         holds = np.zeros(slack.shape, dtype=bool)
         np.put_along_axis(holds, self.assigned, True, axis=2)

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import sephyr
 from conftest import ROOT
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from sephyr.engine import Filters, HyperplaneEngine
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
@@ -170,3 +172,67 @@ def test_a_plane_that_binds_while_its_obstacle_is_far_moves_only_with_the_slack_
     assert engine.distances(x)[0, 0, 0] > 1.5
     engine.update(x + 1e-3)
     assert (not np.allclose(engine.w[0, 0, 0], tilted)) is moved
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["formulation.plane_budget=2"],  # swept: segments, screened by the samples' own distances
+        ['formulation.between_samples="samples"', 'certify.between_samples="warn"', "formulation.plane_budget=2"],
+    ],
+)
+def test_neighbour_lists_decide_as_a_pass_over_every_pair(monkeypatch, overrides):
+    """A map of 200 boxes (24 000 pairs): the neighbour lists only skip pairs that cannot be within the filters'
+    reach since their last full pass, so the solve is the one of a full pass at every update."""
+    config = sephyr.load_config(
+        ROOT / "examples" / "holonomic.toml",
+        ["scenario.obstacles=200", "scenario.workspace=44.0", "scenario.seed=3", "scenario.pair=5"]
+        + ["transcription.N=120", "transcription.horizon=44.0", *overrides],
+    )
+    planner = sephyr.Planner(config)
+    assert planner.engine._near is not None  # the lists are on
+    listed = planner.solve()
+    monkeypatch.setattr(HyperplaneEngine, "lists_from", 10**12)
+    full = sephyr.solve(config)
+    assert listed.success and listed.trajectory == full.trajectory and listed.objective == full.objective
+    assert (listed.n_ls, listed.n_qp, listed.iterations) == (full.n_ls, full.n_qp, full.iterations)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_neighbour_lists_are_exact_within_reach_and_lower_bounds_beyond(seed):
+    """A random walk of a swept disc among random boxes, the lists on: at every step each pair's distance and
+    slack are the exact ones wherever those are within the filters' reach, elsewhere a bound above the reach
+    and below the exact value; the walk's steps are a fraction of the skin, so most steps use the lists."""
+    from sephyr.slots import SweptSlots
+
+    rng = np.random.default_rng(seed)
+    boxes = [Box(rng.uniform(-4, 4, 2), rng.uniform(0.2, 1.0, 2)) for _ in range(30)]
+    robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
+    filters = Filters.default(broad_phase_ls=0.3, broad_phase_qp=0.3)
+    engine = HyperplaneEngine(
+        robot,
+        Primitives.from_shapes(boxes),
+        41,
+        LSSVM(tau=1000.0),
+        QPSVM(solver=QP),
+        AnalyticBroadPhase(),
+        filters,
+        SweptSlots(),
+    )
+    engine.lists_from = 1
+    engine.reset(engine.obstacles)
+    points = rng.uniform(-4, 4, (41, 1, 1, 2))
+    engine.initialise(points)
+    reach = 0.3
+    for _ in range(8):
+        points = points + rng.normal(0, 0.05, points.shape)
+        engine.update(points)
+        vertices = engine.slots.vertices(points)
+        got, slack = engine._distances(vertices), engine.slack(vertices)
+        exact = engine.broad_phase.distances(engine.layout.with_vertices(vertices), engine.obstacles)
+        every_slack = engine._every_slack(vertices)
+        for value, truth in ((got, exact), (slack, every_slack)):
+            near = truth <= reach
+            np.testing.assert_allclose(value[near], truth[near], rtol=0, atol=1e-12)
+            assert (value[~near] > reach).all() and (value[~near] <= truth[~near] + 1e-12).all()
