@@ -9,6 +9,10 @@ Sections (``--section``, default all):
   interleaved, ``--repeats`` of each, the median kept.
 * ``maps`` — larger maps at the paper's density (W x W m, m = W²/10 rectangles, N = 3W): build and solve time,
   iterations and success of decoupled all-rows against the budget, for W = 10, 20, 40 (``--widths``).
+* ``counts`` — one 40 x 40 m map size and N = 120, m = 10, 40, 160 (``--counts``), budget 2: how the solve grows
+  with m alone (one planner per scene, the build out of the timing, median of ``--repeats`` solves).
+* ``huge`` — m = 2 000, 10 000, 20 000 rectangles (``--huge``) at the paper's density, N = 120, budget 2, one
+  seed: build, solve, iterations, status and the process's peak memory, one process per map.
 
 Prints medians, ratios against the baseline of the same run, and the objective's gap to all rows (only cases
 both solve). The machine is described on the first line; compare ratios within one run only.
@@ -17,7 +21,9 @@ both solve). The machine is described on the first line; compare ratios within o
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
+import sys
 from pathlib import Path
 
 import sephyr
@@ -85,19 +91,7 @@ def maps(args) -> None:
         for name, extra in (("all rows", []), ("budget 2", ["formulation.plane_budget=2"])):
             builds, solves, iters, ok = [], [], [], 0
             for seed in range(10, 10 + args.map_seeds):
-                config = sephyr.load_config(
-                    HOLONOMIC,
-                    [
-                        f"scenario.obstacles={m}",
-                        f"scenario.workspace={float(width)}",
-                        f"scenario.seed={seed}",
-                        "scenario.pair=5",
-                        f"transcription.N={n}",
-                        f"transcription.horizon={float(width)}",
-                        *extra,
-                    ],
-                )
-                result = sephyr.solve(config)
+                result = sephyr.solve(map_config(m, float(width), n, seed, extra))
                 builds.append(result.build_time_s)
                 solves.append(result.wall_time_s)
                 iters.append(result.iterations)
@@ -108,19 +102,89 @@ def maps(args) -> None:
             )
 
 
+def map_config(m: int, width: float, n: int, seed: int, extra: list[str]) -> sephyr.Config:
+    return sephyr.load_config(
+        HOLONOMIC,
+        [
+            f"scenario.obstacles={m}",
+            f"scenario.workspace={width}",
+            f"scenario.seed={seed}",
+            "scenario.pair=5",
+            f"transcription.N={n}",
+            f"transcription.horizon={width}",
+            *extra,
+        ],
+    )
+
+
+def counts(args) -> None:
+    print("\n## One 40 x 40 m map size, N = 120, budget 2: the solve against m alone (build excluded)")
+    print(f"  {'m':>5}  {'solve ms':>9}{'/ m = ' + str(args.counts[0]):>12}{'iter':>6}{'success':>9}")
+    first = None
+    for m in args.counts:
+        solves, iters, ok = [], [], 0
+        for seed in range(10, 10 + args.map_seeds):
+            planner = sephyr.Planner(map_config(m, 40.0, 120, seed, ["formulation.plane_budget=2"]))
+            runs = [planner.solve() for _ in range(args.repeats + 1)][1:]  # the first solve carries the build
+            solves.append(median(r.wall_time_s for r in runs))
+            iters.append(runs[0].iterations)
+            ok += runs[0].success
+        first = first or median(solves)
+        print(
+            f"  {m:>5}  {1e3 * median(solves):>9.1f}{median(solves) / first:>12.2f}{median(iters):>6.0f}"
+            f"{ok:>6}/{args.map_seeds}"
+        )
+
+
+def huge(args) -> None:
+    import subprocess
+
+    print("\n## Huge maps at the paper's density, N = 120, budget 2, seed 10 (one process each)")
+    print(f"  {'m':>6}{'W':>6}  {'build s':>9}{'solve s':>9}{'iter':>6}  {'status':<26}{'peak MB':>9}")
+    for m in args.huge:
+        out = subprocess.run(
+            [sys.executable, __file__, "--one-huge", str(m)], capture_output=True, text=True, check=False
+        )
+        if out.returncode != 0:
+            print(f"  {m:>6}  failed: {out.stderr.strip().splitlines()[-1:]}")
+            continue
+        width, build, solve, iterations, status, peak = json.loads(out.stdout.strip().splitlines()[-1])
+        print(f"  {m:>6}{width:>6.0f}  {build:>9.2f}{solve:>9.2f}{iterations:>6}  {status:<26}{peak:>9.0f}")
+
+
+def one_huge(m: int) -> None:
+    """One huge map in this process (``huge`` runs each in its own, so that the peak memory is its own)."""
+    import resource
+
+    width = round((10 * m) ** 0.5, 1)
+    r = sephyr.solve(map_config(m, width, 120, 10, ["formulation.plane_budget=2"]))
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps([width, r.build_time_s, r.wall_time_s, r.iterations, r.status, peak_mb]))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--section", choices=("paper", "maps", "all"), default="all")
+    parser.add_argument("--section", choices=("paper", "maps", "counts", "huge", "all"), default="all")
     parser.add_argument("--seeds", type=int, default=2, help="held-out environment seeds of the paper section")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--widths", type=int, nargs="+", default=[10, 20, 40])
     parser.add_argument("--map-seeds", type=int, default=3)
+    parser.add_argument("--counts", type=int, nargs="+", default=[10, 40, 160])
+    parser.add_argument("--huge", type=int, nargs="+", default=[2000, 10000, 20000])
+    parser.add_argument("--one-huge", type=int, help=argparse.SUPPRESS)  # the ``huge`` section's child process
     args = parser.parse_args()
+    if args.one_huge:
+        one_huge(args.one_huge)
+        return
     print(describe_line())
     if args.section in ("paper", "all"):
         paper(args)
     if args.section in ("maps", "all"):
         maps(args)
+    if args.section in ("counts", "all"):
+        counts(args)
+    if args.section in ("huge", "all"):
+        huge(args)
 
 
 if __name__ == "__main__":

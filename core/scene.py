@@ -14,7 +14,7 @@ from .motion import Motion
 from .shapes import Primitives, Shape
 from .shapes.shapes import MAX_COORDINATE, as_numbers
 
-MAX_OBSTACLES = 100_000
+MAX_OBSTACLES = 20_000
 """Most obstacles a scene may have. Building the NLP is linear in them (measured: 1 000 circles build in
 6 s with N = 30, 10 000 took 77 s); beyond this a solve is better served by a scenario that keeps only the
 obstacles near the path."""

@@ -80,9 +80,9 @@ def test_a_10_mb_config_is_refused_before_it_is_parsed(tmp_path):
 def test_too_many_obstacles_are_refused_before_they_are_read(tmp_path):
     many = tmp_path / "many.toml"
     circle = '[[scenario.obstacles]]\nshape = "circle"\ncenter = [5.0, 5.0]\nradius = 0.1\n'
-    many.write_text((ROOT / EXPLICIT).read_text().split("[[scenario.obstacles]]")[0] + circle * 2001)
+    many.write_text((ROOT / EXPLICIT).read_text().split("[[scenario.obstacles]]")[0] + circle * 20_001)
     proc = run_cli("check", str(many))
-    assert proc.returncode == 2 and "2001 obstacles; accepted: at most 2000 a scene" in proc.stderr, proc.stderr
+    assert proc.returncode == 2 and "20001 obstacles; accepted: at most 20000 a scene" in proc.stderr, proc.stderr
 
 
 @pytest.mark.parametrize(
