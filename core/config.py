@@ -274,8 +274,8 @@ MAX_DEPTH = 32
 
 
 MAX_CONFIG_CHARS = 4_000_000
-"""Largest config or study file: 2 000 obstacles take about 0.2 MB; parsing 10 MB took 6-12 s before the
-obstacle limit could even be checked."""
+"""Largest config or study file: 2 000 obstacles take about 0.2 MB (20 000, the limit, 2 MB); parsing 10 MB
+took 6-12 s before the obstacle limit could even be checked."""
 
 
 def parse_toml(text: str, name: str = "<config>") -> dict:

@@ -15,9 +15,9 @@ from .shapes import Primitives, Shape
 from .shapes.shapes import MAX_COORDINATE, as_numbers
 
 MAX_OBSTACLES = 20_000
-"""Most obstacles a scene may have. Building the NLP is linear in them (measured: 1 000 circles build in
-6 s with N = 30, 10 000 took 77 s); beyond this a solve is better served by a scenario that keeps only the
-obstacles near the path."""
+"""Most obstacles a scene may have. The engine keeps a plane for every pair (measured with a plane budget,
+N = 120: 10 000 rectangles build in 9.8 s and peak at 628 MB, 20 000 in 18 s and 1.2 GB; docs/scaling.md);
+beyond this a solve is better served by a scenario that keeps only the obstacles near the path."""
 
 
 def check_obstacle_count(n: int) -> None:
