@@ -62,6 +62,19 @@ class Certificate:
         return asdict(self)
 
 
+def planned_layout(layout: Primitives, margin: float) -> Primitives:
+    """The robot's primitives as the hyperplanes keep them clear: each grown by ``certify.margin``.
+
+    The rows ``w·p + b ≥ D`` then hold ``D`` + margin, in both formulations,
+    so a plan that satisfies them has the clearance its certificate asks for
+    (a margin only certified would fail every plan that touches its planes).
+    The certificate itself measures the robot's own primitives.
+    """
+    if margin <= 0:
+        return layout
+    return Primitives(layout.vertices, layout.mask, layout.inflation + margin, layout.cores)
+
+
 def certification_backend(name: str, plugins) -> BroadPhaseBackend:
     """``auto``: the installed broad-phase backend of highest ``certification_rank``.
 

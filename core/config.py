@@ -68,7 +68,13 @@ CERTIFY_OPTIONS: dict[str, Option] = {
         "slack on the clearance test: collision-free when min_clearance >= margin - tolerance",
         non_negative,
     ),
-    "margin": Option(0.0, "float", "required clearance in metres", non_negative),
+    "margin": Option(
+        0.0,
+        "float",
+        "required clearance in metres: the certificate demands it, and the hyperplane rows keep it (the robot's "
+        "primitives planned as grown by it)",
+        non_negative,
+    ),
     "refine": Option(
         10, "int", "sub-steps per interval for the check between samples (1: samples only)", in_range(1, 1000)
     ),

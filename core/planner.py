@@ -24,7 +24,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .certify import certify, check_endpoints, judge
+from .certify import certify, check_endpoints, judge, planned_layout
 from .config import Config, load_config
 from .engine import HyperplaneEngine, active_hyperplanes
 from .errors import INPUT_ERRORS, ConfigError, PluginFailure, as_config_error
@@ -73,7 +73,7 @@ class Planner:
         check_moving(self.scene, self.ocp)
         slots = pipe.formulation.slots(robot, self.scene)
         self.engine = HyperplaneEngine(
-            robot.primitive_layout(),
+            planned_layout(robot.primitive_layout(), self.config.data["certify"]["margin"]),
             self.scene.obstacle_primitives,
             self.ocp.n_samples,
             pipe.in_collision,

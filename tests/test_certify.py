@@ -319,3 +319,18 @@ def test_a_certificate_of_a_large_grid_is_exact_near_the_obstacles_and_a_lower_b
     assert near.min() == exact.min()
     assert np.all(near <= exact + 1e-12) and np.all(near[~within] > 1.0 - 1e-12)
     assert (near != exact).mean() > 0.9  # most of the grid was never computed exactly
+
+
+@pytest.mark.parametrize("formulation", ["decoupled", "coupled"])
+def test_the_margin_the_certificate_demands_is_planned(formulation):
+    """``certify.margin`` grows the robot's primitives in the hyperplane rows: the plan keeps the clearance its
+    certificate asks for, at the samples and (proved) between them, where it used to touch the planes and fail."""
+    config = sephyr.load_config(
+        ROOT / "examples" / "holonomic.toml", ["certify.margin=0.1", f'formulation.name="{formulation}"']
+    )
+    result = sephyr.solve(config)
+    assert result.success and result.min_clearance >= 0.1 - 1e-6 and result.proven_clearance >= 0.1 - 1e-6
+    plain = sephyr.solve(
+        sephyr.load_config(ROOT / "examples" / "holonomic.toml", [f'formulation.name="{formulation}"'])
+    )
+    assert plain.min_clearance < 0.05  # without it, the plan touches the planes

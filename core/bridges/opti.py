@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from ..casadi_bridge import first_line
-from ..certify import Certificate, certification_backend, judge, posed_distances, worst_of
+from ..certify import Certificate, certification_backend, judge, planned_layout, posed_distances, worst_of
 from ..config import resolve_bridge
 from ..engine import Filters, HyperplaneEngine
 from ..errors import ConfigError
@@ -184,7 +184,7 @@ class OptiBridge:
         cfg = self.config
         make = lambda kind, section, selector: instantiate(plugins, kind, section, section_of(cfg, section), selector)  # noqa: E731
         self.engine = HyperplaneEngine(
-            layout,
+            planned_layout(layout, cfg["certify"]["margin"]),
             self.scene.obstacle_primitives,
             K,
             make("hyperplane", "hyperplanes.in_collision", "backend"),
