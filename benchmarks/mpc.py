@@ -58,6 +58,22 @@ DISTURBANCES = {
         'mpc.prediction="constant_velocity"',
         "mpc.obstacle_walk=0.1",
     ],
+    # bounded disturbances (uniform within ± each): their bound is 0.02·√2 = 0.028 m for the noise, and
+    # 0.1·√2·0.5 = 0.071 m for a walk extrapolated over a 0.5 s period; without and with a margin that covers it
+    "bounded noise 2 cm, walk 0.1 m/s, extrapolated, no margin": [
+        "mpc.state_noise=0.02",
+        'mpc.disturbance="bounded"',
+        'mpc.prediction="constant_velocity"',
+        "mpc.obstacle_walk=0.1",
+    ],
+    "bounded noise 2 cm, margin 0.03 m": ["mpc.state_noise=0.02", 'mpc.disturbance="bounded"', "certify.margin=0.03"],
+    "bounded noise 2 cm, walk 0.1 m/s, extrapolated, margin 0.1 m": [
+        "mpc.state_noise=0.02",
+        'mpc.disturbance="bounded"',
+        'mpc.prediction="constant_velocity"',
+        "mpc.obstacle_walk=0.1",
+        "certify.margin=0.1",
+    ],
 }
 
 
@@ -77,6 +93,9 @@ def main(argv=None) -> int:
         default=0,
         help="also loop over this many crossing scenes (half m = 4, half m = 8) "
         "with execution noise and mispredicted obstacles (DISTURBANCES)",
+    )
+    parser.add_argument(
+        "--only", nargs="+", default=None, metavar="WORD", help="--disturbed: only the rows whose name has a WORD"
     )
     parser.add_argument(
         "--horizon",
@@ -135,6 +154,8 @@ def main(argv=None) -> int:
                 flush=True,
             )
     for name, sets in DISTURBANCES.items() if args.disturbed else ():
+        if args.only and not any(word in name for word in args.only):
+            continue
         runs = []
         for m in (4, 8):
             for seed in range(args.disturbed // 2):
@@ -142,8 +163,10 @@ def main(argv=None) -> int:
                 runs.append(run_mpc(sephyr.load_config(MOVING, [*sets, *horizon, *scene])))
         wall = np.array([st["solve_time_s"] for r in runs for st in r.steps[1:]]) * 1e3
         statuses = {status: sum(r.status == status for r in runs) for status in sorted({r.status for r in runs})}
+        guaranteed = sum(r.safety.get("guaranteed", False) for r in runs)
         print(
-            f"  {name:34s} {len(runs)} loops: {statuses}; min clearance {min(r.min_clearance for r in runs):.3f} m; "
+            f"  {name:34s} {len(runs)} loops ({guaranteed} guaranteed): {statuses}; "
+            f"min clearance {min(r.min_clearance for r in runs):.3f} m; "
             f"arrival {arrival(runs):.2f} s; re-solves {np.median(wall):.2f} / {np.percentile(wall, 99):.2f} ms",
             flush=True,
         )

@@ -156,6 +156,14 @@ MPC_OPTIONS: dict[str, Option] = {
         "the walk (the coupled formulation, which cannot take its bends inside intervals, is refused at the start)",
         non_negative,
     ),
+    "disturbance": Option(
+        "normal",
+        "str",
+        "the law of state_noise and obstacle_walk: 'normal' (standard deviations) or 'bounded' (uniform within "
+        "plus or minus each, per entry and axis): with bounded disturbances and a certify.margin that covers "
+        "their bound, every executed motion is clear, and a loop with no safe action stops before it (docs/moving.md)",
+        choices=("normal", "bounded"),
+    ),
     "seed": Option(0, "int", "seed of the execution noise and of the obstacles' random walk", in_range(0, 2**31 - 1)),
     "warm_duals": Option(
         True,

@@ -67,8 +67,8 @@ class MPCResult:
     """The closed loop: what the robot did, step by step, and whether it reached the goal safely."""
 
     success: bool  # goal reached, every executed step collision-free by exact geometry
-    #: goal_reached | step_budget_exhausted | no_safe_plan | collision | interrupted | error; "running" in the
-    #: file ``run(out=...)`` rewrites after every step, until the loop ends
+    #: goal_reached | step_budget_exhausted | no_safe_plan | no_safe_action | collision | interrupted | error;
+    #: "running" in the file ``run(out=...)`` rewrites after every step, until the loop ends
     status: str
     reason: str
     states: list  # executed states (the start first): at each plan sample passed and each period's end
@@ -84,6 +84,10 @@ class MPCResult:
     #: a lower bound on the clearance at every instant of the executed motion: the least of the proven clearances
     #: of the plans followed (each covers its whole horizon, the executed part included); NaN where one was sampled
     proven_clearance: float = math.nan
+    #: what the loop can promise (:meth:`RecedingHorizon.safety`): the disturbances' law and the bound on how far
+    #: they move the robot from a plan, or an obstacle from its prediction, within a period; the margin the plans
+    #: keep; ``guaranteed``: whether that margin covers the bound, so that every executed motion is clear
+    safety: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return json_safe({**dataclasses.asdict(self), "timing": self.timing()})
@@ -197,6 +201,7 @@ class RecedingHorizon:
             self._check_rest(robot, scene)
         #: zero controls hold the robot where it is: with no safe plan to follow, it can stand still for a period
         self.can_hold = self._holds_still(robot, scene)
+        self.safety = self._safety()
         if self.options["real_time"]:
             if not self.options["warm_start"]:
                 raise ConfigError(
@@ -215,6 +220,35 @@ class RecedingHorizon:
                 "terminal constraint's residual): the loop would end at once, 'goal reached' without moving",
                 accepted=f"a tolerance below {away:.4g}",
             )
+
+    def _safety(self) -> dict:
+        """What the loop can promise, as :attr:`MPCResult.safety` records it.
+
+        With ``mpc.disturbance = "bounded"`` a period's execution noise moves
+        the robot (a state that is its position) at most ``state_noise·√nx``
+        from the plan it follows, and a walk changes an obstacle's velocity by
+        at most ``obstacle_walk`` per axis once a period, so an extrapolation
+        from a re-plan's time is off by at most ``obstacle_walk·√d·period``
+        within the period (0 when the prediction is exact). A plan certified
+        with ``certify.margin`` at least their sum, or a fallback whose
+        predicted clearance is, therefore executes clear; the loop stops
+        before a period where neither exists. Normal disturbances have no bound.
+        """
+        o, scene = self.options, self.planner.scene
+        margin = self.config["certify"]["margin"]
+        if o["disturbance"] != "bounded":
+            unbounded = o["state_noise"] > 0 or (o["obstacle_walk"] > 0 and o["prediction"] != "exact")
+            return {"disturbance": "normal", "bound": math.inf if unbounded else 0.0, "margin": margin,
+                    "guaranteed": not unbounded}  # fmt: skip
+        walk = 0.0 if o["prediction"] == "exact" else o["obstacle_walk"] * math.sqrt(scene.dim) * self.period
+        bound = o["state_noise"] * math.sqrt(self.planner.robot.nx) + walk
+        return {"disturbance": "bounded", "bound": bound, "margin": margin, "guaranteed": margin >= bound}
+
+    def _drift(self, rng: np.random.Generator, scale: float, size) -> np.ndarray:
+        """One draw of a disturbance of ``scale`` (a standard deviation, or a bound) under ``mpc.disturbance``."""
+        if self.options["disturbance"] == "bounded":
+            return rng.uniform(-scale, scale, size)
+        return rng.normal(0.0, scale, size)
 
     def _check_grids(self) -> None:
         """What a re-plan's grid would refuse is refused now, not at step k: the formulation checks the obstacle
@@ -322,10 +356,16 @@ class RecedingHorizon:
                     followed = "new plan"
                 else:
                     followed = self._fallback(index, plan, scene, state)
-                    if followed == "none":
-                        status = "no_safe_plan"
-                        reason = f"step {index}: {solved.status} ({solved.reason}), none to follow"
-                        steps.append(self._record(index, t, solved, step_time, "none", math.nan))
+                    if followed in ("none", "unsafe"):
+                        status = "no_safe_plan" if followed == "none" else "no_safe_action"
+                        reason = (
+                            f"step {index}: {solved.status} ({solved.reason}), none to follow"
+                            if followed == "none"
+                            else f"step {index}: {solved.status} ({solved.reason}); neither the previous plan nor "
+                            f"a hold keeps the disturbances' bound ({self.safety['bound']:.3g} m) as predicted: "
+                            "stopped before the period"
+                        )
+                        steps.append(self._record(index, t, solved, step_time, followed, math.nan))
                         break
                 if followed == "hold":
                     plan, followed_plan = None, [state.tolist()]  # a plan's clock does not survive a halt
@@ -411,15 +451,22 @@ class RecedingHorizon:
         usable = plan is not None and plan.elapsed + self.period <= plan.horizon * (1 + 1e-9)
         if self.executes_plans_exactly or index == 0:
             return "previous plan" if usable else "none"
-        if not usable:
-            return "hold" if self.can_hold else "none"
         tolerance = self.config["certify"]["tolerance"]
-        fine, at = self._period_motion(plan, state)
-        follow = self._clearance(fine, at - scene.time, scene)
-        if follow >= -tolerance or not self.can_hold:
-            return "previous plan"
-        fine, at = self._held_motion(plan.start_time + plan.elapsed, state)  # absolute: the scene's clock below
+        bounded = self.options["disturbance"] == "bounded"
+        need = self.safety["bound"] - tolerance if bounded else -tolerance  # the predicted clearance that is safe
+        follow = -math.inf
+        if usable:
+            fine, at = self._period_motion(plan, state)
+            follow = self._clearance(fine, at - scene.time, scene)
+            if follow >= need or not self.can_hold:
+                return "previous plan" if follow >= need or not bounded else "unsafe"
+        elif not self.can_hold:
+            return "none"
+        t = plan.start_time + plan.elapsed if plan is not None else scene.time
+        fine, at = self._held_motion(t, state)  # absolute: the scene's clock below
         hold = self._clearance(fine, at - scene.time, scene)
+        if bounded:
+            return "hold" if hold >= need else "unsafe"
         return "hold" if hold >= follow else "previous plan"
 
     def _period_motion(self, plan: _Plan, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -451,7 +498,7 @@ class RecedingHorizon:
         refine = self.options["refine"]
         state, t = np.asarray(states[-1], dtype=float), times[-1]
         sigma = self.options["state_noise"]
-        drift = noise.normal(0.0, sigma, state.shape[0]) if sigma > 0 else np.zeros(state.shape[0])
+        drift = self._drift(noise, sigma, state.shape[0]) if sigma > 0 else np.zeros(state.shape[0])
         held, fine_t = self._held_motion(t, state)
         fine = held + drift[:, None] * np.linspace(0.0, 1.0, refine + 1)[None, :]
         clearance = self._clearance(fine, fine_t, self.world)  # the true obstacles: absolute times
@@ -481,7 +528,7 @@ class RecedingHorizon:
         planned = ocp.states_at(plan.x, fine_t)
         offset = np.asarray(states[-1], dtype=float) - planned[:, 0]
         sigma = self.options["state_noise"]
-        drift = noise.normal(0.0, sigma, planned.shape[0]) if sigma > 0 else np.zeros(planned.shape[0])
+        drift = self._drift(noise, sigma, planned.shape[0]) if sigma > 0 else np.zeros(planned.shape[0])
 
         def executed(at: np.ndarray, plan_states: np.ndarray) -> np.ndarray:
             ramp = (at - plan.elapsed) / (end - plan.elapsed) if end > plan.elapsed else np.zeros_like(at)
@@ -516,7 +563,7 @@ class RecedingHorizon:
             if motion is None:
                 motions.append(None)
                 continue
-            velocity = np.cumsum(walk.normal(0.0, opts["obstacle_walk"], (len(grid) - 1, scene.dim)), axis=0)
+            velocity = np.cumsum(self._drift(walk, opts["obstacle_walk"], (len(grid) - 1, scene.dim)), axis=0)
             offsets = np.concatenate([np.zeros((1, scene.dim)), np.cumsum(velocity * self.period, axis=0)])
             bends = motion.breakpoints()
             times = np.union1d(grid, bends[(bends > 0) & (bends < grid[-1])])
@@ -580,6 +627,7 @@ class RecedingHorizon:
             config=self.config.to_dict(),
             scene=self.planner.scene.to_dict(),
             world=self.world.to_dict(),
+            safety=dict(self.safety),
         )
 
     @staticmethod

@@ -305,6 +305,27 @@ def test_noise_and_mispredicted_obstacles_are_judged_against_the_truth(seed):
     assert again.states == result.states  # seeded
 
 
+BOUNDED = ['mpc.disturbance="bounded"', *DISTURBED]
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_bounded_disturbances_and_a_margin_that_covers_them_never_touch_the_true_obstacles(seed):
+    """Noise within ±2 cm per axis and velocity changes within ±0.1 m/s a period, extrapolated: a period moves
+    the robot at most 0.028 m from its plan and an obstacle at most 0.071 m from its prediction, so plans that
+    keep 0.1 m (certify.margin) execute clear, by Coal too, and a loop left with no such plan or hold stops before
+    the period; without the margin nothing is promised."""
+    result = run_mpc(sephyr.load_config(MOVING, [*BOUNDED, "certify.margin=0.1", f"mpc.seed={seed}"]))
+    bound = 0.02 * math.sqrt(2) + 0.1 * math.sqrt(2) * 0.5
+    assert result.safety == {"disturbance": "bounded", "bound": pytest.approx(bound), "margin": 0.1, "guaranteed": True}
+    assert result.status in ("goal_reached", "no_safe_action"), result.summary()
+    assert executed_clearance(result) >= -1e-6 and result.min_clearance >= -1e-6
+    assert all(s["drift"] <= 0.02 * math.sqrt(2) + 1e-12 for s in result.steps if "drift" in s)
+    bare = run_mpc(sephyr.load_config(MOVING, [*BOUNDED, f"mpc.seed={seed}"]))
+    assert bare.safety["guaranteed"] is False and bare.safety["margin"] == 0.0
+    normal = RecedingHorizon(sephyr.load_config(MOVING, DISTURBED))
+    assert normal.safety == {"disturbance": "normal", "bound": math.inf, "margin": 0.0, "guaranteed": False}
+
+
 def test_constant_velocity_prediction_of_constant_velocity_obstacles_is_the_truth(loop):
     predicted = run_mpc(sephyr.load_config(MOVING, ['mpc.prediction="constant_velocity"']))
     assert predicted.success and len(predicted.steps) == len(loop.steps)
