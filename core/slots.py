@@ -471,7 +471,8 @@ def plane_rows(engine, vertices, planes, margins=None, planes_per_primitive: int
     dot = points[row_vertex, 0] * normals[0, row_pair].T
     for c in range(1, d):
         dot = dot + points[row_vertex, c] * normals[c, row_pair].T
-    return dot + B[row_pair] - clearance[row_primitive]
+    # indexing a 1 x 1 matrix with a list gives a row: every term as a column
+    return dot + ca.reshape(B[row_pair], -1, 1) - ca.reshape(clearance[row_primitive], -1, 1)
 
 
 Slots = SampleSlots | SweptSlots | HullSlots
