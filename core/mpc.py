@@ -134,6 +134,12 @@ class MPCResult:
                 f"{self.proven_clearance:.4g} m: certify.between_samples = 'warn')"
             ),
         ]
+        if self.safety.get("guaranteed") and self.safety.get("bound", 0.0) > 0:
+            lines.append(
+                f"  disturbances bounded by {self.safety['bound']:.4g} m a period, within the planned margin "
+                f"{self.safety['margin']:.4g} m: every motion executed is clear of the true obstacles at every "
+                "instant (docs/moving.md)"
+            )
         if t:
             lines.append(
                 f"  re-solves: median {t['median_solve_ms']:.2f} ms, p99 {t['p99_solve_ms']:.2f} ms, "
@@ -232,7 +238,8 @@ class RecedingHorizon:
         within the period (0 when the prediction is exact). A plan certified
         with ``certify.margin`` at least their sum, or a fallback whose
         predicted clearance is, therefore executes clear; the loop stops
-        before a period where neither exists. Normal disturbances have no bound.
+        before a period where neither exists (plans proved at every instant:
+        ``certify.between_samples = "fail"``). Normal disturbances have no bound.
         """
         o, scene = self.options, self.planner.scene
         margin = self.config["certify"]["margin"]
@@ -242,7 +249,8 @@ class RecedingHorizon:
                     "guaranteed": not unbounded}  # fmt: skip
         walk = 0.0 if o["prediction"] == "exact" else o["obstacle_walk"] * math.sqrt(scene.dim) * self.period
         bound = o["state_noise"] * math.sqrt(self.planner.robot.nx) + walk
-        return {"disturbance": "bounded", "bound": bound, "margin": margin, "guaranteed": margin >= bound}
+        proved = self.config["certify"]["between_samples"] == "fail"  # a plan only sampled between samples: none
+        return {"disturbance": "bounded", "bound": bound, "margin": margin, "guaranteed": proved and margin >= bound}
 
     def _drift(self, rng: np.random.Generator, scale: float, size) -> np.ndarray:
         """One draw of a disturbance of ``scale`` (a standard deviation, or a bound) under ``mpc.disturbance``."""
