@@ -32,6 +32,10 @@ QP_BACKENDS: dict[str, QPBackendInfo] = {
     # Measured on 2D point/box pairs: proxqp at its default tolerances returned
     # normals 15 degrees off, and without its duality-gap test its multipliers
     # leave complementarity gaps of 1e-5; osqp violated margins by 2e-3.
+    # On a turning rectangle's hulls near touching (degenerate: parallel faces,
+    # gaps of 1e-3 m and less) a few QPs ran for seconds: one solve spent 59 s
+    # in 233 QPs; capped at 1 000 iterations it took 1.3 s, the same success
+    # and objective (+0.003 %), the capped QPs falling back to the LS-SVM.
     "proxqp": QPBackendInfo(
         {
             "eps_abs": 1e-9,
@@ -39,6 +43,7 @@ QP_BACKENDS: dict[str, QPBackendInfo] = {
             "check_duality_gap": True,
             "eps_duality_gap_abs": 1e-10,
             "eps_duality_gap_rel": 0.0,
+            "max_iter": 1000,
         },
         angle_tolerance_deg=1e-2,
     ),
