@@ -84,7 +84,7 @@ class MPCResult:
     #: a lower bound on the clearance at every instant of the executed motion: the least of the proven clearances
     #: of the plans followed (each covers its whole horizon, the executed part included); NaN where one was sampled
     proven_clearance: float = math.nan
-    #: what the loop can promise (:meth:`RecedingHorizon.safety`): the disturbances' law and the bound on how far
+    #: what the loop can promise (``RecedingHorizon.safety``): the disturbances' law and the bound on how far
     #: they move the robot from a plan, or an obstacle from its prediction, within a period; the margin the plans
     #: keep; ``guaranteed``: whether that margin covers the bound, so that every executed motion is clear
     safety: dict = field(default_factory=dict)
@@ -243,13 +243,13 @@ class RecedingHorizon:
         """
         o, scene = self.options, self.planner.scene
         margin = self.config["certify"]["margin"]
+        proved = self.config["certify"]["between_samples"] == "fail"  # a plan only sampled between samples: none
         if o["disturbance"] != "bounded":
             unbounded = o["state_noise"] > 0 or (o["obstacle_walk"] > 0 and o["prediction"] != "exact")
             return {"disturbance": "normal", "bound": math.inf if unbounded else 0.0, "margin": margin,
-                    "guaranteed": not unbounded}  # fmt: skip
+                    "guaranteed": proved and not unbounded}  # fmt: skip
         walk = 0.0 if o["prediction"] == "exact" else o["obstacle_walk"] * math.sqrt(scene.dim) * self.period
         bound = o["state_noise"] * math.sqrt(self.planner.robot.nx) + walk
-        proved = self.config["certify"]["between_samples"] == "fail"  # a plan only sampled between samples: none
         return {"disturbance": "bounded", "bound": bound, "margin": margin, "guaranteed": proved and margin >= bound}
 
     def _drift(self, rng: np.random.Generator, scale: float, size) -> np.ndarray:
@@ -329,7 +329,9 @@ class RecedingHorizon:
         its solve, ``iterations``, ``rounds``, ``solve_time_s`` (the solver
         call), ``step_time_s`` (the whole re-plan: loading, solve,
         certification), ``objective``, ``followed`` ("new plan", "previous
-        plan", or "hold": standing still for a period, :meth:`_fallback`),
+        plan", or "hold": standing still for a period, :meth:`_fallback`; the
+        last record of a stopped loop: "none", no plan to follow, or "unsafe",
+        no action that keeps a bounded disturbance's bound),
         ``clearance`` (exact, at the sub-steps of the motion it executed),
         ``proven_clearance`` (the followed plan's: a lower bound at every instant; NaN for a hold),
         ``plan`` (the states of the plan followed, from where the robot was),

@@ -28,9 +28,6 @@ class NeighbourList:
         self.pairs: tuple = ()
         self.values = np.zeros(0)
 
-    def clear(self) -> None:
-        self.at = None
-
     def moved(self, vertices: np.ndarray) -> np.ndarray | None:
         """Each (slot, primitive)'s largest vertex displacement since the pass, or None where a full pass is due
         (none yet, or some vertex beyond the skin)."""
