@@ -77,14 +77,20 @@ def test_inter_sample_collision_fails_by_default_and_swept_hyperplanes_avoid_it(
 
 
 def test_margin_is_required_clearance():
+    """The certificate demands ``certify.margin`` (the plan that touches the box fails it), and the planner keeps
+    it (the plan asked for with the margin has exactly that clearance, and succeeds)."""
     obstacle = [{"shape": "box", "center": [5.0, 5.2], "size": [1.0, 1.0]}]
     filters = {"broad_phase_ls": 1.0, "broad_phase_qp": 1.0, "trust_region_deg": 0.0}
     sample_only = {"formulation": {"name": "decoupled", "between_samples": "samples"}}
     warn = {"between_samples": "warn"}
-    touching = sephyr.solve(scene_config(obstacle, filters=filters, certify=warn, **sample_only))
+    planner = sephyr.Planner(scene_config(obstacle, filters=filters, certify=warn, **sample_only))
+    touching = planner.solve()
     assert touching.success and abs(touching.min_clearance) < 1e-6  # the optimum touches the box
+    z = np.concatenate([np.asarray(touching.trajectory).reshape(-1), np.asarray(touching.controls).reshape(-1)])
+    demanded, _ = certify(planner.ocp, z, planner.pipeline.certifier, refine=10, margin=0.05, tolerance=1e-6)
+    assert not demanded.collision_free  # 0 m of clearance where 0.05 m are required
     result = sephyr.solve(scene_config(obstacle, filters=filters, certify={"margin": 0.05, **warn}, **sample_only))
-    assert not result.success and result.status == "collision" and result.solver_status == "Solve_Succeeded"
+    assert result.success and result.min_clearance == pytest.approx(0.05, abs=1e-6)
 
 
 def test_refine_one_checks_samples_only():
