@@ -110,8 +110,11 @@ class HyperplaneEngine:
         filters: Filters,
         slots: Slots | None = None,
         slot_obstacles: Primitives | None = None,
+        fixed_samples: tuple[int, ...] = (),
     ):
         self.slots = slots or SampleSlots()
+        #: samples the NLP cannot move (the start): a plane that cuts one is never kept by the trust region
+        self.fixed_samples = tuple(fixed_samples)
         #: the obstacles move: each slot has its own obstacle primitives (:meth:`reset`'s ``slot_obstacles``)
         self.moving = slot_obstacles is not None
         self.layout = self.slots.layout(robot)  # the primitive each hyperplane separates (swept: a hull)
@@ -379,7 +382,7 @@ class HyperplaneEngine:
         if len(near[0]):
             w_new, ok = self._classify(backend, near, robot_vertices, penetrating=dist[near] < 0)
             turned = np.degrees(np.arccos(np.clip((w_new * self.w[near]).sum(axis=1), -1.0, 1.0)))
-            accept = ok & (turned > self.filters.trust_region_deg)
+            accept = ok & ((turned > self.filters.trust_region_deg) | self._cuts_a_fixed_sample(near, sample_vertices))
             self.stats.n_kept_trust_region += int(ok.sum() - accept.sum())
             self._store(tuple(a[accept] for a in near), w_new[accept])
         self._last_vertices = sample_vertices.copy()
@@ -387,6 +390,27 @@ class HyperplaneEngine:
         self.stats.n_updates_in_collision += int(in_collision)
         self.stats.t_update_s += time.perf_counter() - t0
         return in_collision
+
+    def _cuts_a_fixed_sample(self, pairs: tuple, sample_vertices: np.ndarray) -> np.ndarray:
+        """Per pair (k, j, l): whether its current plane leaves a fixed sample of slot k on the wrong side.
+
+        The trust region keeps a plane whose new normal turned by little; kept
+        where its row cuts the start, which no iterate can move, it leaves the
+        NLP infeasible (measured: the holonomic robot, swept, starting 1-2 cm
+        from a box ended in Infeasible_Problem_Detected; with this, it solves).
+        """
+        cut = np.zeros(len(pairs[0]), dtype=bool)
+        k, j, l = pairs
+        for s in self.fixed_samples:
+            at = np.isin(k, [slot for slot in range(self.K) if s in self.slots.samples(slot)])
+            if not at.any():
+                continue
+            kk, jj, ll = k[at], j[at], l[at]
+            p, w = sample_vertices[s][jj], self.w[kk, jj, ll]  # (P, v, d), (P, d)
+            values = (p * w[:, None, :]).sum(axis=-1) + self.offset[kk, jj, ll][:, None]
+            values = values - self.layout.inflation[jj][:, None]
+            cut[at] |= np.where(self.sample_robot.mask[jj], values, np.inf).min(axis=1) < 0
+        return cut
 
     def slack(self, robot_vertices: np.ndarray) -> np.ndarray:
         """Least ``w·p + offset − D`` over each pair's real vertices (slots, Nr, No): its constraint's slack.

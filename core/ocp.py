@@ -56,6 +56,8 @@ class OCP:
     rest_from: float = 0.0
     #: whether the transcription honours ``rest_from`` (``Planner.solve(rest_from=...)``)
     rests: bool = False
+    #: the samples whose states the transcription fixes (the start): no iterate moves their robot vertices
+    fixed_samples: tuple[int, ...] = ()
     #: (z, refine) -> (states (nx, N*refine + 1), times): the trajectory between
     #: samples as the transcription defines it, sample k exactly at column
     #: k * refine (certification reads the samples from it); set by the transcription.

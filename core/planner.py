@@ -82,6 +82,7 @@ class Planner:
             pipe.filters,
             slots,
             slot_obstacles(slots, self.ocp) if self.scene.moving else None,
+            self.ocp.fixed_samples,
         )
         pipe.formulation.apply(self.ocp, self.engine)
         self.solver = pipe.solver.build(self.ocp.nlp)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sephyr
-from conftest import ROOT
+from conftest import ROOT, scene_config
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sephyr.engine import Filters, HyperplaneEngine
@@ -236,3 +236,16 @@ def test_neighbour_lists_are_exact_within_reach_and_lower_bounds_beyond(seed):
             near = truth <= reach
             np.testing.assert_allclose(value[near], truth[near], rtol=0, atol=1e-12)
             assert (value[~near] > reach).all() and (value[~near] <= truth[~near] + 1e-12).all()
+
+
+@pytest.mark.parametrize("gap", [0.01, 0.02])
+def test_the_trust_region_never_keeps_a_plane_that_cuts_the_start(gap):
+    """The start is fixed: a kept plane whose row the start violates leaves the NLP infeasible. Measured: the
+    swept holonomic robot starting 1-2 cm below a box ended in Infeasible_Problem_Detected, the trust region
+    having kept such planes; a plane that cuts a fixed sample is now always replaced."""
+    obstacle = [{"shape": "box", "center": [0.5, 1.2 + gap], "size": [1.0, 1.0]}]
+    config = scene_config(obstacle, formulation={"name": "decoupled", "between_samples": "swept"})
+    planner = sephyr.Planner(config)
+    assert planner.engine.fixed_samples == (0,)
+    result = planner.solve()
+    assert result.success and result.min_clearance == pytest.approx(gap, abs=1e-6)

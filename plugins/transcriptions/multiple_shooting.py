@@ -107,6 +107,7 @@ class MultipleShooting(Transcription):
             horizon_parameter=None if self.free_time else "horizon",
             rest_from=self.rest_from,
             rests=not self.free_time,
+            fixed_samples=(0,),  # X[:, 0] = start
         )
         nlp.stages = self._stages(nlp, robot)
         ocp.interpolator = self._interpolator(ocp, robot)
