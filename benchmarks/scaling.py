@@ -90,7 +90,7 @@ def maps(args) -> None:
         m, n = width * width // 10, 3 * width
         for name, extra in (("all rows", []), ("budget 2", ["formulation.plane_budget=2"])):
             builds, solves, iters, ok = [], [], [], 0
-            for seed in range(10, 10 + args.map_seeds):
+            for seed in range(args.first_map_seed, args.first_map_seed + args.map_seeds):
                 result = sephyr.solve(map_config(m, float(width), n, seed, extra))
                 builds.append(result.build_time_s)
                 solves.append(result.wall_time_s)
@@ -123,7 +123,7 @@ def counts(args) -> None:
     first = None
     for m in args.counts:
         solves, iters, ok = [], [], 0
-        for seed in range(10, 10 + args.map_seeds):
+        for seed in range(args.first_map_seed, args.first_map_seed + args.map_seeds):
             planner = sephyr.Planner(map_config(m, 40.0, 120, seed, ["formulation.plane_budget=2"]))
             runs = [planner.solve() for _ in range(args.repeats + 1)][1:]  # the first solve carries the build
             solves.append(median(r.wall_time_s for r in runs))
@@ -169,6 +169,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--widths", type=int, nargs="+", default=[10, 20, 40])
     parser.add_argument("--map-seeds", type=int, default=3)
+    parser.add_argument("--first-map-seed", type=int, default=10, help="the maps' seeds start here")
     parser.add_argument("--counts", type=int, nargs="+", default=[10, 40, 160])
     parser.add_argument("--huge", type=int, nargs="+", default=[2000, 10000, 20000])
     parser.add_argument("--one-huge", type=int, help=argparse.SUPPRESS)  # the ``huge`` section's child process
