@@ -90,7 +90,7 @@ def maps(args) -> None:
         m, n = width * width // 10, 3 * width
         for name, extra in (("all rows", []), ("budget 2", ["formulation.plane_budget=2"])):
             builds, solves, iters, ok = [], [], [], 0
-            for seed in range(args.first_map_seed, args.first_map_seed + args.map_seeds):
+            for seed in map_seeds(args):
                 result = sephyr.solve(map_config(m, float(width), n, seed, extra))
                 builds.append(result.build_time_s)
                 solves.append(result.wall_time_s)
@@ -100,6 +100,10 @@ def maps(args) -> None:
                 f"  {width:>3}{m:>5}{n:>5}  {name:<20}{median(builds):>9.2f}{median(solves):>9.3f}"
                 f"{median(iters):>6.0f}{ok:>6}/{args.map_seeds}"
             )
+
+
+def map_seeds(args) -> range:
+    return range(args.first_map_seed, args.first_map_seed + args.map_seeds)
 
 
 def map_config(m: int, width: float, n: int, seed: int, extra: list[str]) -> sephyr.Config:
@@ -123,7 +127,7 @@ def counts(args) -> None:
     first = None
     for m in args.counts:
         solves, iters, ok = [], [], 0
-        for seed in range(args.first_map_seed, args.first_map_seed + args.map_seeds):
+        for seed in map_seeds(args):
             planner = sephyr.Planner(map_config(m, 40.0, 120, seed, ["formulation.plane_budget=2"]))
             runs = [planner.solve() for _ in range(args.repeats + 1)][1:]  # the first solve carries the build
             solves.append(median(r.wall_time_s for r in runs))

@@ -120,6 +120,8 @@ class HyperplaneEngine:
         self.layout = self.slots.layout(robot)  # the primitive each hyperplane separates (swept: a hull)
         self.sample_robot = robot  # the robot's own primitives, at one sample
         self.K = self.slots.count(n_samples)
+        #: each fixed sample's slots (those whose planes constrain it)
+        self._fixed_slots = {s: [k for k in range(self.K) if s in self.slots.samples(k)] for s in self.fixed_samples}
         self.in_collision = in_collision
         self.collision_free = collision_free
         self.broad_phase = broad_phase
@@ -400,16 +402,13 @@ class HyperplaneEngine:
         from a box ended in Infeasible_Problem_Detected; with this, it solves).
         """
         cut = np.zeros(len(pairs[0]), dtype=bool)
-        k, j, l = pairs
-        for s in self.fixed_samples:
-            at = np.isin(k, [slot for slot in range(self.K) if s in self.slots.samples(slot)])
-            if not at.any():
-                continue
-            kk, jj, ll = k[at], j[at], l[at]
-            p, w = sample_vertices[s][jj], self.w[kk, jj, ll]  # (P, v, d), (P, d)
-            values = (p * w[:, None, :]).sum(axis=-1) + self.offset[kk, jj, ll][:, None]
-            values = values - self.layout.inflation[jj][:, None]
-            cut[at] |= np.where(self.sample_robot.mask[jj], values, np.inf).min(axis=1) < 0
+        k, j, _ = pairs
+        for s, slots in self._fixed_slots.items():
+            at = np.isin(k, slots)
+            if at.any():
+                jj = j[at]
+                at_s = tuple(a[at] for a in pairs)
+                cut[at] |= self._slack_at(at_s, sample_vertices[s][jj], self.sample_robot.mask[jj]) < 0
         return cut
 
     def slack(self, robot_vertices: np.ndarray) -> np.ndarray:
@@ -445,13 +444,18 @@ class HyperplaneEngine:
 
     def slack_of(self, pairs: tuple, robot_vertices: np.ndarray) -> np.ndarray:
         """:meth:`slack` of ``pairs`` (k, j, l) only, exactly (the same sums, so the same values)."""
+        k, j, _ = pairs
+        return self._slack_at(pairs, robot_vertices[k, j], self.layout.mask[j])
+
+    def _slack_at(self, pairs: tuple, points: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Least ``w·p + offset − D`` of each pair's plane over its ``points`` (P, v, d) where ``mask`` (P, v)."""
         k, j, l = pairs
-        w, p = self.w[k, j, l][:, None, :], robot_vertices[k, j]  # (P, 1, d), (P, v, d)
-        values = w[..., 0] * p[..., 0]
+        w = self.w[k, j, l][:, None, :]  # (P, 1, d)
+        values = w[..., 0] * points[..., 0]
         for c in range(1, w.shape[-1]):
-            values = values + w[..., c] * p[..., c]
+            values = values + w[..., c] * points[..., c]
         values = values + self.offset[k, j, l][:, None] - self.layout.inflation[j][:, None]
-        return np.where(self.layout.mask[j], values, np.inf).min(axis=1)
+        return np.where(mask, values, np.inf).min(axis=1)
 
     # -- pieces: ``pairs`` are index arrays (k, j, l) ------------------------------------
     def _pair_data(self, pairs: tuple, robot_vertices: np.ndarray):
