@@ -239,7 +239,9 @@ class RecedingHorizon:
         with ``certify.margin`` at least their sum, or a fallback whose
         predicted clearance is, therefore executes clear; the loop stops
         before a period where neither exists (plans proved at every instant:
-        ``certify.between_samples = "fail"``). Normal disturbances have no bound.
+        ``certify.between_samples = "fail"``; obstacles extrapolated only where
+        the config moves them at constant velocity). Normal disturbances have
+        no bound.
         """
         o, scene = self.options, self.planner.scene
         margin = self.config["certify"]["margin"]
@@ -250,7 +252,10 @@ class RecedingHorizon:
                     "guaranteed": proved and not unbounded}  # fmt: skip
         walk = 0.0 if o["prediction"] == "exact" else o["obstacle_walk"] * math.sqrt(scene.dim) * self.period
         bound = o["state_noise"] * math.sqrt(self.planner.robot.nx) + walk
-        return {"disturbance": "bounded", "bound": bound, "margin": margin, "guaranteed": proved and margin >= bound}
+        # a config's own bends inside a period are a prediction error the bound does not count
+        bends = o["prediction"] != "exact" and any(m is not None and len(m.breakpoints()) for m in scene.motions)
+        guaranteed = proved and not bends and margin >= bound
+        return {"disturbance": "bounded", "bound": bound, "margin": margin, "guaranteed": guaranteed}
 
     def _drift(self, rng: np.random.Generator, scale: float, size) -> np.ndarray:
         """One draw of a disturbance of ``scale`` (a standard deviation, or a bound) under ``mpc.disturbance``."""

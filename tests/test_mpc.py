@@ -324,6 +324,10 @@ def test_bounded_disturbances_and_a_margin_that_covers_them_never_touch_the_true
     assert bare.safety["guaranteed"] is False and bare.safety["margin"] == 0.0
     normal = RecedingHorizon(sephyr.load_config(MOVING, DISTURBED))
     assert normal.safety == {"disturbance": "normal", "bound": math.inf, "margin": 0.0, "guaranteed": False}
+    unproved = RecedingHorizon(
+        sephyr.load_config(MOVING, [*BOUNDED, "certify.margin=0.1", 'certify.between_samples="warn"'])
+    )
+    assert unproved.safety["guaranteed"] is False  # plans only sampled between samples promise nothing
 
 
 def test_constant_velocity_prediction_of_constant_velocity_obstacles_is_the_truth(loop):
@@ -532,3 +536,15 @@ def test_an_error_mid_loop_writes_what_was_executed_and_says_error(tmp_path):
 def test_a_goal_tolerance_that_ends_the_loop_at_once_is_refused():
     with pytest.raises(sephyr.ConfigError, match=r"mpc.goal_tolerance: got 1e\+09, but the start is only"):
         RecedingHorizon(sephyr.load_config(MOVING, ["mpc.goal_tolerance=1e9"]))
+
+
+def test_an_obstacle_that_bends_where_it_is_only_extrapolated_voids_the_bounded_guarantee():
+    """A config's waypoint inside a period is a prediction error the bound does not count: not guaranteed."""
+    box = {"shape": "box", "center": [2.0, 1.5], "size": [0.4, 0.4], "waypoints": [[0.0, 0.0, 0.0], [5.0, 0.0, -1.0]]}
+    config = scene_config([box], start=(0.0, 0.0), goal=(4.0, 0.0))
+    config["transcription"] = {"name": "multiple_shooting", "N": 20, "horizon": 10.0}
+    config["certify"] = {"margin": 0.1}
+    bounded = {"disturbance": "bounded", "state_noise": 0.02, "prediction": "constant_velocity"}
+    assert RecedingHorizon(sephyr.load_config({**config, "mpc": bounded})).safety["guaranteed"] is False
+    known = {**bounded, "prediction": "exact"}
+    assert RecedingHorizon(sephyr.load_config({**config, "mpc": known})).safety["guaranteed"] is True
