@@ -98,25 +98,50 @@ def bench_lssvm(tau: float = 1000.0) -> list[str]:
     return lines
 
 
+def swept_rectangle_pairs(n: int, rng) -> tuple:
+    """A 0.6 x 0.4 m rectangle at both ends of an interval (turned up to 0.3 rad, moved up to 0.1 m: the
+    8-vertex hull of a swept turning footprint) against a 0.6 m box 0.2-0.8 m away, ``n`` random pairs."""
+    local = Box([0, 0], [0.6, 0.4]).vertices
+    turn = rng.uniform(0, 2 * np.pi, n)
+    turned = turn + rng.uniform(-0.3, 0.3, n)
+
+    def posed(angle, shift):
+        c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+        x, y = local[:, 0][None], local[:, 1][None]
+        return np.stack([c * x - s * y, s * x + c * y], axis=2) + shift[:, None, :]
+
+    robot = np.concatenate([posed(turn, np.zeros((n, 2))), posed(turned, rng.uniform(-0.1, 0.1, (n, 2)))], axis=1)
+    direction = rng.uniform(0, 2 * np.pi, n)
+    centre = np.column_stack([np.cos(direction), np.sin(direction)]) * rng.uniform(1.0, 1.6, (n, 1))
+    obstacle = Box([0, 0], [0.6, 0.6]).vertices[None] + centre[:, None, :]
+    return robot, np.ones((n, 8), bool), obstacle, np.ones((n, 4), bool)
+
+
 def bench_qp(n: int = 300) -> list[str]:
     rng = np.random.default_rng(1)
     box = Box([0, 0], [0.6, 0.5]).vertices
     angles = rng.uniform(0, 2 * np.pi, n)
     robot = (np.column_stack([np.cos(angles), np.sin(angles)]) * rng.uniform(0.8, 2.0, (n, 1)))[:, None, :]
     obstacle = np.broadcast_to(box, (n, 4, 2)).copy()
-    rm, om = np.ones((n, 1), bool), np.ones((n, 4), bool)
+    cases = [
+        ("point vs box", (robot, np.ones((n, 1), bool), obstacle, np.ones((n, 4), bool))),
+        ("swept rect vs box", swept_rectangle_pairs(n, rng)),
+    ]
     lines = [
-        "QP-SVM (µs per solve, 2D point vs box, KKT verification included)",
-        f"{'backend':<12}{'µs/solve':>10}{'verified':>10}",
+        "QP-SVM (µs per solve, 2D, batches of 300 pairs, KKT verification included)",
+        f"{'backend':<12}" + "".join(f"{label:>20}" for label, _ in cases) + f"{'verified':>10}",
     ]
     for solver in installed_qp_backends():
         backend = QPSVM(solver=solver)
-        backend.solve(robot[:5], rm[:5], obstacle[:5], om[:5])
-        t0 = time.perf_counter()
-        batch = backend.solve(robot, rm, obstacle, om)
-        per = (time.perf_counter() - t0) / n
-        lines.append(f"{solver:<12}{per * 1e6:>10.1f}{batch.ok.mean() * 100:>9.0f}%")
-    lines.append("  paper: 116.96 µs per solve with ProxQP")
+        row, verified = f"{solver:<12}", []
+        for _, (rv, rm, ov, om) in cases:
+            backend.solve(rv[:5], rm[:5], ov[:5], om[:5])
+            t0 = time.perf_counter()
+            batch = backend.solve(rv, rm, ov, om)
+            row += f"{(time.perf_counter() - t0) / n * 1e6:>20.1f}"
+            verified.append(batch.ok.mean())
+        lines.append(row + f"{min(verified) * 100:>9.0f}%")
+    lines.append("  paper: 116.96 µs per solve with ProxQP; issue 19's target: no QP slower than 200 µs")
     return lines
 
 

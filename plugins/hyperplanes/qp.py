@@ -187,23 +187,25 @@ class QPSVM(HyperplaneBackend):
         x = np.full((n_pairs, d + 1), np.nan)
         z = np.full(mask.shape, np.nan)
         failed: dict[int, str] = {}
-        for i in range(n_pairs):  # qpsolvers solves one problem per call
-            G = G_all[i][mask[i]]
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
+        full = mask.all(axis=1)  # most pairs have no padding: their rows need no gather
+        h = -np.ones(mask.shape[1])
+        with warnings.catch_warnings():  # once for the batch: entering it per pair cost as much as a QP
+            warnings.simplefilter("ignore")
+            for i in range(n_pairs):  # qpsolvers solves one problem per call
+                G = G_all[i] if full[i] else G_all[i][mask[i]]
+                try:
                     sol = qpsolvers.solve_problem(
-                        qpsolvers.Problem(P, q, G, -np.ones(len(G))), solver=self.solver, **self.settings
+                        qpsolvers.Problem(P, q, G, h[: len(G)]), solver=self.solver, **self.settings
                     )
-            except Exception as exc:  # backends raise assorted errors on infeasible input
-                failed[i] = f"{type(exc).__name__}: {exc}"
-                continue
-            if not sol.found or sol.x is None:
-                failed[i] = "solver reported no solution"
-                continue
-            x[i] = sol.x
-            if sol.z is not None:
-                z[i, mask[i]] = sol.z
+                except Exception as exc:  # backends raise assorted errors on infeasible input
+                    failed[i] = f"{type(exc).__name__}: {exc}"
+                    continue
+                if not sol.found or sol.x is None:
+                    failed[i] = "solver reported no solution"
+                    continue
+                x[i] = sol.x
+                if sol.z is not None:
+                    z[i, mask[i]] = sol.z
         checks = verify_svm_batch(P, G_all, mask, x, z, self.tolerance)
         for i, reason in enumerate(checks):
             reason = failed.get(i, reason)
