@@ -282,3 +282,5 @@ def test_a_qp_solver_that_refuses_the_structure_is_blamed_on_qpsol_not_on_option
     proc = run_cli(*args, "--set", 'formulation.name="coupled"')
     assert proc.returncode == 2 and "solver.qpsol" in proc.stderr and "HPIPM" in proc.stderr
     assert "solver.options" not in proc.stderr
+    accepted = proc.stderr.split("accepted:")[1]
+    assert "another QP solver" in accepted and "'hpipm'" not in accepted and " hpipm" not in accepted

@@ -143,7 +143,11 @@ class SqpSolver(NlpsolSolver):
             round_tolerance=plugin.round_tolerance,
             warm_duals=plugin.warm_duals,
             option_tables={"solver.options": plugin.config["options"], "solver.qpsol_options": plugin.qp_options},
-            setup_key=("solver.qpsol", f"a QP solver that takes this NLP's structure ({', '.join(QP_SOLVERS)})"),
+            setup_key=(
+                "solver.qpsol",
+                "another QP solver, one that takes this NLP's structure "
+                f"({', '.join(s for s in QP_SOLVERS if s != plugin.qpsol)}; qpoases takes any)",
+            ),
         )
 
 
