@@ -61,7 +61,7 @@ class CoalBroadPhase(BroadPhaseBackend):
                 self._obstacle_geometry[l] = self._geometry(vertices, inflation, core)
             else:  # an obstacle translates (a moving box is a new obstacle set at every certified time)
                 key = ("obstacle-hull", l, vertices.shape, inflation, core)
-                self._obstacle_geometry[l] = self._moved_hull(key, vertices, inflation, core, translation_fit)
+                self._obstacle_geometry[l] = self._moved_hulls(key, vertices[None], inflation, core, translation_fit)[0]
         return self._obstacle_geometry[l]
 
     def _geometry(self, vertices: np.ndarray, inflation: float, core: str):
@@ -87,71 +87,103 @@ class CoalBroadPhase(BroadPhaseBackend):
         for l in np.unique(pairs[2]).tolist():
             g_o, R_o, t_o = self._obstacle(obstacles, l)
             placed[l] = (g_o, coal.Transform3s(R_o, t_o))
+        posed = self._robot_poses(robot, pairs[0], pairs[1])
         out = np.empty(len(pairs[0]))
         result = coal.DistanceResult()
-        posed = None
         for i, (k, j, l) in enumerate(zip(*(a.tolist() for a in pairs), strict=True)):
-            if posed is None or posed[0] != (k, j):  # pairs come in C order: one robot pose serves its run of obstacles
-                g_r, R_r, t_r = self._robot_geometry(robot, j, robot.vertices[k, j])
-                posed = ((k, j), g_r, coal.Transform3s(R_r, t_r))
+            g_r, T_robot = posed[k, j]
             g_o, T_obstacle = placed[l]
             result.clear()
-            out[i] = coal.distance(posed[1], posed[2], g_o, T_obstacle, self._request, result)
+            out[i] = coal.distance(g_r, T_robot, g_o, T_obstacle, self._request, result)
         # a hull's inflation is not in its Coal geometry (spheres and capsules carry theirs): growing a convex set
         # by r lowers its signed distance to any convex set by exactly r, penetrating or not
         return out - unmodelled_inflation(robot)[pairs[1]] - unmodelled_inflation(obstacles)[pairs[2]]
 
-    def _robot_geometry(self, robot: Primitives, j: int, vertices: np.ndarray):
+    def _robot_poses(self, robot: Primitives, k: np.ndarray, j: np.ndarray) -> dict:
+        """(geometry, transform) of every robot primitive j at every sample k the pairs name, by (k, j).
+
+        A hull primitive's poses are fitted all at once (one batched Kabsch per primitive, not one SVD a pose:
+        18 000 of those took 7.8 s of a 23 s Panda solve).
+        """
+        coal = self._coal
+        poses = {}
+        unique = np.unique(np.stack([j, k]), axis=1)  # primitive-major: one batch per primitive
+        for jj in np.unique(unique[0]).tolist():
+            ks = unique[1][unique[0] == jj]
+            core, inflation = robot.cores[jj], float(robot.inflation[jj])
+            v = robot.vertices[ks, jj][:, robot.mask[jj]]
+            if core in ("point", "segment"):
+                placed = [self._robot_geometry(robot, jj, vk) for vk in v]
+            else:
+                placed = self._moved_hulls(
+                    ("robot-hull", jj, v.shape[1:], inflation, core), v, inflation, core, rigid_fit
+                )
+            for kk, (geometry, rotation, translation) in zip(ks.tolist(), placed, strict=True):
+                poses[kk, jj] = (geometry, coal.Transform3s(rotation, translation))
+        return poses
+
+    def _robot_geometry(self, robot: Primitives, j: int, v: np.ndarray):
+        """A point's or a segment's geometry and placement (``v``: its real vertices)."""
         core = robot.cores[j]
-        v = vertices[robot.mask[j]]
         if core == "point":
             key = ("robot-sphere", float(robot.inflation[j]))
             if key not in self._cache:
                 self._cache[key] = self._coal.Sphere(max(float(robot.inflation[j]), 1e-12))
             return self._cache[key], np.eye(3), lift(v)[0]
-        if core == "segment":
-            a, b = lift(v)[:2]
-            length = round(float(np.linalg.norm(b - a)), 12)
-            key = ("robot-capsule", float(robot.inflation[j]), length)
-            if key not in self._cache:
-                self._cache[key] = self._coal.Capsule(max(float(robot.inflation[j]), 1e-12), max(length, 1e-12))
-            return self._cache[key], rotation_z_to(b - a) if length > 1e-12 else np.eye(3), (a + b) / 2
-        key = ("robot-hull", j, v.shape, float(robot.inflation[j]), core)
-        return self._moved_hull(key, v, float(robot.inflation[j]), core, rigid_fit)
+        a, b = lift(v)[:2]
+        length = round(float(np.linalg.norm(b - a)), 12)
+        key = ("robot-capsule", float(robot.inflation[j]), length)
+        if key not in self._cache:
+            self._cache[key] = self._coal.Capsule(max(float(robot.inflation[j]), 1e-12), max(length, 1e-12))
+        return self._cache[key], rotation_z_to(b - a) if length > 1e-12 else np.eye(3), (a + b) / 2
 
-    def _moved_hull(self, key: tuple, v: np.ndarray, inflation: float, core: str, fit):
-        """A hull primitive's Coal geometry, built once per ``key``: a later set that ``fit`` maps it onto moves it.
+    def _moved_hulls(self, key: tuple, v: np.ndarray, inflation: float, core: str, fit) -> list[tuple]:
+        """Hull primitives' Coal geometry, built once per ``key``: a later set that ``fit`` maps it onto moves it.
 
-        A footprint that turns, or an arm's link mesh, is the same body at every
-        sample (``rigid_fit``), a moving obstacle the same at every certified time
+        ``v`` (n, vertices, d): the same primitive's sets.  A footprint that
+        turns, or an arm's link mesh, is the same body at every sample
+        (``rigid_fit``), a moving obstacle the same at every certified time
         (``translation_fit``); building a hull (qhull) cost 1-2.5 ms a pose.  A
         set the fit misses by more than 1e-9 of the body's size (a swept hull, a
         body that deforms, another scene's obstacle) gets a hull of its own.
         """
-        if key in self._cache:
-            reference, geometry = self._cache[key]
-            rotation, translation = fit(reference, v)
-            if np.abs(reference @ rotation.T + translation - v).max() <= 1e-9 * max(1.0, float(np.abs(v).max())):
-                return geometry, _as_3d(rotation), lift(translation[None])[0]
-        geometry, rotation, translation = self._geometry(v, inflation, core)
+        built = None
         if key not in self._cache:
-            self._cache[key] = (v.copy(), geometry)
-        return geometry, rotation, translation
+            built = self._geometry(v[0], inflation, core)
+            self._cache[key] = (v[0].copy(), built[0])
+        reference, geometry = self._cache[key]
+        rotation, translation = fit(reference, v)
+        moved = np.einsum("vd,ned->nve", reference, rotation) + translation[:, None, :]
+        scale = np.maximum(1.0, np.abs(v).max(axis=(1, 2)))
+        fits = np.abs(moved - v).max(axis=(1, 2)) <= 1e-9 * scale
+        placed = [
+            (geometry, _as_3d(rotation[i]), lift(translation[i][None])[0])
+            if fits[i]
+            else self._geometry(v[i], inflation, core)
+            for i in range(len(v))
+        ]
+        if built is not None:  # the reference itself: placed as built, not by its fit to itself
+            placed[0] = built
+        return placed
 
 
 def rigid_fit(reference: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The rotation R and translation t that best map ``reference`` onto ``points`` (Kabsch), rows as points."""
-    centre_r, centre_p = reference.mean(axis=0), points.mean(axis=0)
-    u, _, vt = np.linalg.svd((reference - centre_r).T @ (points - centre_p))
-    flip = np.eye(len(centre_r))
-    flip[-1, -1] = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-    rotation = vt.T @ flip @ u.T
-    return rotation, centre_p - rotation @ centre_r
+    """Rotations R (n, d, d) and translations t (n, d) that best map ``reference`` (v, d) onto each of ``points``
+    (n, v, d), rows as points (Kabsch, batched)."""
+    centre_r, centre_p = reference.mean(axis=0), points.mean(axis=1)
+    u, _, vt = np.linalg.svd(np.einsum("vd,nve->nde", reference - centre_r, points - centre_p[:, None, :]))
+    v_ut = np.swapaxes(vt, 1, 2) @ np.swapaxes(u, 1, 2)
+    flip = np.broadcast_to(np.eye(reference.shape[1]), v_ut.shape).copy()
+    sign = np.sign(np.linalg.det(v_ut))
+    flip[:, -1, -1] = np.where(sign == 0, 1.0, sign)
+    rotation = np.swapaxes(vt, 1, 2) @ flip @ np.swapaxes(u, 1, 2)
+    return rotation, centre_p - np.einsum("nde,e->nd", rotation, centre_r)
 
 
 def translation_fit(reference: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The translation that best maps ``reference`` onto ``points`` (rows as points), with the identity."""
-    return np.eye(reference.shape[1]), points.mean(axis=0) - reference.mean(axis=0)
+    """The identity and the translations that best map ``reference`` (v, d) onto each of ``points`` (n, v, d)."""
+    d = reference.shape[1]
+    return np.broadcast_to(np.eye(d), (len(points), d, d)), points.mean(axis=1) - reference.mean(axis=0)
 
 
 def _as_3d(rotation: np.ndarray) -> np.ndarray:
