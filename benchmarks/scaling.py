@@ -4,7 +4,8 @@ Sections (``--section``, default all):
 
 * ``paper`` — the paper's 2D scenes with m = 10 rectangles (``examples/holonomic.toml``, random rectangles),
   held-out seeds 10.. (``--seeds``) x 10 start/goal pairs: coupled, decoupled with every row, and decoupled with
-  ``formulation.plane_budget`` = 1, 2 and 3, both with swept hyperplanes (the example's default) and sample-only.
+  ``formulation.plane_budget`` = 1, 2 and 3, all with the example's Ipopt, and decoupled with Fatrop (every row,
+  budget 2), both with swept hyperplanes (the example's default) and sample-only.
   One built :class:`sephyr.Planner` per variant and structure (the build is out of the timings), solves
   interleaved, ``--repeats`` of each, the median kept.
 * ``maps`` — larger maps at the paper's density (W x W m, m = W²/10 rectangles, N = 3W): build and solve time,
@@ -44,6 +45,9 @@ def variants(mode: list[str]) -> dict[str, list[str]]:
         "coupled": ['formulation.name="coupled"', *mode],
         "decoupled, all rows": [*mode],
         **{f"decoupled, budget {b}": [*mode, f"formulation.plane_budget={b}"] for b in (1, 2, 3)},
+        # the stage-wise solver the decoupled rows suit (docs/solvers.md), beside the example's Ipopt
+        "decoupled, fatrop": [*mode, 'solver.name="fatrop"'],
+        "decoupled, budget 2, fatrop": [*mode, "formulation.plane_budget=2", 'solver.name="fatrop"'],
     }
 
 
