@@ -79,28 +79,39 @@ def verify_svm_batch(
     dual ``z`` (n, m; NaN where the solver gave none).  Returns one reason per
     answer, ``""`` where it is accepted.
     """
-    reasons = [""] * len(x)
-    residual = np.einsum("nmk,nk->nm", G, x) + 1.0  # G x - h, h = -1 (padding rows are finite copies)
-    slack = np.where(mask, residual, -np.inf)
+    # reductions over the batch first, reasons only for the answers that fail: the engine's calls carry a few
+    # pairs, and per-pair scalar checks cost more than the QP (175 µs a call, measured)
+    residual = (G @ x[:, :, None])[:, :, 0] + 1.0  # G x - h, h = -1 (padding rows are finite copies)
+    slack = np.where(mask, residual, -np.inf).max(axis=1)
     z = np.where(mask, z, 0.0)
+    low = z.min(axis=1)
     scale = np.maximum(1.0, np.abs(x).max(axis=1))
-    stationarity = np.abs(x @ P.T + np.einsum("nmk,nm->nk", G, z)).max(axis=1)
-    curvature = np.einsum("nk,kl,nl->n", x, P, x)
-    gap = np.abs(np.where(mask, z * residual, 0.0).sum(axis=1))
-    finite_x = np.all(np.isfinite(x), axis=1)
-    finite_z = np.all(np.isfinite(z), axis=1)
-    for i in range(len(x)):
+    stationarity = np.abs(x @ P.T + (z[:, None, :] @ G)[:, 0, :]).max(axis=1)
+    curvature = ((x @ P) * x).sum(axis=1)
+    gap = np.abs((z * residual).sum(axis=1))  # z is 0 on padding rows
+    finite_x = np.isfinite(x).all(axis=1)
+    finite_z = np.isfinite(z).all(axis=1)
+    accepted = (
+        finite_x
+        & (slack <= tol)
+        & finite_z
+        & (low >= -tol * scale)
+        & (stationarity <= tol * scale)
+        & (gap <= tol * np.maximum(1.0, curvature))
+    )
+    reasons = [""] * len(x)
+    for i in np.nonzero(~accepted)[0].tolist():
         if not finite_x[i]:
             reasons[i] = "no finite primal solution"
-        elif slack[i].max() > tol:
-            reasons[i] = f"margin constraint violated by {slack[i].max():.2e}"
+        elif not slack[i] <= tol:
+            reasons[i] = f"margin constraint violated by {slack[i]:.2e}"
         elif not finite_z[i]:
             reasons[i] = "no dual solution to verify optimality"
-        elif z[i].min() < -tol * scale[i]:
-            reasons[i] = f"negative multiplier {z[i].min():.2e}"
-        elif stationarity[i] > tol * scale[i]:
+        elif not low[i] >= -tol * scale[i]:
+            reasons[i] = f"negative multiplier {low[i]:.2e}"
+        elif not stationarity[i] <= tol * scale[i]:
             reasons[i] = f"stationarity residual {stationarity[i]:.2e}"
-        elif gap[i] > tol * max(1.0, curvature[i]):
+        else:
             reasons[i] = f"complementarity gap {gap[i]:.2e}"
     return reasons
 
