@@ -102,8 +102,8 @@ class CoalBroadPhase(BroadPhaseBackend):
     def _robot_poses(self, robot: Primitives, k: np.ndarray, j: np.ndarray) -> dict:
         """(geometry, transform) of every robot primitive j at every sample k the pairs name, by (k, j).
 
-        A hull primitive's poses are fitted all at once (one batched Kabsch per primitive, not one SVD a pose:
-        18 000 of those took 7.8 s of a 23 s Panda solve).
+        A hull primitive's poses are fitted all at once (one batched Kabsch per primitive and call, not one SVD a
+        pose: those took a third of a profiled Panda solve; batched, the Panda's link-box distances cost 0.3x).
         """
         coal = self._coal
         poses = {}

@@ -79,8 +79,8 @@ def verify_svm_batch(
     dual ``z`` (n, m; NaN where the solver gave none).  Returns one reason per
     answer, ``""`` where it is accepted.
     """
-    # reductions over the batch first, reasons only for the answers that fail: the engine's calls carry a few
-    # pairs, and per-pair scalar checks cost more than the QP (175 µs a call, measured)
+    # reductions over the batch first, reasons only for the answers that fail: scalar checks per pair cost about
+    # 10 µs a pair here (1.5x at 10 pairs, 2.6x at 100; the same at one or two)
     residual = (G @ x[:, :, None])[:, :, 0] + 1.0  # G x - h, h = -1 (padding rows are finite copies)
     slack = np.where(mask, residual, -np.inf).max(axis=1)
     z = np.where(mask, z, 0.0)
