@@ -9,7 +9,8 @@ Sections (``--section``, default all):
   One built :class:`sephyr.Planner` per variant and structure (the build is out of the timings), solves
   interleaved, ``--repeats`` of each, the median kept.
 * ``maps`` — larger maps at the paper's density (W x W m, m = W²/10 rectangles, N = 3W): build and solve time,
-  iterations and success of decoupled all-rows against the budget, for W = 10, 20, 40 (``--widths``).
+  iterations and success of decoupled all-rows against the budget (with Ipopt, and the budget with Fatrop), for
+  W = 10, 20, 40 (``--widths``).
 * ``counts`` — one 40 x 40 m map size and N = 120, m = 10, 40, 160 (``--counts``), budget 2: how the solve grows
   with m alone (one planner per scene, the build out of the timing, median of ``--repeats`` solves).
 * ``huge`` — m = 2 000, 10 000, 20 000 rectangles (``--huge``) at the paper's density, N = 120, budget 2, one
@@ -92,7 +93,11 @@ def maps(args) -> None:
     print(f"  {'W':>3}{'m':>5}{'N':>5}  {'variant':<20}{'build s':>9}{'solve s':>9}{'iter':>6}{'success':>9}")
     for width in args.widths:
         m, n = width * width // 10, 3 * width
-        for name, extra in (("all rows", []), ("budget 2", ["formulation.plane_budget=2"])):
+        for name, extra in (
+            ("all rows", []),
+            ("budget 2", ["formulation.plane_budget=2"]),
+            ("budget 2, fatrop", ["formulation.plane_budget=2", 'solver.name="fatrop"']),
+        ):
             builds, solves, iters, ok = [], [], [], 0
             for seed in map_seeds(args):
                 result = sephyr.solve(map_config(m, float(width), n, seed, extra))
