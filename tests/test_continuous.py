@@ -303,7 +303,9 @@ def test_auto_plans_a_turning_body_sample_wise_then_swept_where_that_plan_is_not
         sephyr.load_config({**raw, "formulation": {"name": "decoupled", "between_samples": "samples"}})
     )
     assert first.status == "inter_sample_collision" and result.finish["first_iterations"] == first.iterations
-    assert result.iterations > first.iterations and result.wall_time_s > first.wall_time_s
+    # both solves counted (their walls too, but walls of separate solves do not compare: CI caught one faster)
+    assert result.iterations > first.iterations
+    assert result.wall_per_iter_s == pytest.approx(result.wall_time_s / result.iterations)
     assert result.config["formulation"]["between_samples"] == "auto"  # the result reproduces the cascade
     assert planner.final_x is None and planner.final_normals is None  # the swept NLP's: no warm start for this one
     again = planner.solve()  # the second planner is kept
