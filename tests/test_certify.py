@@ -285,6 +285,33 @@ def test_coal_moves_a_turning_footprints_hull_instead_of_rebuilding_it():
     assert built.count("polygon") == 2  # the first pose's hull, then the stretched one's
 
 
+def test_coal_moves_a_3d_link_hull_at_many_poses_in_one_batch():
+    # an arm link's hull at many samples (batched Kabsch, one per primitive and call) and a mirrored copy, which
+    # no rotation maps onto it: the distances are those of a hull built per pose, and exact against the kernel
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(5)
+    link = rng.normal(size=(12, 3)) * [0.05, 0.05, 0.2]
+    local = link[ConvexHull(link).vertices]
+    poses = []
+    for _ in range(30):
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        R *= np.sign(np.linalg.det(R))  # a rotation, not a reflection
+        poses.append(local @ R.T + rng.uniform(-1.0, 1.0, 3))
+    poses.append(local * [1.0, 1.0, -1.0])  # mirrored: the best rotation misses it, so it gets a hull of its own
+    layout = Primitives(local[None], np.ones((1, len(local)), bool), np.zeros(1), ("polytope",))
+    obstacles = Primitives.from_shapes([Box([1.5, 0.0, 0.0], [0.4, 0.6, 0.5]), Sphere([-1.5, 0.5, 0.0], 0.3)])
+    posed = layout.with_vertices(np.array(poses)[:, None])
+    backend, built = CoalBroadPhase(), []
+    build = backend._geometry
+    backend._geometry = lambda vertices, inflation, core: built.append(core) or build(vertices, inflation, core)
+    cached = backend.distances(posed, obstacles)
+    fresh = np.array([CoalBroadPhase().distances(layout.with_vertices(p[None, None]), obstacles)[0] for p in poses])
+    np.testing.assert_allclose(cached, fresh, atol=1e-9)
+    np.testing.assert_allclose(cached, pairwise(posed, obstacles), atol=1e-6)
+    assert built.count("polytope") == 2  # the first pose's hull, then the mirrored one's
+
+
 def test_coal_moves_a_translated_obstacle_hull_instead_of_rebuilding_it():
     # a moving obstacle is a new obstacle set at every certified time: one hull serves them all, with the
     # distances of a hull built per set; a set that is not a translation of it (a sweep) gets its own
