@@ -49,6 +49,13 @@ class PlaneBudget:
         self._assigned_once = False
         self._slot, self._primitive = np.indices((K, Nr))
 
+    def reset(self) -> None:
+        """Forget the last scene's rows: the next :meth:`assign` hands them out afresh, so a planner reused for a
+        new scene (a study's cache, a closed loop) solves it as a planner built for it does."""
+        self.assigned = np.broadcast_to(np.arange(self.per_primitive), self.assigned.shape).copy()
+        self._assigned_once = False
+        self._values = None
+
     def values(self) -> np.ndarray:
         """Live-parameter vector of the rows' planes: every normal (row-major), then every offset."""
         if self._values is None:

@@ -144,3 +144,18 @@ def test_the_rows_are_each_vertex_against_each_plane_of_its_slot(monkeypatch, ex
     got, want = (np.asarray(x).ravel() for x in both(*values))
     assert len(got) == len(want) > 0
     np.testing.assert_array_equal(got, want)
+
+
+def test_a_reused_planner_solves_a_new_scene_as_a_new_planner_does():
+    """The rows are handed out afresh for every scene: a planner kept from other scenes (a study's cache, a
+    loop) solves as one built for this scene. Before, the last scene's rows carried over, and the same scene
+    took other iterations (here 14 against 17) or failed where a new planner solved it."""
+    base = ROOT / "examples" / "holonomic.toml"
+    scene = ["scenario.obstacles=10", "scenario.seed=10", "formulation.plane_budget=2"]
+    cache = sephyr.PlannerCache(size=2)
+    for pair in (0, 1, 2):  # other scenes of the same structure first
+        cache.solve(sephyr.load_config(base, [*scene, f"scenario.pair={pair}"]))
+    reused = cache.solve(sephyr.load_config(base, [*scene, "scenario.pair=3"]))
+    fresh = sephyr.solve(sephyr.load_config(base, [*scene, "scenario.pair=3"]))
+    assert reused.iterations == fresh.iterations and reused.objective == pytest.approx(fresh.objective, rel=1e-12)
+    assert reused.hyperplanes["budget_reassigned"] == fresh.hyperplanes["budget_reassigned"]

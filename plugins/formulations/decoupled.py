@@ -109,6 +109,7 @@ class Decoupled(Formulation):
             engine.initialise(vertices0, self._initial(engine, vertices0))
         if budget is not None:
             engine.stats.budget = budget.per_primitive  # a new scene resets the engine's statistics
+            budget.reset()  # and the rows: none is held over from the last scene
             budget.assign(vertices0)
 
     def _initial(self, engine: HyperplaneEngine, vertices0: np.ndarray):
