@@ -154,6 +154,20 @@ class Robot(Plugin):
         x = ca.SX.sym("x", self.nx)
         return ca.Function("robot_vertices", [x], [ca.vec(self.vertices(x).T)])
 
+    def zonotopes(self, x: ca.SX) -> list[tuple[ca.SX, ca.SX] | None] | None:
+        """Each robot primitive as a zonotope at state ``x``, or None: ``(centre (1, d), generators (g, d))``.
+
+        The primitive's vertices (:meth:`vertices`, padding aside) must be
+        exactly the points ``centre ± generators[0] ± … ± generators[g-1]``
+        at every state: a rectangle is its centre and its two half-side
+        vectors.  Then its distance to a plane is one term,
+        ``w·centre − Σ |w·generator|``, and the decoupled formulation keeps
+        one row per plane instead of one per vertex
+        (``formulation.zonotope_smoothing``, docs/between_samples.md).
+        An entry None: that primitive is not a zonotope.  Default None: no primitive is.
+        """
+        return None
+
     @abstractmethod
     def initial_state(self, scene: Scene) -> np.ndarray: ...
 

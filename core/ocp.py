@@ -136,6 +136,66 @@ class OCP:
         n_vert = layout.n * layout.vertices.shape[-2]
         return ca.reshape(flat, layout.dim, n_vert).T
 
+    def _zonotope_function(self) -> tuple[ca.Function, list[int | None]] | None:
+        """state -> each zonotope primitive's centre then generators, rows flattened; and the generators per
+        primitive (None: not a zonotope). None when the robot has no zonotope primitive (compiled once)."""
+        if "_zonotopes" not in self.__dict__:
+            x = ca.SX.sym("x", self.robot.nx)
+            parts = self.robot.zonotopes(x)
+            if parts is None or all(p is None for p in parts):
+                self.__dict__["_zonotopes"] = None
+            else:
+                flat = ca.vertcat(*(ca.vec(ca.vertcat(c, g).T) for c, g in (p for p in parts if p is not None)))
+                counts = [None if p is None else p[1].shape[0] for p in parts]
+                self.__dict__["_zonotopes"] = (ca.Function("robot_zonotopes", [x], [flat]), counts)
+        return self.__dict__["_zonotopes"]
+
+    def symbolic_zonotopes(self, k: int) -> list[tuple[ca.SX, ca.SX] | None] | None:
+        """Each robot primitive at sample ``k`` as ``(centre (1, d), generators (g, d))``, None where it is not a
+        zonotope; None when none is (:meth:`~sephyr.interfaces.Robot.zonotopes`)."""
+        built = self._zonotope_function()
+        if built is None:
+            return None
+        function, counts = built
+        d = self.robot.primitive_layout().dim
+        flat = function(self.states[:, k])
+        out, at = [], 0
+        for g in counts:
+            if g is None:
+                out.append(None)
+                continue
+            block = ca.reshape(flat[at : at + (g + 1) * d], d, g + 1).T
+            out.append((block[0, :], block[1:, :]))
+            at += (g + 1) * d
+        return out
+
+    def zonotope_mismatch(self, states: np.ndarray) -> tuple[int, float] | None:
+        """The robot primitive whose zonotope (Robot.zonotopes) is farthest from its vertices at any of the given
+        states (nx, S), and how far (the largest distance between a vertex and its nearest zonotope corner, either
+        way); None when the robot declares no zonotope.  A check of a robot's contract, not a proof."""
+        built = self._zonotope_function()
+        if built is None:
+            return None
+        function, counts = built
+        layout = self.robot.primitive_layout()
+        d = layout.dim
+        vertices = self.sample_vertices(states)  # (S, Nr, v, d)
+        flat = np.asarray(function.map(states.shape[1])(states)).T  # (S, values)
+        worst, at = (0, 0.0), 0
+        for j, g in enumerate(counts):
+            if g is None:
+                continue
+            block = flat[:, at : at + (g + 1) * d].reshape(-1, g + 1, d)
+            at += (g + 1) * d
+            signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * g), indexing="ij")).reshape(g, -1).T  # (2^g, g)
+            corners = block[:, None, 0] + signs @ block[:, 1:]  # (S, 2^g, d)
+            real = vertices[:, j][:, layout.mask[j]]  # (S, v, d)
+            gaps = np.linalg.norm(real[:, :, None] - corners[:, None], axis=-1)  # (S, v, 2^g)
+            far = max(gaps.min(axis=2).max(), gaps.min(axis=1).max())
+            if far > worst[1]:
+                worst = (j, float(far))
+        return worst
+
     def initial_vertices(self) -> np.ndarray:
         """Robot vertices (K, Nr, v, d) along the initial guess: what the initial hyperplanes separate."""
         return self.sample_vertices(self.state_values(self.nlp.bounds()["x0"]))

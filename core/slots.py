@@ -433,7 +433,15 @@ def row_margin(margins, slot: int, j: int):
     return 0.0 if margins is None else margins.margin(slot, j)
 
 
-def plane_rows(engine, vertices, planes, margins=None, planes_per_primitive: int | None = None):
+def plane_rows(
+    engine,
+    vertices,
+    planes,
+    margins=None,
+    planes_per_primitive: int | None = None,
+    zonotopes=None,
+    smoothing: float = 0.0,
+):
     """The decoupled formulation's rows ``w·p + b − (D_j + δ) ≥ 0``, one column of SX or MX (Section V).
 
     ``engine``: the :class:`~sephyr.engine.HyperplaneEngine` whose planes ``planes`` holds (its
@@ -443,6 +451,12 @@ def plane_rows(engine, vertices, planes, margins=None, planes_per_primitive: int
     primitive, one per obstacle by default, fewer under a :class:`~sephyr.plane_budget.PlaneBudget` (whose
     values ``planes`` then holds). Row order: slot, its samples, robot primitive, vertex, obstacle (or budget
     row).
+
+    ``zonotopes``: per sample, :meth:`sephyr.ocp.OCP.symbolic_zonotopes` (None: none); with ``smoothing`` ε > 0,
+    a zonotope primitive (centre c, generators g_i) has one row per plane in place of its vertices' rows,
+    ``w·c − Σ_i sqrt((w·g_i)² + ε²) + b − (D_j + δ)``.  Since ``sqrt(s² + ε²) ≥ |s|``, that row is at most the
+    least of the vertex rows (``w·c − Σ_i |w·g_i|``, w a unit normal) and at least that minus ε per generator:
+    it keeps every vertex clear, and up to ε more.
     """
     K, Nr, No = engine.shape
     No = No if planes_per_primitive is None else planes_per_primitive
@@ -453,26 +467,81 @@ def plane_rows(engine, vertices, planes, margins=None, planes_per_primitive: int
     # every row at once, one coordinate at a time: a CasADi call per row (or per sample and primitive) cost
     # 0.13 s (0.08 s) of a 0.45 s build (m = 160, N = 120, budget 2); the same sums, so the same values
     real = [np.nonzero(mask[j])[0] for j in range(Nr)]
-    row_vertex, row_pair, row_primitive = [], [], []  # per row: its vertex, its plane, its (slot, primitive)
+    row_vertex, row_pair, row_primitive = [], [], []  # per vertex row: its vertex, its plane, its (slot, primitive)
+    support_centre, support_generators, support_pair, support_primitive = [], [], [], []  # the same, zonotope rows
+    centres, generators = [], []
+    order = []  # the rows in output order: ("vertex" or "support", index among those)
     for slot in range(K):
         for k in engine.slots.samples(slot):
             for j in range(Nr):
+                pairs = range((slot * Nr + j) * No, (slot * Nr + j + 1) * No)
+                zonotope = None if zonotopes is None or smoothing <= 0 or zonotopes[k] is None else zonotopes[k][j]
+                if zonotope is not None:
+                    centre, gens = zonotope
+                    centres.append(centre)
+                    first = sum(g.shape[0] for g in generators)
+                    generators.append(gens)
+                    order += [(1, len(support_pair) + i) for i in range(No)]
+                    support_centre += [len(centres) - 1] * No
+                    support_generators += [list(range(first, first + gens.shape[0]))] * No
+                    support_pair += pairs
+                    support_primitive += [slot * Nr + j] * No
+                    continue
                 for v in real[j]:
+                    order += [(0, len(row_pair) + i) for i in range(No)]
                     row_vertex += [(k * Nr + j) * v_per + v] * No
-                    row_pair += range((slot * Nr + j) * No, (slot * Nr + j + 1) * No)
+                    row_pair += pairs
                     row_primitive += [slot * Nr + j] * No
-    if not row_pair:
+    if not order:
         return ca.vertcat()
-    points = ca.vertcat(*vertices)  # (samples * Nr * v, d)
     normals = ca.reshape(W, d, K * Nr * No)  # column: one plane's normal
     clearance = ca.DM(np.tile(np.asarray(engine.layout.inflation, dtype=float), K))  # per (slot, primitive)
     if margins is not None:
         clearance = clearance + ca.vertcat(*(row_margin(margins, slot, j) for slot in range(K) for j in range(Nr)))
-    dot = points[row_vertex, 0] * normals[0, row_pair].T
+    blocks = []
+    if row_pair:
+        dot = _dot_rows(ca.vertcat(*vertices), row_vertex, normals, row_pair, d)
+        blocks.append(_offset(dot, B, clearance, row_pair, row_primitive))
+    if support_pair:
+        centres, generators = ca.vertcat(*centres), ca.vertcat(*generators)
+        support = _support(centres, generators, support_centre, support_generators, normals, support_pair, smoothing)
+        blocks.append(_offset(support, B, clearance, support_pair, support_primitive))
+    if len(blocks) == 1:
+        return blocks[0]
+    kinds = np.array([kind for kind, _ in order])
+    at = np.array([i for _, i in order]) + np.where(kinds == 1, len(row_pair), 0)
+    return ca.vertcat(*blocks)[at.tolist()]
+
+
+def _dot_rows(points, point_rows: list[int], normals, pairs: list[int], d: int):
+    """``points[point_rows[r]] · normals[:, pairs[r]]`` for every r, as a column."""
+    dot = points[point_rows, 0] * normals[0, pairs].T
     for c in range(1, d):
-        dot = dot + points[row_vertex, c] * normals[c, row_pair].T
-    # indexing a 1 x 1 matrix with a list gives a row: every term as a column
-    return dot + ca.reshape(B[row_pair], -1, 1) - ca.reshape(clearance[row_primitive], -1, 1)
+        dot = dot + points[point_rows, c] * normals[c, pairs].T
+    return ca.reshape(dot, -1, 1)
+
+
+def _offset(value, B, clearance, pairs: list[int], primitives: list[int]):
+    """``value + b − (D_j + δ)`` per row; indexing a 1 x 1 matrix with a list gives a row: every term as a column."""
+    return value + ca.reshape(B[pairs], -1, 1) - ca.reshape(clearance[primitives], -1, 1)
+
+
+def _support(centres, generators, centre_rows, generator_rows, normals, pairs, smoothing: float):
+    """``w·c − Σ_i sqrt((w·g_i)² + ε²)`` per row (:func:`plane_rows`); rows with fewer generators than the most
+    leave the missing terms out."""
+    d = centres.shape[1]
+    value = _dot_rows(centres, centre_rows, normals, pairs, d)
+    for i in range(max(len(g) for g in generator_rows)):
+        has = [len(g) > i for g in generator_rows]
+        rows = [r for r, h in enumerate(has) if h]
+        dot = _dot_rows(generators, [generator_rows[r][i] for r in rows], normals, [pairs[r] for r in rows], d)
+        term = ca.sqrt(dot**2 + smoothing**2)
+        if all(has):
+            value = value - term
+        else:
+            spread = ca.DM(ca.Sparsity.triplet(len(pairs), len(rows), rows, list(range(len(rows)))), 1.0)
+            value = value - ca.mtimes(spread, term)
+    return value
 
 
 Slots = SampleSlots | SweptSlots | HullSlots

@@ -276,6 +276,8 @@ def test_hull_slots_keep_a_turning_rectangle_clear_in_both_formulations():
     raw["robot"] = {"name": "unicycle"}
     for name in ("decoupled", "coupled"):
         raw["formulation"] = {"name": name, "between_samples": "swept"}
+        if name == "decoupled":  # a row per corner, as the coupled formulation keeps: the support rows' few mm of
+            raw["formulation"]["zonotope_smoothing"] = 0.0  # extra clearance leave this sample-wise plan clear
         planner = sephyr.Planner(sephyr.load_config(raw))
         assert type(planner.engine.slots).__name__ == "HullSlots"
         result = planner.solve()
@@ -292,15 +294,15 @@ def test_auto_plans_a_turning_body_sample_wise_then_swept_where_that_plan_is_not
     and one without a bound keeps its samples."""
     from sephyr.slots import SampleSlots, SweptSlots, slots_for
 
-    raw = tomllib.loads((ROOT / "examples" / "holonomic.toml").read_text())
-    raw["robot"] = {"name": "unicycle"}
+    raw = tomllib.loads((ROOT / "examples" / "unicycle.toml").read_text())
+    raw["scenario"].update(seed=1, pair=5)  # one whose sample-wise plan cuts a box between samples
     planner = sephyr.Planner(sephyr.load_config(raw))
     assert planner.engine.slots == SampleSlots(then_swept=True)
     result = planner.solve()
     assert result.success and result.between_samples == "bound" and result.proven_clearance >= -1e-6
     assert result.finish["then"] == "swept" and result.first_solver_status == "inter_sample_collision"
     first = sephyr.solve(
-        sephyr.load_config({**raw, "formulation": {"name": "decoupled", "between_samples": "samples"}})
+        sephyr.load_config({**raw, "formulation": {**raw["formulation"], "between_samples": "samples"}})
     )
     assert first.status == "inter_sample_collision" and result.finish["first_iterations"] == first.iterations
     # both solves counted (their walls too, but walls of separate solves do not compare: CI caught one faster)

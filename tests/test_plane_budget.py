@@ -12,6 +12,7 @@ from sephyr.plane_budget import PlaneBudget
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
 from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
 from sephyr.plugins.hyperplanes.lssvm import LSSVM
+from sephyr.plugins.robots.unicycle import Unicycle
 from sephyr.shapes import Box, Circle, Primitives
 
 SCENE_OF_TEN = ["scenario.obstacles=10", "scenario.seed=11", "scenario.pair=3"]
@@ -110,7 +111,8 @@ def test_a_bad_budget_names_its_key(value):
     "example, overrides",
     [
         ("holonomic.toml", ["formulation.plane_budget=2"]),
-        ("unicycle.toml", ['formulation.between_samples="swept"']),  # grown hulls: a chord margin per row
+        # grown hulls: a chord margin per row; a row per corner (not the rectangle's one support row per plane)
+        ("unicycle.toml", ['formulation.between_samples="swept"', "formulation.zonotope_smoothing=0"]),
         ("ur5.toml", ['formulation.between_samples="samples"']),  # six primitives of two vertices
     ],
 )
@@ -124,7 +126,8 @@ def test_the_rows_are_each_vertex_against_each_plane_of_its_slot(monkeypatch, ex
     seen = {}
     monkeypatch.setattr(decoupled, "plane_rows", lambda *args: seen.setdefault("rows", (args, plane_rows(*args)))[1])
     sephyr.Planner(sephyr.load_config(ROOT / "examples" / example, overrides))
-    (engine, vertices, planes, margins, columns), rows = seen["rows"]
+    (engine, vertices, planes, margins, columns, zonotopes, smoothing), rows = seen["rows"]
+    assert zonotopes is None or smoothing == 0
     K, Nr, _ = engine.shape
     d, mask = engine.layout.dim, engine.sample_robot.mask
     W, B = planes[: K * Nr * columns * d], planes[K * Nr * columns * d :]
@@ -144,6 +147,80 @@ def test_the_rows_are_each_vertex_against_each_plane_of_its_slot(monkeypatch, ex
     got, want = (np.asarray(x).ravel() for x in both(*values))
     assert len(got) == len(want) > 0
     np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("between_samples, budget", [("samples", "all"), ("swept", "all"), ("swept", 2)])
+def test_a_rectangle_has_one_row_per_plane_at_most_its_least_corner_row_and_eps_per_side_below(between_samples, budget):
+    """The unicycle's footprint is a zonotope (Robot.zonotopes): its support row ``w·c − Σ sqrt((w·g)² + ε²) + b``
+    lies between the least of its four corner rows minus 2ε and that least row, for unit normals, so it keeps every
+    corner clear; evaluated at random states and planes against the corner rows plane_rows builds without it."""
+    import casadi as ca
+    from sephyr.slots import plane_rows
+
+    eps = 3e-3
+    planner = sephyr.Planner(
+        sephyr.load_config(
+            ROOT / "examples" / "unicycle.toml",
+            [
+                f'formulation.between_samples="{between_samples}"',
+                f"formulation.plane_budget={budget}".replace("=all", '="all"'),
+                "scenario.obstacles=4",
+            ],
+        )
+    )
+    engine, ocp = planner.engine, planner.ocp
+    K, Nr, No = engine.shape
+    columns = No if budget == "all" else budget
+    d = engine.layout.dim
+    vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]
+    zonotopes = [ocp.symbolic_zonotopes(k) for k in range(ocp.n_samples)]
+    planes = type(vertices[0]).sym("planes", K * Nr * columns * (d + 1))
+    corner = plane_rows(engine, vertices, planes, None, columns)
+    support = plane_rows(engine, vertices, planes, None, columns, zonotopes, eps)
+    assert support.numel() * 4 == corner.numel()  # four corners, one row
+    symbols = [s for s in ca.symvar(ca.vertcat(corner, support)) if not ca.depends_on(s, planes)]
+    rows = ca.Function("rows", [*symbols, planes], [corner, support])
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        normals = rng.normal(size=(K * Nr * columns, d))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        if rng.random() < 0.5:  # a side facing the plane: the generator across it is orthogonal to the normal
+            normals[:, 0] = 0.0
+            normals[:, 1] = 1.0
+        values = [rng.uniform(-3, 3, size=s.shape) for s in symbols]
+        if rng.random() < 0.5:  # headings of 0: the side facing the plane above
+            values = [np.zeros(s.shape) if v.size else v for s, v in zip(symbols, values, strict=True)]
+        plane_values = np.concatenate([normals.ravel(), rng.normal(size=K * Nr * columns)])
+        got_corner, got_support = (np.asarray(x).ravel() for x in rows(*values, plane_values))
+        least = got_corner.reshape(-1, 4, columns).min(axis=1).ravel()  # rows: (slot, sample, primitive), corner, plane
+        assert np.all(got_support <= least + 1e-12)
+        assert np.all(got_support >= least - 2 * eps - 1e-12)
+
+
+class _WrongZonotope(Unicycle):
+    name = "unicycle-with-a-wrong-zonotope"
+
+    def zonotopes(self, x):
+        centre, generators = super().zonotopes(x)[0]
+        return [(centre, 1.01 * generators)]  # 1 % larger than the footprint
+
+
+def test_a_robot_whose_zonotope_is_not_its_footprint_is_refused():
+    from sephyr import hookimpl
+    from sephyr.manager import PluginManager
+
+    class Plugin:
+        @hookimpl
+        def sephyr_register_robots(self, register):
+            register.add(_WrongZonotope)
+
+    manager = PluginManager(blocked=[])
+    manager.register(Plugin(), name="wrong-zonotope")
+    config = sephyr.load_config(
+        ROOT / "examples" / "unicycle.toml", [f'robot.name="{_WrongZonotope.name}"'], plugins=manager
+    )
+    with pytest.raises(sephyr.PluginError, match="primitive 0 is not its vertices"):
+        sephyr.Planner(config, plugins=manager)
 
 
 def test_a_reused_planner_solves_a_new_scene_as_a_new_planner_does():

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 from sephyr.engine import HyperplaneEngine
+from sephyr.errors import PluginError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
-from sephyr.options import Option
+from sephyr.options import Option, non_negative
 from sephyr.plane_budget import PlaneBudget
 from sephyr.slots import BETWEEN_SAMPLES, plane_rows, slots_for
 
@@ -54,6 +55,14 @@ class Decoupled(Formulation):
             "go to the B obstacles whose planes bind most and the NLP's size no longer grows with the obstacles "
             "(sephyr.plane_budget; B at least the obstacle count means all)",
             _plane_budget,
+        ),
+        "zonotope_smoothing": Option(
+            3e-3,
+            "float",
+            "ε (m) of the one row per plane that a zonotope robot primitive (Robot.zonotopes, e.g. a rectangle "
+            "footprint) keeps in place of a row per vertex: w·c − Σ sqrt((w·g)² + ε²) + b ≥ D, which keeps every "
+            "vertex clear and up to ε per generator more; 0: a row per vertex (docs/between_samples.md)",
+            non_negative,
         ),
         "frozen_finish": Option(
             False,
@@ -94,7 +103,13 @@ class Decoupled(Formulation):
         values = engine.values if budget is None else budget.values
         planes = nlp.live_parameter("hyperplanes", K * Nr * columns * (d + 1), values)
         vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]  # each (Nr * v, d)
-        rows = plane_rows(engine, vertices, planes, engine.slots.margins(ocp), columns)
+        zonotopes = None
+        if self.zonotope_smoothing and ocp.symbolic_zonotopes(0) is not None:
+            _check_zonotopes(ocp)
+            zonotopes = [ocp.symbolic_zonotopes(k) for k in range(ocp.n_samples)]
+        rows = plane_rows(
+            engine, vertices, planes, engine.slots.margins(ocp), columns, zonotopes, self.zonotope_smoothing
+        )
         nlp.constraint("collision", rows, 0.0, np.inf)
         if self.update:
             vertices_at = ocp.vertex_evaluator()
@@ -118,6 +133,20 @@ class Decoupled(Formulation):
         if self.initial_backend == "collision_free":
             return engine.collision_free
         return engine.paper_initial(vertices0)
+
+
+def _check_zonotopes(ocp: OCP) -> None:
+    """Refuse a robot whose zonotopes (Robot.zonotopes) are not its vertices, at a few states: a row for a zonotope
+    that is not the primitive would not keep the primitive clear (the certificate would still catch it)."""
+    states = np.random.default_rng(0).uniform(-3.0, 3.0, (ocp.robot.nx, 8))
+    j, gap = ocp.zonotope_mismatch(states)
+    scale = max(1.0, float(np.abs(ocp.sample_vertices(states)).max()))
+    if gap > 1e-9 * scale:
+        raise PluginError(
+            f"robot {ocp.robot.name!r}: Robot.zonotopes of primitive {j} is not its vertices (a vertex or a zonotope "
+            f"corner {gap:.3g} m from the other set); its centre ± generators must be exactly the vertices, in any "
+            "order, or return None for it"
+        )
 
 
 def _update(engine: HyperplaneEngine, budget: PlaneBudget | None, sample_vertices: np.ndarray) -> None:

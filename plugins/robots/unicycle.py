@@ -55,6 +55,13 @@ class Unicycle(Robot):
         rows = [ca.horzcat(x[0] + c * a - s * b, x[1] + s * a + c * b) for a, b in self._local]
         return ca.vertcat(*rows)
 
+    def zonotopes(self, x):
+        """The footprint as its centre and half-side vectors (a rectangle is a zonotope): one plane row, not four."""
+        c, s = ca.cos(x[2]), ca.sin(x[2])
+        hl, hw = self.length / 2, self.width / 2
+        centre = ca.horzcat(x[0] + c * self.offset, x[1] + s * self.offset)
+        return [(centre, ca.vertcat(ca.horzcat(c * hl, s * hl), ca.horzcat(-s * hw, c * hw)))]
+
     def chord_deviation(self, states, controls, durations):
         """``durations**2 / 8 * |ω| (|v| + |ω| ρ)``, ρ the farthest corner from the reference point.
 
