@@ -470,7 +470,7 @@ def plane_rows(
     row_vertex, row_pair, row_primitive = [], [], []  # per vertex row: its vertex, its plane, its (slot, primitive)
     support_centre, support_generators, support_pair, support_primitive = [], [], [], []  # the same, zonotope rows
     centres, generators = [], []
-    order = []  # the rows in output order: ("vertex" or "support", index among those)
+    order = []  # the rows in output order: (0 for a vertex row or 1 for a support row, its index among those)
     for slot in range(K):
         for k in engine.slots.samples(slot):
             for j in range(Nr):
