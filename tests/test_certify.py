@@ -331,6 +331,24 @@ def test_coal_moves_a_translated_obstacle_hull_instead_of_rebuilding_it():
     assert built.count("polygon") == 1 + 1 + 1  # the robot's, the first obstacle set's, the stretched one's
 
 
+def test_coal_shares_one_hull_among_the_translated_copies_of_a_body_at_any_index():
+    # the certificate flattens a moving obstacle's times into one set: the copies sit at other indices (and
+    # another set's same body too); one hull serves them, with the distances of a hull built per copy
+    rng = np.random.default_rng(6)
+    robot = Primitives.from_shapes([Circle([0.0, 0.0], 0.2)])
+    robot = robot.with_vertices(robot.vertices[None])
+    box, other = Box([1.0, 0.5], [0.6, 0.4]), Box([1.0, 0.5], [0.6, 0.41])
+    copies = [s.transformed(np.eye(2), o) for o in rng.uniform(-2, 2, (12, 2)) for s in (box, other)]
+    obstacles = Primitives.from_shapes(copies)
+    backend, built = CoalBroadPhase(), []
+    build = backend._geometry
+    backend._geometry = lambda vertices, inflation, core: built.append(core) or build(vertices, inflation, core)
+    cached = backend.distances(robot, obstacles)[0]
+    fresh = np.array([CoalBroadPhase().distances(robot, Primitives.from_shapes([c]))[0, 0, 0] for c in copies])
+    np.testing.assert_allclose(cached.ravel(), fresh, atol=1e-9)
+    assert built.count("box") == 2  # one per body
+
+
 def test_a_certificate_of_a_large_grid_is_exact_near_the_obstacles_and_a_lower_bound_far_from_them():
     """Beyond CULL_PAIRS pairs the far ones keep their bounding spheres' bound: every pair within reach and the
     least distance are those of the whole exact grid, and no culled value exceeds its exact one."""

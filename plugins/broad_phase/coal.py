@@ -59,8 +59,10 @@ class CoalBroadPhase(BroadPhaseBackend):
             )
             if core in ("point", "segment"):
                 self._obstacle_geometry[l] = self._geometry(vertices, inflation, core)
-            else:  # an obstacle translates (a moving box is a new obstacle set at every certified time)
-                key = ("obstacle-hull", l, vertices.shape, inflation, core)
+            else:  # an obstacle translates (a moving box is a new obstacle set, of new indices, at every time)
+                key = ("obstacle-hull", core, inflation, translation_key(vertices))
+                if len(self._cache) > MOST_CACHED:  # a long study meets ever new obstacles: start afresh
+                    self._cache.clear()
                 self._obstacle_geometry[l] = self._moved_hulls(key, vertices[None], inflation, core, translation_fit)[0]
         return self._obstacle_geometry[l]
 
@@ -165,6 +167,16 @@ class CoalBroadPhase(BroadPhaseBackend):
         if built is not None:  # the reference itself: placed as built, not by its fit to itself
             placed[0] = built
         return placed
+
+
+#: geometries the cache holds at most (an obstacle hull costs a few kB)
+MOST_CACHED = 4096
+
+
+def translation_key(vertices: np.ndarray) -> bytes:
+    """The same for a vertex set and its translations: the vertices about their mean, to 1e-7. A hint only: two
+    sets that share it share a hull only where :func:`translation_fit` maps one onto the other (to 1e-9)."""
+    return (np.round(vertices - vertices.mean(axis=0), 7) + 0.0).tobytes()  # + 0.0: no -0.0 in the key
 
 
 def rigid_fit(reference: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
