@@ -206,7 +206,7 @@ class Config:
 
     def locate(self, exc: ConfigError) -> ConfigError:
         """``exc`` pointing at where its key came from: ``(from --set)`` or the file's line."""
-        return locate(exc, self.text, self.overridden)
+        return locate(exc, self.text, self.overridden, self.data)
 
     def to_dict(self) -> dict:
         return copy.deepcopy(self.data)
@@ -245,25 +245,56 @@ def load_config(
     try:
         data = resolve(raw, manager)
     except ConfigError as exc:
-        raise locate(exc, text, overridden) from None
+        raise locate(exc, text, overridden, raw) from None
     return Config(data, name, text, overridden)
 
 
-def locate(exc: ConfigError, text: str | None, overridden: tuple[str, ...] = ()) -> ConfigError:
+def locate(
+    exc: ConfigError, text: str | None, overridden: tuple[str, ...] = (), data: Mapping | None = None
+) -> ConfigError:
     """Mark an error whose key was set with --set, else attach the key's line in the TOML text.
 
     A key is from --set when --set wrote it, a part of it (``--set a.b=…``, error on ``a.b.c``) or something
-    inside it (``--set a.b.c=…``, error on ``a.b``: ``b`` is no key of ``a``).
+    inside it (``--set a.b.c=…``, error on ``a.b``: ``b`` is no key of ``a``).  ``data``: the config the
+    error is about (--set applied), which names the chosen plugins: an option a plugin sees as ``section.option``
+    but that sits in its own table is named as written there (``section.<plugin>.option``).
     """
     if "(from --set)" in exc.key:
         return exc
     if any(_within(exc.key, k) or _within(k, exc.key) for k in overridden):
         return exc.with_key(f"{exc.key} (from --set)")
+    # a plugin's option set in its own table (--set solver.sqpmethod.qpsol=…) is keyed as the plugin sees it
+    # (solver.qpsol): name the key that was set
+    for k in overridden:
+        parts = k.split(".")
+        if len(parts) >= 3 and _within(exc.key, ".".join([parts[0], *parts[2:]])):
+            return exc.with_key(f"{parts[0]}.{parts[1]}.{exc.key[len(parts[0]) + 1 :]} (from --set)")
     if exc.line is None and text is not None:
+        written = _in_plugin_table(tomllib.loads(text), data or {}, exc.key)
+        if written is not None:
+            exc = exc.with_key(written)
         line = find_line(text, exc.key)
         if line is not None:
             return exc.with_line(line)
     return exc
+
+
+def _in_plugin_table(written: Mapping, data: Mapping, key: str) -> str | None:
+    """``key`` (``section.option``, as the plugin sees it) as the file ``written`` writes it, in the chosen plugin's
+    own table (``section.<plugin>.option``, resolve_plugin_section; ``data`` names the plugin), if that table
+    holds the option; else None."""
+    parts = key.split(".")
+    node, chosen = written, data
+    for cut in range(1, len(parts)):
+        node = node.get(parts[cut - 1]) if isinstance(node, Mapping) else None
+        chosen = chosen.get(parts[cut - 1]) if isinstance(chosen, Mapping) else None
+        if not isinstance(node, Mapping) or not isinstance(chosen, Mapping):
+            return None
+        name = chosen.get("name", chosen.get("backend"))
+        table = node.get(name) if isinstance(name, str) else None
+        if isinstance(table, Mapping) and parts[cut].split("[")[0] in table:
+            return ".".join([*parts[:cut], name, *parts[cut:]])
+    return None
 
 
 def to_toml(data: Mapping) -> str:

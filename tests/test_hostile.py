@@ -280,7 +280,20 @@ def test_a_bad_qp_option_of_sqpmethod_is_blamed_on_qpsol_options():
 def test_a_qp_solver_that_refuses_the_structure_is_blamed_on_qpsol_not_on_options():
     args = ["check", HOLONOMIC, "--set", 'solver.name="sqpmethod"', "--set", 'solver.sqpmethod.qpsol="hpipm"']
     proc = run_cli(*args, "--set", 'formulation.name="coupled"')
-    assert proc.returncode == 2 and "solver.qpsol" in proc.stderr and "HPIPM" in proc.stderr
+    assert proc.returncode == 2 and "solver.sqpmethod.qpsol (from --set)" in proc.stderr and "HPIPM" in proc.stderr
     assert "solver.options" not in proc.stderr
     accepted = proc.stderr.split("accepted:")[1]
     assert "another QP solver" in accepted and "'hpipm'" not in accepted and " hpipm" not in accepted
+
+
+def test_a_bad_option_in_the_plugins_own_table_names_that_table_and_its_line(tmp_path):
+    """A plugin sees its options flat (solver.qpsol); the error names the key as written: in the chosen plugin's
+    own table, at its line in the file, or as --set wrote it."""
+    text = (ROOT / HOLONOMIC).read_text() + '\n[solver.sqpmethod]\nqpsol = "bogus"\n'
+    config = tmp_path / "sqp.toml"
+    config.write_text(text)
+    line = text.splitlines().index('qpsol = "bogus"') + 1
+    proc = run_cli("check", str(config), "--set", 'solver.name="sqpmethod"')
+    assert proc.returncode == 2 and f"solver.sqpmethod.qpsol (line {line}): 'bogus'" in proc.stderr
+    proc = run_cli("check", HOLONOMIC, "--set", 'solver.name="sqpmethod"', "--set", 'solver.sqpmethod.qpsol="bogus"')
+    assert proc.returncode == 2 and "solver.sqpmethod.qpsol (from --set): 'bogus'" in proc.stderr
