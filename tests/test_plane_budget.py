@@ -149,7 +149,7 @@ def test_the_rows_are_each_vertex_against_each_plane_of_its_slot(monkeypatch, ex
     np.testing.assert_array_equal(got, want)
 
 
-@pytest.mark.parametrize("between_samples, budget", [("samples", "all"), ("swept", "all"), ("swept", 2)])
+@pytest.mark.parametrize("between_samples, budget", [("samples", '"all"'), ("swept", '"all"'), ("swept", "2")])
 def test_a_rectangle_has_one_row_per_plane_at_most_its_least_corner_row_and_eps_per_side_below(between_samples, budget):
     """The unicycle's footprint is a zonotope (Robot.zonotopes): its support row ``w·c − Σ sqrt((w·g)² + ε²) + b``
     lies between the least of its four corner rows minus 2ε and that least row, for unit normals, so it keeps every
@@ -163,14 +163,14 @@ def test_a_rectangle_has_one_row_per_plane_at_most_its_least_corner_row_and_eps_
             ROOT / "examples" / "unicycle.toml",
             [
                 f'formulation.between_samples="{between_samples}"',
-                f"formulation.plane_budget={budget}".replace("=all", '="all"'),
+                f"formulation.plane_budget={budget}",  # TOML: "all" or a number
                 "scenario.obstacles=4",
             ],
         )
     )
     engine, ocp = planner.engine, planner.ocp
     K, Nr, No = engine.shape
-    columns = No if budget == "all" else budget
+    columns = No if budget == '"all"' else int(budget)
     d = engine.layout.dim
     vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]
     zonotopes = [ocp.symbolic_zonotopes(k) for k in range(ocp.n_samples)]
