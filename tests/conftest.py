@@ -22,3 +22,19 @@ def scene_config(obstacles, start=(0.5, 0.5), goal=(9.5, 9.5), **sections) -> di
     }
     config.update(sections)
     return config
+
+
+def manager_with_robots(*robots, name: str = "test-robots"):
+    """A plugin manager with the built-ins and ``robots`` (Robot classes) registered at run time, as a third party's."""
+    from sephyr import hookimpl
+    from sephyr.manager import PluginManager
+
+    class Plugin:
+        @hookimpl
+        def sephyr_register_robots(self, register):
+            for robot in robots:
+                register.add(robot)
+
+    manager = PluginManager(blocked=[])
+    manager.register(Plugin(), name=name)
+    return manager

@@ -14,7 +14,7 @@ import tomllib
 import numpy as np
 import pytest
 import sephyr
-from conftest import ROOT, scene_config
+from conftest import ROOT, manager_with_robots, scene_config
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sephyr.certify import distances
@@ -213,17 +213,7 @@ class NoBound(Holonomic2D):
 
 
 def _no_bound_plugins():
-    from sephyr import hookimpl
-    from sephyr.manager import PluginManager
-
-    class Plugin:
-        @hookimpl
-        def sephyr_register_robots(self, register):
-            register.add(NoBound)
-
-    manager = PluginManager(blocked=[])
-    manager.register(Plugin(), name="no-bound")
-    return manager
+    return manager_with_robots(NoBound, name="no-bound")
 
 
 def test_swept_hyperplanes_for_a_robot_without_a_bound_are_refused_with_the_key():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sephyr
-from conftest import ROOT
+from conftest import ROOT, manager_with_robots
 from sephyr.engine import Filters, HyperplaneEngine
 from sephyr.errors import ConfigError
 from sephyr.plane_budget import PlaneBudget
@@ -206,16 +206,7 @@ class _WrongZonotope(Unicycle):
 
 
 def test_a_robot_whose_zonotope_is_not_its_footprint_is_refused():
-    from sephyr import hookimpl
-    from sephyr.manager import PluginManager
-
-    class Plugin:
-        @hookimpl
-        def sephyr_register_robots(self, register):
-            register.add(_WrongZonotope)
-
-    manager = PluginManager(blocked=[])
-    manager.register(Plugin(), name="wrong-zonotope")
+    manager = manager_with_robots(_WrongZonotope)
     config = sephyr.load_config(
         ROOT / "examples" / "unicycle.toml", [f'robot.name="{_WrongZonotope.name}"'], plugins=manager
     )
