@@ -159,14 +159,10 @@ class OCP:
         function, counts = built
         d = self.robot.primitive_layout().dim
         flat = function(self.states[:, k])
-        out, at = [], 0
-        for g in counts:
-            if g is None:
-                out.append(None)
-                continue
+        out = [None] * len(counts)
+        for j, at, g in _zonotope_blocks(counts, d):
             block = ca.reshape(flat[at : at + (g + 1) * d], d, g + 1).T
-            out.append((block[0, :], block[1:, :]))
-            at += (g + 1) * d
+            out[j] = (block[0, :], block[1:, :])
         return out
 
     def zonotope_mismatch(self, states: np.ndarray) -> tuple[int, float] | None:
@@ -181,12 +177,9 @@ class OCP:
         d = layout.dim
         vertices = self.sample_vertices(states)  # (S, Nr, v, d)
         flat = np.asarray(function.map(states.shape[1])(states)).T  # (S, values)
-        worst, at = (0, 0.0), 0
-        for j, g in enumerate(counts):
-            if g is None:
-                continue
+        worst = (0, 0.0)
+        for j, at, g in _zonotope_blocks(counts, d):
             block = flat[:, at : at + (g + 1) * d].reshape(-1, g + 1, d)
-            at += (g + 1) * d
             signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * g), indexing="ij")).reshape(g, -1).T  # (2^g, g)
             corners = block[:, None, 0] + signs @ block[:, 1:]  # (S, 2^g, d)
             real = vertices[:, j][:, layout.mask[j]]  # (S, v, d)
@@ -212,3 +205,13 @@ class OCP:
         layout = self.robot.primitive_layout()
         flat = np.asarray(self._vertex_map(states.shape[1])(states)).T  # (K, n_vertices * d)
         return flat.reshape(states.shape[1], layout.n, layout.vertices.shape[-2], layout.dim)
+
+
+def _zonotope_blocks(counts: list[int | None], d: int):
+    """(primitive, offset, generators) of each zonotope primitive's block (centre, then generators) in the flat
+    output of ``OCP._zonotope_function``."""
+    at = 0
+    for j, g in enumerate(counts):
+        if g is not None:
+            yield j, at, g
+            at += (g + 1) * d

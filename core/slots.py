@@ -470,6 +470,7 @@ def plane_rows(
     row_vertex, row_pair, row_primitive = [], [], []  # per vertex row: its vertex, its plane, its (slot, primitive)
     support_centre, support_generators, support_pair, support_primitive = [], [], [], []  # the same, zonotope rows
     centres, generators = [], []
+    n_generators = 0  # generator rows stacked so far
     order = []  # the rows in output order: (0 for a vertex row or 1 for a support row, its index among those)
     for slot in range(K):
         for k in engine.slots.samples(slot):
@@ -479,11 +480,11 @@ def plane_rows(
                 if zonotope is not None:
                     centre, gens = zonotope
                     centres.append(centre)
-                    first = sum(g.shape[0] for g in generators)
                     generators.append(gens)
                     order += [(1, len(support_pair) + i) for i in range(No)]
                     support_centre += [len(centres) - 1] * No
-                    support_generators += [list(range(first, first + gens.shape[0]))] * No
+                    support_generators += [list(range(n_generators, n_generators + gens.shape[0]))] * No
+                    n_generators += gens.shape[0]
                     support_pair += pairs
                     support_primitive += [slot * Nr + j] * No
                     continue

@@ -103,10 +103,11 @@ class Decoupled(Formulation):
         values = engine.values if budget is None else budget.values
         planes = nlp.live_parameter("hyperplanes", K * Nr * columns * (d + 1), values)
         vertices = [ocp.symbolic_vertices(k) for k in range(ocp.n_samples)]  # each (Nr * v, d)
-        zonotopes = None
-        if self.zonotope_smoothing and ocp.symbolic_zonotopes(0) is not None:
+        zonotopes = [ocp.symbolic_zonotopes(k) for k in range(ocp.n_samples)] if self.zonotope_smoothing else None
+        if zonotopes is not None and zonotopes[0] is None:
+            zonotopes = None  # the robot declares none
+        if zonotopes is not None:
             _check_zonotopes(ocp)
-            zonotopes = [ocp.symbolic_zonotopes(k) for k in range(ocp.n_samples)]
         rows = plane_rows(
             engine, vertices, planes, engine.slots.margins(ocp), columns, zonotopes, self.zonotope_smoothing
         )
