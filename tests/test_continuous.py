@@ -167,6 +167,24 @@ def _proof_and_dense_minimum(ocp, X, U, T, scene):
         ocp.scene = own
 
 
+@pytest.mark.parametrize(
+    "example, seed",
+    [("unicycle.toml", 11), ("unicycle.toml", 12), ("unicycle_moving.toml", 41), ("unicycle_moving.toml", 42)],
+)
+def test_plans_of_the_rectangles_support_rows_are_clear_at_every_dense_sub_step(example, seed):
+    """The turning rectangle's one support row per plane (the default) against an independent check: each proved
+    plan, swept, at DENSE sub-steps per interval, exact distances of the analytic kernels (not Coal, which
+    certified it) stay at or above the proven clearance."""
+    overrides = [f"scenario.seed={seed}", 'formulation.between_samples="swept"']
+    planner = sephyr.Planner(sephyr.load_config(ROOT / "examples" / example, overrides))
+    assert planner.config["formulation"]["zonotope_smoothing"] > 0
+    result = planner.solve()
+    assert result.success and result.between_samples == "bound"
+    fine, times = planner.ocp.interpolate(planner.final_x, DENSE)
+    dense = float(distances(planner.ocp, fine, AnalyticBroadPhase(), times=times).min())
+    assert dense >= result.proven_clearance - 1e-9 and dense >= 0.0
+
+
 WALL = {"shape": "box", "center": [5.1, 0.0], "size": [0.05, 4.0]}
 
 
