@@ -4,7 +4,9 @@
 dodge) run to the goal with every solver plugin, each loop ``--repeats``
 times, interleaved.  Per row: the re-solves' solver time (median and 99th
 percentile over all re-solves of all repeats; the first, cold solve of a loop
-is left out), their median iterations, the median whole step (loading, solve,
+is left out; for real-time iterations also the preparation of the next
+re-plan, their hyperplane update after the QP, and the two together), their
+median iterations, the median whole step (loading, solve,
 certification of the plan and of the executed motion), plans that failed,
 the executed motion's exact clearance, whether the goal was reached, the
 plans per loop and the median arrival time (the first plan's: 10 s).
@@ -124,9 +126,17 @@ def main(argv=None) -> int:
     for (name, warm), runs in rows.items() if args.repeats else ():
         resolves = [s for r in runs for s in r.steps[1:]]
         wall = np.array([s["solve_time_s"] for s in resolves]) * 1e3
+        preparation = np.array([s["preparation_time_s"] for s in resolves]) * 1e3
+        total = wall + preparation
         print(
             f"  {name:20s} {'warm' if warm else 'cold'}  {np.median(wall):6.2f} / {np.percentile(wall, 99):6.2f} ms  "
-            f"it {statistics.median(s['iterations'] for s in resolves):4.1f}  "
+            + (
+                f"(then preparing the next: {np.median(preparation):.2f} ms; "
+                f"with it {np.median(total):.2f} / {np.percentile(total, 99):.2f} ms)  "
+                if preparation.any()
+                else ""
+            )
+            + f"it {statistics.median(s['iterations'] for s in resolves):4.1f}  "
             f"step {1e3 * statistics.median(s['step_time_s'] for s in resolves):6.2f} ms  "
             f"plans failed {sum(not s['success'] for r in runs for s in r.steps)}  "
             f"clearance {min(r.min_clearance for r in runs):.3f} m  "

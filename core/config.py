@@ -176,8 +176,9 @@ MPC_OPTIONS: dict[str, Option] = {
         "bool",
         "real-time iterations: after the first plan (solved to convergence), each re-plan is one iteration of the "
         "solver (sqpmethod: one QP) from the shifted plan and its hyperplanes, followed only when it is a motion "
-        "and exact geometry certifies it, else the last certified plan; needs warm_start and a solver with "
-        "real_time()",
+        "and exact geometry certifies it, else the last certified plan; the hyperplane update after its QP runs "
+        "once the plan is out (each step's preparation_time_s, apart from solve_time_s); needs warm_start and a "
+        "solver with real_time()",
     ),
     "min_horizon": Option(
         0.0,

@@ -299,7 +299,11 @@ class NLPSolver(Plugin):
 
     def real_time(self) -> NLPSolver | None:
         """This solver set to stop after one iteration per solve (a real-time iteration, as acados' RTI: one QP
-        from the warm start), for ``sephyr mpc``'s ``mpc.real_time``; None: it has none (the default)."""
+        from the warm start), for ``sephyr mpc``'s ``mpc.real_time``; None: it has none (the default).
+
+        Its built solver need not run the NLP's iteration hooks after that iteration: the planner runs them at
+        the iterate once the solve has returned, as the preparation of the next re-plan (acados' preparation
+        phase), timed as ``solver_stats["t_preparation_s"]``, not as the solve's."""
         return None
 
 

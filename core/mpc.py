@@ -110,6 +110,7 @@ class MPCResult:
             "p99_solve_ms": 1e3 * float(np.percentile(wall, 99)),
             "max_solve_ms": 1e3 * float(wall.max()),
             "median_iterations": float(statistics.median(s["iterations"] for s in solves)),
+            "median_preparation_ms": 1e3 * float(np.median([s["preparation_time_s"] for s in solves])),
             "median_step_ms": 1e3 * float(np.median([s["step_time_s"] for s in solves])),
             "plans_failed": sum(not s["success"] for s in self.steps),
         }
@@ -144,6 +145,11 @@ class MPCResult:
             lines.append(
                 f"  re-solves: median {t['median_solve_ms']:.2f} ms, p99 {t['p99_solve_ms']:.2f} ms, "
                 f"median {t['median_iterations']:g} iterations; {t['plans_failed']} plans failed"
+                + (
+                    f"; then a median {t['median_preparation_ms']:.2f} ms preparing the next (real-time iterations)"
+                    if t["median_preparation_ms"]
+                    else ""
+                )
             )
         return "\n".join(lines)
 
@@ -332,7 +338,9 @@ class RecedingHorizon:
 
         Each step's record: ``index``, ``time``, ``status`` and ``success`` of
         its solve, ``iterations``, ``rounds``, ``solve_time_s`` (the solver
-        call), ``step_time_s`` (the whole re-plan: loading, solve,
+        call), ``preparation_time_s`` (a real-time iteration's hyperplane
+        update after its QP, for the next re-plan; 0 otherwise),
+        ``step_time_s`` (the whole re-plan: loading, solve, preparation,
         certification), ``objective``, ``followed`` ("new plan", "previous
         plan", or "hold": standing still for a period, :meth:`_fallback`; the
         last record of a stopped loop: "none", no plan to follow, or "unsafe",
@@ -655,6 +663,7 @@ class RecedingHorizon:
             "iterations": solved.iterations,
             "rounds": solved.solver_stats.get("rounds", 1),
             "solve_time_s": solved.wall_time_s,
+            "preparation_time_s": solved.solver_stats.get("t_preparation_s", 0.0),
             "step_time_s": step_time,
             "objective": solved.objective,
             "followed": followed,

@@ -261,6 +261,18 @@ class Planner:
             self._warm_solver = self.solver if variant is self.pipeline.solver else variant.build(self.ocp.nlp)
         return self._warm_solver
 
+    def _prepare_next(self, out: SolverOutput) -> SolverOutput:
+        """The NLP's iteration hooks at a real-time iterate (the hyperplanes' update after its QP), run once the
+        solve has returned: the preparation of the next re-plan, which the plan's recipient need not wait for
+        (acados' preparation phase), timed as ``t_preparation_s`` and not in the solve's wall time."""
+        t0 = time.perf_counter()
+        try:
+            for hook in self.ocp.nlp.iteration_hooks:
+                hook(out.x)
+        except PluginFailure as exc:
+            return dataclasses.replace(out, success=False, status="plugin_error", reason=str(exc))
+        return dataclasses.replace(out, stats={**out.stats, "t_preparation_s": time.perf_counter() - t0})
+
     def _iterate_verdict(self, out: SolverOutput) -> SolverOutput:
         """A real-time iterate is a plan when its states are a motion: the transcription's rows and the variable
         bounds hold to ``certify.tolerance`` (the collision rows need not: exact geometry judges the plan)."""
@@ -347,7 +359,7 @@ class Planner:
                 out.stats["warm_duals"] = True
         finish: dict = {}
         if failure is None and real_time:
-            out = self._iterate_verdict(out)
+            out = self._prepare_next(self._iterate_verdict(out))
             out.stats["real_time"] = True
         elif failure is None and pipe.formulation.wants_frozen_finish(out, engine):
             out, finish = self._frozen_finish(out)

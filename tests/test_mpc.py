@@ -235,6 +235,28 @@ def test_multipliers_of_another_shape_are_refused_naming_the_key(duals):
     assert info.value.key == "warm_start.duals"
 
 
+def test_a_real_time_iterates_preparation_leaves_the_plan_and_planes_of_one_sqp_iteration_that_updates_them():
+    """The hyperplane update a real-time iteration leaves for after the solve (the preparation of the next
+    re-plan) is the one an sqpmethod iteration's callback runs: the same plan and planes, bit for bit."""
+    real_time = sephyr.Planner(sephyr.load_config(MOVING, ['solver.name="sqpmethod"']))
+    calling_back = sephyr.Planner(
+        sephyr.load_config(MOVING, ['solver.name="sqpmethod"', "solver.rounds=1", "solver.options={max_iter=1}"])
+    )
+    first = real_time.solve()
+    rng = np.random.default_rng(3)
+    states = np.asarray(first.trajectory).T
+    states[:2, 1:-1] += rng.uniform(-0.05, 0.05, (2, states.shape[1] - 2))  # off the optimum: the step moves
+    guess = sephyr.InitialGuess(states, np.asarray(first.controls).T, None, real_time.final_normals)
+    prepared = real_time.solve(warm_start=guess, real_time=True)
+    called_back = calling_back.solve(warm_start=guess)
+    assert prepared.solver_stats["real_time"] and prepared.solver_stats["t_preparation_s"] > 0
+    assert "t_preparation_s" not in called_back.solver_stats and prepared.iterations == called_back.iterations == 1
+    assert np.array_equal(prepared.trajectory, called_back.trajectory)
+    assert np.array_equal(real_time.final_normals, calling_back.final_normals)
+    assert not np.array_equal(real_time.final_normals, guess.normals)  # the update did move them
+    assert prepared.hyperplanes["n_updates"] == called_back.hyperplanes["n_updates"] == 1
+
+
 def test_a_real_time_iterate_is_a_plan_only_where_its_states_are_a_motion():
     planner = sephyr.Planner(sephyr.load_config(MOVING, ['solver.name="sqpmethod"']))
     planner.solve()  # loads the scene: its straight-line guess is a motion (ṗ = v, from start to goal)

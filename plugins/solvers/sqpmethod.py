@@ -113,6 +113,9 @@ class Sqpmethod(NLPSolver):
             **options,
         }
 
+    #: whether its iterations run the NLP's iteration hooks (the real-time variant's leave them to the planner)
+    calls_back = True
+
     def build(self, nlp: NLP) -> SqpSolver:
         return SqpSolver(nlp, self)
 
@@ -121,8 +124,11 @@ class Sqpmethod(NLPSolver):
         return self
 
     def real_time(self) -> Sqpmethod:
-        """One SQP iteration (one QP) per solve, in one round: the hyperplanes move after it, for the next."""
-        return Sqpmethod(**{**self.config, "rounds": 1, "options": {**self.config["options"], "max_iter": 1}})
+        """One SQP iteration (one QP) per solve, in one round, without the iteration callback: the hyperplanes
+        move after it, for the next, when the planner runs the hooks (the preparation; see NLPSolver.real_time)."""
+        variant = Sqpmethod(**{**self.config, "rounds": 1, "options": {**self.config["options"], "max_iter": 1}})
+        variant.calls_back = False
+        return variant
 
 
 class SqpSolver(NlpsolSolver):
@@ -139,6 +145,7 @@ class SqpSolver(NlpsolSolver):
             nlp,
             "sqpmethod",
             plugin.casadi_options,
+            callback=plugin.calls_back,
             rounds=plugin.rounds,
             round_tolerance=plugin.round_tolerance,
             warm_duals=plugin.warm_duals,
