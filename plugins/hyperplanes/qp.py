@@ -80,25 +80,25 @@ def verify_svm_batch(
     answer, ``""`` where it is accepted.
     """
     # reductions over the batch first, reasons only for the answers that fail: scalar checks per pair cost about
-    # 10 µs a pair here (1.5x at 10 pairs, 2.6x at 100; the same at one or two)
-    residual = (G @ x[:, :, None])[:, :, 0] + 1.0  # G x - h, h = -1 (padding rows are finite copies)
+    # 10 µs a pair here (1.5x at 10 pairs, 2.6x at 100; the same at one or two). Each test is its residual minus
+    # its tolerance (a - t <= 0 exactly when a <= t), so one max decides them all; a NaN anywhere (no finite
+    # answer, no multipliers) makes that max NaN, which is never accepted
+    residual = np.matmul(G, x[:, :, None])[:, :, 0] + 1.0  # G x - h, h = -1 (padding rows are finite copies)
     slack = np.where(mask, residual, -np.inf).max(axis=1)
     z = np.where(mask, z, 0.0)
     low = z.min(axis=1)
     scale = np.maximum(1.0, np.abs(x).max(axis=1))
-    stationarity = np.abs(x @ P.T + (z[:, None, :] @ G)[:, 0, :]).max(axis=1)
+    stationarity = np.abs(x @ P.T + np.matmul(z[:, None, :], G)[:, 0, :]).max(axis=1)
     curvature = ((x @ P) * x).sum(axis=1)
     gap = np.abs((z * residual).sum(axis=1))  # z is 0 on padding rows
+    excess = np.stack(
+        [slack - tol, -low - tol * scale, stationarity - tol * scale, gap - tol * np.maximum(1.0, curvature)]
+    )
+    accepted = excess.max(axis=0) <= 0.0
+    if accepted.all():
+        return [""] * len(x)
     finite_x = np.isfinite(x).all(axis=1)
     finite_z = np.isfinite(z).all(axis=1)
-    accepted = (
-        finite_x
-        & (slack <= tol)
-        & finite_z
-        & (low >= -tol * scale)
-        & (stationarity <= tol * scale)
-        & (gap <= tol * np.maximum(1.0, curvature))
-    )
     reasons = [""] * len(x)
     for i in np.nonzero(~accepted)[0].tolist():
         if not finite_x[i]:
@@ -150,6 +150,7 @@ class QPSVM(HyperplaneBackend):
         self.settings = {**info.settings, **self.settings}  # sephyr's accuracy defaults, the user's on top
         if user_settings:
             self._check_settings(user_settings)
+        self._by_size: dict[tuple, tuple] = {}
 
     def _check_settings(self, user_settings: dict) -> None:
         """One tiny QP with the settings: a backend that rejects one (unknown name, wrong type) says so now.
@@ -174,32 +175,28 @@ class QPSVM(HyperplaneBackend):
     def solve(self, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask) -> HyperplaneBatch:
         import qpsolvers
 
-        n_pairs, _, d = robot_vertices.shape
-        w = np.zeros((n_pairs, d))
-        b = np.zeros(n_pairs)
-        ok = np.zeros(n_pairs, dtype=bool)
-        reasons: list[str] = []
+        n_pairs, n_robot, d = robot_vertices.shape
         if n_pairs == 0:
-            return HyperplaneBatch(w, b, ok, reasons)
-        # all margin matrices at once; padding rows (masked) are dropped per pair
+            return HyperplaneBatch(np.zeros((0, d)), np.zeros(0), np.zeros(0, bool), [])
+        # the engine hands a backend a few pairs a call, so the call's fixed cost is most of a pair's: every step
+        # below is one numpy call for the batch, and what depends only on the sizes is built once (_constants)
+        P, q, h, signs = self._constants(n_robot, obstacle_vertices.shape[1], d)
         y = np.concatenate([robot_vertices, obstacle_vertices], axis=1)
         mask = np.concatenate([robot_mask, obstacle_mask], axis=1)
-        labels = np.concatenate([np.ones(robot_mask.shape), -np.ones(obstacle_mask.shape)], axis=1)
         centre = (y * mask[..., None]).sum(axis=1) / mask.sum(axis=1)[:, None]
         # centred and scaled to unit size: the hard-margin SVM's normal does not depend on the scale
         # (w of the scaled problem is scale × w), but QP tolerances do: a scene in micrometres made
         # ProxQP fail 1 482 of 2 088 solves and take 40 s
         rel = np.where(mask[..., None], y - centre[:, None, :], 0.0)
         scale = np.maximum(np.abs(rel).max(axis=(1, 2)), 1e-300)
-        G_all = -labels[..., None] * np.concatenate([rel / scale[:, None, None], np.ones(mask.shape + (1,))], axis=2)
-        P = np.eye(d + 1)
-        P[d, d] = self.offset_weight
-        q = np.zeros(d + 1)
+        G_all = np.empty(mask.shape + (d + 1,))  # rows -Γ_k (y_k, 1): G (w, b) ≤ -1 is Γ_k (w·y_k + b) ≥ 1
+        G_all[..., :d] = rel / scale[:, None, None]
+        G_all[..., d] = 1.0
+        G_all *= signs
         x = np.full((n_pairs, d + 1), np.nan)
         z = np.full(mask.shape, np.nan)
         failed: dict[int, str] = {}
-        full = mask.all(axis=1)  # most pairs have no padding: their rows need no gather
-        h = -np.ones(mask.shape[1])
+        full = mask.all(axis=1).tolist()  # most pairs have no padding: their rows need no gather
         with warnings.catch_warnings():  # once for the batch: entering it per pair cost as much as a QP
             warnings.simplefilter("ignore")
             for i in range(n_pairs):  # qpsolvers solves one problem per call
@@ -216,17 +213,28 @@ class QPSVM(HyperplaneBackend):
                     continue
                 x[i] = sol.x
                 if sol.z is not None:
-                    z[i, mask[i]] = sol.z
+                    if full[i]:
+                        z[i] = sol.z
+                    else:
+                        z[i, mask[i]] = sol.z
         checks = verify_svm_batch(P, G_all, mask, x, z, self.tolerance)
-        for i, reason in enumerate(checks):
-            reason = failed.get(i, reason)
-            if reason:
-                reasons.append(f"{self.solver}: {reason}")
-            else:
-                ok[i] = True
-        w[ok] = x[ok, :d] / scale[ok, None]
-        b[ok] = x[ok, d] - (w[ok] * centre[ok]).sum(axis=1)
+        reasons = [
+            f"{self.solver}: {failed.get(i, reason)}" for i, reason in enumerate(checks) if reason or i in failed
+        ]
+        ok = np.array([not reason and i not in failed for i, reason in enumerate(checks)], dtype=bool)
+        w = np.where(ok[:, None], x[:, :d] / scale[:, None], 0.0)
+        b = np.where(ok, x[:, d] - (w * centre).sum(axis=1), 0.0)
         return HyperplaneBatch(w, b, ok, reasons)
+
+    def _constants(self, n_robot: int, n_obstacle: int, d: int) -> tuple:
+        """P, q, h and the label signs of a pair's QP for these vertex counts, built once each."""
+        key = (n_robot, n_obstacle, d)
+        if key not in self._by_size:
+            P = np.eye(d + 1)
+            P[d, d] = self.offset_weight
+            signs = np.concatenate([-np.ones(n_robot), np.ones(n_obstacle)])[:, None]  # -Γ: robot +1, obstacle -1
+            self._by_size[key] = (P, np.zeros(d + 1), -np.ones(n_robot + n_obstacle), signs)
+        return self._by_size[key]
 
 
 @hookimpl
