@@ -120,8 +120,11 @@ class HyperplaneEngine:
         self.layout = self.slots.layout(robot)  # the primitive each hyperplane separates (swept: a hull)
         self.sample_robot = robot  # the robot's own primitives, at one sample
         self.K = self.slots.count(n_samples)
-        #: each fixed sample's slots (those whose planes constrain it)
-        self._fixed_slots = {s: [k for k in range(self.K) if s in self.slots.samples(k)] for s in self.fixed_samples}
+        #: each fixed sample's slots (those whose planes constrain it), as a mask over the slots: a lookup per
+        #: update where ``np.isin`` cost some 20 µs
+        self._fixed_slots = {
+            s: np.array([s in self.slots.samples(k) for k in range(self.K)], dtype=bool) for s in self.fixed_samples
+        }
         self.in_collision = in_collision
         self.collision_free = collision_free
         self.broad_phase = broad_phase
@@ -404,7 +407,7 @@ class HyperplaneEngine:
         cut = np.zeros(len(pairs[0]), dtype=bool)
         k, j, _ = pairs
         for s, slots in self._fixed_slots.items():
-            at = np.isin(k, slots)
+            at = slots[k]
             if at.any():
                 jj = j[at]
                 at_s = tuple(a[at] for a in pairs)
