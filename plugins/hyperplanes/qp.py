@@ -121,7 +121,12 @@ class QPSVM(HyperplaneBackend):
     summary = "hard-margin QP-SVM (paper Eq. 5) through any qpsolvers backend, KKT-verified"
     allows_penetration = False
     options = {
-        "solver": Option("proxqp", "str", "qpsolvers backend name (proxqp as in the paper; see `sephyr plugins`)"),
+        "solver": Option(
+            "quadprog",
+            "str",
+            "qpsolvers backend name (see `sephyr plugins`): quadprog, the fastest that solves the near-touching "
+            "pairs on polygons (docs/between_samples.md); proxqp as in the paper",
+        ),
         "settings": Option({}, "table", "solver settings passed to qpsolvers, on top of sephyr's accuracy defaults"),
         "tolerance": Option(1e-6, "float", "KKT residual accepted when verifying each answer", positive),
     }
