@@ -110,7 +110,7 @@ class MPCResult:
             "p99_solve_ms": 1e3 * float(np.percentile(wall, 99)),
             "max_solve_ms": 1e3 * float(wall.max()),
             "median_iterations": float(statistics.median(s["iterations"] for s in solves)),
-            "median_preparation_ms": 1e3 * float(np.median([s["preparation_time_s"] for s in solves])),
+            "median_preparation_ms": 1e3 * float(np.median([s.get("preparation_time_s", 0.0) for s in solves])),
             "median_step_ms": 1e3 * float(np.median([s["step_time_s"] for s in solves])),
             "plans_failed": sum(not s["success"] for s in self.steps),
         }
