@@ -19,7 +19,7 @@ clearance from the *true* obstacles, arrival and re-solve times.
 
 ``--scenes`` adds the loop over ``crossing_rectangles`` scenes (m = 4 and 8,
 seeds 0..SCENES-1) with Fatrop, with sqpmethod (hpipm) and with its real-time
-iterations (one QP a re-plan, ``mpc.real_time``): how many reach the
+iterations (one QP a re-plan, ``mpc.real_time``; hpipm and daqp): how many reach the
 goal, how close any executed motion came to an obstacle, and the re-solves'
 timing over all loops.
 """
@@ -144,7 +144,7 @@ def main(argv=None) -> int:
             f"steps {statistics.median(len(r.steps) for r in runs):g}  arrival {arrival(runs):.2f} s",
             flush=True,
         )
-    for name in ("fatrop", "sqpmethod (hpipm)", "sqpmethod (hpipm) RTI") if args.scenes else ():
+    for name in ("fatrop", "sqpmethod (hpipm)", "sqpmethod (hpipm) RTI", "sqpmethod (daqp) RTI") if args.scenes else ():
         for m in (4, 8):
             runs = [
                 run_mpc(
@@ -155,12 +155,20 @@ def main(argv=None) -> int:
                 for s in range(args.scenes)
             ]
             wall = np.array([st["solve_time_s"] for r in runs for st in r.steps[1:]]) * 1e3
+            preparation = np.array([st["preparation_time_s"] for r in runs for st in r.steps[1:]]) * 1e3
             first_failed = sum(r.status == "no_safe_plan" and len(r.steps) == 1 for r in runs)
+            latest = max((r.times[-1] for r in runs if r.success), default=math.nan)
             print(
                 f"  {name:20s} m = {m:2d}: goal {sum(r.success for r in runs)}/{len(runs)} "
                 f"(no first plan: {first_failed}), min clearance {min(r.min_clearance for r in runs):.3f} m, "
                 f"re-solves {np.median(wall):.2f} / {np.percentile(wall, 99):.2f} ms, "
-                f"arrival late by at most {max((r.times[-1] for r in runs if r.success), default=math.nan) - 10:.2f} s",
+                + (
+                    f"then preparing the next {np.median(preparation):.2f} ms "
+                    f"(with it {np.median(wall + preparation):.2f} / {np.percentile(wall + preparation, 99):.2f} ms), "
+                    if preparation.any()
+                    else ""
+                )
+                + f"arrival late by at most {latest - 10:.2f} s",
                 flush=True,
             )
     for name, sets in DISTURBANCES.items() if args.disturbed else ():
