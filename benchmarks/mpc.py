@@ -19,7 +19,8 @@ clearance from the *true* obstacles, arrival and re-solve times.
 
 ``--scenes`` adds the loop over ``crossing_rectangles`` scenes (m = 4 and 8,
 seeds 0..SCENES-1) with Fatrop, with sqpmethod (hpipm) and with its real-time
-iterations (one QP a re-plan, ``mpc.real_time``; hpipm and daqp): how many reach the
+iterations (one QP a re-plan, ``mpc.real_time``; hpipm, daqp, and daqp after a
+first plan through hpipm): how many reach the
 goal, how close any executed motion came to an obstacle, and the re-solves'
 timing over all loops.
 """
@@ -47,6 +48,13 @@ VARIANTS = {
     "sqpmethod (hpipm) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="hpipm"', "mpc.real_time=true"],
     "sqpmethod (qpoases) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="qpoases"', "mpc.real_time=true"],
     "sqpmethod (daqp) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="daqp"', "mpc.real_time=true"],
+    # the first plan through hpipm, each real-time re-plan's QP through daqp
+    "sqpmethod (hpipm, daqp) RTI": [
+        'solver.name="sqpmethod"',
+        'solver.qpsol="hpipm"',
+        'solver.real_time_qpsol="daqp"',
+        "mpc.real_time=true",
+    ],
 }
 
 
@@ -144,7 +152,8 @@ def main(argv=None) -> int:
             f"steps {statistics.median(len(r.steps) for r in runs):g}  arrival {arrival(runs):.2f} s",
             flush=True,
         )
-    for name in ("fatrop", "sqpmethod (hpipm)", "sqpmethod (hpipm) RTI", "sqpmethod (daqp) RTI") if args.scenes else ():
+    scene_variants = ("fatrop", "sqpmethod (hpipm)", "sqpmethod (hpipm) RTI", "sqpmethod (daqp) RTI")
+    for name in (*scene_variants, "sqpmethod (hpipm, daqp) RTI") if args.scenes else ():
         for m in (4, 8):
             runs = [
                 run_mpc(

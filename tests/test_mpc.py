@@ -193,6 +193,14 @@ def test_real_time_iterations_take_one_qp_a_re_plan_and_follow_only_certified_mo
     assert result.proven_clearance >= -1e-6  # every plan followed was proved at every instant
 
 
+def test_real_time_iterations_through_daqp_after_a_first_plan_through_hpipm_reach_the_goal():
+    sets = ['solver.name="sqpmethod"', 'solver.qpsol="hpipm"', 'solver.real_time_qpsol="daqp"', "mpc.real_time=true"]
+    result = run_mpc(sephyr.load_config(MOVING, sets))
+    assert result.success and result.times[-1] == pytest.approx(10.0), result.summary()
+    assert all(s["real_time"] and s["iterations"] == 1 and s["preparation_time_s"] > 0 for s in result.steps[1:])
+    assert executed_clearance(result) >= -1e-6
+
+
 def test_ipopt_warm_started_from_the_previous_plans_multipliers_takes_at_most_half_the_cold_iterations():
     median = lambda r: statistics.median(s["iterations"] for s in r.steps[1:])  # noqa: E731
     loops = {

@@ -166,6 +166,22 @@ def test_an_unknown_qp_solver_gets_a_suggestion():
     assert info.value.key == "solver.qpsol" and info.value.suggestion == "qpoases"
 
 
+def test_an_unknown_real_time_qp_solver_gets_a_suggestion_naming_its_key():
+    with pytest.raises(sephyr.ConfigError) as info:
+        planner(HOLONOMIC, 'solver.name="sqpmethod"', 'solver.real_time_qpsol="dapq"')
+    assert info.value.key == "solver.real_time_qpsol" and info.value.suggestion == "daqp"
+
+
+def test_the_real_time_variant_takes_its_own_qp_solver_and_leaves_the_first_plans_options_behind():
+    sqpmethod = default_manager().registry("nlp_solver").get("sqpmethod")
+    options = {"qpsol": "hpipm", "qpsol_options": {"iter_max": 50}, "real_time_qpsol": "daqp"}
+    converged = sqpmethod(**options)
+    variant = converged.real_time()
+    assert (converged.qpsol, variant.qpsol) == ("hpipm", "daqp")
+    assert variant.qpsol_options == {} and variant.casadi_options["max_iter"] == 1 and not variant.calls_back
+    assert sqpmethod(qpsol="hpipm").real_time().qpsol == "hpipm"  # empty: the same as qpsol
+
+
 def test_an_unknown_solver_option_names_itself():
     with pytest.raises(sephyr.ConfigError) as info:
         planner(HOLONOMIC, 'solver.name="sqpmethod"', "solver.options.bogus_option=1")

@@ -46,6 +46,20 @@ def has_conic(name: str) -> bool:
         return bool(ca.has_conic(name))
 
 
+def _check_qp_solver(key: str, name: str) -> None:
+    """A QP solver sqpmethod can use and this CasADi has, else a ConfigError naming ``key``."""
+    if name not in QP_SOLVERS:
+        raise ConfigError(
+            key,
+            f"{name!r} is not a QP solver sqpmethod can use",
+            accepted=", ".join(QP_SOLVERS),
+            suggestion=closest(name, QP_SOLVERS),
+        )
+    if not has_conic(name):
+        usable = [q for q in QP_SOLVERS if has_conic(q)]
+        raise ConfigError(key, f"this CasADi ({ca.__version__}) has no {name!r} interface", accepted=", ".join(usable))
+
+
 class Sqpmethod(NLPSolver):
     name = "sqpmethod"
     summary = "CasADi sqpmethod (SQP, exact Hessian) with a QP solver chosen by name; runs in rounds"
@@ -54,6 +68,13 @@ class Sqpmethod(NLPSolver):
             "qpoases", "str", f"the QP solver of each SQP iteration (CasADi conic plugin: {', '.join(QP_SOLVERS)})"
         ),
         "qpsol_options": Option({}, "table", "options of the QP solver, passed through (e.g. { max_iter = 2000 })"),
+        "real_time_qpsol": Option(
+            "",
+            "str",
+            "the QP solver of a real-time iteration (mpc.real_time), if not qpsol: e.g. qpsol = 'hpipm' solves the "
+            "first plan to convergence and real_time_qpsol = 'daqp' each re-plan's one QP (qpsol_options stay "
+            "qpsol's); empty: qpsol",
+        ),
         "options": Option(
             {},
             "table",
@@ -78,20 +99,9 @@ class Sqpmethod(NLPSolver):
 
     def __init__(self, **config):
         super().__init__(**config)
-        if self.qpsol not in QP_SOLVERS:
-            raise ConfigError(
-                "qpsol",
-                f"{self.qpsol!r} is not a QP solver sqpmethod can use",
-                accepted=", ".join(QP_SOLVERS),
-                suggestion=closest(self.qpsol, QP_SOLVERS),
-            )
-        if not has_conic(self.qpsol):
-            usable = [q for q in QP_SOLVERS if has_conic(q)]
-            raise ConfigError(
-                "qpsol",
-                f"this CasADi ({ca.__version__}) has no {self.qpsol!r} interface",
-                accepted=", ".join(usable),
-            )
+        _check_qp_solver("qpsol", self.qpsol)
+        if self.real_time_qpsol:
+            _check_qp_solver("real_time_qpsol", self.real_time_qpsol)
         options = pass_through(self.config["options"])
         qp_options = {**_QUIET.get(self.qpsol, {}), "error_on_fail": False}
         for key, value in self.config["qpsol_options"].items():  # nested tables merge (osqp = { eps_abs = ... })
@@ -126,7 +136,10 @@ class Sqpmethod(NLPSolver):
     def real_time(self) -> Sqpmethod:
         """One SQP iteration (one QP) per solve, in one round, without the iteration callback: the hyperplanes
         move after it, for the next, when the planner runs the hooks (the preparation; see NLPSolver.real_time)."""
-        variant = Sqpmethod(**{**self.config, "rounds": 1, "options": {**self.config["options"], "max_iter": 1}})
+        one_iteration = {**self.config, "rounds": 1, "options": {**self.config["options"], "max_iter": 1}}
+        if self.real_time_qpsol and self.real_time_qpsol != self.qpsol:  # qpsol_options are another solver's
+            one_iteration.update(qpsol=self.real_time_qpsol, qpsol_options={})
+        variant = Sqpmethod(**one_iteration)
         variant.calls_back = False
         return variant
 
