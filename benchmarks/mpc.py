@@ -87,6 +87,17 @@ DISTURBANCES = {
 }
 
 
+def preparation_text(wall: np.ndarray, preparation: np.ndarray) -> str:
+    """Real-time iterations' preparation of the next re-plan (ms), and the re-solves with it; "" for none."""
+    if not preparation.any():
+        return ""
+    total = wall + preparation
+    return (
+        f"then preparing the next {np.median(preparation):.2f} ms "
+        f"(with it {np.median(total):.2f} / {np.percentile(total, 99):.2f} ms), "
+    )
+
+
 def arrival(runs) -> float:
     """Median time the loops that reached the goal reached it (NaN: none did)."""
     times = [r.times[-1] for r in runs if r.success]
@@ -135,15 +146,9 @@ def main(argv=None) -> int:
         resolves = [s for r in runs for s in r.steps[1:]]
         wall = np.array([s["solve_time_s"] for s in resolves]) * 1e3
         preparation = np.array([s["preparation_time_s"] for s in resolves]) * 1e3
-        total = wall + preparation
         print(
             f"  {name:20s} {'warm' if warm else 'cold'}  {np.median(wall):6.2f} / {np.percentile(wall, 99):6.2f} ms  "
-            + (
-                f"(then preparing the next: {np.median(preparation):.2f} ms; "
-                f"with it {np.median(total):.2f} / {np.percentile(total, 99):.2f} ms)  "
-                if preparation.any()
-                else ""
-            )
+            + preparation_text(wall, preparation)
             + f"it {statistics.median(s['iterations'] for s in resolves):4.1f}  "
             f"step {1e3 * statistics.median(s['step_time_s'] for s in resolves):6.2f} ms  "
             f"plans failed {sum(not s['success'] for r in runs for s in r.steps)}  "
@@ -152,8 +157,14 @@ def main(argv=None) -> int:
             f"steps {statistics.median(len(r.steps) for r in runs):g}  arrival {arrival(runs):.2f} s",
             flush=True,
         )
-    scene_variants = ("fatrop", "sqpmethod (hpipm)", "sqpmethod (hpipm) RTI", "sqpmethod (daqp) RTI")
-    for name in (*scene_variants, "sqpmethod (hpipm, daqp) RTI") if args.scenes else ():
+    scene_variants = (
+        "fatrop",
+        "sqpmethod (hpipm)",
+        "sqpmethod (hpipm) RTI",
+        "sqpmethod (daqp) RTI",
+        "sqpmethod (hpipm, daqp) RTI",
+    )
+    for name in scene_variants if args.scenes else ():
         for m in (4, 8):
             runs = [
                 run_mpc(
@@ -171,12 +182,7 @@ def main(argv=None) -> int:
                 f"  {name:20s} m = {m:2d}: goal {sum(r.success for r in runs)}/{len(runs)} "
                 f"(no first plan: {first_failed}), min clearance {min(r.min_clearance for r in runs):.3f} m, "
                 f"re-solves {np.median(wall):.2f} / {np.percentile(wall, 99):.2f} ms, "
-                + (
-                    f"then preparing the next {np.median(preparation):.2f} ms "
-                    f"(with it {np.median(wall + preparation):.2f} / {np.percentile(wall + preparation, 99):.2f} ms), "
-                    if preparation.any()
-                    else ""
-                )
+                + preparation_text(wall, preparation)
                 + f"arrival late by at most {latest - 10:.2f} s",
                 flush=True,
             )

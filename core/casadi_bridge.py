@@ -561,11 +561,9 @@ def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOu
                 break
             t0 = time.perf_counter()
             if not solver.callback or buffered.iteration is None:
-                try:
-                    for hook in nlp.iteration_hooks:
-                        hook(out.x)
-                except PluginFailure as exc:
-                    outputs[-1] = dataclasses.replace(out, success=False, status="plugin_error", reason=str(exc))
+                failed = nlp.run_iteration_hooks(out)
+                if failed is not None:
+                    outputs[-1] = failed
                     break
             moved = buffered.live_moved()
             t_hooks += time.perf_counter() - t0

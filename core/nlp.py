@@ -11,11 +11,14 @@ initial guesses.  NLP solver plugins turn it into a CasADi ``nlpsol`` with
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+
+from .errors import PluginFailure
 
 
 @dataclass
@@ -161,6 +164,17 @@ class NLP:
     def on_iteration(self, hook: Callable[[np.ndarray], None]) -> None:
         """Call ``hook(x)`` with the primal iterate after every solver iteration."""
         self.iteration_hooks.append(hook)
+
+    def run_iteration_hooks(self, out: SolverOutput) -> SolverOutput | None:
+        """The iteration hooks at ``out``'s iterate, run by the caller rather than the solver (between rounds,
+        or a real-time iterate's preparation): None when they ran, else ``out`` failed as the plugin that raised
+        (``plugin_error``)."""
+        try:
+            for hook in self.iteration_hooks:
+                hook(out.x)
+        except PluginFailure as exc:
+            return dataclasses.replace(out, success=False, status="plugin_error", reason=str(exc))
+        return None
 
     # -- assembled views -----------------------------------------------------------
     @property

@@ -266,11 +266,9 @@ class Planner:
         solve has returned: the preparation of the next re-plan, which the plan's recipient need not wait for
         (acados' preparation phase), timed as ``t_preparation_s`` and not in the solve's wall time."""
         t0 = time.perf_counter()
-        try:
-            for hook in self.ocp.nlp.iteration_hooks:
-                hook(out.x)
-        except PluginFailure as exc:
-            return dataclasses.replace(out, success=False, status="plugin_error", reason=str(exc))
+        failed = self.ocp.nlp.run_iteration_hooks(out)
+        if failed is not None:
+            return failed
         return dataclasses.replace(out, stats={**out.stats, "t_preparation_s": time.perf_counter() - t0})
 
     def _iterate_verdict(self, out: SolverOutput) -> SolverOutput:
