@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from sephyr.certify import distances
 from sephyr.continuous import prove_clearance
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
+from sephyr.plugins.robots.bicycle import Bicycle
 from sephyr.plugins.robots.holonomic2d import Holonomic2D
 from sephyr.plugins.robots.unicycle import Unicycle
 from sephyr.plugins.transcriptions.multiple_shooting import integrator_step
@@ -78,6 +79,42 @@ def test_the_unicycle_bound_holds_on_random_arcs(seed):
     assert _chord_error(points).max() <= bound + 1e-12
 
 
+@pytest.mark.parametrize("steering_as_state", [True, False])
+@pytest.mark.parametrize("speed_as_state", [True, False])
+@settings(max_examples=40, deadline=None)
+@given(seed=SEEDS)
+def test_the_bicycle_bound_holds_on_random_motions(steering_as_state, speed_as_state, seed):
+    """Each variant of the car (δ and v states or controls), forward and reverse, near its steering limit: the
+    corners' distance from their chords along a motion integrated in 800 RK4 steps stays within the bound."""
+    rng = np.random.default_rng(seed)
+    robot = Bicycle(
+        length=rng.uniform(0.2, 5.0),
+        width=rng.uniform(0.1, 2.0),
+        offset=rng.uniform(-1.0, 2.0),
+        wheelbase=rng.uniform(0.2, 3.0),
+        max_steering=rng.uniform(0.1, 1.45),
+        steering_as_state=steering_as_state,
+        speed_as_state=speed_as_state,
+    )
+    h = rng.uniform(0.01, 1.0)
+    x0 = np.concatenate([rng.uniform(-5, 5, 3), np.zeros(robot.nx - 3)])
+    if steering_as_state:
+        x0[3] = rng.uniform(-1, 1) * robot.max_steering
+    if speed_as_state:
+        x0[-1] = rng.uniform(-3, 3)
+    u = np.array([rng.uniform(-3, 3), rng.uniform(-1, 1) * robot.max_steering])
+    if steering_as_state:  # a rate that keeps δ within its bound to the motion's end
+        u[1] = (np.clip(x0[3] + rng.uniform(-2, 2) * h, -robot.max_steering, robot.max_steering) - x0[3]) / h
+    step = integrator_step(robot, "rk4", 1)
+    states = [x0]
+    for _ in range(800):
+        states.append(np.asarray(step(states[-1], u, h / 800)).ravel())
+    states = np.array(states).T
+    points = np.asarray(robot.vertex_function.map(states.shape[1])(states)).T.reshape(states.shape[1], -1, 2)
+    bound = robot.chord_deviation(states[:, [0, -1]], u[:, None], np.array([h]))[0, 0]
+    assert np.isfinite(bound) and _chord_error(points).max() <= bound + 1e-9
+
+
 def test_the_holonomic_robot_moves_along_its_chords():
     robot = Holonomic2D()
     assert np.array_equal(robot.chord_deviation(np.zeros((2, 4)), np.ones((2, 3)), np.ones(3)), np.zeros((3, 1)))
@@ -103,8 +140,8 @@ def _random_motion(kind: str, rng) -> tuple[np.ndarray, np.ndarray, float]:
         U = rng.uniform(-4, 4, (6, N))
     else:
         T = 10.0
-        x0 = np.concatenate([rng.uniform(1, 9, 2), rng.uniform(-3, 3, robot.nx - 2)])
-        U = rng.uniform(-1.5, 1.5, (robot.nu, N))
+        x0 = np.clip(np.concatenate([rng.uniform(1, 9, 2), rng.uniform(-3, 3, robot.nx - 2)]), *robot.state_bounds())
+        U = np.clip(rng.uniform(-1.5, 1.5, (robot.nu, N)), *(bound[:, None] for bound in robot.control_bounds()))
     step = integrator_step(robot, "rk4", 1)
     X = [x0]
     for k in range(N):
@@ -112,7 +149,7 @@ def _random_motion(kind: str, rng) -> tuple[np.ndarray, np.ndarray, float]:
     return np.array(X).T, U, T
 
 
-@pytest.mark.parametrize("kind", ["holonomic2d", "unicycle", "ur5"])
+@pytest.mark.parametrize("kind", ["holonomic2d", "unicycle", "bicycle", "ur5"])
 @settings(max_examples=12, deadline=None)
 @given(seed=SEEDS)
 def test_the_proven_clearance_is_below_every_dense_sample(kind, seed):
@@ -126,7 +163,7 @@ def test_the_proven_clearance_is_below_every_dense_sample(kind, seed):
         assert proof.proven_clearance >= dense - speed * T / ocp.N / DENSE - 1e-9
 
 
-@pytest.mark.parametrize("kind", ["holonomic2d", "unicycle"])
+@pytest.mark.parametrize("kind", ["holonomic2d", "unicycle", "bicycle"])
 @settings(max_examples=12, deadline=None)
 @given(seed=SEEDS)
 def test_the_proven_clearance_among_obstacles_whose_paths_bend_between_samples_is_below_every_dense_sample(kind, seed):

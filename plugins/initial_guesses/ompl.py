@@ -1,0 +1,271 @@
+"""A global path from OMPL, checked against the scene with sephyr's exact geometry, as the initial guess.
+
+The robot says what to search (``Robot.path_space``): a vehicle's pose along Reeds–Shepp curves (it can
+reverse) or Dubins curves (it cannot), of its tightest turning radius; the holonomic robot's position along
+straight segments.  Every state OMPL checks is the robot's footprint posed there, kept at least
+``clearance`` from every obstacle by exact signed distances (:func:`sephyr.shapes.distance.pairwise`), the
+obstacles where they stand at the scene's time.  The path found (shortened and smoothed when ``simplify``) is
+then resampled by its length at the transcription's samples; the robot's other states (a steering angle, a
+speed) keep its own guess.  OMPL's random numbers are seeded before every search, so a search that ends before
+its ``time_limit`` is the same every run; one that does not find a path in time falls back to the straight
+line (``fallback``) or makes the solve a ``plugin_error``.  Either way ``solver_stats["initial_guess"]``
+records what happened.
+
+OMPL 2's Python bindings (the ``ompl`` wheel, nanobind) are used as they are: no OMPL object outlives a
+search, as nanobind reports the leaks of objects alive at exit.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from sephyr.errors import ConfigError, PluginFailure
+from sephyr.hookspecs import hookimpl
+from sephyr.interfaces import InitialGuesser, Robot
+from sephyr.options import Option, in_range, non_negative, positive
+from sephyr.scene import Scene
+from sephyr.shapes.distance import pairwise
+
+PLANNERS = {"rrt_connect": "RRTConnect", "rrt_star": "RRTstar", "bit_star": "BITstar", "prm_star": "PRMstar"}
+DENSE = 400  # states of the dense path the samples are read from
+
+
+class OMPLGuess(InitialGuesser):
+    name = "ompl"
+    summary = "a collision-free global path from OMPL (Reeds–Shepp / Dubins for vehicles), seeded and time-bounded"
+    requires = ("ompl",)
+    install_hint = 'pip install "sephyr[planning]" (the ompl wheel, 2.0 or newer)'
+    options = {
+        "planner": Option(
+            "rrt_connect",
+            "str",
+            "OMPL's planner: rrt_connect stops at its first path (repeatable with its seed); the others improve "
+            "theirs until time_limit (not repeatable)",
+            choices=tuple(PLANNERS),
+        ),
+        "time_limit": Option(1.0, "float", "seconds the search may take", positive),
+        "seed": Option(1, "int", "OMPL's random seed, set before every search", in_range(1, 2**31 - 1)),
+        "clearance": Option(
+            0.05, "float", "the least exact distance of the robot from every obstacle along the path (m)", non_negative
+        ),
+        "resolution": Option(
+            0.002,
+            "float",
+            "how finely OMPL checks the motions between its states, a fraction of the search space's extent",
+            in_range(1e-5, 0.5),
+        ),
+        "bounds_margin": Option(
+            3.0, "float", "how far beyond the start, the goal and the obstacles the search may go (m)", non_negative
+        ),
+        "simplify": Option(True, "bool", "shorten and smooth the path found (OMPL's simplifySolution)"),
+        "fallback": Option(True, "bool", "the straight line when no path is found in time; false: a failed solve"),
+    }
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        self._report: dict = {}
+        self._last: tuple[bytes, np.ndarray] | None = None  # the last scene's path: a second solve reuses it
+
+    def report(self) -> dict:
+        return dict(self._report)
+
+    def states(self, robot: Robot, scene: Scene, fractions: np.ndarray) -> np.ndarray:
+        space = robot.path_space()
+        if space is None or space.kind not in ("pose", "position"):
+            raise ConfigError(
+                "initial_guess.name",
+                f"robot {robot.name!r} gives no path space (Robot.path_space) for a global planner",
+                accepted="a vehicle or the holonomic robot, or initial_guess.name = 'straight_line'",
+            )
+        base = robot.initial_guess(scene, fractions)
+        key = self._key(robot, scene)
+        if self._last is not None and self._last[0] == key:
+            path = self._last[1]
+            self._report = {**self._report, "reused": True}
+        else:
+            path = self._search(robot, scene, space)
+            self._last = (key, path)
+        if path is None:
+            return base
+        rows = 3 if space.kind == "pose" else robot.nx
+        out = base.copy()
+        out[:rows] = _resample(path, fractions)
+        return out
+
+    def _key(self, robot: Robot, scene: Scene) -> bytes:
+        parts = [np.asarray(scene.start, float), np.asarray(scene.goal, float), scene.obstacle_primitives.vertices]
+        return b"".join(np.ascontiguousarray(p).tobytes() for p in parts) + repr((id(robot), scene.time)).encode()
+
+    def _search(self, robot: Robot, scene: Scene, space) -> np.ndarray | None:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+
+        t0 = time.perf_counter()
+        start = robot.initial_state(scene)
+        goal = np.asarray(scene.goal, dtype=float)
+        pose = space.kind == "pose"
+        if pose:
+            start = start[:3]
+            if goal.size == 2:  # a position: arrive heading along the straight line to it
+                goal = np.append(goal, math.atan2(*(goal - start[:2])[::-1]))
+            radius = max(space.turning_radius, 1e-3)
+            ompl_space = (ob.ReedsSheppStateSpace if space.reverse else ob.DubinsStateSpace)(radius)
+            curves = "reeds_shepp" if space.reverse else "dubins"
+        else:
+            start, goal = start[: robot.dim], goal[: robot.dim]
+            ompl_space, curves = ob.RealVectorStateSpace(robot.dim), "straight"
+        low, high = self._bounds(scene, start, goal, robot)
+        bounds = ob.RealVectorBounds(robot.dim)
+        for i in range(robot.dim):
+            bounds.setLow(i, float(low[i]))
+            bounds.setHigh(i, float(high[i]))
+        ompl_space.setBounds(bounds)
+        valid = _validity(robot, scene, self.clearance, pose)
+        setup = og.SimpleSetup(ompl_space)
+        setup.setStateValidityChecker(lambda state: valid(_values(state, pose, robot.dim)))
+        ends = [ompl_space.allocState(), ompl_space.allocState()]
+        for state, values in zip(ends, (start, goal), strict=True):
+            _assign(state, values, pose)
+        setup.setStartAndGoalStates(ends[0], ends[1])
+        info = setup.getSpaceInformation()
+        info.setStateValidityCheckingResolution(self.resolution)
+        level = ou.getLogLevel()
+        ou.setLogLevel(ou.LogLevel.LOG_NONE)  # OMPL logs every search; a re-seed warns that earlier RNGs keep theirs
+        try:
+            ou.RNG.setSeed(self.seed)
+            setup.setPlanner(getattr(og, PLANNERS[self.planner])(info))
+            status = str(setup.solve(self.time_limit))
+            exact = setup.haveExactSolutionPath()
+            if exact and self.simplify:
+                setup.simplifySolution()
+            path = None
+            if exact:
+                geometric = setup.getSolutionPath()
+                geometric.interpolate(DENSE)
+                path = np.array(
+                    [_values(geometric.getState(i), pose, robot.dim) for i in range(geometric.getStateCount())]
+                ).T
+        finally:
+            ou.setLogLevel(level)
+        self._report = {
+            "name": self.name,
+            "status": "found" if path is not None else "no_path",
+            "ompl_status": status,
+            "planner": self.planner,
+            "curves": curves,
+            "seed": self.seed,
+            "time_s": time.perf_counter() - t0,
+        }
+        if path is None:
+            reason = (
+                f"OMPL's {self.planner} found no path clear by {self.clearance} m in {self.time_limit} s ({status})"
+            )
+            if not self.fallback:
+                raise PluginFailure(f"initial_guess 'ompl': {reason}")
+            self._report["fallback"] = "straight_line"
+            return None
+        if pose:
+            path[2] = np.unwrap(path[2])
+            path[2] += start[2] - path[2, 0]  # OMPL's yaw is in (-π, π]: continue from the start's heading
+        self._report["path_length"] = float(np.sqrt((np.diff(path[: robot.dim], axis=1) ** 2).sum(axis=0)).sum())
+        if pose and abs(path[2, -1] - goal[2]) > 1e-6:
+            self._report["heading_turns"] = round((path[2, -1] - goal[2]) / (2 * math.pi))
+        return path
+
+    def _bounds(self, scene: Scene, start, goal, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+        points = [start[None, : robot.dim], goal[None, : robot.dim]]
+        obstacles = scene.obstacle_primitives
+        if obstacles.n:
+            points.append(obstacles.vertices[obstacles.mask])
+        every = np.vstack(points)
+        reach = self.bounds_margin + robot.clearance_radius()
+        return every.min(axis=0) - reach, every.max(axis=0) + reach
+
+
+def _values(state, pose: bool, dim: int) -> np.ndarray:
+    if pose:
+        return np.array([state.getX(), state.getY(), state.getYaw()])
+    return np.array([state[i] for i in range(dim)])
+
+
+def _assign(state, values: np.ndarray, pose: bool) -> None:
+    if pose:
+        state.setX(float(values[0]))
+        state.setY(float(values[1]))
+        state.setYaw(float(values[2]))
+    else:
+        for i, value in enumerate(values):
+            state[i] = float(value)
+
+
+def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
+    """configuration -> whether the robot posed there keeps ``clearance`` from every obstacle (exact distances).
+
+    The footprint is posed by a rotation and a translation of its vertices at the zero configuration (a rigid
+    body about the reference point: checked at random configurations first); an obstacle whose bounding box is
+    farther than the clearance from the footprint's is clear, the others get exact signed distances.
+    """
+    layout = robot.primitive_layout()
+    obstacles = scene.obstacle_primitives
+    size = 3 if pose else robot.dim
+    local = _posed(robot, np.zeros(size), layout)
+    rng = np.random.default_rng(0)
+    for configuration in rng.uniform(-3.0, 3.0, (4, size)):  # the rigid-body posing must be the robot's own
+        if not np.allclose(_rigid(local, configuration, pose), _posed(robot, configuration, layout), atol=1e-9):
+            raise ConfigError(
+                "initial_guess.name",
+                f"robot {robot.name!r}'s footprint is not a rigid body posed by its {'pose' if pose else 'position'}",
+                accepted="a robot whose vertices are its zero configuration's rotated and moved, or 'straight_line'",
+            )
+    points = np.where(obstacles.mask[..., None], obstacles.vertices, np.nan)
+    grow = obstacles.inflation[:, None] + clearance + float(layout.inflation.max(initial=0.0))
+    low, high = np.nanmin(points, axis=1) - grow, np.nanmax(points, axis=1) + grow
+    mask = layout.mask
+
+    def valid(configuration: np.ndarray) -> bool:
+        posed = _rigid(local, configuration, pose)
+        ends = posed[mask]
+        near = np.nonzero(np.all((low <= ends.max(axis=0)) & (high >= ends.min(axis=0)), axis=1))[0]
+        if not len(near):
+            return True
+        subset = type(obstacles)(
+            obstacles.vertices[near],
+            obstacles.mask[near],
+            obstacles.inflation[near],
+            tuple(obstacles.cores[i] for i in near),
+        )
+        return bool(pairwise(layout.with_vertices(posed), subset).min() >= clearance)
+
+    return valid
+
+
+def _posed(robot: Robot, configuration: np.ndarray, layout) -> np.ndarray:
+    state = np.zeros(robot.nx)
+    state[: len(configuration)] = configuration
+    return np.asarray(robot.vertex_function(state), dtype=float).reshape(layout.vertices.shape)
+
+
+def _rigid(local: np.ndarray, configuration: np.ndarray, pose: bool) -> np.ndarray:
+    if not pose:
+        return local + configuration
+    c, s = math.cos(configuration[2]), math.sin(configuration[2])
+    x, y = local[..., 0], local[..., 1]
+    return np.stack([c * x - s * y + configuration[0], s * x + c * y + configuration[1]], axis=-1)
+
+
+def _resample(path: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """``path`` (rows, M) at these fractions of its length (its position rows, the first two)."""
+    step = np.sqrt((np.diff(path[:2], axis=1) ** 2).sum(axis=0))
+    if path.shape[0] >= 3:  # a pose: turning on the spot counts too, at the footprint's scale
+        step = step + 1e-3 * np.abs(np.diff(path[2]))
+    along = np.concatenate([[0.0], np.cumsum(step)])
+    at = np.asarray(fractions, dtype=float) * along[-1]
+    return np.vstack([np.interp(at, along, row) for row in path])
+
+
+@hookimpl
+def sephyr_register_initial_guesses(register):
+    register.add(OMPLGuess)

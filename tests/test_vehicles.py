@@ -1,0 +1,130 @@
+"""Vehicles: the kinematic car, the parking scenario and the global (OMPL) initial guess, checked against exact
+geometry and against the robots' own definitions."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+import sephyr
+from conftest import ROOT
+from sephyr.errors import ConfigError
+from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
+from sephyr.plugins.robots.bicycle import Bicycle
+from sephyr.shapes import Polygon, Primitives
+from sephyr.shapes.distance import pairwise
+
+PARKING = ROOT / "examples" / "parking.toml"
+
+
+def _footprint(robot, pose) -> np.ndarray:
+    state = np.zeros(robot.nx)
+    state[:3] = pose
+    return np.asarray(robot.vertex_function(state), dtype=float).reshape(-1, 2)
+
+
+def _scene(overrides=()):
+    config = sephyr.load_config(PARKING, ['initial_guess.name="straight_line"', *overrides])
+    pipe = sephyr.pipeline.build(config)
+    return pipe.robot, pipe.scenario.build(pipe.robot)
+
+
+@pytest.mark.parametrize("slot", ["parallel", "perpendicular"])
+@pytest.mark.parametrize("entry", ["reverse", "forward"])
+def test_the_goal_centres_the_footprint_in_the_slot_heading_as_the_entry_asks(slot, entry):
+    robot, scene = _scene([f'scenario.slot="{slot}"', f'scenario.entry="{entry}"'])
+    corners = _footprint(robot, scene.goal)
+    depth = 1.8 if slot == "parallel" else 4.5  # the parked cars' extent across the row
+    np.testing.assert_allclose((corners.min(axis=0) + corners.max(axis=0)) / 2, [0.0, 0.2 + depth / 2], atol=1e-9)
+    heading = 0.0 if slot == "parallel" else (np.pi / 2 if entry == "reverse" else -np.pi / 2)
+    assert scene.goal[2] == pytest.approx(heading)
+    footprint = Primitives.from_shapes([Polygon(corners)])
+    assert pairwise(footprint, scene.obstacle_primitives).min() >= 0.05  # room in the slot, exactly
+
+
+def test_seeds_vary_the_scene_reproducibly_and_never_shorten_the_slot():
+    _, nominal = _scene()
+    _, one = _scene(["scenario.seed=3"])
+    _, again = _scene(["scenario.seed=3"])
+    _, other = _scene(["scenario.seed=4"])
+    vertices = [s.obstacle_primitives.vertices for s in (nominal, one, again, other)]
+    assert np.array_equal(vertices[1], vertices[2]) and not np.array_equal(vertices[1], vertices[3])
+    assert not np.array_equal(vertices[0], vertices[1])
+    slot = 1.6 * 1.8  # the perpendicular default: 1.6 car widths
+    for scene in (one, other):
+        cars = scene.obstacle_primitives.vertices[2:]  # after the two curbs
+        near = cars[np.abs(cars[:, :, 0].mean(axis=1)).argsort()[:2]]  # the slot's neighbours
+        gap = near[:, :, 0].min(axis=1).max() - near[:, :, 0].max(axis=1).min()
+        assert gap >= slot - 0.2  # turned by at most 3°, a neighbour's corner reaches in by less than 0.2 m
+
+
+def test_a_slot_too_short_for_the_robot_is_refused_with_the_key():
+    with pytest.raises(ConfigError) as error:
+        _scene(['scenario.slot="parallel"', "scenario.slot_length=4.3"])
+    assert error.value.key == "scenario.slot_length" and "parked car" in str(error.value)
+
+
+def test_parking_refuses_a_robot_without_a_pose():
+    raw = tomllib.loads(PARKING.read_text())
+    raw["robot"], raw["initial_guess"] = {"name": "holonomic2d"}, {"name": "straight_line"}
+    with pytest.raises(ConfigError) as error:
+        sephyr.Planner(sephyr.load_config(raw))
+    assert error.value.key == "robot.name" and "bicycle" in str(error.value)
+
+
+def test_bicycle_bounds_that_bound_nothing_are_refused():
+    with pytest.raises(ConfigError) as error:
+        Bicycle(speed_as_state=False, max_acceleration=2.0)
+    assert "speed_as_state" in str(error.value)
+    with pytest.raises(ConfigError):
+        Bicycle(max_steering=1.6)
+
+
+def test_the_bicycle_with_its_speed_a_state_stops_at_the_goal():
+    raw = tomllib.loads((ROOT / "examples" / "unicycle.toml").read_text())
+    raw["robot"] = {"name": "bicycle", "speed_as_state": True, "max_acceleration": 3.0}
+    config = sephyr.load_config(raw)
+    result = sephyr.solve(config)
+    assert result.success and result.between_samples == "bound", result.summary()
+    final = np.asarray(result.trajectory[-1])
+    assert final[-1] == pytest.approx(0.0, abs=1e-6)  # v: the car stands still
+    controls = np.asarray(result.controls)
+    assert np.abs(controls[:, 0]).max() <= 3.0 + 1e-6  # the acceleration bound
+
+
+ompl = pytest.importorskip("ompl")
+
+
+def test_the_global_guess_is_clear_and_repeatable_and_recorded():
+    planner = sephyr.Planner(sephyr.load_config(PARKING))
+    guesser = planner.pipeline.initial_guess
+    fractions = np.linspace(0.0, 1.0, 41)
+    first = guesser.states(planner.robot, planner.scene, fractions)
+    guesser._last = None  # search again, not from the cache
+    second = guesser.states(planner.robot, planner.scene, fractions)
+    assert guesser.report()["status"] == "found"
+    np.testing.assert_array_equal(first, second)
+    np.testing.assert_allclose(first[:, 0], planner.robot.initial_state(planner.scene), atol=1e-9)
+    np.testing.assert_allclose(first[:3, -1], planner.scene.goal, atol=1e-6)
+    layout = planner.robot.primitive_layout()
+    posed = np.array([_footprint(planner.robot, pose) for pose in first[:3].T]).reshape(41, layout.n, -1, 2)
+    clearance = AnalyticBroadPhase().distances(layout.with_vertices(posed), planner.scene.obstacle_primitives)
+    assert clearance.min() > 0.0  # OMPL kept 0.05 m on its dense path; the samples lie between its states
+
+
+def test_parking_from_the_global_guess_is_proved_at_every_instant():
+    result = sephyr.solve(PARKING)
+    assert result.success and result.between_samples == "bound" and result.proven_clearance >= -1e-6
+    assert result.solver_stats["initial_guess"]["status"] == "found"
+    assert result.solver_stats["initial_guess"]["curves"] == "reeds_shepp"
+
+
+def test_no_path_in_time_falls_back_or_fails_as_asked():
+    base = ["initial_guess.ompl.time_limit=0.0001", 'scenario.slot="parallel"']
+    planner = sephyr.Planner(sephyr.load_config(PARKING, base))
+    guess = planner.pipeline.initial_guess.states(planner.robot, planner.scene, np.linspace(0, 1, 5))
+    np.testing.assert_array_equal(guess, planner.robot.initial_guess(planner.scene, np.linspace(0, 1, 5)))
+    assert planner.pipeline.initial_guess.report()["fallback"] == "straight_line"
+    result = sephyr.solve(sephyr.load_config(PARKING, [*base, "initial_guess.ompl.fallback=false"]))
+    assert not result.success and result.status == "plugin_error" and "no path" in result.reason
