@@ -28,6 +28,7 @@ PLUGIN_SECTIONS: dict[str, tuple[str, str, str | None]] = {
     "formulation": ("formulation", "name", "decoupled"),
     "broad_phase": ("broad_phase", "backend", "analytic"),
     "solver": ("nlp_solver", "name", "ipopt"),
+    "initial_guess": ("initial_guess", "name", "straight_line"),
 }
 # hyperplanes.<slot> -> default backend
 HYPERPLANE_SLOTS: dict[str, str] = {

@@ -52,6 +52,11 @@ def sephyr_register_robots(register) -> None:
 
 
 @hookspec
+def sephyr_register_initial_guesses(register) -> None:
+    """Add :class:`~sephyr.interfaces.InitialGuesser` classes (where a cold solve begins: a line, a global path)."""
+
+
+@hookspec
 def sephyr_register_scenarios(register) -> None:
     """Add :class:`~sephyr.interfaces.Scenario` classes (start, goal, obstacles)."""
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -216,6 +217,11 @@ class Robot(Plugin):
         """
         return None
 
+    def path_space(self) -> PathSpace | None:
+        """How a global planner may search this robot's paths (``[initial_guess] name = "ompl"``), or None: it
+        cannot (the default)."""
+        return None
+
     def tool_point(self, state: np.ndarray) -> np.ndarray | None:
         """The point the goal refers to at ``state`` (an arm: its end effector), for plots; None if none."""
         return None
@@ -224,11 +230,48 @@ class Robot(Plugin):
         """Raise ConfigError when the scene does not fit this robot (wrong dimension...)."""
 
 
+@dataclass(frozen=True)
+class PathSpace:
+    """The configurations a global planner searches for a robot, and the state they stand for.
+
+    ``kind``: ``"position"`` (the state is a point in the plane or in space, moving in any direction: the
+    holonomic robot), ``"pose"`` (the state starts with a planar pose x, y, θ of a body that drives along its
+    heading: a vehicle).  For a pose, ``turning_radius`` is the tightest turn (m) and ``reverse`` whether it
+    can back up: Reeds–Shepp curves if it can, Dubins curves if not.
+    """
+
+    kind: str
+    turning_radius: float = 0.0
+    reverse: bool = True
+
+
 class Scenario(Plugin):
     """Start, goal and obstacles."""
 
     @abstractmethod
     def build(self, robot: Robot) -> Scene: ...
+
+
+class InitialGuesser(Plugin):
+    """Where a solve without a warm start begins: the states at the samples of the motion (``[initial_guess]``).
+
+    A warm start (``Planner.solve(warm_start=...)``, every re-plan of ``sephyr mpc``) replaces it.  The
+    hyperplanes are then classified at these states, as at any initial guess.
+    """
+
+    @abstractmethod
+    def states(self, robot: Robot, scene: Scene, fractions: np.ndarray) -> np.ndarray:
+        """States (nx, len(fractions)) at these fractions of the motion, 0 the start and 1 the goal (a fraction
+        repeats 1 where the robot rests at the goal), for ``robot`` in ``scene`` as it stands at ``scene.time``.
+
+        Raise :class:`~sephyr.errors.PluginFailure` when no guess can be made (the solve is then a
+        ``plugin_error`` result, never a traceback), :class:`~sephyr.errors.ConfigError` when the robot or the
+        scene does not suit this guesser."""
+
+    def report(self) -> dict:
+        """What the last :meth:`states` did (status, time, path length...), recorded in the result as
+        ``solver_stats["initial_guess"]``; default: nothing."""
+        return {}
 
 
 class Transcription(Plugin):
@@ -355,6 +398,7 @@ KINDS: dict[str, tuple[str, type[Plugin]]] = {
     "formulation": ("sephyr_register_formulations", Formulation),
     "nlp_solver": ("sephyr_register_nlp_solvers", NLPSolver),
     "robot": ("sephyr_register_robots", Robot),
+    "initial_guess": ("sephyr_register_initial_guesses", InitialGuesser),
     "scenario": ("sephyr_register_scenarios", Scenario),
     "executor": ("sephyr_register_executors", Executor),
 }

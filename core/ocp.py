@@ -69,6 +69,16 @@ class OCP:
     scene_loader: Callable[[Scene, InitialGuess | None], None] | None = None
     #: scene -> None, run after the transcription's loader (formulations: initial hyperplanes, obstacle parameters).
     scene_hooks: list[Callable[[Scene], None]] = field(default_factory=list)
+    #: (scene, fractions) -> states (nx, K): where a cold solve starts, at these fractions of the motion from the
+    #: start (0) to the goal (1); a transcription's loader calls :meth:`path_guess`, the planner sets this from
+    #: its ``[initial_guess]`` plugin (None: the robot's straight line, ``Robot.initial_guess``)
+    path_guesser: Callable[[Scene, np.ndarray], np.ndarray] | None = None
+
+    def path_guess(self, scene: Scene, fractions: np.ndarray) -> np.ndarray:
+        """The states (nx, len(fractions)) a solve without a warm start begins from (:attr:`path_guesser`)."""
+        if self.path_guesser is None:
+            return self.robot.initial_guess(scene, fractions)
+        return self.path_guesser(scene, fractions)
 
     def load(self, scene: Scene, guess: InitialGuess | None = None) -> None:
         """Make the NLP describe ``scene`` (same structure as the one it was built for), optionally warm-started."""

@@ -18,6 +18,7 @@ from .interfaces import (
     BroadPhaseBackend,
     Formulation,
     HyperplaneBackend,
+    InitialGuesser,
     NLPSolver,
     Plugin,
     Robot,
@@ -40,6 +41,7 @@ class Pipeline:
     collision_free: HyperplaneBackend
     broad_phase: BroadPhaseBackend
     solver: NLPSolver
+    initial_guess: InitialGuesser
     filters: Filters
     certifier: BroadPhaseBackend
 
@@ -76,6 +78,7 @@ def build(config: Config | Mapping | str, plugins: PluginManager | None = None) 
         collision_free=make("hyperplane", "hyperplanes.collision_free", "backend"),
         broad_phase=make("broad_phase", "broad_phase", "backend"),
         solver=make("nlp_solver", "solver"),
+        initial_guess=make("initial_guess", "initial_guess"),
         filters=Filters(**d["filters"]),
         certifier=certification_backend(d["certify"]["backend"], plugins),
     )

@@ -68,6 +68,7 @@ class Planner:
         self.robot = robot
         self.scene = self.scene_from(self.config)
         self.ocp = pipe.transcription.transcribe(robot, self.scene)
+        self.ocp.path_guesser = lambda scene, fractions: pipe.initial_guess.states(robot, scene, fractions)
         #: the transcription's constraint rows (dynamics, start, goal): where they hold, the states are a motion
         self._motion_rows = self.ocp.nlp.n_constraints
         check_moving(self.scene, self.ocp)
@@ -226,6 +227,9 @@ class Planner:
             finish["swept_finish"] = last.finish
         self.final_x = self.final_normals = self.final_duals = None  # another NLP's: no warm start for this one
         iterations, wall = sum(r.iterations for r in solves), sum(r.wall_time_s for r in solves)
+        stats = dict(last.solver_stats)
+        if "initial_guess" in first.solver_stats:  # the cold start all the solves came from
+            stats.setdefault("initial_guess", first.solver_stats["initial_guess"])
         return dataclasses.replace(
             last,
             reason=last.reason and f"with sample-wise hyperplanes {first.status}; then with swept ones: {last.reason}",
@@ -235,6 +239,7 @@ class Planner:
             **{k: sum(getattr(r, k) for r in solves) for k in _SUMMED},
             config=first.config,
             finish=finish,
+            solver_stats=stats,
         )
 
     def real_time_solver(self):
@@ -331,7 +336,8 @@ class Planner:
             failure = None
         cert_options = self.config["certify"]
         tolerance = cert_options["tolerance"]
-        check_endpoints(ocp, pipe.certifier, tolerance, cert_options["screen"])
+        if failure is None:  # a plugin that broke the load left the initial guess unset
+            check_endpoints(ocp, pipe.certifier, tolerance, cert_options["screen"])
         build_time = time.perf_counter() - t0 + self._build_time
         self._build_time = 0.0
         if config is not None:
@@ -349,12 +355,15 @@ class Planner:
         if rest_from is not None:
             resolved["transcription"]["rest_from"] = float(rest_from)
         real_time = solver is self._real_time_solver
+        guessed = pipe.initial_guess.report() if guess is None else {}
         if failure is not None:
             out = _plugin_failure(ocp, failure)
         else:
             out = solver.solve() if duals is None else solver.solve(duals=duals)
             if duals is not None:
                 out.stats["warm_duals"] = True
+        if guessed:
+            out.stats["initial_guess"] = guessed
         finish: dict = {}
         if failure is None and real_time:
             out = self._prepare_next(self._iterate_verdict(out))

@@ -20,7 +20,17 @@ def test_configuration_reference_is_current():
 def test_every_option_of_every_builtin_is_documented():
     text = (ROOT / "docs" / "configuration.md").read_text()
     manager = PluginManager(blocked=[])
-    for kind in ("robot", "scenario", "transcription", "formulation", "broad_phase", "nlp_solver", "hyperplane"):
+    kinds = (
+        "robot",
+        "scenario",
+        "transcription",
+        "formulation",
+        "broad_phase",
+        "nlp_solver",
+        "hyperplane",
+        "initial_guess",
+    )
+    for kind in kinds:
         for name, cls in manager.registry(kind):
             assert f'= "{name}"' in text, name
             for option in cls.options:

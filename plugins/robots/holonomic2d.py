@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
-from sephyr.interfaces import Robot
+from sephyr.interfaces import PathSpace, Robot
 from sephyr.options import Option, positive, positive_length
 from sephyr.scene import Scene
 from sephyr.shapes import Circle, Primitives
@@ -66,6 +66,9 @@ class Holonomic2D(Robot):
 
     def clearance_radius(self) -> float:
         return self.radius
+
+    def path_space(self) -> PathSpace:
+        return PathSpace("position")
 
     def check_scene(self, scene: Scene) -> None:
         for key in ("start", "goal"):

@@ -146,8 +146,8 @@ class MultipleShooting(Transcription):
             lb, ub = (bound.copy() for bound in control_bounds)
             lb[rest * robot.nu :] = ub[rest * robot.nu :] = 0.0
             nlp.set_variable_bounds("U", lb, ub)
-            if guess is None:  # the straight line, arriving when the rest begins (Fatrop failed from a full one)
-                states = robot.initial_guess(scene, np.minimum(np.arange(self.N + 1) / max(rest, 1), 1.0))
+            if guess is None:  # the [initial_guess] path, arriving when the rest begins (Fatrop failed from a full one)
+                states = ocp.path_guess(scene, np.minimum(np.arange(self.N + 1) / max(rest, 1), 1.0))
                 controls = robot.initial_controls(states, T0 / self.N)
             else:
                 states = np.asarray(guess.states, dtype=float)
