@@ -18,8 +18,11 @@ start, the scene's clock, the warm start).  A step:
    obstacles where they are at each instant;
 4. stop at the goal (within ``mpc.goal_tolerance``), or after ``mpc.steps``.
 
-The robot's ``start`` must be its whole state (the holonomic robot): an arm
-in motion has a velocity that a scene's start cannot express.  Each re-plan's
+The robot's ``start`` must be its whole state (the holonomic robot), or a
+start the robot completes to its whole state and takes back as one (a
+vehicle's pose, steering and speed at rest: the loop then plans the scene as
+an explicit scenario from that state); an arm in motion has a velocity that a
+scene's start cannot express.  Each re-plan's
 horizon is, by default, what is left of the first (``mpc.horizon =
 "shrinking"``, down to one period or ``mpc.min_horizon``), so the robot
 arrives when first planned; ``"receding"`` keeps the full horizon, but each
@@ -166,22 +169,41 @@ class MPCResult:
         animate_mpc(self, Path(path), fps)
 
 
+def _whole_state_planner(planner: Planner, plugins: PluginManager | None) -> Planner:
+    """``planner``, or where its scene's start is not the robot's whole state but the robot takes its whole state
+    as a start (a vehicle's pose, its steering and speed at rest), a planner of the same config whose scenario is
+    the scene itself, explicit, starting from that state: every re-plan starts from where the robot is."""
+    robot, scene = planner.robot, planner.scene
+    start = np.asarray(scene.start, dtype=float)
+    state = np.asarray(robot.initial_state(scene), dtype=float)
+    if start.size == robot.nx and np.allclose(state, start):
+        return planner
+    try:
+        takes_state = np.allclose(robot.initial_state(dataclasses.replace(scene, start=state)), state)
+    except (ConfigError, ValueError, IndexError):
+        takes_state = False
+    if not takes_state:
+        raise ConfigError(
+            "mpc",
+            f"robot {robot.name!r} has a state of {robot.nx} entries, its start {start.size}, and it does not take "
+            "its whole state as a start: a re-plan could not start from where the robot is, moving",
+            accepted="a robot whose start is, or may be, its whole state (holonomic2d, unicycle, bicycle)",
+        )
+    data = planner.config.to_dict()
+    explicit = {k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")}
+    data["scenario"] = {"name": "explicit", **explicit, "start": state.tolist(), "time": float(scene.time)}
+    return Planner(data, plugins=plugins)
+
+
 class RecedingHorizon:
     """The closed loop of a config (its ``[mpc]`` section; defaults in :data:`sephyr.config.MPC_OPTIONS`)."""
 
     def __init__(self, config: Config | Mapping | str, *, plugins: PluginManager | None = None):
-        self.planner = Planner(config, plugins=plugins)
+        self.planner = _whole_state_planner(Planner(config, plugins=plugins), plugins)
         cfg = self.planner.config
         self.options = resolve_options(MPC_OPTIONS, cfg.data.get("mpc", {}), "mpc")
         self.config = cfg
         robot, scene, ocp = self.planner.robot, self.planner.scene, self.planner.ocp
-        if np.asarray(scene.start).size != robot.nx or not np.allclose(robot.initial_state(scene), scene.start):
-            raise ConfigError(
-                "mpc",
-                f"robot {robot.name!r} has a state of {robot.nx} entries, its start {np.asarray(scene.start).size}: "
-                "a re-plan could not start from where the robot is, moving",
-                accepted="a robot whose start is its whole state (holonomic2d)",
-            )
         if ocp.time_block:
             raise ConfigError(
                 "transcription.free_time", "a receding horizon is a fixed one", accepted="free_time = false with mpc"

@@ -312,7 +312,15 @@ def animate_mpc(result, path: Path, fps: int = 10) -> None:
     _frame_loop(ax, path_xy, result.scene["goal"], obstacles)
     ax.plot(*np.asarray(result.scene["goal"]), "*", color="tab:orange", markersize=12, label="goal")
     movers = [_movable(ax, plt, shape) for shape in obstacles]  # each: shift -> the obstacle redrawn there
-    footprint = ax.add_patch(plt.Circle(path_xy[0], float(layout.inflation[0]), fill=False, color="tab:blue"))
+    round_body = layout.cores[0] in ("point", "segment")  # a disc (the holonomic robot), else its polygon
+
+    def body(i: int) -> np.ndarray:
+        return posed[i, 0][layout.mask[0]]
+
+    if round_body:
+        footprint = ax.add_patch(plt.Circle(body(0)[0], float(layout.inflation[0]), fill=False, color="tab:blue"))
+    else:  # a footprint that turns: its polygon, posed at each step
+        footprint = ax.add_patch(plt.Polygon(body(0), fill=False, color="tab:blue"))
     (executed,) = ax.plot([], [], "-", color="tab:blue", linewidth=1.2, label="executed")
     (planned,) = ax.plot([], [], "--", color="tab:green", linewidth=1, label="plan followed")
     title = ax.set_title("")
@@ -324,10 +332,13 @@ def animate_mpc(result, path: Path, fps: int = 10) -> None:
         artists = [
             move(motion.displacement(t)[0] if motion else 0.0) for move, motion in zip(movers, motions, strict=True)
         ]
-        footprint.center = tuple(path_xy[i])
+        if round_body:
+            footprint.center = tuple(body(i)[0])
+        else:
+            footprint.set_xy(body(i))
         executed.set_data(path_xy[: i + 1, 0], path_xy[: i + 1, 1])
         plan = np.asarray(step.get("plan") or [states[i]])
-        plan_xy = _posed_vertices(robot, plan)[:, 0, 0, :]
+        plan_xy = _reference_path(robot, plan, _posed_vertices(robot, plan))
         planned.set_data(plan_xy[:, 0], plan_xy[:, 1])
         title.set_text(f"t = {t:.1f} s, plan {i}: {step['status']}, {1e3 * step['solve_time_s']:.2f} ms")
         return [*artists, footprint, executed, planned, title]

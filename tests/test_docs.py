@@ -62,14 +62,15 @@ def test_api_page_snippets_run(monkeypatch):
 
 
 def test_plugin_page_examples_run_and_solve():
-    """docs/plugins.md's backend and scenario examples, as written, registered at run time, solve the example."""
+    """docs/plugins.md's backend, scenario and robot examples, as written, registered at run time, solve the
+    example."""
     import types
 
     import sephyr
 
     blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "plugins.md").read_text(), re.S)
     examples = [b for b in blocks if "@hookimpl" in b and "register.add" in b]
-    assert len(examples) == 2
+    assert len(examples) == 3
     manager = PluginManager()
     for i, code in enumerate(examples):
         module = types.ModuleType(f"docs_example_{i}")
@@ -84,3 +85,5 @@ def test_plugin_page_examples_run_and_solve():
     ring = {**base, "scenario": {"name": "ring", "goal": [9.0, 9.0]}}
     result = sephyr.solve(ring, plugins=manager)
     assert result.success and len(result.scene["obstacles"]) == 6
+    wedge = sephyr.solve({**base, "robot": {"name": "wedge", "size": 0.5}}, plugins=manager)
+    assert wedge.success and wedge.between_samples == "bound", wedge.summary()

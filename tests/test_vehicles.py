@@ -128,3 +128,19 @@ def test_no_path_in_time_falls_back_or_fails_as_asked():
     assert planner.pipeline.initial_guess.report()["fallback"] == "straight_line"
     result = sephyr.solve(sephyr.load_config(PARKING, [*base, "initial_guess.ompl.fallback=false"]))
     assert not result.success and result.status == "plugin_error" and "no path" in result.reason
+
+
+@pytest.mark.parametrize("robot", ["unicycle", "bicycle"])
+def test_a_vehicle_closes_the_loop_from_a_position_start(robot):
+    """The scenario starts a vehicle at a position; the loop completes it to the whole state (facing the goal, δ
+    and v at rest) and re-plans from each executed state, as an explicit scene."""
+    from sephyr.mpc import run_mpc
+
+    raw = tomllib.loads((ROOT / "examples" / "unicycle_moving.toml").read_text())
+    raw["robot"]["name"] = robot
+    result = run_mpc(sephyr.load_config(raw, ["mpc.steps=3"]))
+    assert result.status in ("step_budget_exhausted", "goal_reached"), result.reason
+    assert len(result.steps) == 3 and all(step["status"] == "Solve_Succeeded" for step in result.steps)
+    nx = {"unicycle": 3, "bicycle": 4}[robot]
+    assert result.config["scenario"]["name"] == "explicit" and len(result.config["scenario"]["start"]) == nx
+    assert all(len(state) == nx for state in result.states) and result.min_clearance > 0.0

@@ -60,12 +60,16 @@ class RectangleFootprint(Robot):
     def start_pose(self, scene: Scene) -> np.ndarray:
         """``scenario.start`` as a pose; a position [x, y] faces the goal (so that 2D scenarios serve as they are)."""
         start = np.asarray(scene.start, dtype=float)
-        if start.size == 3:
-            return start
+        if start.size >= 3:
+            return start[:3]
         to_goal = np.asarray(scene.goal, dtype=float)[:2] - start
         return np.append(start, np.arctan2(to_goal[1], to_goal[0]))
 
     def initial_state(self, scene: Scene) -> np.ndarray:
+        """The start pose, the states after it at zero; a start that is the whole state, as it is (a re-plan's)."""
+        start = np.asarray(scene.start, dtype=float)
+        if start.size == self.nx:
+            return start
         return np.concatenate([self.start_pose(scene), np.zeros(self.nx - 3)])
 
     def terminal_constraint(self, x, goal):
@@ -97,10 +101,11 @@ class RectangleFootprint(Robot):
 
     def check_scene(self, scene: Scene) -> None:
         start, goal = np.asarray(scene.start, dtype=float), np.asarray(scene.goal, dtype=float)
-        if start.shape not in ((2,), (3,)):
-            raise ConfigError(
-                "scenario.start", f"got {start.tolist()}", accepted="[x, y] (facing the goal) or [x, y, θ]"
-            )
+        if start.shape not in {(2,), (3,), (self.nx,)}:
+            accepted = "[x, y] (facing the goal) or [x, y, θ]"
+            if self.nx > 3:
+                accepted += f", or the whole state ({self.nx} entries)"
+            raise ConfigError("scenario.start", f"got {start.tolist()}", accepted=accepted)
         if goal.shape not in ((2,), (3,)):
             raise ConfigError(
                 "scenario.goal", f"got {goal.tolist()}", accepted=f"[x, y] or a pose [x, y, θ] for robot {self.name!r}"
