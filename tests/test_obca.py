@@ -9,9 +9,9 @@ from conftest import ROOT
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from sephyr.errors import ConfigError
-from sephyr.plugins.formulations.obca import halfspaces
 from sephyr.shapes import Box, Capsule, Circle, Polygon, Primitives
 from sephyr.shapes.distance import pairwise
+from sephyr.shapes.facets import halfspaces
 
 
 @settings(max_examples=60, deadline=None)

@@ -144,3 +144,30 @@ def test_a_vehicle_closes_the_loop_from_a_position_start(robot):
     nx = {"unicycle": 3, "bicycle": 4}[robot]
     assert result.config["scenario"]["name"] == "explicit" and len(result.config["scenario"]["start"]) == nx
     assert all(len(state) == nx for state in result.states) and result.min_clearance > 0.0
+
+
+@pytest.mark.parametrize("robot", ["bicycle", "holonomic2d"])
+def test_the_global_planners_validity_agrees_with_exact_distances(robot):
+    """Its quick answers (bounding boxes, separating axes) are proofs: at 3 000 random configurations among the
+    parked cars, a configuration is valid exactly when the exact distances keep the clearance."""
+    from sephyr.plugins.initial_guesses.ompl import _validity
+
+    parking = sephyr.load_config(PARKING, ["scenario.seed=5"])
+    if robot == "bicycle":
+        planner = sephyr.Planner(parking)
+    else:  # a disc among the same cars
+        obstacles = sephyr.Planner(parking).scene.to_dict()["obstacles"]
+        scenario = {"name": "explicit", "start": [8.0, 7.0], "goal": [0.0, 1.5], "obstacles": obstacles}
+        planner = sephyr.Planner({"robot": {"name": "holonomic2d", "radius": 0.6}, "scenario": scenario})
+    pose = robot == "bicycle"
+    valid = _validity(planner.robot, planner.scene, 0.05, pose)
+    layout, obstacles = planner.robot.primitive_layout(), planner.scene.obstacle_primitives
+    rng = np.random.default_rng(0)
+    low, high = [-9.0, -1.0, -np.pi][: 2 + pose], [9.0, 11.0, np.pi][: 2 + pose]
+    for configuration in rng.uniform(low, high, (3000, 2 + pose)):
+        state = np.zeros(planner.robot.nx)
+        state[: len(configuration)] = configuration
+        posed = np.asarray(planner.robot.vertex_function(state)).reshape(layout.vertices.shape)
+        exact = pairwise(layout.with_vertices(posed), obstacles).min()
+        if abs(exact - 0.05) > 1e-9:
+            assert valid(configuration) == (exact >= 0.05), (configuration, exact)

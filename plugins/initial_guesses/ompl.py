@@ -27,6 +27,7 @@ from sephyr.interfaces import InitialGuesser, Robot
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
 from sephyr.shapes.distance import pairwise
+from sephyr.shapes.facets import halfspaces
 
 PLANNERS = {"rrt_connect": "RRTConnect", "rrt_star": "RRTstar", "bit_star": "BITstar", "prm_star": "PRMstar"}
 DENSE = 400  # states of the dense path the samples are read from
@@ -202,11 +203,14 @@ def _assign(state, values: np.ndarray, pose: bool) -> None:
 
 
 def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
-    """configuration -> whether the robot posed there keeps ``clearance`` from every obstacle (exact distances).
+    """configuration -> whether the robot posed there keeps ``clearance`` from every obstacle (exact geometry).
 
     The footprint is posed by a rotation and a translation of its vertices at the zero configuration (a rigid
-    body about the reference point: checked at random configurations first); an obstacle whose bounding box is
-    farther than the clearance from the footprint's is clear, the others get exact signed distances.
+    body about the reference point: checked at random configurations first).  An obstacle whose bounding box is
+    farther than the clearance from the footprint's is clear.  For the others, each facet normal of either hull
+    is a separating axis to try (:func:`sephyr.shapes.facets.halfspaces`): a gap along one is a lower bound on
+    their distance, so a gap of the clearance proves the pair clear, and no gap at all (convex hulls in 2D: every
+    edge normal tried) proves that they overlap.  Only pairs between the two get exact signed distances.
     """
     layout = robot.primitive_layout()
     obstacles = scene.obstacle_primitives
@@ -220,17 +224,43 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
                 f"robot {robot.name!r}'s footprint is not a rigid body posed by its {'pose' if pose else 'position'}",
                 accepted="a robot whose vertices are its zero configuration's rotated and moved, or 'straight_line'",
             )
+    if obstacles.n == 0:
+        return lambda configuration: True
     points = np.where(obstacles.mask[..., None], obstacles.vertices, np.nan)
     grow = obstacles.inflation[:, None] + clearance + float(layout.inflation.max(initial=0.0))
     low, high = np.nanmin(points, axis=1) - grow, np.nanmax(points, axis=1) + grow
-    mask = layout.mask
+    planar = robot.dim == 2
+    if planar:
+        facets, offsets = halfspaces(obstacles)  # (No, F, 2), (No, F)
+        real_facet = np.linalg.norm(facets, axis=-1) > 0
+        own, _ = halfspaces(layout.with_vertices(local))  # the footprint's normals, at the zero configuration
+        real_own = np.linalg.norm(own, axis=-1) > 0
+        spacing = layout.inflation[:, None] + obstacles.inflation[None, :] + clearance  # (Nr, No)
 
     def valid(configuration: np.ndarray) -> bool:
-        posed = _rigid(local, configuration, pose)
-        ends = posed[mask]
-        near = np.nonzero(np.all((low <= ends.max(axis=0)) & (high >= ends.min(axis=0)), axis=1))[0]
+        if pose:
+            c, s = math.cos(configuration[2]), math.sin(configuration[2])
+            turn = np.array([[c, s], [-s, c]])  # row vectors times this: rotated by θ
+            posed = local @ turn + configuration[:2]
+        else:
+            turn, posed = None, local + configuration
+        flat = posed.reshape(-1, posed.shape[-1])  # padding repeats real vertices: the box is the same
+        near = np.nonzero(np.all((low <= flat.max(axis=0)) & (high >= flat.min(axis=0)), axis=1))[0]
         if not len(near):
             return True
+        if planar:
+            # (Nr, n, F): the gap of robot primitive j beyond each facet of obstacle l, then beyond its own facets
+            along = np.einsum("lfd,jvd->jlfv", facets[near], posed).min(axis=-1) - offsets[near][None]
+            along = np.where(real_facet[near][None], along, -np.inf).max(axis=-1)
+            normals = own if turn is None else own @ turn
+            ahead = np.einsum("jed,jvd->jev", normals, posed).max(axis=-1)  # the footprint's support on each
+            beyond = np.einsum("jed,lod->jleo", normals, obstacles.vertices[near]).min(axis=-1) - ahead[:, None]
+            beyond = np.where(real_own[:, None], beyond, -np.inf).max(axis=-1)
+            gap = np.maximum(along, beyond) - spacing[:, near] + clearance  # a lower bound on each distance
+            if np.all(gap >= clearance):
+                return True
+            if np.any(np.maximum(along, beyond) < 0.0):
+                return False  # the hulls overlap: the distance is below zero
         subset = type(obstacles)(
             obstacles.vertices[near],
             obstacles.mask[near],
