@@ -171,3 +171,18 @@ def test_the_global_planners_validity_agrees_with_exact_distances(robot):
         exact = pairwise(layout.with_vertices(posed), obstacles).min()
         if abs(exact - 0.05) > 1e-9:
             assert valid(configuration) == (exact >= 0.05), (configuration, exact)
+
+
+def test_the_narrow_passage_has_one_door_and_is_seeded():
+    raw = tomllib.loads((ROOT / "examples" / "narrow_passage.toml").read_text())
+    raw["initial_guess"] = {"name": "straight_line"}
+    scenes = [sephyr.Planner(sephyr.load_config(raw, [f"scenario.seed={s}"])).scene for s in (1, 1, 2)]
+    assert np.array_equal(scenes[0].obstacle_primitives.vertices, scenes[1].obstacle_primitives.vertices)
+    assert not np.array_equal(scenes[0].obstacle_primitives.vertices, scenes[2].obstacle_primitives.vertices)
+    for scene in scenes:
+        door, gap = scene.info["door"], scene.info["gap"]
+        walls = scene.obstacle_primitives.vertices[2:4]  # the dividing wall's two pieces
+        np.testing.assert_allclose([walls[0][:, 1].max(), walls[1][:, 1].min()], [door - gap / 2, door + gap / 2])
+    with pytest.raises(ConfigError) as error:
+        sephyr.Planner(sephyr.load_config(raw, ["scenario.gap=9.5"]))
+    assert error.value.key == "scenario.gap"
