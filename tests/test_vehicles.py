@@ -164,13 +164,17 @@ def test_the_global_planners_validity_agrees_with_exact_distances(robot):
     layout, obstacles = planner.robot.primitive_layout(), planner.scene.obstacle_primitives
     rng = np.random.default_rng(0)
     low, high = [-9.0, -1.0, -np.pi][: 2 + pose], [9.0, 11.0, np.pi][: 2 + pose]
-    for configuration in rng.uniform(low, high, (3000, 2 + pose)):
-        state = np.zeros(planner.robot.nx)
-        state[: len(configuration)] = configuration
-        posed = np.asarray(planner.robot.vertex_function(state)).reshape(layout.vertices.shape)
-        exact = pairwise(layout.with_vertices(posed), obstacles).min()
-        if abs(exact - 0.05) > 1e-9:
-            assert valid(configuration) == (exact >= 0.05), (configuration, exact)
+    configurations = rng.uniform(low, high, (3000, 2 + pose))
+    states = np.zeros((len(configurations), planner.robot.nx))
+    states[:, : 2 + pose] = configurations
+    posed = np.asarray(planner.robot.vertex_function.map(len(states))(states.T)).T.reshape(-1, *layout.vertices.shape)
+    exact = pairwise(layout.with_vertices(posed), obstacles).min(axis=(1, 2))
+    decided = np.abs(exact - 0.05) > 1e-9
+    answers = valid(configurations)  # one call, as a motion's states
+    np.testing.assert_array_equal(answers[decided], exact[decided] >= 0.05)
+    assert 0.1 < answers.mean() < 0.9  # both answers are met
+    one_by_one = np.array([valid(c[None])[0] for c in configurations[:200]])
+    np.testing.assert_array_equal(one_by_one, answers[:200])
 
 
 def test_the_narrow_passage_has_one_door_and_is_seeded():
@@ -186,3 +190,22 @@ def test_the_narrow_passage_has_one_door_and_is_seeded():
     with pytest.raises(ConfigError) as error:
         sephyr.Planner(sephyr.load_config(raw, ["scenario.gap=9.5"]))
     assert error.value.key == "scenario.gap"
+
+
+def test_a_global_path_rescues_a_map_the_straight_line_fails():
+    """W = 20 m, m = 40 (the paper's density), seed 31, pair 8: from the straight line Ipopt ends infeasible; from
+    OMPL's straight segments (each motion's states checked in one batch) the plan is proved at every instant."""
+    overrides = [
+        "scenario.obstacles=40",
+        "scenario.workspace=20.0",
+        "scenario.seed=31",
+        "scenario.pair=8",
+        "transcription.N=60",
+        "transcription.horizon=20.0",
+    ]
+    holonomic = ROOT / "examples" / "holonomic.toml"
+    line = sephyr.solve(sephyr.load_config(holonomic, overrides))
+    guided = sephyr.solve(sephyr.load_config(holonomic, [*overrides, 'initial_guess.name="ompl"']))
+    assert not line.success
+    assert guided.success and guided.between_samples == "bound", guided.summary()
+    assert guided.solver_stats["initial_guess"]["curves"] == "straight"

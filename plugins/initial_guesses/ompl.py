@@ -26,7 +26,7 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import InitialGuesser, Robot
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
-from sephyr.shapes.distance import pairwise
+from sephyr.shapes.distance import pairwise_of
 from sephyr.shapes.facets import halfspaces
 
 PLANNERS = {"rrt_connect": "RRTConnect", "rrt_star": "RRTstar", "bit_star": "BITstar", "prm_star": "PRMstar"}
@@ -126,13 +126,15 @@ class OMPLGuess(InitialGuesser):
         ompl_space.setBounds(bounds)
         valid = _validity(robot, scene, self.clearance, pose)
         setup = og.SimpleSetup(ompl_space)
-        setup.setStateValidityChecker(lambda state: valid(_values(state, pose, robot.dim)))
+        setup.setStateValidityChecker(lambda state: bool(valid(_values(state, pose, robot.dim)[None])[0]))
         ends = [ompl_space.allocState(), ompl_space.allocState()]
         for state, values in zip(ends, (start, goal), strict=True):
             _assign(state, values, pose)
         setup.setStartAndGoalStates(ends[0], ends[1])
         info = setup.getSpaceInformation()
         info.setStateValidityCheckingResolution(self.resolution)
+        if not pose:  # straight motions: their states in one call (a curve's, read one by one from OMPL, cost more)
+            info.setMotionValidator(_batched_motions(ob, ompl_space, valid, robot.dim))
         level = ou.getLogLevel()
         ou.setLogLevel(ou.LogLevel.LOG_NONE)  # OMPL logs every search; a re-seed warns that earlier RNGs keep theirs
         try:
@@ -186,6 +188,24 @@ class OMPLGuess(InitialGuesser):
         return every.min(axis=0) - reach, every.max(axis=0) + reach
 
 
+def _batched_motions(ob, space, valid, dim: int):
+    """OMPL's discrete motion check along a straight motion, the same states (``validSegmentCount`` of them, the
+    end included, as its ``DiscreteMotionValidator`` takes them), their validity decided in one vectorised call
+    instead of one Python callback each.  It is built on a space information of its own, which it never reads:
+    on the search's, which holds it, the two would keep each other alive (nanobind reports such leaks at exit)."""
+
+    class BatchedMotions(ob.MotionValidator):
+        def __init__(self):
+            super().__init__(ob.SpaceInformation(space))
+
+        def checkMotion(self, a, b):
+            n = space.validSegmentCount(a, b)
+            start, end = _values(a, False, dim), _values(b, False, dim)
+            return bool(valid(start + (end - start) * (np.arange(1, n + 1) / n)[:, None]).all())
+
+    return BatchedMotions()
+
+
 def _values(state, pose: bool, dim: int) -> np.ndarray:
     if pose:
         return np.array([state.getX(), state.getY(), state.getYaw()])
@@ -203,14 +223,15 @@ def _assign(state, values: np.ndarray, pose: bool) -> None:
 
 
 def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
-    """configuration -> whether the robot posed there keeps ``clearance`` from every obstacle (exact geometry).
+    """configurations (M, size) -> whether the robot posed at each keeps ``clearance`` from every obstacle.
 
     The footprint is posed by a rotation and a translation of its vertices at the zero configuration (a rigid
     body about the reference point: checked at random configurations first).  An obstacle whose bounding box is
     farther than the clearance from the footprint's is clear.  For the others, each facet normal of either hull
     is a separating axis to try (:func:`sephyr.shapes.facets.halfspaces`): a gap along one is a lower bound on
     their distance, so a gap of the clearance proves the pair clear, and no gap at all (convex hulls in 2D: every
-    edge normal tried) proves that they overlap.  Only pairs between the two get exact signed distances.
+    edge normal tried) proves that they overlap.  Only pairs between the two get exact signed distances.  Every
+    answer is therefore exact; a whole motion's states are checked in one call.
     """
     layout = robot.primitive_layout()
     obstacles = scene.obstacle_primitives
@@ -218,14 +239,16 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
     local = _posed(robot, np.zeros(size), layout)
     rng = np.random.default_rng(0)
     for configuration in rng.uniform(-3.0, 3.0, (4, size)):  # the rigid-body posing must be the robot's own
-        if not np.allclose(_rigid(local, configuration, pose), _posed(robot, configuration, layout), atol=1e-9):
+        if not np.allclose(
+            _rigid(local, configuration[None], pose)[0], _posed(robot, configuration, layout), atol=1e-9
+        ):
             raise ConfigError(
                 "initial_guess.name",
                 f"robot {robot.name!r}'s footprint is not a rigid body posed by its {'pose' if pose else 'position'}",
                 accepted="a robot whose vertices are its zero configuration's rotated and moved, or 'straight_line'",
             )
     if obstacles.n == 0:
-        return lambda configuration: True
+        return lambda configurations: np.ones(len(configurations), dtype=bool)
     points = np.where(obstacles.mask[..., None], obstacles.vertices, np.nan)
     grow = obstacles.inflation[:, None] + clearance + float(layout.inflation.max(initial=0.0))
     low, high = np.nanmin(points, axis=1) - grow, np.nanmax(points, axis=1) + grow
@@ -235,41 +258,52 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
         real_facet = np.linalg.norm(facets, axis=-1) > 0
         own, _ = halfspaces(layout.with_vertices(local))  # the footprint's normals, at the zero configuration
         real_own = np.linalg.norm(own, axis=-1) > 0
-        spacing = layout.inflation[:, None] + obstacles.inflation[None, :] + clearance  # (Nr, No)
+        spacing = layout.inflation[:, None] + obstacles.inflation[None, :]  # (Nr, No)
 
-    def valid(configuration: np.ndarray) -> bool:
-        if pose:
-            c, s = math.cos(configuration[2]), math.sin(configuration[2])
-            turn = np.array([[c, s], [-s, c]])  # row vectors times this: rotated by θ
-            posed = local @ turn + configuration[:2]
-        else:
-            turn, posed = None, local + configuration
-        flat = posed.reshape(-1, posed.shape[-1])  # padding repeats real vertices: the box is the same
-        near = np.nonzero(np.all((low <= flat.max(axis=0)) & (high >= flat.min(axis=0)), axis=1))[0]
-        if not len(near):
-            return True
+    def valid(configurations: np.ndarray) -> np.ndarray:
+        configurations = np.asarray(configurations, dtype=float)
+        posed = _rigid(local, configurations, pose)  # (M, Nr, v, d)
+        flat = posed.reshape(len(posed), -1, posed.shape[-1])  # padding repeats real vertices: the box is the same
+        near = np.all((low[None] <= flat.max(axis=1)[:, None]) & (high[None] >= flat.min(axis=1)[:, None]), axis=-1)
+        if not near.any():
+            return np.ones(len(posed), dtype=bool)
+        m, l = np.nonzero(near)
+        ok = np.ones(len(posed), dtype=bool)
+        undecided = np.ones(len(m), dtype=bool)
         if planar:
-            # (Nr, n, F): the gap of robot primitive j beyond each facet of obstacle l, then beyond its own facets
-            along = np.einsum("lfd,jvd->jlfv", facets[near], posed).min(axis=-1) - offsets[near][None]
-            along = np.where(real_facet[near][None], along, -np.inf).max(axis=-1)
-            normals = own if turn is None else own @ turn
-            ahead = np.einsum("jed,jvd->jev", normals, posed).max(axis=-1)  # the footprint's support on each
-            beyond = np.einsum("jed,lod->jleo", normals, obstacles.vertices[near]).min(axis=-1) - ahead[:, None]
-            beyond = np.where(real_own[:, None], beyond, -np.inf).max(axis=-1)
-            gap = np.maximum(along, beyond) - spacing[:, near] + clearance  # a lower bound on each distance
-            if np.all(gap >= clearance):
-                return True
-            if np.any(np.maximum(along, beyond) < 0.0):
-                return False  # the hulls overlap: the distance is below zero
-        subset = type(obstacles)(
-            obstacles.vertices[near],
-            obstacles.mask[near],
-            obstacles.inflation[near],
-            tuple(obstacles.cores[i] for i in near),
-        )
-        return bool(pairwise(layout.with_vertices(posed), subset).min() >= clearance)
+            body = posed[m]  # (P, Nr, v, 2)
+            along = np.einsum("pfd,pjvd->pjfv", facets[l], body).min(axis=-1) - offsets[l][:, None]
+            along = np.where(real_facet[l][:, None], along, -np.inf).max(axis=-1)  # (P, Nr)
+            if pose:
+                normals = np.einsum("jed,pdk->pjek", own, _turns(configurations[m]))
+            else:
+                normals = np.broadcast_to(own[None], (len(m),) + own.shape)
+            ahead = np.einsum("pjed,pjvd->pjev", normals, body).max(axis=-1)  # the footprint's support on each
+            beyond = np.einsum("pjed,pod->pjeo", normals, obstacles.vertices[l]).min(axis=-1) - ahead
+            beyond = np.where(real_own[None], beyond, -np.inf).max(axis=-1)  # (P, Nr)
+            separation = np.maximum(along, beyond)  # a lower bound on each hull distance
+            clear = np.all(separation - spacing[:, l].T >= clearance, axis=1)
+            overlap = np.any(separation < 0.0, axis=1)  # no axis separates: the hulls overlap
+            ok[m[overlap]] = False
+            undecided = ~clear & ~overlap
+        if undecided.any():
+            pm, pl = m[undecided], l[undecided]
+            Nr = layout.n
+            k, j = np.repeat(np.arange(len(pm)), Nr), np.tile(np.arange(Nr), len(pm))
+            robots = layout.with_vertices(posed[pm])
+            exact = pairwise_of(robots, obstacles, (k, j, np.repeat(pl, Nr))).reshape(len(pm), Nr).min(axis=1)
+            ok[pm[exact < clearance]] = False
+        return ok
 
     return valid
+
+
+def _turns(configurations: np.ndarray) -> np.ndarray:
+    """(M, 2, 2): row vectors times each rotate them by the configuration's θ."""
+    c, s = np.cos(configurations[:, 2]), np.sin(configurations[:, 2])
+    turns = np.empty((len(configurations), 2, 2))
+    turns[:, 0, 0], turns[:, 0, 1], turns[:, 1, 0], turns[:, 1, 1] = c, s, -s, c
+    return turns
 
 
 def _posed(robot: Robot, configuration: np.ndarray, layout) -> np.ndarray:
@@ -278,12 +312,15 @@ def _posed(robot: Robot, configuration: np.ndarray, layout) -> np.ndarray:
     return np.asarray(robot.vertex_function(state), dtype=float).reshape(layout.vertices.shape)
 
 
-def _rigid(local: np.ndarray, configuration: np.ndarray, pose: bool) -> np.ndarray:
+def _rigid(local: np.ndarray, configurations: np.ndarray, pose: bool) -> np.ndarray:
+    """The footprint's vertices (M, Nr, v, d) at each configuration (M, size)."""
     if not pose:
-        return local + configuration
-    c, s = math.cos(configuration[2]), math.sin(configuration[2])
-    x, y = local[..., 0], local[..., 1]
-    return np.stack([c * x - s * y + configuration[0], s * x + c * y + configuration[1]], axis=-1)
+        return local[None] + configurations[:, None, None, :]
+    if len(configurations) == 1:  # one state (OMPL's check of a state): the cheapest way to pose it
+        x, y, theta = configurations[0]
+        c, s = math.cos(theta), math.sin(theta)
+        return (local @ np.array([[c, s], [-s, c]]) + (x, y))[None]
+    return np.einsum("jvd,mdk->mjvk", local, _turns(configurations)) + configurations[:, None, None, :2]
 
 
 def _resample(path: np.ndarray, fractions: np.ndarray) -> np.ndarray:
