@@ -26,7 +26,7 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import InitialGuesser, Robot
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
-from sephyr.shapes.distance import pairwise_of
+from sephyr.shapes.distance import PolygonEdges, pairwise_of
 from sephyr.shapes.facets import halfspaces
 
 PLANNERS = {"rrt_connect": "RRTConnect", "rrt_star": "RRTstar", "bit_star": "BITstar", "prm_star": "PRMstar"}
@@ -253,6 +253,7 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
     grow = obstacles.inflation[:, None] + clearance + float(layout.inflation.max(initial=0.0))
     low, high = np.nanmin(points, axis=1) - grow, np.nanmax(points, axis=1) + grow
     planar = robot.dim == 2
+    edges = PolygonEdges(obstacles) if planar else None  # the exact kernels' per-obstacle data, once
     if planar:
         facets, offsets = halfspaces(obstacles)  # (No, F, 2), (No, F)
         real_facet = np.linalg.norm(facets, axis=-1) > 0
@@ -291,7 +292,7 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
             Nr = layout.n
             k, j = np.repeat(np.arange(len(pm)), Nr), np.tile(np.arange(Nr), len(pm))
             robots = layout.with_vertices(posed[pm])
-            exact = pairwise_of(robots, obstacles, (k, j, np.repeat(pl, Nr))).reshape(len(pm), Nr).min(axis=1)
+            exact = pairwise_of(robots, obstacles, (k, j, np.repeat(pl, Nr)), edges).reshape(len(pm), Nr).min(axis=1)
             ok[pm[exact < clearance]] = False
         return ok
 
