@@ -1,9 +1,10 @@
 """OBCA (Zhang, Liniger, Borrelli, "Optimization-Based Collision Avoidance", IEEE TCST 2020): the dual of the
 distance between a robot primitive and a polytopic obstacle, its multipliers NLP variables.
 
-An obstacle is ``{y : A y ≤ b}`` (its facets: :func:`halfspaces`).  For any robot point set P,
-``dist(hull P, obstacle) ≥ D`` exactly when some ``λ ≥ 0`` has ``‖Aᵀλ‖ ≤ 1`` and ``(A p − b)ᵀλ ≥ D`` for every
-p in P: by LP duality ``max_{y ∈ obstacle} aᵀy = min {bᵀλ : Aᵀλ = a, λ ≥ 0}``, so ``a = Aᵀλ`` is a separating
+An obstacle is ``{y : A y ≤ b}`` (its facets: :func:`~sephyr.shapes.facets.halfspaces`).  For any robot point
+set P and D ≥ 0, ``dist(hull P, obstacle) ≥ D`` exactly when some ``λ ≥ 0`` has ``‖Aᵀλ‖ ≤ 1`` (equivalently
+``= 1``: scaling such a λ up keeps its rows) and ``(A p − b)ᵀλ ≥ D`` for every p in P: by LP duality
+``max_{y ∈ obstacle} aᵀy = min {bᵀλ : Aᵀλ = a, λ ≥ 0}``, so ``a = Aᵀλ`` is a separating
 direction and ``bᵀλ`` bounds the obstacle's support along it.  OBCA writes the robot as ``{y : G y ≤ g}``
 moved by ``R(x), t(x)`` with a second multiplier μ (``−gᵀμ + (A t − b)ᵀλ ≥ D``, ``Gᵀμ + RᵀAᵀλ = 0``); a sephyr
 robot gives its primitives as posed vertices, whose support is their minimum, so μ is eliminated and each
@@ -81,7 +82,10 @@ class OBCA(Formulation):
                             rows.append(ca.dot(V[j * v_per + v, :].T, direction) - support - clearance - inflation[l])
                     norms.append(ca.sumsqr(direction))
         nlp.constraint("collision_dual", ca.vertcat(*rows), 0.0, np.inf)
-        nlp.constraint("dual_norm", ca.vertcat(*norms), -np.inf, 1.0)
+        # ‖Aᵀλ‖ = 1 rather than OBCA's ≤ 1: the same set of motions (D ≥ 0, so a λ that keeps the rows scaled up
+        # to the sphere still keeps them), and the row's multiplier gives the far pairs' λ the curvature they lack:
+        # with ≤ 1 Ipopt stalled at its iteration limit on the parking scenes (1 039 iterations against 68)
+        nlp.constraint("dual_norm", ca.vertcat(*norms), 1.0, 1.0)
         ocp.on_load(lambda scene: self._load(ocp, engine))
 
     def final_normals(self, ocp: OCP, engine: HyperplaneEngine, x: np.ndarray) -> np.ndarray:
@@ -109,7 +113,7 @@ class OBCA(Formulation):
         for k, j, l in np.ndindex(K, Nr, No):
             x, _ = nnls(A[l].T, engine.w[k, j, l])
             size = np.linalg.norm(A[l].T @ x)
-            lam[k, j, l] = x / max(size, 1.0)
+            lam[k, j, l] = x / size if size > 0 else x  # on the unit sphere the norm row keeps
         nlp.set_initial("Lambda", lam.reshape(-1, A.shape[1]).T)
 
 
