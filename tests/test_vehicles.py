@@ -12,7 +12,7 @@ from conftest import ROOT
 from sephyr.errors import ConfigError
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
 from sephyr.plugins.robots.bicycle import Bicycle
-from sephyr.shapes import Polygon, Primitives
+from sephyr.shapes import Circle, Polygon, Primitives
 from sephyr.shapes.distance import pairwise
 
 PARKING = ROOT / "examples" / "parking.toml"
@@ -209,3 +209,26 @@ def test_a_global_path_rescues_a_map_the_straight_line_fails():
     assert not line.success
     assert guided.success and guided.between_samples == "bound", guided.summary()
     assert guided.solver_stats["initial_guess"]["curves"] == "straight"
+
+
+def test_a_discs_straight_motion_is_checked_exactly():
+    """The holonomic robot's motions are decided by the capsule each disc sweeps: against 2 000 exact distances
+    along each of 300 random motions among the parked cars, a motion passes exactly when no point on it comes
+    nearer than the clearance (to within the sampling's step)."""
+    from sephyr.plugins.initial_guesses.ompl import _swept_validity
+
+    obstacles = sephyr.Planner(sephyr.load_config(PARKING, ["scenario.seed=5"])).scene.to_dict()["obstacles"]
+    scenario = {"name": "explicit", "start": [8.0, 7.0], "goal": [0.0, 1.5], "obstacles": obstacles}
+    planner = sephyr.Planner({"robot": {"name": "holonomic2d", "radius": 0.6}, "scenario": scenario})
+    swept = _swept_validity(planner.robot, planner.scene, 0.05)
+    robot = Primitives.from_shapes([Circle([0.0, 0.0], 0.6)])
+    rng = np.random.default_rng(1)
+    answers = []
+    for start, end in rng.uniform([-9.0, -1.0], [9.0, 11.0], (300, 2, 2)):
+        along = start + (end - start) * np.linspace(0.0, 1.0, 2000)[:, None]
+        exact = pairwise(robot.with_vertices(along[:, None, None, :]), planner.scene.obstacle_primitives).min()
+        step = np.linalg.norm(end - start) / 1999
+        answer = swept(start, end)
+        answers.append(answer)
+        assert (exact >= 0.05 - 1e-9) if answer else (exact <= 0.05 + step)
+    assert 0.05 < np.mean(answers) < 0.95

@@ -26,6 +26,7 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import InitialGuesser, Robot
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
+from sephyr.shapes import Primitives
 from sephyr.shapes.distance import PolygonEdges, pairwise_of
 from sephyr.shapes.facets import halfspaces
 
@@ -133,8 +134,9 @@ class OMPLGuess(InitialGuesser):
         setup.setStartAndGoalStates(ends[0], ends[1])
         info = setup.getSpaceInformation()
         info.setStateValidityCheckingResolution(self.resolution)
-        if not pose:  # straight motions: their states in one call (a curve's, read one by one from OMPL, cost more)
-            info.setMotionValidator(_batched_motions(ob, ompl_space, valid, robot.dim))
+        if not pose:  # straight motions: in one call (a curve's states, read one by one from OMPL, cost more)
+            swept = _swept_validity(robot, scene, self.clearance)
+            info.setMotionValidator(_batched_motions(ob, ompl_space, valid, swept, robot.dim))
         level = ou.getLogLevel()
         ou.setLogLevel(ou.LogLevel.LOG_NONE)  # OMPL logs every search; a re-seed warns that earlier RNGs keep theirs
         try:
@@ -188,22 +190,55 @@ class OMPLGuess(InitialGuesser):
         return every.min(axis=0) - reach, every.max(axis=0) + reach
 
 
-def _batched_motions(ob, space, valid, dim: int):
-    """OMPL's discrete motion check along a straight motion, the same states (``validSegmentCount`` of them, the
-    end included, as its ``DiscreteMotionValidator`` takes them), their validity decided in one vectorised call
-    instead of one Python callback each.  It is built on a space information of its own, which it never reads:
-    on the search's, which holds it, the two would keep each other alive (nanobind reports such leaks at exit)."""
+def _batched_motions(ob, space, valid, swept, dim: int):
+    """OMPL's motion check along a straight motion: exactly, where ``swept`` can (discs: each sweeps a capsule,
+    whose exact distance is the least along the motion), else OMPL's discrete check on the same states
+    (``validSegmentCount`` of them, the end included, as its ``DiscreteMotionValidator`` takes them) decided in
+    one vectorised call instead of one Python callback each.  It is built on a space information of its own,
+    which it never reads: on the search's, which holds it, the two would keep each other alive (nanobind reports
+    such leaks at exit)."""
 
     class BatchedMotions(ob.MotionValidator):
         def __init__(self):
             super().__init__(ob.SpaceInformation(space))
 
         def checkMotion(self, a, b):
-            n = space.validSegmentCount(a, b)
             start, end = _values(a, False, dim), _values(b, False, dim)
+            if swept is not None:
+                return swept(start, end)
+            n = space.validSegmentCount(a, b)
             return bool(valid(start + (end - start) * (np.arange(1, n + 1) / n)[:, None]).all())
 
     return BatchedMotions()
+
+
+def _swept_validity(robot: Robot, scene: Scene, clearance: float):
+    """(start, end) positions -> whether the robot translating from one to the other keeps ``clearance`` from
+    every obstacle at every instant, for a robot of discs (its primitives' cores points): each sweeps the capsule
+    of its two positions, and the capsule's exact signed distance is the least the disc has along the motion.
+    None for other robots."""
+    layout = robot.primitive_layout()
+    obstacles = scene.obstacle_primitives
+    if robot.dim != 2 or any(core != "point" for core in layout.cores) or obstacles.n == 0:
+        return None
+    centres = _posed(robot, np.zeros(robot.dim), layout)[:, 0]  # (Nr, 2)
+    edges = PolygonEdges(obstacles)
+    points = np.where(obstacles.mask[..., None], obstacles.vertices, np.nan)
+    grow = obstacles.inflation[:, None] + clearance + float(layout.inflation.max())
+    low, high = np.nanmin(points, axis=1) - grow, np.nanmax(points, axis=1) + grow
+    Nr = layout.n
+
+    def swept(start: np.ndarray, end: np.ndarray) -> bool:
+        capsules = np.stack([centres + start, centres + end], axis=1)  # (Nr, 2, 2)
+        flat = capsules.reshape(-1, 2)
+        near = np.nonzero(np.all((low <= flat.max(axis=0)) & (high >= flat.min(axis=0)), axis=1))[0]
+        if not len(near):
+            return True
+        robots = Primitives(capsules[None], np.ones((Nr, 2), dtype=bool), layout.inflation, ("segment",) * Nr)
+        pairs = (np.zeros(Nr * len(near), dtype=int), np.repeat(np.arange(Nr), len(near)), np.tile(near, Nr))
+        return bool(pairwise_of(robots, obstacles, pairs, edges).min() >= clearance)
+
+    return swept
 
 
 def _values(state, pose: bool, dim: int) -> np.ndarray:
