@@ -236,13 +236,16 @@ class PathSpace:
 
     ``kind``: ``"position"`` (the state is a point in the plane or in space, moving in any direction: the
     holonomic robot), ``"pose"`` (the state starts with a planar pose x, y, θ of a body that drives along its
-    heading: a vehicle).  For a pose, ``turning_radius`` is the tightest turn (m) and ``reverse`` whether it
-    can back up: Reeds–Shepp curves if it can, Dubins curves if not.
+    heading: a vehicle), ``"configuration"`` (the state's first ``size`` entries, within the robot's state
+    bounds, posed by :meth:`Robot.vertices`: an arm's joints; the ends are those of the robot's own guess, its
+    goal configuration included).  For a pose, ``turning_radius`` is the tightest turn (m) and ``reverse``
+    whether it can back up: Reeds–Shepp curves if it can, Dubins curves if not.
     """
 
     kind: str
     turning_radius: float = 0.0
     reverse: bool = True
+    size: int = 0
 
 
 class Scenario(Plugin):

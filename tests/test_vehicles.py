@@ -232,3 +232,24 @@ def test_a_discs_straight_motion_is_checked_exactly():
         answers.append(answer)
         assert (exact >= 0.05 - 1e-9) if answer else (exact <= 0.05 + step)
     assert 0.05 < np.mean(answers) < 0.95
+
+
+def test_an_arm_gets_a_joint_space_path_clear_by_exact_distances():
+    """The UR5 (example): OMPL searches its joints between its start and its own guess's goal configuration; the
+    guess is clear at every sample by Coal, on the robot's own kinematics, and the solve from it is proved."""
+    pytest.importorskip("pinocchio")
+    from sephyr.plugins.broad_phase.coal import CoalBroadPhase
+
+    planner = sephyr.Planner(sephyr.load_config(ROOT / "examples" / "ur5.toml", ['initial_guess.name="ompl"']))
+    guesser, robot = planner.pipeline.initial_guess, planner.robot
+    states = guesser.states(robot, planner.scene, np.linspace(0.0, 1.0, 22))
+    assert guesser.report()["curves"] == "joint_space" and guesser.report()["status"] == "found"
+    np.testing.assert_allclose(states[:, 0], robot.initial_state(planner.scene), atol=1e-9)
+    own = robot.initial_guess(planner.scene, np.array([1.0]))[:, 0]
+    np.testing.assert_allclose(states[: robot.nv, -1], own[: robot.nv], atol=1e-9)  # the goal configuration
+    layout = robot.primitive_layout()
+    posed = np.asarray(robot.vertex_function.map(22)(states)).T.reshape((22,) + layout.vertices.shape)
+    clearance = CoalBroadPhase().distances(layout.with_vertices(posed), planner.scene.obstacle_primitives)
+    assert clearance.min() > 0.0
+    result = planner.solve()
+    assert result.success and result.between_samples == "bound", result.summary()

@@ -75,11 +75,11 @@ class OMPLGuess(InitialGuesser):
 
     def states(self, robot: Robot, scene: Scene, fractions: np.ndarray) -> np.ndarray:
         space = robot.path_space()
-        if space is None or space.kind not in ("pose", "position"):
+        if space is None or space.kind not in ("pose", "position", "configuration"):
             raise ConfigError(
                 "initial_guess.name",
                 f"robot {robot.name!r} gives no path space (Robot.path_space) for a global planner",
-                accepted="a vehicle or the holonomic robot, or initial_guess.name = 'straight_line'",
+                accepted="a vehicle, the holonomic robot or an arm, or initial_guess.name = 'straight_line'",
             )
         base = robot.initial_guess(scene, fractions)
         key = self._key(robot, scene)
@@ -91,9 +91,8 @@ class OMPLGuess(InitialGuesser):
             self._last = (key, path)
         if path is None:
             return base
-        rows = 3 if space.kind == "pose" else robot.nx
         out = base.copy()
-        out[:rows] = _resample(path, fractions)
+        out[: len(path)] = _resample(path, fractions, space.kind == "pose")
         return out
 
     def _key(self, robot: Robot, scene: Scene) -> bytes:
@@ -116,18 +115,41 @@ class OMPLGuess(InitialGuesser):
             radius = max(space.turning_radius, 1e-3)
             ompl_space = (ob.ReedsSheppStateSpace if space.reverse else ob.DubinsStateSpace)(radius)
             curves = "reeds_shepp" if space.reverse else "dubins"
-        else:
+        elif space.kind == "position":
             start, goal = start[: robot.dim], goal[: robot.dim]
             ompl_space, curves = ob.RealVectorStateSpace(robot.dim), "straight"
-        low, high = self._bounds(scene, start, goal, robot)
-        bounds = ob.RealVectorBounds(robot.dim)
-        for i in range(robot.dim):
+        else:  # joints: between the ends of the robot's own guess (an arm's goal configuration from its IK)
+            ends = robot.initial_guess(scene, np.array([0.0, 1.0]))[: space.size]
+            start, goal = ends[:, 0], ends[:, 1]
+            ompl_space, curves = ob.RealVectorStateSpace(space.size), "joint_space"
+        size = 3 if pose else len(start)
+        if space.kind == "configuration":
+            low, high = (bound[:size] for bound in robot.state_bounds())
+            if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+                raise ConfigError(
+                    "initial_guess.name",
+                    f"robot {robot.name!r} has unbounded joints ({low.tolist()} to {high.tolist()})",
+                    accepted="joint limits in the robot's model, or initial_guess.name = 'straight_line'",
+                )
+        else:
+            low, high = self._bounds(scene, start, goal, robot)
+        searched = 2 if pose else size  # the bounded coordinates (a pose's heading is an angle)
+        bounds = ob.RealVectorBounds(searched)
+        for i in range(searched):
             bounds.setLow(i, float(low[i]))
             bounds.setHigh(i, float(high[i]))
         ompl_space.setBounds(bounds)
-        valid = _validity(robot, scene, self.clearance, pose)
+        # the clearance asked, or less where the start or the goal has less (an arm that starts near a box):
+        # halved until both ends pass, so that the search can leave them; the one used is recorded
+        for clearance in [self.clearance / 2**i for i in range(6)] + [0.0]:
+            if space.kind == "configuration":
+                valid = _configuration_validity(robot, scene, clearance, size)
+            else:
+                valid = _validity(robot, scene, clearance, pose)
+            if valid(np.vstack([start, goal])).all():
+                break
         setup = og.SimpleSetup(ompl_space)
-        setup.setStateValidityChecker(lambda state: bool(valid(_values(state, pose, robot.dim)[None])[0]))
+        setup.setStateValidityChecker(lambda state: bool(valid(_values(state, pose, size)[None])[0]))
         ends = [ompl_space.allocState(), ompl_space.allocState()]
         for state, values in zip(ends, (start, goal), strict=True):
             _assign(state, values, pose)
@@ -135,8 +157,8 @@ class OMPLGuess(InitialGuesser):
         info = setup.getSpaceInformation()
         info.setStateValidityCheckingResolution(self.resolution)
         if not pose:  # straight motions: in one call (a curve's states, read one by one from OMPL, cost more)
-            swept = _swept_validity(robot, scene, self.clearance)
-            info.setMotionValidator(_batched_motions(ob, ompl_space, valid, swept, robot.dim))
+            swept = _swept_validity(robot, scene, clearance) if space.kind == "position" else None
+            info.setMotionValidator(_batched_motions(ob, ompl_space, valid, swept, size))
         level = ou.getLogLevel()
         ou.setLogLevel(ou.LogLevel.LOG_NONE)  # OMPL logs every search; a re-seed warns that earlier RNGs keep theirs
         try:
@@ -151,7 +173,7 @@ class OMPLGuess(InitialGuesser):
                 geometric = setup.getSolutionPath()
                 geometric.interpolate(DENSE)
                 path = np.array(
-                    [_values(geometric.getState(i), pose, robot.dim) for i in range(geometric.getStateCount())]
+                    [_values(geometric.getState(i), pose, size) for i in range(geometric.getStateCount())]
                 ).T
         finally:
             ou.setLogLevel(level)
@@ -162,12 +184,11 @@ class OMPLGuess(InitialGuesser):
             "planner": self.planner,
             "curves": curves,
             "seed": self.seed,
+            "clearance": clearance,
             "time_s": time.perf_counter() - t0,
         }
         if path is None:
-            reason = (
-                f"OMPL's {self.planner} found no path clear by {self.clearance} m in {self.time_limit} s ({status})"
-            )
+            reason = f"OMPL's {self.planner} found no path clear by {clearance:g} m in {self.time_limit} s ({status})"
             if not self.fallback:
                 raise PluginFailure(f"initial_guess 'ompl': {reason}")
             self._report["fallback"] = "straight_line"
@@ -175,7 +196,8 @@ class OMPLGuess(InitialGuesser):
         if pose:
             path[2] = np.unwrap(path[2])
             path[2] += start[2] - path[2, 0]  # OMPL's yaw is in (-π, π]: continue from the start's heading
-        self._report["path_length"] = float(np.sqrt((np.diff(path[: robot.dim], axis=1) ** 2).sum(axis=0)).sum())
+        metric = path[:2] if pose else path  # a pose's position; joints in their own units
+        self._report["path_length"] = float(np.sqrt((np.diff(metric, axis=1) ** 2).sum(axis=0)).sum())
         if pose and abs(path[2, -1] - goal[2]) > 1e-6:
             self._report["heading_turns"] = round((path[2, -1] - goal[2]) / (2 * math.pi))
         return path
@@ -342,6 +364,41 @@ def _turns(configurations: np.ndarray) -> np.ndarray:
     return turns
 
 
+def _configuration_validity(robot: Robot, scene: Scene, clearance: float, size: int):
+    """joint configurations (M, size) -> whether the robot posed by its own kinematics (:meth:`Robot.vertices`,
+    the other states at zero) keeps ``clearance`` from every obstacle: each primitive's bounding box screens the
+    obstacles', and the pairs that meet get exact signed distances."""
+    layout = robot.primitive_layout()
+    obstacles = scene.obstacle_primitives
+    if obstacles.n == 0:
+        return lambda configurations: np.ones(len(configurations), dtype=bool)
+    points = np.where(obstacles.mask[..., None], obstacles.vertices, np.nan)
+    grow = obstacles.inflation[:, None] + clearance
+    low, high = np.nanmin(points, axis=1) - grow, np.nanmax(points, axis=1) + grow  # (No, d)
+    edges = PolygonEdges(obstacles) if robot.dim == 2 else None
+    maps: dict[int, object] = {}
+
+    def valid(configurations: np.ndarray) -> np.ndarray:
+        configurations = np.asarray(configurations, dtype=float)
+        count = len(configurations)
+        if count not in maps:
+            maps[count] = robot.vertex_function.map(count)
+        states = np.zeros((robot.nx, count))
+        states[:size] = configurations.T
+        posed = np.asarray(maps[count](states)).T.reshape((count,) + layout.vertices.shape)
+        reach = layout.inflation[None, :, None]
+        lo, hi = posed.min(axis=2) - reach, posed.max(axis=2) + reach  # (M, Nr, d)
+        near = np.all((low[None, None] <= hi[:, :, None]) & (high[None, None] >= lo[:, :, None]), axis=-1)
+        k, j, l = np.nonzero(near)
+        ok = np.ones(count, dtype=bool)
+        if len(k):
+            exact = pairwise_of(layout.with_vertices(posed), obstacles, (k, j, l), edges)
+            ok[k[exact < clearance]] = False
+        return ok
+
+    return valid
+
+
 def _posed(robot: Robot, configuration: np.ndarray, layout) -> np.ndarray:
     state = np.zeros(robot.nx)
     state[: len(configuration)] = configuration
@@ -359,11 +416,13 @@ def _rigid(local: np.ndarray, configurations: np.ndarray, pose: bool) -> np.ndar
     return np.einsum("jvd,mdk->mjvk", local, _turns(configurations)) + configurations[:, None, None, :2]
 
 
-def _resample(path: np.ndarray, fractions: np.ndarray) -> np.ndarray:
-    """``path`` (rows, M) at these fractions of its length (its position rows, the first two)."""
-    step = np.sqrt((np.diff(path[:2], axis=1) ** 2).sum(axis=0))
-    if path.shape[0] >= 3:  # a pose: turning on the spot counts too, at the footprint's scale
-        step = step + 1e-3 * np.abs(np.diff(path[2]))
+def _resample(path: np.ndarray, fractions: np.ndarray, pose: bool) -> np.ndarray:
+    """``path`` (rows, M) at these fractions of its length (a pose's: of its position, turning on the spot
+    counted at the footprint's scale; otherwise of all its rows)."""
+    if pose:
+        step = np.sqrt((np.diff(path[:2], axis=1) ** 2).sum(axis=0)) + 1e-3 * np.abs(np.diff(path[2]))
+    else:
+        step = np.sqrt((np.diff(path, axis=1) ** 2).sum(axis=0))
     along = np.concatenate([[0.0], np.cumsum(step)])
     at = np.asarray(fractions, dtype=float) * along[-1]
     return np.vstack([np.interp(at, along, row) for row in path])

@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
-from sephyr.interfaces import Robot
+from sephyr.interfaces import PathSpace, Robot
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
 from sephyr.shapes import Capsule, Polytope, Primitives, Sphere
@@ -455,6 +455,10 @@ class UrdfRobot(Robot):
 
     def control_bounds(self):
         return -self.amax, self.amax
+
+    def path_space(self) -> PathSpace:
+        """Its joints, within their limits; the goal configuration is its own guess's (inverse kinematics)."""
+        return PathSpace("configuration", size=self.nv)
 
     def clearance_radius(self) -> float:
         return float(max(s.inflation for _, _, s in self.primitives))
