@@ -105,40 +105,9 @@ class OMPLGuess(InitialGuesser):
         from ompl import util as ou
 
         t0 = time.perf_counter()
-        start = robot.initial_state(scene)
-        goal = np.asarray(scene.goal, dtype=float)
         pose = space.kind == "pose"
-        if pose:
-            start = start[:3]
-            if goal.size == 2:  # a position: arrive heading along the straight line to it
-                goal = np.append(goal, math.atan2(*(goal - start[:2])[::-1]))
-            radius = max(space.turning_radius, 1e-3)
-            ompl_space = (ob.ReedsSheppStateSpace if space.reverse else ob.DubinsStateSpace)(radius)
-            curves = "reeds_shepp" if space.reverse else "dubins"
-        elif space.kind == "position":
-            start, goal = start[: robot.dim], goal[: robot.dim]
-            ompl_space, curves = ob.RealVectorStateSpace(robot.dim), "straight"
-        else:  # joints: between the ends of the robot's own guess (an arm's goal configuration from its IK)
-            ends = robot.initial_guess(scene, np.array([0.0, 1.0]))[: space.size]
-            start, goal = ends[:, 0], ends[:, 1]
-            ompl_space, curves = ob.RealVectorStateSpace(space.size), "joint_space"
-        size = 3 if pose else len(start)
-        if space.kind == "configuration":
-            low, high = (bound[:size] for bound in robot.state_bounds())
-            if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
-                raise ConfigError(
-                    "initial_guess.name",
-                    f"robot {robot.name!r} has unbounded joints ({low.tolist()} to {high.tolist()})",
-                    accepted="joint limits in the robot's model, or initial_guess.name = 'straight_line'",
-                )
-        else:
-            low, high = self._bounds(scene, start, goal, robot)
-        searched = 2 if pose else size  # the bounded coordinates (a pose's heading is an angle)
-        bounds = ob.RealVectorBounds(searched)
-        for i in range(searched):
-            bounds.setLow(i, float(low[i]))
-            bounds.setHigh(i, float(high[i]))
-        ompl_space.setBounds(bounds)
+        ompl_space, curves, start, goal = self._search_space(ob, robot, scene, space)
+        size = len(start)
         # the clearance asked, or less where the start or the goal has less (an arm that starts near a box):
         # halved until both ends pass, so that the search can leave them; the one used is recorded
         for clearance in [self.clearance / 2**i for i in range(6)] + [0.0]:
@@ -191,7 +160,7 @@ class OMPLGuess(InitialGuesser):
             reason = f"OMPL's {self.planner} found no path clear by {clearance:g} m in {self.time_limit} s ({status})"
             if not self.fallback:
                 raise PluginFailure(f"initial_guess 'ompl': {reason}")
-            self._report["fallback"] = "straight_line"
+            self._report.update(fallback="straight_line", reason=reason)
             return None
         if pose:
             path[2] = np.unwrap(path[2])
@@ -201,6 +170,42 @@ class OMPLGuess(InitialGuesser):
         if pose and abs(path[2, -1] - goal[2]) > 1e-6:
             self._report["heading_turns"] = round((path[2, -1] - goal[2]) / (2 * math.pi))
         return path
+
+    def _search_space(self, ob, robot: Robot, scene: Scene, space):
+        """OMPL's space for ``space`` (its bounds set), the curves it draws, and the start and goal in it."""
+        start = robot.initial_state(scene)
+        goal = np.asarray(scene.goal, dtype=float)
+        if space.kind == "pose":
+            start = start[:3]
+            if goal.size == 2:  # a position: arrive heading along the straight line to it
+                goal = np.append(goal, math.atan2(*(goal - start[:2])[::-1]))
+            radius = max(space.turning_radius, 1e-3)
+            ompl_space = (ob.ReedsSheppStateSpace if space.reverse else ob.DubinsStateSpace)(radius)
+            curves = "reeds_shepp" if space.reverse else "dubins"
+        elif space.kind == "position":
+            start, goal = start[: robot.dim], goal[: robot.dim]
+            ompl_space, curves = ob.RealVectorStateSpace(robot.dim), "straight"
+        else:  # joints: between the ends of the robot's own guess (an arm's goal configuration from its IK)
+            ends = robot.initial_guess(scene, np.array([0.0, 1.0]))[: space.size]
+            start, goal = ends[:, 0], ends[:, 1]
+            ompl_space, curves = ob.RealVectorStateSpace(space.size), "joint_space"
+        if space.kind == "configuration":
+            low, high = (bound[: space.size] for bound in robot.state_bounds())
+            if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+                raise ConfigError(
+                    "initial_guess.name",
+                    f"robot {robot.name!r} has unbounded joints ({low.tolist()} to {high.tolist()})",
+                    accepted="joint limits in the robot's model, or initial_guess.name = 'straight_line'",
+                )
+        else:
+            low, high = self._bounds(scene, start, goal, robot)
+        searched = 2 if space.kind == "pose" else len(start)  # the bounded coordinates (a heading is an angle)
+        bounds = ob.RealVectorBounds(searched)
+        for i in range(searched):
+            bounds.setLow(i, float(low[i]))
+            bounds.setHigh(i, float(high[i]))
+        ompl_space.setBounds(bounds)
+        return ompl_space, curves, start, goal
 
     def _bounds(self, scene: Scene, start, goal, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
         points = [start[None, : robot.dim], goal[None, : robot.dim]]
