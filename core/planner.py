@@ -199,6 +199,8 @@ class Planner:
             data = self.config.to_dict()
             data["formulation"]["between_samples"] = "swept"
             self._swept = Planner(data, plugins=self.plugins)
+            # one initial guesser for both: the same robot and scenes, so a global path is searched once
+            self._swept.pipeline.initial_guess = self.pipeline.initial_guess
         own_start = None if guess is None else dataclasses.replace(guess, normals=None, duals=None)  # another NLP's
 
         def swept(warm):

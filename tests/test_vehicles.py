@@ -253,3 +253,11 @@ def test_an_arm_gets_a_joint_space_path_clear_by_exact_distances():
     assert clearance.min() > 0.0
     result = planner.solve()
     assert result.success and result.between_samples == "bound", result.summary()
+
+
+def test_the_swept_re_solve_reuses_the_global_path():
+    """The sample-wise solve of the parallel slot fails and the swept one follows on a second planner: it starts
+    from the same OMPL path, searched once."""
+    result = sephyr.solve(sephyr.load_config(PARKING, ['scenario.slot="parallel"']))
+    assert result.finish.get("then") == "swept"
+    assert result.solver_stats["initial_guess"]["reused"] is True

@@ -97,7 +97,8 @@ class OMPLGuess(InitialGuesser):
 
     def _key(self, robot: Robot, scene: Scene) -> bytes:
         parts = [np.asarray(scene.start, float), np.asarray(scene.goal, float), scene.obstacle_primitives.vertices]
-        return b"".join(np.ascontiguousarray(p).tobytes() for p in parts) + repr((id(robot), scene.time)).encode()
+        robot_key = (robot.name, sorted((k, repr(v)) for k, v in robot.config.items()))  # equal robots share paths
+        return b"".join(np.ascontiguousarray(p).tobytes() for p in parts) + repr((robot_key, scene.time)).encode()
 
     def _search(self, robot: Robot, scene: Scene, space) -> np.ndarray | None:
         from ompl import base as ob
