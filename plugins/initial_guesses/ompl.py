@@ -251,9 +251,7 @@ def _swept_validity(robot: Robot, scene: Scene, clearance: float):
         return None
     centres = _posed(robot, np.zeros(robot.dim), layout)[:, 0]  # (Nr, 2)
     edges = PolygonEdges(obstacles)
-    points = np.where(obstacles.mask[..., None], obstacles.vertices, np.nan)
-    grow = obstacles.inflation[:, None] + clearance + float(layout.inflation.max())
-    low, high = np.nanmin(points, axis=1) - grow, np.nanmax(points, axis=1) + grow
+    low, high = _obstacle_boxes(obstacles, clearance + float(layout.inflation.max()))
     Nr = layout.n
 
     def swept(start: np.ndarray, end: np.ndarray) -> bool:
@@ -312,9 +310,7 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
             )
     if obstacles.n == 0:
         return lambda configurations: np.ones(len(configurations), dtype=bool)
-    points = np.where(obstacles.mask[..., None], obstacles.vertices, np.nan)
-    grow = obstacles.inflation[:, None] + clearance + float(layout.inflation.max(initial=0.0))
-    low, high = np.nanmin(points, axis=1) - grow, np.nanmax(points, axis=1) + grow
+    low, high = _obstacle_boxes(obstacles, clearance + float(layout.inflation.max(initial=0.0)))
     planar = robot.dim == 2
     edges = PolygonEdges(obstacles) if planar else None  # the exact kernels' per-obstacle data, once
     if planar:
@@ -378,9 +374,7 @@ def _configuration_validity(robot: Robot, scene: Scene, clearance: float, size: 
     obstacles = scene.obstacle_primitives
     if obstacles.n == 0:
         return lambda configurations: np.ones(len(configurations), dtype=bool)
-    points = np.where(obstacles.mask[..., None], obstacles.vertices, np.nan)
-    grow = obstacles.inflation[:, None] + clearance
-    low, high = np.nanmin(points, axis=1) - grow, np.nanmax(points, axis=1) + grow  # (No, d)
+    low, high = _obstacle_boxes(obstacles, clearance)  # each robot primitive adds its own inflation
     edges = PolygonEdges(obstacles) if robot.dim == 2 else None
     maps: dict[int, object] = {}
 
@@ -403,6 +397,14 @@ def _configuration_validity(robot: Robot, scene: Scene, clearance: float, size: 
         return ok
 
     return valid
+
+
+def _obstacle_boxes(obstacles: Primitives, grow: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each obstacle's bounding box (No, d), grown by its inflation and ``grow``: what a robot's box must meet
+    for the pair to need a closer look."""
+    points = np.where(obstacles.mask[..., None], obstacles.vertices, np.nan)
+    reach = obstacles.inflation[:, None] + grow
+    return np.nanmin(points, axis=1) - reach, np.nanmax(points, axis=1) + reach
 
 
 def _posed(robot: Robot, configuration: np.ndarray, layout) -> np.ndarray:
