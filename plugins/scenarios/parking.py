@@ -119,11 +119,12 @@ class Parking(Scenario):
 
     def _pose(self, robot: Robot, centre, heading: float) -> np.ndarray:
         """The reference point's pose at which the robot's footprint is centred at ``centre`` with ``heading``."""
-        if robot.dim != 2 or robot.nx < 3:
+        space = robot.path_space()
+        if space is None or space.kind != "pose":  # the robot's own word that its state starts with x, y, θ
             raise ConfigError(
                 "robot.name",
                 f"got {robot.name!r}, which has no planar pose (x, y, θ)",
-                accepted="a vehicle: 'unicycle' or 'bicycle' (or a robot whose state starts with x, y, θ)",
+                accepted="a vehicle: 'unicycle' or 'bicycle' (or a robot whose path_space() is a 'pose')",
             )
         at_origin = self._footprint(robot, np.array([0.0, 0.0, heading]))
         offset = (at_origin.min(axis=0) + at_origin.max(axis=0)) / 2  # the footprint's centre from the reference
