@@ -2,14 +2,15 @@
 
 The robot says what to search (``Robot.path_space``): a vehicle's pose along Reeds–Shepp curves (it can
 reverse) or Dubins curves (it cannot), of its tightest turning radius; the holonomic robot's position along
-straight segments.  Every state OMPL checks is the robot's footprint posed there, kept at least
-``clearance`` from every obstacle by exact signed distances (:func:`sephyr.shapes.distance.pairwise`), the
-obstacles where they stand at the scene's time.  The path found (shortened and smoothed when ``simplify``) is
-then resampled by its length at the transcription's samples; the robot's other states (a steering angle, a
-speed) keep its own guess.  OMPL's random numbers are seeded before every search, so a search that ends before
-its ``time_limit`` is the same every run; one that does not find a path in time falls back to the straight
-line (``fallback``) or makes the solve a ``plugin_error``.  Either way ``solver_stats["initial_guess"]``
-records what happened.
+straight segments; an arm's joints along straight segments in joint space, to the goal configuration of its
+own guess.  Every state OMPL checks is the robot posed there, kept at least ``clearance`` from every obstacle
+(each answer proved: bounding boxes, separating axes, else exact signed distances), a disc's straight motion
+checked exactly as the capsule it sweeps, the obstacles where they stand at the scene's time.  The path found
+(shortened and smoothed when ``simplify``) is then resampled by its length at the transcription's samples; the
+robot's other states (a steering angle, a speed, joint velocities) keep its own guess.  OMPL's random numbers
+are seeded before every search, so a search that ends before its ``time_limit`` is the same every run; one that
+does not find a path in time falls back to the straight line (``fallback``) or makes the solve a
+``plugin_error``.  Either way ``solver_stats["initial_guess"]`` records what happened.
 
 OMPL 2's Python bindings (the ``ompl`` wheel, nanobind) are used as they are: no OMPL object outlives a
 search, as nanobind reports the leaks of objects alive at exit.
@@ -36,7 +37,7 @@ DENSE = 400  # states of the dense path the samples are read from
 
 class OMPLGuess(InitialGuesser):
     name = "ompl"
-    summary = "a collision-free global path from OMPL (Reeds–Shepp / Dubins for vehicles), seeded and time-bounded"
+    summary = "a collision-free global path from OMPL (Reeds–Shepp/Dubins for vehicles, joints for arms), seeded, time-bounded"
     requires = ("ompl",)
     install_hint = 'pip install "sephyr[planning]" (the ompl wheel, 2.0 or newer)'
     options = {
