@@ -37,7 +37,7 @@ DENSE = 400  # states of the dense path the samples are read from
 
 class OMPLGuess(InitialGuesser):
     name = "ompl"
-    summary = "a collision-free global path from OMPL (Reeds–Shepp/Dubins for vehicles, joints for arms), seeded, time-bounded"
+    summary = "a collision-free global path from OMPL (Reeds–Shepp/Dubins for vehicles, joints for arms), seeded"
     requires = ("ompl",)
     install_hint = 'pip install "sephyr[planning]" (the ompl wheel, 2.0 or newer)'
     options = {
