@@ -43,7 +43,7 @@ def test_the_goal_centres_the_footprint_in_the_slot_heading_as_the_entry_asks(sl
     assert pairwise(footprint, scene.obstacle_primitives).min() >= 0.05  # room in the slot, exactly
 
 
-def test_seeds_vary_the_scene_reproducibly_and_never_shorten_the_slot():
+def test_seeds_vary_the_scene_reproducibly_and_keep_the_slot_open():
     _, nominal = _scene()
     _, one = _scene(["scenario.seed=3"])
     _, again = _scene(["scenario.seed=3"])
@@ -56,7 +56,7 @@ def test_seeds_vary_the_scene_reproducibly_and_never_shorten_the_slot():
         cars = scene.obstacle_primitives.vertices[2:]  # after the two curbs
         near = cars[np.abs(cars[:, :, 0].mean(axis=1)).argsort()[:2]]  # the slot's neighbours
         gap = near[:, :, 0].min(axis=1).max() - near[:, :, 0].max(axis=1).min()
-        assert gap >= slot - 0.2  # turned by at most 3°, a neighbour's corner reaches in by less than 0.2 m
+        assert gap >= slot - 2 * 2.25 * np.sin(np.radians(3.0)) - 1e-9  # a corner of a car turned by 3° reaches in
 
 
 def test_a_slot_too_short_for_the_robot_is_refused_with_the_key():

@@ -9,7 +9,8 @@ rear axle), placed from the robot's own footprint so that its centre is where th
 
 ``seed`` 0 is the nominal scene; any other seed shifts each parked car away from the slot along the row by up
 to ``jitter`` and across it by up to a third of that, turns it by up to 3°, and moves the start along the lane
-by up to 4 ``jitter`` and turns it by up to 0.1 rad.  The slot is then never shorter than ``slot_length``.
+by up to 4 ``jitter`` and turns it by up to 0.1 rad.  Only a turned car's corner can reach into the slot (by
+its half-depth times sin 3°, 0.12 m for the default cars); the robot's room at the goal is checked either way.
 """
 
 from __future__ import annotations
