@@ -73,8 +73,6 @@ class Bicycle(RectangleFootprint):
                     f"got {getattr(self, key):g} with {state} = false, where it bounds nothing",
                     accepted=f"inf, or {state} = true",
                 )
-        if self.max_speed == 0.0 and self.max_reverse_speed == 0.0:
-            raise ConfigError("robot.max_reverse_speed", "got 0 with max_speed 0", accepted="a car that can move")
         self.nx = 3 + self.steering_as_state + self.speed_as_state
         #: where δ and v are: ("x", index) or ("u", index)
         self._steering = ("x", 3) if self.steering_as_state else ("u", 1)
