@@ -29,7 +29,10 @@ the double integrator (arms) and the holonomic robot under RK4; for other
 dynamics the integrator's own error is outside the bound, as it is at the
 samples (the unicycle under RK4, measured against its exact arc at up to
 3 m/s and 4 rad/s: 1e-8 m over a 0.033 s sub-step, 9e-4 m over a whole
-0.33 s interval of one step; ``transcription.steps`` shrinks it).
+0.33 s interval of one step; the car's corners on the plans of
+examples/parking.toml and examples/narrow_passage.toml, one RK4 step against
+1 000: 2e-6 m and 2e-5 m per interval, but 3.8 cm for a small car turning
+1.5 rad in one 0.83 s interval; ``transcription.steps`` shrinks it).
 """
 
 from __future__ import annotations

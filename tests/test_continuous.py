@@ -142,9 +142,15 @@ def _random_motion(kind: str, rng) -> tuple[np.ndarray, np.ndarray, float]:
         T = 10.0
         x0 = np.clip(np.concatenate([rng.uniform(1, 9, 2), rng.uniform(-3, 3, robot.nx - 2)]), *robot.state_bounds())
         U = np.clip(rng.uniform(-1.5, 1.5, (robot.nu, N)), *(bound[:, None] for bound in robot.control_bounds()))
-    step = integrator_step(robot, "rk4", 1)
+    # the samples integrated finely: the proof and the dense check then see one motion (the transcription's
+    # own RK4 error between a sample and the next is apart, stated in sephyr.continuous: at 0.83 s intervals a
+    # car turning 1.5 rad in one takes RK4 3.8 cm off its arc, which no bound on the arc can cover)
+    step = integrator_step(robot, "rk4", 50)
     X = [x0]
     for k in range(N):
+        if kind == "bicycle":  # a steering rate that keeps δ within its bound, as every plan's does
+            low, high = robot.state_bounds()
+            U[1, k] = (np.clip(X[-1][3] + U[1, k] * T / N, low[3], high[3]) - X[-1][3]) / (T / N)
         X.append(np.asarray(step(X[-1], U[:, k], T / N)).ravel())
     return np.array(X).T, U, T
 

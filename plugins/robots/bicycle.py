@@ -141,7 +141,7 @@ class Bicycle(RectangleFootprint):
 
         speed, steer = at_ends(self._speed), at_ends(self._steering)
         with np.errstate(invalid="ignore", over="ignore"):
-            tau = np.where(steer < math.pi / 2, np.tan(np.minimum(steer, 1.57)), np.inf)
+            tau = np.where(steer < math.pi / 2, np.tan(steer), np.inf)  # δ beyond ±π/2: no bound
             accel = controls[0] if self.speed_as_state else 0.0
             rate = controls[1] if self.steering_as_state else 0.0
             turn = speed * tau / self.wheelbase
