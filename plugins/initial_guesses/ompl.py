@@ -293,7 +293,8 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
     is a separating axis to try (:func:`sephyr.shapes.facets.halfspaces`): a gap along one is a lower bound on
     their distance, so a gap of the clearance proves the pair clear, and no gap at all (convex hulls in 2D: every
     edge normal tried) proves that they overlap.  Only pairs between the two get exact signed distances.  Every
-    answer is therefore exact; a whole motion's states are checked in one call.
+    answer is therefore exact.  One configuration at a time: OMPL asks for one, and a vectorised version was
+    slower at that (1.8-3.1 s against 1.4-1.5 s for the parallel slot's search).
     """
     layout = robot.primitive_layout()
     obstacles = scene.obstacle_primitives
@@ -301,9 +302,7 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
     local = _posed(robot, np.zeros(size), layout)
     rng = np.random.default_rng(0)
     for configuration in rng.uniform(-3.0, 3.0, (4, size)):  # the rigid-body posing must be the robot's own
-        if not np.allclose(
-            _rigid(local, configuration[None], pose)[0], _posed(robot, configuration, layout), atol=1e-9
-        ):
+        if not np.allclose(_rigid(local, configuration, pose), _posed(robot, configuration, layout), atol=1e-9):
             raise ConfigError(
                 "initial_guess.name",
                 f"robot {robot.name!r}'s footprint is not a rigid body posed by its {'pose' if pose else 'position'}",
@@ -320,51 +319,35 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
         own, _ = halfspaces(layout.with_vertices(local))  # the footprint's normals, at the zero configuration
         real_own = np.linalg.norm(own, axis=-1) > 0
         spacing = layout.inflation[:, None] + obstacles.inflation[None, :]  # (Nr, No)
+    Nr = layout.n
 
-    def valid(configurations: np.ndarray) -> np.ndarray:
-        configurations = np.asarray(configurations, dtype=float)
-        posed = _rigid(local, configurations, pose)  # (M, Nr, v, d)
-        flat = posed.reshape(len(posed), -1, posed.shape[-1])  # padding repeats real vertices: the box is the same
-        near = np.all((low[None] <= flat.max(axis=1)[:, None]) & (high[None] >= flat.min(axis=1)[:, None]), axis=-1)
-        if not near.any():
-            return np.ones(len(posed), dtype=bool)
-        m, l = np.nonzero(near)
-        ok = np.ones(len(posed), dtype=bool)
-        undecided = np.ones(len(m), dtype=bool)
+    def one(configuration: np.ndarray) -> bool:
+        posed = _rigid(local, configuration, pose)
+        flat = posed.reshape(-1, posed.shape[-1])  # padding repeats real vertices: the box is the same
+        near = np.nonzero(np.all((low <= flat.max(axis=0)) & (high >= flat.min(axis=0)), axis=1))[0]
+        if not len(near):
+            return True
         if planar:
-            body = posed[m]  # (P, Nr, v, 2)
-            along = np.einsum("pfd,pjvd->pjfv", facets[l], body).min(axis=-1) - offsets[l][:, None]
-            along = np.where(real_facet[l][:, None], along, -np.inf).max(axis=-1)  # (P, Nr)
+            # (Nr, n, F): the gap of robot primitive j beyond each facet of obstacle l, then beyond its own facets
+            along = np.einsum("lfd,jvd->jlfv", facets[near], posed).min(axis=-1) - offsets[near][None]
+            along = np.where(real_facet[near][None], along, -np.inf).max(axis=-1)
             if pose:
-                normals = np.einsum("jed,pdk->pjek", own, _turns(configurations[m]))
+                c, s = math.cos(configuration[2]), math.sin(configuration[2])
+                normals = own @ np.array([[c, s], [-s, c]])
             else:
-                normals = np.broadcast_to(own[None], (len(m),) + own.shape)
-            ahead = np.einsum("pjed,pjvd->pjev", normals, body).max(axis=-1)  # the footprint's support on each
-            beyond = np.einsum("pjed,pod->pjeo", normals, obstacles.vertices[l]).min(axis=-1) - ahead
-            beyond = np.where(real_own[None], beyond, -np.inf).max(axis=-1)  # (P, Nr)
-            separation = np.maximum(along, beyond)  # a lower bound on each hull distance
-            clear = np.all(separation - spacing[:, l].T >= clearance, axis=1)
-            overlap = np.any(separation < 0.0, axis=1)  # no axis separates: the hulls overlap
-            ok[m[overlap]] = False
-            undecided = ~clear & ~overlap
-        if undecided.any():
-            pm, pl = m[undecided], l[undecided]
-            Nr = layout.n
-            k, j = np.repeat(np.arange(len(pm)), Nr), np.tile(np.arange(Nr), len(pm))
-            robots = layout.with_vertices(posed[pm])
-            exact = pairwise_of(robots, obstacles, (k, j, np.repeat(pl, Nr)), edges).reshape(len(pm), Nr).min(axis=1)
-            ok[pm[exact < clearance]] = False
-        return ok
+                normals = own
+            ahead = np.einsum("jed,jvd->jev", normals, posed).max(axis=-1)  # the footprint's support on each
+            beyond = np.einsum("jed,lod->jleo", normals, obstacles.vertices[near]).min(axis=-1) - ahead[:, None]
+            beyond = np.where(real_own[:, None], beyond, -np.inf).max(axis=-1)
+            separation = np.maximum(along, beyond)  # a lower bound on each hull distance, (Nr, n)
+            if np.all(separation - spacing[:, near] >= clearance):
+                return True
+            if np.any(separation < 0.0):
+                return False  # no axis separates: the hulls overlap, the distance is below zero
+        pairs = (np.zeros(Nr * len(near), dtype=int), np.repeat(np.arange(Nr), len(near)), np.tile(near, Nr))
+        return bool(pairwise_of(layout.with_vertices(posed[None]), obstacles, pairs, edges).min() >= clearance)
 
-    return valid
-
-
-def _turns(configurations: np.ndarray) -> np.ndarray:
-    """(M, 2, 2): row vectors times each rotate them by the configuration's θ."""
-    c, s = np.cos(configurations[:, 2]), np.sin(configurations[:, 2])
-    turns = np.empty((len(configurations), 2, 2))
-    turns[:, 0, 0], turns[:, 0, 1], turns[:, 1, 0], turns[:, 1, 1] = c, s, -s, c
-    return turns
+    return lambda configurations: np.array([one(c) for c in np.asarray(configurations, dtype=float)], dtype=bool)
 
 
 def _configuration_validity(robot: Robot, scene: Scene, clearance: float, size: int):
@@ -414,15 +397,12 @@ def _posed(robot: Robot, configuration: np.ndarray, layout) -> np.ndarray:
     return np.asarray(robot.vertex_function(state), dtype=float).reshape(layout.vertices.shape)
 
 
-def _rigid(local: np.ndarray, configurations: np.ndarray, pose: bool) -> np.ndarray:
-    """The footprint's vertices (M, Nr, v, d) at each configuration (M, size)."""
+def _rigid(local: np.ndarray, configuration: np.ndarray, pose: bool) -> np.ndarray:
+    """The footprint's vertices (Nr, v, d) at one configuration."""
     if not pose:
-        return local[None] + configurations[:, None, None, :]
-    if len(configurations) == 1:  # one state (OMPL's check of a state): the cheapest way to pose it
-        x, y, theta = configurations[0]
-        c, s = math.cos(theta), math.sin(theta)
-        return (local @ np.array([[c, s], [-s, c]]) + (x, y))[None]
-    return np.einsum("jvd,mdk->mjvk", local, _turns(configurations)) + configurations[:, None, None, :2]
+        return local + configuration
+    c, s = math.cos(configuration[2]), math.sin(configuration[2])
+    return local @ np.array([[c, s], [-s, c]]) + configuration[:2]
 
 
 def _resample(path: np.ndarray, fractions: np.ndarray, pose: bool) -> np.ndarray:
