@@ -113,8 +113,11 @@ class OMPLGuess(InitialGuesser):
         # the clearance asked, or less where the start or the goal has less (an arm that starts near a box):
         # halved until both ends pass, so that the search can leave them; the one used is recorded
         for clearance in [self.clearance / 2**i for i in range(6)] + [0.0]:
+            swept = _swept_validity(robot, scene, clearance) if space.kind == "position" else None
             if space.kind == "configuration":
                 valid = _configuration_validity(robot, scene, clearance, size)
+            elif swept is not None:  # discs: a state is a capsule of no length, exactly
+                valid = _states_as_capsules(swept)
             else:
                 valid = _validity(robot, scene, clearance, pose)
             if valid(np.vstack([start, goal])).all():
@@ -128,7 +131,6 @@ class OMPLGuess(InitialGuesser):
         info = setup.getSpaceInformation()
         info.setStateValidityCheckingResolution(self.resolution)
         if not pose:  # straight motions: in one call (a curve's states, read one by one from OMPL, cost more)
-            swept = _swept_validity(robot, scene, clearance) if space.kind == "position" else None
             info.setMotionValidator(_batched_motions(ob, ompl_space, valid, swept, size))
         level = ou.getLogLevel()
         ou.setLogLevel(ou.LogLevel.LOG_NONE)  # OMPL logs every search; a re-seed warns that earlier RNGs keep theirs
@@ -266,6 +268,11 @@ def _swept_validity(robot: Robot, scene: Scene, clearance: float):
         return bool(pairwise_of(robots, obstacles, pairs, edges).min() >= clearance)
 
     return swept
+
+
+def _states_as_capsules(swept):
+    """configurations -> validity, through a disc robot's motion check on motions of no length."""
+    return lambda configurations: np.array([swept(c, c) for c in np.asarray(configurations, dtype=float)], dtype=bool)
 
 
 def _values(state, pose: bool, dim: int) -> np.ndarray:
