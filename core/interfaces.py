@@ -155,6 +155,15 @@ class Robot(Plugin):
         x = ca.SX.sym("x", self.nx)
         return ca.Function("robot_vertices", [x], [ca.vec(self.vertices(x).T)])
 
+    def posed_vertices(self, states: np.ndarray) -> np.ndarray:
+        """The primitives' vertices (K, Nr, v, d), padding included, at states (K, nx) given as numbers (a plot's
+        trajectory, a scenario's pose, a global planner's configuration; the states a configuration leaves out
+        at zero)."""
+        states = np.atleast_2d(np.asarray(states, dtype=float))
+        layout = self.primitive_layout()
+        flat = np.asarray(self.vertex_function.map(len(states))(states.T)).T
+        return flat.reshape((len(states),) + layout.vertices.shape)
+
     def zonotopes(self, x: ca.SX) -> list[tuple[ca.SX, ca.SX] | None] | None:
         """Each robot primitive as a zonotope at state ``x``, or None: ``(centre (1, d), generators (g, d))``.
 

@@ -47,7 +47,7 @@ def plot_result(result: Result, path: Path) -> None:
 
     robot = build_robot(result.config)
     obstacles, motions = scene_obstacles(result.scene)
-    posed = _posed_vertices(robot, np.asarray(result.trajectory))  # (K, Nr, v, d)
+    posed = robot.posed_vertices(np.asarray(result.trajectory))  # (K, Nr, v, d)
     if robot.dim == 3:
         _plot_3d(result, robot, posed, obstacles, path, plt)
         return
@@ -228,7 +228,7 @@ def plot_mpc(result, path: Path) -> None:
     robot = build_robot(result.config)
     obstacles, motions = scene_obstacles(result.scene)
     states = np.asarray(result.states)
-    posed = _posed_vertices(robot, states)
+    posed = robot.posed_vertices(states)
     fig, ax = plt.subplots(figsize=(7, 6))
     draw_2d(ax, plt, robot, posed, np.asarray(result.times), obstacles, motions)
     path_xy = _reference_path(robot, states, posed)
@@ -306,7 +306,7 @@ def animate_mpc(result, path: Path, fps: int = 10) -> None:
     layout = robot.primitive_layout()
     obstacles, motions = scene_obstacles(result.scene)
     states = np.asarray(result.states)
-    posed = _posed_vertices(robot, states)
+    posed = robot.posed_vertices(states)
     path_xy = _reference_path(robot, states, posed)
     fig, ax = plt.subplots(figsize=(7, 5))
     _frame_loop(ax, path_xy, result.scene["goal"], obstacles)
@@ -338,7 +338,7 @@ def animate_mpc(result, path: Path, fps: int = 10) -> None:
             footprint.set_xy(body(i))
         executed.set_data(path_xy[: i + 1, 0], path_xy[: i + 1, 1])
         plan = np.asarray(step.get("plan") or [states[i]])
-        plan_xy = _reference_path(robot, plan, _posed_vertices(robot, plan))
+        plan_xy = _reference_path(robot, plan, robot.posed_vertices(plan))
         planned.set_data(plan_xy[:, 0], plan_xy[:, 1])
         title.set_text(f"t = {t:.1f} s, plan {i}: {step['status']}, {1e3 * step['solve_time_s']:.2f} ms")
         return [*artists, footprint, executed, planned, title]
@@ -371,13 +371,6 @@ def _reference_path(robot, states: np.ndarray, posed: np.ndarray) -> np.ndarray:
     if any(p is None for p in tool):
         return posed[:, 0, 0, :]
     return np.asarray(tool, dtype=float)[:, :2]
-
-
-def _posed_vertices(robot, states: np.ndarray) -> np.ndarray:
-    """The robot's vertices (K, Nr, v, d) at every sample of a trajectory (states one row per sample)."""
-    layout = robot.primitive_layout()
-    flat = np.asarray(robot.vertex_function.map(len(states))(states.T)).T
-    return flat.reshape(len(states), layout.n, layout.vertices.shape[-2], layout.dim)
 
 
 def _save(fig, path: Path, plt, dpi: int) -> None:

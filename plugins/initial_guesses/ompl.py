@@ -225,7 +225,7 @@ def _batched_motions(ob, space, valid, swept, dim: int):
     """OMPL's motion check along a straight motion: exactly, where ``swept`` can (discs: each sweeps a capsule,
     whose exact distance is the least along the motion), else OMPL's discrete check on the same states
     (``validSegmentCount`` of them, the end included, as its ``DiscreteMotionValidator`` takes them) decided in
-    one vectorised call instead of one Python callback each.  It is built on a space information of its own,
+    one call instead of one Python callback each.  It is built on a space information of its own,
     which it never reads: on the search's, which holds it, the two would keep each other alive (nanobind reports
     such leaks at exit)."""
 
@@ -252,7 +252,7 @@ def _swept_validity(robot: Robot, scene: Scene, clearance: float):
     obstacles = scene.obstacle_primitives
     if robot.dim != 2 or any(core != "point" for core in layout.cores) or obstacles.n == 0:
         return None
-    centres = _posed(robot, np.zeros(robot.dim), layout)[:, 0]  # (Nr, 2)
+    centres = _posed(robot, np.zeros(robot.dim))[:, 0]  # (Nr, 2)
     edges = PolygonEdges(obstacles)
     low, high = _obstacle_boxes(obstacles, clearance + float(layout.inflation.max()))
     Nr = layout.n
@@ -306,10 +306,10 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
     layout = robot.primitive_layout()
     obstacles = scene.obstacle_primitives
     size = 3 if pose else robot.dim
-    local = _posed(robot, np.zeros(size), layout)
+    local = _posed(robot, np.zeros(size))
     rng = np.random.default_rng(0)
     for configuration in rng.uniform(-3.0, 3.0, (4, size)):  # the rigid-body posing must be the robot's own
-        if not np.allclose(_rigid(local, configuration, pose), _posed(robot, configuration, layout), atol=1e-9):
+        if not np.allclose(_rigid(local, configuration, pose), _posed(robot, configuration), atol=1e-9):
             raise ConfigError(
                 "initial_guess.name",
                 f"robot {robot.name!r}'s footprint is not a rigid body posed by its {'pose' if pose else 'position'}",
@@ -372,7 +372,7 @@ def _configuration_validity(robot: Robot, scene: Scene, clearance: float, size: 
     def valid(configurations: np.ndarray) -> np.ndarray:
         configurations = np.asarray(configurations, dtype=float)
         count = len(configurations)
-        if count not in maps:
+        if count not in maps:  # one map per batch size: building one costs more than the check
             maps[count] = robot.vertex_function.map(count)
         states = np.zeros((robot.nx, count))
         states[:size] = configurations.T
@@ -398,10 +398,11 @@ def _obstacle_boxes(obstacles: Primitives, grow: float) -> tuple[np.ndarray, np.
     return np.nanmin(points, axis=1) - reach, np.nanmax(points, axis=1) + reach
 
 
-def _posed(robot: Robot, configuration: np.ndarray, layout) -> np.ndarray:
+def _posed(robot: Robot, configuration: np.ndarray) -> np.ndarray:
+    """The robot's vertices (Nr, v, d) at a configuration, its other states at zero."""
     state = np.zeros(robot.nx)
     state[: len(configuration)] = configuration
-    return np.asarray(robot.vertex_function(state), dtype=float).reshape(layout.vertices.shape)
+    return robot.posed_vertices(state)[0]
 
 
 def _rigid(local: np.ndarray, configuration: np.ndarray, pose: bool) -> np.ndarray:

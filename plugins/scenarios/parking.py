@@ -114,9 +114,7 @@ class Parking(Scenario):
     def _footprint(robot: Robot, pose: np.ndarray) -> np.ndarray:
         state = np.zeros(robot.nx)
         state[:3] = pose
-        layout = robot.primitive_layout()
-        flat = np.asarray(robot.vertex_function(state), dtype=float).ravel()
-        return flat.reshape(layout.n, -1, 2)[layout.mask]
+        return robot.posed_vertices(state)[0][robot.primitive_layout().mask]
 
     def _pose(self, robot: Robot, centre, heading: float) -> np.ndarray:
         """The reference point's pose at which the robot's footprint is centred at ``centre`` with ``heading``."""
