@@ -21,6 +21,7 @@ from sephyr.shapes import (
     Sphere,
     shape_from_config,
 )
+from sephyr.shapes.clearance import SegmentClearance
 from sephyr.shapes.distance import PolygonEdges, core_distance_2d, pairwise, pairwise_of, segment_distance_2d
 
 coal_reference = pytest.importorskip("coal_reference")
@@ -291,6 +292,37 @@ def test_the_2d_segment_kernel_equals_the_general_one(obstacle, start, end, at_r
     fast = segment_distance_2d(p0[None, None], p1[None, None], PolygonEdges(obstacles))
     general = core_distance_2d(np.stack([p0, p1])[None, None], obstacles.vertices)
     assert fast[0, 0] == pytest.approx(general[0, 0], abs=1e-9)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(shapes_2d(), points2, points2, st.booleans(), st.floats(0.0, 1.5))
+def test_a_segments_clearance_is_decided_as_its_exact_distance_decides(obstacle, start, end, at_rest, need):
+    """The planner's predicate (separating-axis proofs, exact distances between) answers what the general SAT
+    kernel's core distance answers; a pair that touches or overlaps is never clear of a positive need."""
+    p0 = np.array(start, float)
+    p1 = p0 if at_rest else np.array(end, float)
+    obstacles = Primitives.from_shapes([obstacle])
+    exact = core_distance_2d(np.stack([p0, p1])[None, None], obstacles.vertices)[0, 0]
+    clear = SegmentClearance(obstacles).clear(p0[None], p1[None], np.zeros(1, dtype=int), np.array([need]))[0]
+    if exact <= 0.0 and need > 0.0:
+        assert not clear
+    elif exact > 1e-9 and abs(exact - need) > 1e-9:
+        assert clear == (exact >= need)
+
+
+def test_segment_clearances_in_one_call_equal_one_pair_at_a_time():
+    rng = np.random.default_rng(3)
+    shapes = [Box(rng.uniform(-3, 3, 2), rng.uniform(0.1, 2, 2), float(rng.uniform(0, 90))) for _ in range(6)]
+    shapes += [Circle(rng.uniform(-3, 3, 2), 0.3), Capsule(rng.uniform(-3, 3, 2), rng.uniform(-3, 3, 2), 0.1)]
+    obstacles = Primitives.from_shapes(shapes)
+    clearance = SegmentClearance(obstacles)
+    a = rng.uniform(-4, 4, (400, 2))
+    b = np.where(rng.uniform(size=(400, 1)) < 0.2, a, a + rng.normal(0, 1.5, (400, 2)))
+    obstacle, need = rng.integers(0, obstacles.n, 400), rng.uniform(0, 1, 400)
+    together = clearance.clear(a, b, obstacle, need)
+    alone = [clearance.clear(a[i : i + 1], b[i : i + 1], obstacle[i : i + 1], need[i : i + 1])[0] for i in range(400)]
+    np.testing.assert_array_equal(together, alone)
+    assert 0.05 < together.mean() < 0.95
 
 
 # -- hulls of many vertices: simplified covers and triangulated features ---------------

@@ -3,6 +3,7 @@ geometry and against the robots' own definitions."""
 
 from __future__ import annotations
 
+import functools
 import tomllib
 
 import numpy as np
@@ -120,6 +121,19 @@ def test_parking_from_the_global_guess_is_proved_at_every_instant():
     assert result.solver_stats["initial_guess"]["curves"] == "reeds_shepp"
 
 
+def test_coal_missing_is_refused_with_the_key_and_the_way_out(monkeypatch):
+    import importlib.util
+
+    found = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "coal" else found(name, *a))
+    with pytest.raises(ConfigError) as error:
+        sephyr.Planner(sephyr.load_config(PARKING))
+    assert error.value.key == "initial_guess.ompl.collision_checker" and "sephyr" in str(error.value)
+    monkeypatch.undo()
+    config = sephyr.load_config(PARKING, ['initial_guess.ompl.collision_checker="sephyr"'])
+    assert sephyr.Planner(config).pipeline.initial_guess.collision_checker == "sephyr"
+
+
 def test_no_path_in_time_falls_back_or_fails_as_asked():
     base = ["initial_guess.ompl.time_limit=0.0001", 'scenario.slot="parallel"']
     planner = sephyr.Planner(sephyr.load_config(PARKING, base))
@@ -146,21 +160,36 @@ def test_a_vehicle_closes_the_loop_from_a_position_start(robot):
     assert all(len(state) == nx for state in result.states) and result.min_clearance > 0.0
 
 
-@pytest.mark.parametrize("robot", ["bicycle", "holonomic2d"])
-def test_the_global_planners_validity_agrees_with_exact_distances(robot):
-    """Its quick answers (bounding boxes, separating axes) are proofs: at 3 000 random configurations among the
-    parked cars, a configuration is valid exactly when the exact distances keep the clearance."""
-    from sephyr.plugins.initial_guesses.ompl import _validity
+def _checker(name, robot, scene, clearance, pose):
+    """configurations (M, size) -> validity, from the named collision checker."""
+    from sephyr.plugins.initial_guesses.coal_checks import CoalChecks
+    from sephyr.plugins.initial_guesses.ompl import _rigid_footprint, _states_as_capsules, _swept_validity, _validity
 
+    if name == "coal":
+        checks = CoalChecks(robot, scene, _rigid_footprint(robot, pose), pose)
+        return lambda configurations: np.array([checks.state(c, clearance) for c in configurations])
+    swept = None if pose else _swept_validity(robot, scene, clearance)
+    return _states_as_capsules(swept) if swept is not None else _validity(robot, scene, clearance, pose)
+
+
+def _disc_among_parked_cars(radius=0.6, obstacles=None):
+    obstacles = (
+        obstacles or sephyr.Planner(sephyr.load_config(PARKING, ["scenario.seed=5"])).scene.to_dict()["obstacles"]
+    )
+    scenario = {"name": "explicit", "start": [8.0, 7.0], "goal": [0.0, 1.5], "obstacles": obstacles}
+    return sephyr.Planner({"robot": {"name": "holonomic2d", "radius": radius}, "scenario": scenario})
+
+
+@pytest.mark.parametrize("checker", ["coal", "sephyr"])
+@pytest.mark.parametrize("robot", ["bicycle", "holonomic2d"])
+def test_the_global_planners_validity_agrees_with_exact_distances(robot, checker):
+    """Its answers are proofs: at 3 000 random configurations among the parked cars, a configuration is valid
+    exactly when the exact distances keep the clearance (sephyr's quick answers, bounding boxes and separating
+    axes, and Coal's broad-phase tree with its security margin alike)."""
     parking = sephyr.load_config(PARKING, ["scenario.seed=5"])
-    if robot == "bicycle":
-        planner = sephyr.Planner(parking)
-    else:  # a disc among the same cars
-        obstacles = sephyr.Planner(parking).scene.to_dict()["obstacles"]
-        scenario = {"name": "explicit", "start": [8.0, 7.0], "goal": [0.0, 1.5], "obstacles": obstacles}
-        planner = sephyr.Planner({"robot": {"name": "holonomic2d", "radius": 0.6}, "scenario": scenario})
+    planner = sephyr.Planner(parking) if robot == "bicycle" else _disc_among_parked_cars()
     pose = robot == "bicycle"
-    valid = _validity(planner.robot, planner.scene, 0.05, pose)
+    valid = _checker(checker, planner.robot, planner.scene, 0.05, pose)
     layout, obstacles = planner.robot.primitive_layout(), planner.scene.obstacle_primitives
     rng = np.random.default_rng(0)
     low, high = [-9.0, -1.0, -np.pi][: 2 + pose], [9.0, 11.0, np.pi][: 2 + pose]
@@ -175,6 +204,45 @@ def test_the_global_planners_validity_agrees_with_exact_distances(robot):
     assert 0.1 < answers.mean() < 0.9  # both answers are met
     one_by_one = np.array([valid(c[None])[0] for c in configurations[:200]])
     np.testing.assert_array_equal(one_by_one, answers[:200])
+
+
+def test_coals_checks_agree_with_exact_distances_among_every_kind_of_obstacle():
+    """Triangles and hexagons (Coal prisms built without qhull), a rounded rectangle (a second tree, of its
+    inflation), circles and capsules: a disc's states and straight motions, decided by Coal, against sephyr's
+    exact kernels at 3 000 states and 1 000 motions."""
+    from sephyr.plugins.initial_guesses.coal_checks import CoalChecks
+    from sephyr.plugins.initial_guesses.ompl import _rigid_footprint, _swept_validity
+
+    rng = np.random.default_rng(4)
+    obstacles = []
+    for i in range(24):
+        centre = rng.uniform(-8.0, 8.0, 2).round(3).tolist()
+        kind = i % 4
+        if kind == 0:
+            sides = [3, 6][i % 8 // 4]
+            angles = np.linspace(0.0, 2 * np.pi, sides, endpoint=False) + rng.uniform(0, 1)
+            radius = rng.uniform(0.4, 1.2)
+            corners = np.column_stack([np.cos(angles), np.sin(angles)]) * radius + centre
+            obstacles.append({"shape": "polygon", "vertices": corners.tolist()})
+        elif kind == 1:
+            obstacles.append(
+                {"shape": "box", "center": centre, "size": rng.uniform(0.3, 2.0, 2).tolist(), "rotation": 30.0 * i}
+            )
+        elif kind == 2:
+            obstacles.append({"shape": "circle", "center": centre, "radius": float(rng.uniform(0.2, 0.8))})
+        else:
+            end = (np.array(centre) + rng.uniform(-1.5, 1.5, 2)).tolist()
+            obstacles.append({"shape": "capsule", "a": centre, "b": end, "radius": 0.25})
+    rounded = [[0.0, -0.8], [1.0, -0.8], [1.0, -0.2], [0.0, -0.2]]  # a rectangle: Coal's box, in a tree of its own
+    obstacles.append({"shape": "polygon", "vertices": rounded, "inflation": 0.3})
+    planner = _disc_among_parked_cars(radius=0.3, obstacles=obstacles)
+    checks = CoalChecks(planner.robot, planner.scene, _rigid_footprint(planner.robot, False), False)
+    exact = _swept_validity(planner.robot, planner.scene, 0.05)  # sephyr's capsule check, itself tested exactly
+    states = rng.uniform(-9.0, 9.0, (3000, 2))
+    motions = rng.uniform(-9.0, 9.0, (1000, 2, 2))
+    np.testing.assert_array_equal([checks.state(p, 0.05) for p in states], exact(states, states))
+    np.testing.assert_array_equal([checks.motion(a, b, 0.05) for a, b in motions], exact(motions[:, 0], motions[:, 1]))
+    assert 0.2 < np.mean([checks.state(p, 0.05) for p in states]) < 0.95
 
 
 def test_the_narrow_passage_has_one_door_and_is_seeded():
@@ -211,16 +279,21 @@ def test_a_global_path_rescues_a_map_the_straight_line_fails():
     assert guided.solver_stats["initial_guess"]["curves"] == "straight"
 
 
-def test_a_discs_straight_motion_is_checked_exactly():
+@pytest.mark.parametrize("checker", ["coal", "sephyr"])
+def test_a_discs_straight_motion_is_checked_exactly(checker):
     """The holonomic robot's motions are decided by the capsule each disc sweeps: against 2 000 exact distances
     along each of 300 random motions among the parked cars, a motion passes exactly when no point on it comes
     nearer than the clearance (to within the sampling's step)."""
-    from sephyr.plugins.initial_guesses.ompl import _swept_validity
+    from sephyr.plugins.initial_guesses.coal_checks import CoalChecks
+    from sephyr.plugins.initial_guesses.ompl import _rigid_footprint, _swept_validity
 
-    obstacles = sephyr.Planner(sephyr.load_config(PARKING, ["scenario.seed=5"])).scene.to_dict()["obstacles"]
-    scenario = {"name": "explicit", "start": [8.0, 7.0], "goal": [0.0, 1.5], "obstacles": obstacles}
-    planner = sephyr.Planner({"robot": {"name": "holonomic2d", "radius": 0.6}, "scenario": scenario})
-    swept = _swept_validity(planner.robot, planner.scene, 0.05)
+    planner = _disc_among_parked_cars()
+    if checker == "coal":
+        checks = CoalChecks(planner.robot, planner.scene, _rigid_footprint(planner.robot, False), False)
+        motion = functools.partial(checks.motion, clearance=0.05)
+    else:
+        swept = _swept_validity(planner.robot, planner.scene, 0.05)
+        motion = lambda start, end: swept(start[None], end[None])[0]  # noqa: E731
     robot = Primitives.from_shapes([Circle([0.0, 0.0], 0.6)])
     rng = np.random.default_rng(1)
     answers = []
@@ -228,10 +301,34 @@ def test_a_discs_straight_motion_is_checked_exactly():
         along = start + (end - start) * np.linspace(0.0, 1.0, 2000)[:, None]
         exact = pairwise(robot.with_vertices(along[:, None, None, :]), planner.scene.obstacle_primitives).min()
         step = np.linalg.norm(end - start) / 1999
-        answer = swept(start, end)
+        answer = motion(start, end)
         answers.append(answer)
         assert (exact >= 0.05 - 1e-9) if answer else (exact <= 0.05 + step)
     assert 0.05 < np.mean(answers) < 0.95
+
+
+def test_the_capsule_check_in_one_call_equals_one_motion_at_a_time():
+    from sephyr.plugins.initial_guesses.ompl import _swept_validity
+
+    planner = _disc_among_parked_cars()
+    swept = _swept_validity(planner.robot, planner.scene, 0.05)
+    motions = np.random.default_rng(2).uniform([-9.0, -1.0], [9.0, 11.0], (300, 2, 2))
+    np.testing.assert_array_equal(swept(motions[:, 0], motions[:, 1]), [swept(m[:1], m[1:])[0] for m in motions])
+
+
+def test_both_collision_checkers_find_the_same_path():
+    """Their answers agree, so the seeded search takes the same steps: the same path, bit for bit."""
+    overrides = ["scenario.obstacles=40", "scenario.workspace=20.0", "scenario.seed=31", "scenario.pair=8"]
+    paths = []
+    for checker in ("coal", "sephyr"):
+        config = sephyr.load_config(
+            ROOT / "examples" / "holonomic.toml",
+            [*overrides, 'initial_guess.name="ompl"', f'initial_guess.ompl.collision_checker="{checker}"'],
+        )
+        planner = sephyr.Planner(config)
+        paths.append(planner.pipeline.initial_guess.states(planner.robot, planner.scene, np.linspace(0, 1, 61)))
+        assert planner.pipeline.initial_guess.report()["status"] == "found"
+    np.testing.assert_array_equal(paths[0], paths[1])
 
 
 def test_an_arm_gets_a_joint_space_path_clear_by_exact_distances():

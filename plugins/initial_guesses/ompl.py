@@ -3,9 +3,12 @@
 The robot says what to search (``Robot.path_space``): a vehicle's pose along Reeds–Shepp curves (it can
 reverse) or Dubins curves (it cannot), of its tightest turning radius; the holonomic robot's position along
 straight segments; an arm's joints along straight segments in joint space, to the goal configuration of its
-own guess.  Every state OMPL checks is the robot posed there, kept at least ``clearance`` from every obstacle
-(each answer proved: bounding boxes, separating axes, else exact signed distances), a disc's straight motion
-checked exactly as the capsule it sweeps, the obstacles where they stand at the scene's time.  The path found
+own guess.  Every state OMPL checks is the robot posed there, kept at least ``clearance`` from every obstacle,
+a disc's straight motion checked exactly as the capsule it sweeps, the obstacles where they stand at the
+scene's time.  ``collision_checker`` decides who answers for a planar robot: Coal's broad-phase tree, one C++
+query each (:mod:`.coal_checks`, the default), or sephyr's numpy kernels (each answer proved: bounding boxes,
+separating axes, else exact distances); the two agree, so a seeded search finds the same path with either, and
+Coal's is 2-3x faster.  An arm's joints are checked by sephyr's kernels on its own kinematics.  The path found
 (shortened and smoothed when ``simplify``) is then resampled by its length at the transcription's samples; the
 robot's other states (a steering angle, a speed, joint velocities) keep its own guess.  OMPL's random numbers
 are seeded before every search, so a search that ends before its ``time_limit`` is the same every run; one that
@@ -18,6 +21,8 @@ search, as nanobind reports the leaks of objects alive at exit.
 
 from __future__ import annotations
 
+import functools
+import importlib.util
 import math
 import time
 
@@ -28,11 +33,14 @@ from sephyr.interfaces import InitialGuesser, Robot
 from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import Scene
 from sephyr.shapes import Primitives
+from sephyr.shapes.clearance import SegmentClearance
 from sephyr.shapes.distance import PolygonEdges, pairwise_of
 from sephyr.shapes.facets import halfspaces
 
+from .coal_checks import CoalChecks
+
 PLANNERS = {"rrt_connect": "RRTConnect", "rrt_star": "RRTstar", "bit_star": "BITstar", "prm_star": "PRMstar"}
-DENSE = 400  # states of the dense path the samples are read from
+DENSE = 400  # states of the dense path the samples are read from, along curves
 
 
 class OMPLGuess(InitialGuesser):
@@ -63,11 +71,24 @@ class OMPLGuess(InitialGuesser):
             3.0, "float", "how far beyond the start, the goal and the obstacles the search may go (m)", non_negative
         ),
         "simplify": Option(True, "bool", "shorten and smooth the path found (OMPL's simplifySolution)"),
+        "collision_checker": Option(
+            "coal",
+            "str",
+            "what decides a planar robot's states and a disc's motions: coal (its broad-phase tree, one C++ query "
+            "each) or sephyr (its numpy kernels); an arm's joints are checked by sephyr's kernels either way",
+            choices=("coal", "sephyr"),
+        ),
         "fallback": Option(True, "bool", "the straight line when no path is found in time; false: a failed solve"),
     }
 
     def __init__(self, **options):
         super().__init__(**options)
+        if self.collision_checker == "coal" and importlib.util.find_spec("coal") is None:
+            raise ConfigError(
+                "initial_guess.ompl.collision_checker",
+                "'coal' is not installed",
+                accepted='pip install "sephyr[planning]" (it brings coal), or collision_checker = "sephyr"',
+            )
         self._report: dict = {}
         self._last: tuple[bytes, np.ndarray] | None = None  # the last scene's path: a second solve reuses it
 
@@ -112,18 +133,27 @@ class OMPLGuess(InitialGuesser):
         size = len(start)
         # the clearance asked, or less where the start or the goal has less (an arm that starts near a box):
         # halved until both ends pass, so that the search can leave them; the one used is recorded
+        checks = self._coal_checks(robot, scene, space)
         for clearance in [self.clearance / 2**i for i in range(6)] + [0.0]:
-            swept = _swept_validity(robot, scene, clearance) if space.kind == "position" else None
-            if space.kind == "configuration":
+            motion = None
+            if checks is not None:
+                valid = _checked_one_by_one(checks, clearance)
+                if checks.discs and not pose:
+                    motion = functools.partial(checks.motion, clearance=clearance)
+            elif space.kind == "configuration":
                 valid = _configuration_validity(robot, scene, clearance, size)
-            elif swept is not None:  # discs: a state is a capsule of no length, exactly
-                valid = _states_as_capsules(swept)
+            elif (swept := _swept_validity(robot, scene, clearance)) is not None:
+                valid = _states_as_capsules(swept)  # discs: a state is a capsule of no length, exactly
+                motion = _one_motion(swept, size)
             else:
                 valid = _validity(robot, scene, clearance, pose)
             if valid(np.vstack([start, goal])).all():
                 break
         setup = og.SimpleSetup(ompl_space)
-        setup.setStateValidityChecker(lambda state: bool(valid(_values(state, pose, size)[None])[0]))
+        if checks is not None:
+            setup.setStateValidityChecker(lambda state: checks.state(_values(state, pose, size), clearance))
+        else:
+            setup.setStateValidityChecker(lambda state: bool(valid(_values(state, pose, size)[None])[0]))
         ends = [ompl_space.allocState(), ompl_space.allocState()]
         for state, values in zip(ends, (start, goal), strict=True):
             _assign(state, values, pose)
@@ -131,7 +161,7 @@ class OMPLGuess(InitialGuesser):
         info = setup.getSpaceInformation()
         info.setStateValidityCheckingResolution(self.resolution)
         if not pose:  # straight motions: in one call (a curve's states, read one by one from OMPL, cost more)
-            info.setMotionValidator(_batched_motions(ob, ompl_space, valid, swept, size))
+            info.setMotionValidator(_batched_motions(ob, ompl_space, valid, motion, size))
         level = ou.getLogLevel()
         ou.setLogLevel(ou.LogLevel.LOG_NONE)  # OMPL logs every search; a re-seed warns that earlier RNGs keep theirs
         try:
@@ -144,7 +174,8 @@ class OMPLGuess(InitialGuesser):
             path = None
             if exact:
                 geometric = setup.getSolutionPath()
-                geometric.interpolate(DENSE)
+                if pose:  # curves: read densely; straight segments are their ends (resampled by length alike)
+                    geometric.interpolate(DENSE)
                 path = np.array(
                     [_values(geometric.getState(i), pose, size) for i in range(geometric.getStateCount())]
                 ).T
@@ -174,6 +205,13 @@ class OMPLGuess(InitialGuesser):
         if pose and abs(path[2, -1] - goal[2]) > 1e-6:
             self._report["heading_turns"] = round((path[2, -1] - goal[2]) / (2 * math.pi))
         return path
+
+    def _coal_checks(self, robot: Robot, scene: Scene, space) -> CoalChecks | None:
+        """Coal's checks for a planar robot in position or pose space, when asked for; None otherwise."""
+        if self.collision_checker != "coal" or space.kind == "configuration" or robot.dim != 2:
+            return None
+        pose = space.kind == "pose"
+        return CoalChecks(robot, scene, _rigid_footprint(robot, pose), pose)
 
     def _search_space(self, ob, robot: Robot, scene: Scene, space):
         """OMPL's space for ``space`` (its bounds set), the curves it draws, and the start and goal in it."""
@@ -221,8 +259,8 @@ class OMPLGuess(InitialGuesser):
         return every.min(axis=0) - reach, every.max(axis=0) + reach
 
 
-def _batched_motions(ob, space, valid, swept, dim: int):
-    """OMPL's motion check along a straight motion: exactly, where ``swept`` can (discs: each sweeps a capsule,
+def _batched_motions(ob, space, valid, motion, dim: int):
+    """OMPL's motion check along a straight motion: exactly, where ``motion`` can (discs: each sweeps a capsule,
     whose exact distance is the least along the motion), else OMPL's discrete check on the same states
     (``validSegmentCount`` of them, the end included, as its ``DiscreteMotionValidator`` takes them) decided in
     one call instead of one Python callback each.  It is built on a space information of its own,
@@ -234,45 +272,55 @@ def _batched_motions(ob, space, valid, swept, dim: int):
             super().__init__(ob.SpaceInformation(space))
 
         def checkMotion(self, a, b):
+            if motion is not None:
+                return motion(a, b)
             start, end = _values(a, False, dim), _values(b, False, dim)
-            if swept is not None:
-                return swept(start, end)
             n = space.validSegmentCount(a, b)
             return bool(valid(start + (end - start) * (np.arange(1, n + 1) / n)[:, None]).all())
 
     return BatchedMotions()
 
 
+def _checked_one_by_one(checks: CoalChecks, clearance: float):
+    """configurations (M, size) -> validity, through Coal's one query per state."""
+    return lambda configurations: np.array([checks.state(c, clearance) for c in configurations], dtype=bool)
+
+
+def _one_motion(swept, dim: int):
+    """(start, end) OMPL states -> bool, through the batched capsule check."""
+    return lambda a, b: bool(swept(_values(a, False, dim)[None], _values(b, False, dim)[None])[0])
+
+
 def _swept_validity(robot: Robot, scene: Scene, clearance: float):
-    """(start, end) positions -> whether the robot translating from one to the other keeps ``clearance`` from
-    every obstacle at every instant, for a robot of discs (its primitives' cores points): each sweeps the capsule
-    of its two positions, and the capsule's exact signed distance is the least the disc has along the motion.
-    None for other robots."""
+    """(starts, ends) positions (S, d) -> (S,) whether the robot translating from each start to its end keeps
+    ``clearance`` from every obstacle at every instant, for a robot of discs (its primitives' cores points):
+    each disc sweeps the capsule of its two positions, whose exact distance is the least the disc has along the
+    motion, decided by :class:`sephyr.shapes.clearance.SegmentClearance` for the pairs whose bounding boxes
+    meet.  A motion of no length is a state.  None for other robots."""
     layout = robot.primitive_layout()
     obstacles = scene.obstacle_primitives
     if robot.dim != 2 or any(core != "point" for core in layout.cores) or obstacles.n == 0:
         return None
     centres = _posed(robot, np.zeros(robot.dim))[:, 0]  # (Nr, 2)
-    edges = PolygonEdges(obstacles)
+    clearances = SegmentClearance(obstacles)
     low, high = _obstacle_boxes(obstacles, clearance + float(layout.inflation.max()))
-    Nr = layout.n
+    need = clearance + layout.inflation[:, None] + obstacles.inflation[None, :]  # (Nr, No)
 
-    def swept(start: np.ndarray, end: np.ndarray) -> bool:
-        capsules = np.stack([centres + start, centres + end], axis=1)  # (Nr, 2, 2)
-        flat = capsules.reshape(-1, 2)
-        near = np.nonzero(np.all((low <= flat.max(axis=0)) & (high >= flat.min(axis=0)), axis=1))[0]
-        if not len(near):
-            return True
-        robots = Primitives(capsules[None], np.ones((Nr, 2), dtype=bool), layout.inflation, ("segment",) * Nr)
-        pairs = (np.zeros(Nr * len(near), dtype=int), np.repeat(np.arange(Nr), len(near)), np.tile(near, Nr))
-        return bool(pairwise_of(robots, obstacles, pairs, edges).min() >= clearance)
+    def swept(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        a, b = centres[None] + starts[:, None], centres[None] + ends[:, None]  # (S, Nr, 2)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        k, j, l = np.nonzero(np.all((low <= hi[:, :, None]) & (high >= lo[:, :, None]), axis=-1))
+        ok = np.ones(len(starts), dtype=bool)
+        if len(k):
+            ok[k[~clearances.clear(a[k, j], b[k, j], l, need[j, l])]] = False
+        return ok
 
     return swept
 
 
 def _states_as_capsules(swept):
     """configurations -> validity, through a disc robot's motion check on motions of no length."""
-    return lambda configurations: np.array([swept(c, c) for c in np.asarray(configurations, dtype=float)], dtype=bool)
+    return lambda configurations: swept(configurations, configurations)
 
 
 def _values(state, pose: bool, dim: int) -> np.ndarray:
@@ -305,16 +353,7 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
     """
     layout = robot.primitive_layout()
     obstacles = scene.obstacle_primitives
-    size = 3 if pose else robot.dim
-    local = _posed(robot, np.zeros(size))
-    rng = np.random.default_rng(0)
-    for configuration in rng.uniform(-3.0, 3.0, (4, size)):  # the rigid-body posing must be the robot's own
-        if not np.allclose(_rigid(local, configuration, pose), _posed(robot, configuration), atol=1e-9):
-            raise ConfigError(
-                "initial_guess.name",
-                f"robot {robot.name!r}'s footprint is not a rigid body posed by its {'pose' if pose else 'position'}",
-                accepted="a robot whose vertices are its zero configuration's rotated and moved, or 'straight_line'",
-            )
+    local = _rigid_footprint(robot, pose)
     if obstacles.n == 0:
         return lambda configurations: np.ones(len(configurations), dtype=bool)
     low, high = _obstacle_boxes(obstacles, clearance + float(layout.inflation.max(initial=0.0)))
@@ -355,6 +394,23 @@ def _validity(robot: Robot, scene: Scene, clearance: float, pose: bool):
         return bool(pairwise_of(layout.with_vertices(posed[None]), obstacles, pairs, edges).min() >= clearance)
 
     return lambda configurations: np.array([one(c) for c in np.asarray(configurations, dtype=float)], dtype=bool)
+
+
+def _rigid_footprint(robot: Robot, pose: bool) -> np.ndarray:
+    """The robot's vertices (Nr, v, d) at the zero configuration, once its posing is checked to be a rigid body
+    about the reference point (a rotation and a translation, at random configurations): the checks pose them
+    so."""
+    size = 3 if pose else robot.dim
+    local = _posed(robot, np.zeros(size))
+    rng = np.random.default_rng(0)
+    for configuration in rng.uniform(-3.0, 3.0, (4, size)):  # the rigid-body posing must be the robot's own
+        if not np.allclose(_rigid(local, configuration, pose), _posed(robot, configuration), atol=1e-9):
+            raise ConfigError(
+                "initial_guess.name",
+                f"robot {robot.name!r}'s footprint is not a rigid body posed by its {'pose' if pose else 'position'}",
+                accepted="a robot whose vertices are its zero configuration's rotated and moved, or 'straight_line'",
+            )
+    return local
 
 
 def _configuration_validity(robot: Robot, scene: Scene, clearance: float, size: int):
