@@ -6,7 +6,7 @@ on, each solved from the straight line and from OMPL's path (``initial_guess.nam
 1), decoupled and coupled (``--formulations``).  A success is a plan certified collision-free by exact distances,
 between samples included.  Rows go to ``--out`` (CSV, one per case, written as each case ends; a rerun skips the
 cases already there), then the table: success, median iterations, solve and guess seconds, and the guess's share
-of the solve.  The machine is described on the first line; compare within one run only.
+of the solve (the median over the successes of each scene's guess / solve).  The machine is described on the first line; compare within one run only.
 """
 
 from __future__ import annotations
@@ -103,6 +103,7 @@ def summarise(path: Path) -> None:
         groups.setdefault((int(row["width"]), int(row["m"]), row["formulation"], row["guess"]), []).append(row)
     print(
         f"\n  {'W':>3}{'m':>5}  {'formulation':<13}{'guess':<15}{'success':>9}{'iter':>6}{'solve s':>9}{'guess s':>9}"
+        f"{'guess/solve':>13}"
     )
     for (width, m, formulation, guess), group in sorted(groups.items()):
         ok = [r for r in group if r["success"] == "1"]
@@ -111,7 +112,8 @@ def summarise(path: Path) -> None:
             iterations = statistics.median(int(r["iterations"]) for r in ok)
             solve = statistics.median(float(r["solve_s"]) for r in ok)
             spent = statistics.median(float(r["guess_s"]) for r in ok)
-            share = f"{iterations:>6.0f}{solve:>9.3f}{spent:>9.3f}"
+            ratio = statistics.median(float(r["guess_s"]) / float(r["solve_s"]) for r in ok)  # each scene's own
+            share = f"{iterations:>6.0f}{solve:>9.3f}{spent:>9.3f}{ratio:>13.3f}"
         print(f"  {width:>3}{m:>5}  {formulation:<13}{guess:<15}{len(ok):>5}/{len(group):<3}{share}")
 
 

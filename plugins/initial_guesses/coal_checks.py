@@ -120,8 +120,8 @@ def _obstacle_trees(coal, obstacles: Primitives) -> tuple[list[tuple[float, obje
     for l in range(obstacles.n):
         core, inflation = obstacles.cores[l], float(obstacles.inflation[l])
         if l in boxes:
-            size, angle, centre = boxes[l]
-            geometry, rotation = coal.Box(size), _turn(angle)
+            size, rotation, centre = boxes[l]
+            geometry = coal.Box(size)
         else:
             geometry, rotation, centre = _geometry(coal, obstacles.vertices[l][obstacles.mask[l]], core, inflation)
         obj = coal.CollisionObject(geometry)
@@ -138,9 +138,9 @@ def _obstacle_trees(coal, obstacles: Primitives) -> tuple[list[tuple[float, obje
     return trees, [obj for objects in groups.values() for obj in objects]
 
 
-def _rectangles(primitives: Primitives) -> dict[int, tuple[np.ndarray, float, np.ndarray]]:
+def _rectangles(primitives: Primitives) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The primitives of four vertices that are rectangles, counter-clockwise (sephyr's boxes), by index: their
-    Coal box size (a prism as tall as ``embedding.hull_points`` makes it), heading and centre."""
+    Coal box size (a prism as tall as ``embedding.hull_points`` makes it), rotation about z and centre."""
     vertices = primitives.vertices
     if primitives.n == 0 or vertices.shape[1] < 4:
         return {}
@@ -157,14 +157,11 @@ def _rectangles(primitives: Primitives) -> dict[int, tuple[np.ndarray, float, np
     )
     half_height = 2.0 * np.ptp(v, axis=1).max(axis=1) + 1.0  # GJK dislikes tall prisms (embedding)
     sizes = np.column_stack([np.hypot(*along.T), np.hypot(*across.T), 2.0 * half_height])
-    angles = np.arctan2(along[:, 1], along[:, 0])
+    c, s = (along / np.maximum(sizes[:, :1], 1e-300)).T
+    rotations = np.zeros((len(v), 3, 3))
+    rotations[:, 0, 0], rotations[:, 0, 1], rotations[:, 1, 0], rotations[:, 1, 1], rotations[:, 2, 2] = c, -s, s, c, 1
     centres = np.column_stack([v.mean(axis=1), np.zeros(len(v))])
-    return {int(l): (sizes[l], float(angles[l]), centres[l]) for l in np.nonzero(rectangle)[0]}
-
-
-def _turn(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return {int(l): (sizes[l], rotations[l], centres[l]) for l in np.nonzero(rectangle)[0]}
 
 
 def _robot_part(coal, vertices: np.ndarray, layout: Primitives, j: int) -> tuple:
@@ -188,8 +185,8 @@ def _geometry(coal, vertices: np.ndarray, core: str, inflation: float) -> tuple:
         )
     one = Primitives(vertices[None], np.ones((1, len(vertices)), dtype=bool), np.array([inflation]), (core,))
     if rectangle := _rectangles(one).get(0):
-        size, angle, centre = rectangle
-        return coal.Box(size), _turn(angle), centre
+        size, rotation, centre = rectangle
+        return coal.Box(size), rotation, centre
     return _prism(coal, vertices, 2.0 * float(np.ptp(v, axis=0).max()) + 1.0), np.eye(3), np.zeros(3)
 
 

@@ -401,10 +401,12 @@ def _rigid_footprint(robot: Robot, pose: bool) -> np.ndarray:
     about the reference point (a rotation and a translation, at random configurations): the checks pose them
     so."""
     size = 3 if pose else robot.dim
-    local = _posed(robot, np.zeros(size))
-    rng = np.random.default_rng(0)
-    for configuration in rng.uniform(-3.0, 3.0, (4, size)):  # the rigid-body posing must be the robot's own
-        if not np.allclose(_rigid(local, configuration, pose), _posed(robot, configuration), atol=1e-9):
+    configurations = np.vstack([np.zeros(size), np.random.default_rng(0).uniform(-3.0, 3.0, (4, size))])
+    states = np.zeros((len(configurations), robot.nx))
+    states[:, :size] = configurations
+    local, *posed = robot.posed_vertices(states)  # one call: the zero configuration, and four to check
+    for configuration, vertices in zip(configurations[1:], posed, strict=True):
+        if not np.allclose(_rigid(local, configuration, pose), vertices, atol=1e-9):
             raise ConfigError(
                 "initial_guess.name",
                 f"robot {robot.name!r}'s footprint is not a rigid body posed by its {'pose' if pose else 'position'}",
