@@ -32,6 +32,8 @@ class AnalyticBroadPhase(BroadPhaseBackend):
     def distances_of(self, robot: Primitives, obstacles: Primitives, pairs) -> np.ndarray:
         if HULL in robot.cores:
             return hull_pairs(robot, obstacles, pairs)
+        if obstacles is not self._obstacles and len(pairs[0]) < obstacles.n:
+            return pairwise_of(robot, obstacles, pairs)  # a set met once (a re-plan's): its pairs' edges only
         return pairwise_of(robot, obstacles, pairs, self._polygon_edges(robot, obstacles))
 
     def _polygon_edges(self, robot: Primitives, obstacles: Primitives) -> PolygonEdges | None:
