@@ -6,7 +6,8 @@ on, each solved from the straight line and from OMPL's path (``initial_guess.nam
 1), decoupled and coupled (``--formulations``).  A success is a plan certified collision-free by exact distances,
 between samples included.  Rows go to ``--out`` (CSV, one per case, written as each case ends; a rerun skips the
 cases already there), then the table: success, median iterations, solve and guess seconds, and the guess's share
-of the solve (the median over the successes of each scene's guess / solve).  The machine is described on the first line; compare within one run only.
+of the solve (the median over the successes of each scene's guess / solve).  The machine is described on the
+first line; compare within one run only.
 """
 
 from __future__ import annotations
