@@ -57,7 +57,9 @@ class CoalChecks:
             obj.setRotation(rotation)  # moved by each query: only its translation changes in position space
             self._objects.append(obj)
         self._callback = coal.CollisionCallBackDefault()
-        self._callback.data.request.num_max_contacts = 1
+        self._data = self._callback.data  # references into the callback, held: each lookup is a binding call
+        self._request, self._result = self._data.request, self._data.result
+        self._request.num_max_contacts = 1
 
     def state(self, configuration, clearance: float) -> bool:
         """Whether the robot at ``configuration`` (x, y[, θ]) keeps ``clearance`` from every obstacle."""
@@ -80,34 +82,33 @@ class CoalChecks:
     def motion(self, start: np.ndarray, end: np.ndarray, clearance: float) -> bool:
         """Whether a robot of discs translating from ``start`` to ``end`` (anything indexed by 0 and 1: OMPL's
         states too) keeps ``clearance`` at every instant: each disc sweeps the capsule of its two positions."""
-        start, end = (float(start[0]), float(start[1])), (float(end[0]), float(end[1]))
-        dx, dy = end[0] - start[0], end[1] - start[1]
-        length = math.hypot(dx, dy)
+        x0, y0, x1, y1 = float(start[0]), float(start[1]), float(end[0]), float(end[1])
+        length = math.hypot(x1 - x0, y1 - y0)
         if length < 1e-12:
-            return self.state(start, clearance)
-        ux, uy = dx / length, dy / length
+            return self.state((x0, y0), clearance)
+        ux, uy = (x1 - x0) / length, (y1 - y0) / length
         rotation = np.array([[0.0, uy, ux], [0.0, -ux, uy], [1.0, 0.0, 0.0]])  # its z axis (a capsule's) along
-        middle = np.array([(start[0] + end[0]) / 2, (start[1] + end[1]) / 2, 0.0])
+        mx, my = (x0 + x1) / 2, (y0 + y1) / 2
         for (capsule, obj), (_, _, centre, _) in zip(self._sweeps, self._parts, strict=True):
             capsule.halfLength = length / 2
             capsule.computeLocalAABB()
             obj.setRotation(rotation)
-            obj.setTranslation(centre + middle)
+            obj.setTranslation(np.array([centre[0] + mx, centre[1] + my, 0.0]))
             if not self._clear(obj, clearance):
                 return False
         return True
 
     def _clear(self, obj, margin: float) -> bool:
-        callback = self._callback
+        data, request, result = self._data, self._request, self._result
         for inflation, tree in self._trees:
             need = margin + inflation
             obj.computeAABB()
             obj.getAABB().expand(need)  # in place: the tree's query box, grown as far as the margin reaches
-            callback.data.request.security_margin = need
-            callback.data.result.clear()
-            callback.data.done = False
-            tree.collide(obj, callback)
-            if callback.data.result.isCollision():
+            request.security_margin = need
+            result.clear()
+            data.done = False
+            tree.collide(obj, self._callback)
+            if result.isCollision():
                 return False
         return True
 
@@ -125,7 +126,8 @@ def _obstacle_trees(coal, obstacles: Primitives) -> tuple[list[tuple[float, obje
         else:
             geometry, rotation, centre = _geometry(coal, obstacles.vertices[l][obstacles.mask[l]], core, inflation)
         obj = coal.CollisionObject(geometry)
-        obj.setTransform(coal.Transform3s(rotation, centre))
+        obj.setRotation(rotation)
+        obj.setTranslation(centre)
         obj.computeAABB()
         groups.setdefault(inflation if core in _HULLS else 0.0, []).append(obj)
     trees = []
