@@ -34,6 +34,15 @@ import numpy as np
 from .engine import HyperplaneEngine
 
 
+def plane_budget_value(value) -> str | None:
+    """The check of a formulation's ``plane_budget`` option: None when accepted, else what is."""
+    ok = value == "all" or (isinstance(value, int) and not isinstance(value, bool) and value >= 1)
+    return None if ok else plane_budget_value.accepted
+
+
+plane_budget_value.accepted = "'all' or a whole number >= 1"
+
+
 class PlaneBudget:
     """Which obstacle each of the ``per_primitive`` plane rows of every (slot, robot primitive) stands for."""
 

@@ -227,3 +227,53 @@ def test_a_reused_planner_solves_a_new_scene_as_a_new_planner_does():
     fresh = sephyr.solve(sephyr.load_config(base, [*scene, "scenario.pair=3"]))
     assert reused.iterations == fresh.iterations and reused.objective == pytest.approx(fresh.objective, rel=1e-12)
     assert reused.hyperplanes["budget_reassigned"] == fresh.hyperplanes["budget_reassigned"]
+
+
+# -- the coupled formulation's budget: planes assigned at the guess, fixed for the solve ---------------------------
+
+
+@pytest.mark.parametrize("pair", [3, 5])
+def test_a_coupled_budget_reaches_the_every_plane_optimum_and_its_nlp_no_longer_grows_with_the_map(pair):
+    """Two planes per slot, each for one of the two obstacles nearest the guess there: where the optimum's active
+    obstacles are among them, the optimum is the every-plane one (the left-out constraints are inactive)."""
+    scene = ["scenario.obstacles=10", "scenario.seed=11", f"scenario.pair={pair}", 'formulation.name="coupled"']
+    base = ROOT / "examples" / "holonomic.toml"
+    every = sephyr.solve(sephyr.load_config(base, scene))
+    budget = sephyr.solve(sephyr.load_config(base, [*scene, "formulation.plane_budget=2"]))
+    assert every.success and budget.success, (every.summary(), budget.summary())
+    assert budget.objective == pytest.approx(every.objective, rel=1e-6)
+    assert budget.hyperplanes["budget"] == 2 and every.hyperplanes["budget"] is None
+    sizes = []
+    for m in (10, 40):
+        planner = sephyr.Planner(
+            sephyr.load_config(base, [*scene[1:], f"scenario.obstacles={m}", "formulation.plane_budget=2"])
+        )
+        nlp = planner.ocp.nlp
+        sizes.append((nlp.variable_blocks["W"].size, nlp.constraint_blocks["collision_robot"].size))
+    assert sizes[0] == sizes[1]
+
+
+def test_a_coupled_budget_hands_each_plane_its_obstacle_and_reports_every_normal():
+    """Each plane holds its assigned obstacle's vertices; the solution's normals come back for every pair (the
+    planes without an obstacle keep their initial ones), as a warm start takes them."""
+    config = holonomic('formulation.name="coupled"', "formulation.plane_budget=2")
+    planner = sephyr.Planner(config)
+    result = planner.solve()
+    assert result.success, result.summary()
+    budget = planner.pipeline.formulation._budget
+    obstacles = planner.engine.obstacles
+    nlp = planner.ocp.nlp
+    block = nlp.parameter_blocks["pair_obstacle_vertices"]
+    held = nlp.parameter_values()[block.start : block.start + block.size].reshape(budget.assigned.shape + (-1, 2))
+    np.testing.assert_array_equal(held, obstacles.vertices[budget.assigned])
+    assert planner.final_normals.shape == planner.engine.w.shape
+    again = planner.solve(warm_start=result)
+    assert again.success and again.objective == pytest.approx(result.objective, rel=1e-6)
+
+
+def test_a_coupled_budget_among_moving_obstacles_holds_each_slots_positions():
+    config = sephyr.load_config(
+        ROOT / "examples" / "moving.toml", ['formulation.name="coupled"', "formulation.plane_budget=2"]
+    )
+    result = sephyr.solve(config)
+    assert result.success and result.between_samples == "bound", result.summary()

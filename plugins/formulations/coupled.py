@@ -9,6 +9,16 @@ swept mode, ``D_r`` grows by its chord margin: :class:`~sephyr.slots.HullSlots`)
 that stays safe: a shorter normal only enlarges the implied clearance).
 The hyperplanes start from the LS-SVM (normalised, offset at the obstacle's
 support) along the initial guess; nothing is updated during the solve.
+
+``plane_budget = B`` keeps B hyperplanes per slot and robot primitive instead
+of one per obstacle, so that the NLP's size stops growing with the map: each
+is assigned, when a scene is loaded, to one of the B obstacles nearest the
+initial guess there (least slack of the initial planes, which never exceeds
+the distance: :class:`sephyr.plane_budget.PlaneBudget`'s first assignment),
+and holds that obstacle's vertices as parameters.  The assignment is fixed
+for the solve (the planes are variables: a plane cannot change its obstacle
+under the solver), so an obstacle without a plane is unconstrained; the
+certificate, over every obstacle, judges the plan as always.
 """
 
 from __future__ import annotations
@@ -21,6 +31,7 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option
+from sephyr.plane_budget import PlaneBudget, plane_budget_value
 from sephyr.slots import BETWEEN_SAMPLES, row_margin, slots_for
 
 
@@ -42,7 +53,19 @@ class Coupled(Formulation):
             choices=("in_collision", "collision_free"),
         ),
         "between_samples": BETWEEN_SAMPLES,
+        "plane_budget": Option(
+            "all",
+            "any",
+            "hyperplanes per robot primitive and slot: 'all' (one per obstacle, the paper) or a number B, each "
+            "for one of the B obstacles nearest the initial guess there, fixed for the solve (the others are "
+            "unconstrained; the certificate checks every obstacle); B at least the obstacle count means all",
+            plane_budget_value,
+        ),
     }
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        self._budget: PlaneBudget | None = None  # this planner's assignment, when plane_budget is a number
 
     def slots(self, robot, scene):
         return slots_for(self.between_samples, robot, scene)
@@ -54,16 +77,24 @@ class Coupled(Formulation):
             return
         d = engine.layout.dim
         layout, obstacles = engine.layout, engine.obstacles
-        n_pairs = K * Nr * No
+        if self.plane_budget != "all" and self.plane_budget < No:
+            self._budget = PlaneBudget(engine, self.plane_budget)
+        columns = No if self._budget is None else self._budget.per_primitive
+        n_pairs = K * Nr * columns
         W = nlp.variable("W", d, n_pairs)
         B = nlp.variable("B", 1, n_pairs)
         # obstacles are parameters, so one NLP serves every scene of this structure; moving ones have their
-        # points per slot (at the sample's time, or in swept mode at both ends of the interval)
+        # points per slot (at the sample's time, or in swept mode at both ends of the interval); with a budget,
+        # each plane holds the points of the obstacle it was assigned
         points = self._obstacle_points(ocp, engine)  # (1 or slots, No, v, d)
         n_sets, _, vo, _ = points.shape
-        point_mask = np.tile(obstacles.mask, (1, vo // obstacles.mask.shape[1]))
-        obstacle_vertices = nlp.parameter("obstacle_vertices", n_sets * No * vo * d)  # (set, l, v, coordinate)
-        obstacle_inflation = nlp.parameter("obstacle_inflation", No)
+        if self._budget is None:
+            point_mask = np.tile(obstacles.mask, (1, vo // obstacles.mask.shape[1]))
+            obstacle_vertices = nlp.parameter("obstacle_vertices", n_sets * No * vo * d)  # (set, l, v, coordinate)
+            obstacle_inflation = nlp.parameter("obstacle_inflation", No)
+        else:  # every point of the assigned obstacle: a padding point repeats a real one, its row a real row
+            pair_vertices = nlp.parameter("pair_obstacle_vertices", n_pairs * vo * d)  # (pair, v, coordinate)
+            pair_inflation = nlp.parameter("pair_obstacle_inflation", n_pairs)
         robot_rows, obstacle_rows = [], []
         sample_mask = ocp.robot.primitive_layout().mask
         v_per = sample_mask.shape[-1]
@@ -73,12 +104,17 @@ class Coupled(Formulation):
             ends = [vertices[k] for k in engine.slots.samples(slot)]
             for j in range(Nr):
                 clearance = float(layout.inflation[j]) + row_margin(margins, slot, j)
-                for l in range(No):
-                    pair = (slot * Nr + j) * No + l
+                for l in range(columns):
+                    pair = (slot * Nr + j) * columns + l
                     w, b = W[:, pair], B[0, pair]
                     for V in ends:
                         for v in np.nonzero(sample_mask[j])[0]:
                             robot_rows.append(ca.dot(V[j * v_per + v, :].T, w) + b - clearance)
+                    if self._budget is not None:
+                        for v in range(vo):
+                            at = (pair * vo + v) * d
+                            obstacle_rows.append(ca.dot(pair_vertices[at : at + d], w) + b + pair_inflation[pair])
+                        continue
                     for v in np.nonzero(point_mask[l])[0]:
                         at = (((slot if n_sets > 1 else 0) * No + l) * vo + v) * d
                         obstacle_rows.append(ca.dot(obstacle_vertices[at : at + d], w) + b + obstacle_inflation[l])
@@ -99,7 +135,14 @@ class Coupled(Formulation):
         """The solution's hyperplane variables W, as (slots, Nr, No, d)."""
         if engine.offset.size == 0:
             return engine.w.copy()
-        return ocp.nlp.value(x, "W").reshape(engine.w.shape)  # W is (d, pairs) column-major: pair-major rows
+        if self._budget is None:
+            return ocp.nlp.value(x, "W").reshape(engine.w.shape)  # W is (d, pairs) column-major: pair-major rows
+        normals = engine.w.copy()  # the pairs without a plane keep their initial ones
+        assigned = self._budget.assigned
+        K, Nr, _ = assigned.shape
+        k, j = np.indices((K, Nr))
+        normals[k[..., None], j[..., None], assigned] = ocp.nlp.value(x, "W").reshape(assigned.shape + (-1,))
+        return normals
 
     def check_motion(self, ocp: OCP, engine: HyperplaneEngine, scene, sample_times: np.ndarray) -> None:
         """The NLP holds each slot's obstacle points as parameters, as many as it was built with: a scene whose
@@ -109,9 +152,14 @@ class Coupled(Formulation):
 
     @staticmethod
     def _check_held(ocp: OCP, points: np.ndarray) -> None:
-        built = ocp.nlp.parameter_blocks["obstacle_vertices"].size
-        if points.size != built:
-            per_slot, held = points.shape[2], built // (points.shape[0] * points.shape[1] * points.shape[3])
+        blocks = ocp.nlp.parameter_blocks
+        if "obstacle_vertices" in blocks:
+            built, needed = blocks["obstacle_vertices"].size, points.size
+        else:  # a budget's planes hold one obstacle's points each
+            pairs = blocks["pair_obstacle_inflation"].size
+            built, needed = blocks["pair_obstacle_vertices"].size, pairs * points.shape[2] * points.shape[3]
+        if needed != built:
+            per_slot, held = points.shape[2], built * points.shape[2] // needed
             raise ConfigError(
                 "scenario.obstacles",
                 f"the obstacles' waypoints inside the intervals need {per_slot} points per obstacle and interval, "
@@ -126,18 +174,31 @@ class Coupled(Formulation):
         points = self._obstacle_points(ocp, engine)
         if engine.moving and obstacles.n:
             self._check_held(ocp, points)
-        nlp.set_parameter("obstacle_vertices", points.reshape(-1))
-        nlp.set_parameter("obstacle_inflation", obstacles.inflation)
+        vertices0 = ocp.initial_vertices()
         if ocp.guess is not None and ocp.guess.normals is not None:  # a warm start's hyperplanes
-            engine.seed(ocp.initial_vertices(), ocp.guess.normals)
+            engine.seed(vertices0, ocp.guess.normals)
         else:
             engine.initialise(
-                ocp.initial_vertices(),
-                engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free,
+                vertices0, engine.in_collision if self.initial_backend == "in_collision" else engine.collision_free
             )
-        n_pairs = engine.offset.size
-        nlp.set_initial("W", engine.w.reshape(n_pairs, -1).T)
-        nlp.set_initial("B", engine.offset.reshape(1, n_pairs))
+        w, offset = engine.w, engine.offset
+        if self._budget is None:
+            nlp.set_parameter("obstacle_vertices", points.reshape(-1))
+            nlp.set_parameter("obstacle_inflation", obstacles.inflation)
+        else:
+            budget = self._budget
+            engine.stats.budget = budget.per_primitive  # a new scene resets the engine's statistics
+            budget.reset()  # none of the last scene's assignment is held over
+            budget.assign(vertices0)  # the first assignment: the obstacles of least slack at the guess
+            assigned = budget.assigned  # (K, Nr, B)
+            k, j = (a[..., None] for a in np.indices(assigned.shape[:2]))
+            sets = k if len(points) > 1 else np.zeros_like(k)
+            nlp.set_parameter("pair_obstacle_vertices", points[sets, assigned].reshape(-1))
+            nlp.set_parameter("pair_obstacle_inflation", obstacles.inflation[assigned].reshape(-1))
+            w, offset = w[k, j, assigned], offset[k, j, assigned]
+        n_pairs = offset.size
+        nlp.set_initial("W", w.reshape(n_pairs, -1).T)
+        nlp.set_initial("B", offset.reshape(1, n_pairs))
 
 
 @hookimpl

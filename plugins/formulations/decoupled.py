@@ -17,16 +17,8 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
 from sephyr.options import Option, non_negative
-from sephyr.plane_budget import PlaneBudget
+from sephyr.plane_budget import PlaneBudget, plane_budget_value
 from sephyr.slots import BETWEEN_SAMPLES, plane_rows, slots_for
-
-
-def _plane_budget(value) -> str | None:
-    ok = value == "all" or (isinstance(value, int) and not isinstance(value, bool) and value >= 1)
-    return None if ok else _plane_budget.accepted
-
-
-_plane_budget.accepted = "'all' or a whole number >= 1"
 
 
 class Decoupled(Formulation):
@@ -54,7 +46,7 @@ class Decoupled(Formulation):
             "plane rows per robot primitive and slot: 'all' (one per obstacle, the paper) or a number B; the rows "
             "go to the B obstacles whose planes bind most and the NLP's size no longer grows with the obstacles "
             "(sephyr.plane_budget; B at least the obstacle count means all)",
-            _plane_budget,
+            plane_budget_value,
         ),
         "zonotope_smoothing": Option(
             3e-3,
