@@ -312,6 +312,13 @@ class Formulation(Plugin):
         """
         return False
 
+    def reassigns(self, ocp: OCP, engine: HyperplaneEngine, x: np.ndarray) -> bool:
+        """After a solve that ended at ``x``: whether the formulation handed what its fixed constraints stand for
+        to other obstacles (a coupled plane budget's planes, to the obstacles nearest ``x``), so that the planner
+        solves again; it has then set the NLP's initial vector from ``x`` and its own parameters and variables.
+        The planner asks again after each such solve, until the answer is no. Default: never."""
+        return False
+
     def final_normals(self, ocp: OCP, engine: HyperplaneEngine, x: np.ndarray) -> np.ndarray:
         """The hyperplane normals (slots, Nr, No, d) a solve ended with, for a warm start of the next.
 

@@ -367,6 +367,8 @@ class Planner:
         if guessed:
             out.stats["initial_guess"] = guessed
         finish: dict = {}
+        if failure is None and not real_time:
+            out = self._reassigned(solver, out)
         if failure is None and real_time:
             out = self._prepare_next(self._iterate_verdict(out))
             out.stats["real_time"] = True
@@ -405,6 +407,25 @@ class Planner:
         if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
             raise ConfigError("horizon", f"got {horizon!r}", accepted="a finite number of seconds > 0")
         return float(horizon)
+
+    def _reassigned(self, solver, first: SolverOutput) -> SolverOutput:
+        """Solve again from the last solution while the formulation hands its fixed constraints to other obstacles
+        there (:meth:`Formulation.reassigns`); iterations and wall time add up, ``stats["reassigned_solves"]``
+        counts the solves after the first."""
+        out, solves = first, 0
+        while out.x is not None and self.pipeline.formulation.reassigns(self.ocp, self.engine, np.asarray(out.x)):
+            second = solver.solve()
+            solves += 1
+            kept = {k: out.stats[k] for k in ("initial_guess", "warm_duals") if k in out.stats}  # the cold start's
+            out = dataclasses.replace(
+                second,
+                iterations=out.iterations + second.iterations,
+                wall_time_s=out.wall_time_s + second.wall_time_s,
+                stats={**second.stats, **kept},
+            )
+        if solves:
+            out.stats["reassigned_solves"] = solves
+        return out
 
     def _frozen_finish(self, first: SolverOutput) -> tuple[SolverOutput, dict]:
         """Solve again from ``first``'s last iterate with the hyperplanes frozen: a fixed, linearly constrained NLP."""

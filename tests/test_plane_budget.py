@@ -277,3 +277,28 @@ def test_a_coupled_budget_among_moving_obstacles_holds_each_slots_positions():
     )
     result = sephyr.solve(config)
     assert result.success and result.between_samples == "bound", result.summary()
+
+
+def test_a_coupled_budget_solves_again_when_the_plan_comes_near_an_obstacle_without_a_plane():
+    """m = 160 in 40 x 40 m (a tuning scene of docs/robots.md's table, seed 40, pair 7), from OMPL's path: the
+    planes assigned at the guess leave out a box that the plan then cuts (a collision the certificate finds);
+    handed to the boxes nearest the plan, one more solve from it gives a plan certified clear."""
+    pytest.importorskip("ompl")
+    overrides = [
+        "scenario.obstacles=160",
+        "scenario.workspace=40.0",
+        "scenario.seed=40",
+        "scenario.pair=7",
+        "transcription.N=120",
+        "transcription.horizon=40.0",
+        'formulation.name="coupled"',
+        "formulation.plane_budget=2",
+        'initial_guess.name="ompl"',
+    ]
+    base = ROOT / "examples" / "holonomic.toml"
+    fixed = sephyr.solve(sephyr.load_config(base, [*overrides, "formulation.budget_resolves=0"]))
+    again = sephyr.solve(sephyr.load_config(base, overrides))
+    assert not fixed.success and fixed.status == "collision"
+    assert again.success and again.between_samples == "bound", again.summary()
+    assert again.solver_stats["reassigned_solves"] == 1 and again.hyperplanes["budget_reassigned"] > 0
+    assert again.solver_stats["initial_guess"]["status"] == "found"  # the cold start's record stays

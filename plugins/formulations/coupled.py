@@ -30,7 +30,7 @@ from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import Formulation
 from sephyr.ocp import OCP
-from sephyr.options import Option
+from sephyr.options import Option, non_negative
 from sephyr.plane_budget import PlaneBudget, plane_budget_value
 from sephyr.slots import BETWEEN_SAMPLES, row_margin, slots_for
 
@@ -57,15 +57,25 @@ class Coupled(Formulation):
             "all",
             "any",
             "hyperplanes per robot primitive and slot: 'all' (one per obstacle, the paper) or a number B, each "
-            "for one of the B obstacles nearest the initial guess there, fixed for the solve (the others are "
+            "for one of the B obstacles nearest the initial guess there, fixed for a solve (the others are "
             "unconstrained; the certificate checks every obstacle); B at least the obstacle count means all",
             plane_budget_value,
+        ),
+        "budget_resolves": Option(
+            2,
+            "int",
+            "with a plane budget: solves again from the plan, at most this many times, while an obstacle without a "
+            "plane is within the filters' reach of it and nearer than one with a plane (the planes then go to the "
+            "obstacles nearest the plan)",
+            non_negative,
         ),
     }
 
     def __init__(self, **options):
         super().__init__(**options)
         self._budget: PlaneBudget | None = None  # this planner's assignment, when plane_budget is a number
+        self._vertices_at = None  # x -> robot vertices at every sample, for the reassignment
+        self._resolves = 0  # solves again of this scene so far
 
     def slots(self, robot, scene):
         return slots_for(self.between_samples, robot, scene)
@@ -122,7 +132,52 @@ class Coupled(Formulation):
         nlp.constraint("collision_obstacle", ca.vertcat(*obstacle_rows), -np.inf, 0.0)
         norms = ca.sum1(W * W).T
         nlp.constraint("hyperplane_norm", norms, -np.inf if self.norm == "ball" else 1.0, 1.0)
+        if self._budget is not None:
+            self._vertices_at = ocp.vertex_evaluator()
         ocp.on_load(lambda scene: self._load(ocp, engine))
+
+    def reassigns(self, ocp: OCP, engine: HyperplaneEngine, x: np.ndarray) -> bool:
+        """With a plane budget: when an obstacle without a plane at some slot is within the filters' reach of the
+        plan ``x`` and nearer than one with a plane there, hand the slot's planes to the obstacles nearest ``x``
+        (a plane kept keeps its value at ``x``; a new one starts from the closest points at ``x``) and solve again
+        from ``x``, at most ``budget_resolves`` times a scene."""
+        budget = self._budget
+        if budget is None or self._resolves >= self.budget_resolves:
+            return False
+        distances = engine.distances(self._vertices_at(x))  # (K, Nr, No): exact within the filters' reach
+        reach = max(engine.filters.broad_phase_ls, engine.filters.broad_phase_qp)
+        held = np.zeros(distances.shape, dtype=bool)
+        np.put_along_axis(held, budget.assigned, True, axis=2)
+        farthest_held = np.take_along_axis(distances, budget.assigned, axis=2).max(axis=2, keepdims=True)
+        if not np.any(~held & (distances <= reach) & (distances < farthest_held)):
+            return False
+        nearest = np.argpartition(distances, budget.per_primitive - 1, axis=2)[:, :, : budget.per_primitive]
+        shape = budget.assigned.shape
+        nlp = ocp.nlp
+        w_x = nlp.value(x, "W").reshape(shape + (-1,))
+        b_x = nlp.value(x, "B").reshape(shape)
+        same = nearest[..., :, None] == budget.assigned[..., None, :]  # (K, Nr, B new, B old)
+        kept, old = same.any(axis=-1), same.argmax(axis=-1)
+        engine.initialise(self._vertices_at(x), engine.collision_free)  # planes for the newcomers
+        k, j = (a[..., None] for a in np.indices(shape[:2]))
+        w = np.where(kept[..., None], w_x[k, j, old], engine.w[k, j, nearest])
+        offset = np.where(kept, b_x[k, j, old], engine.offset[k, j, nearest])
+        engine.stats.budget_reassigned += int((~kept).sum())
+        budget.assigned = nearest
+        self._resolves += 1
+        nlp.set_initial_vector(x)
+        self._hold(ocp, engine, nearest)
+        nlp.set_initial("W", w.reshape(offset.size, -1).T)
+        nlp.set_initial("B", offset.reshape(1, offset.size))
+        return True
+
+    def _hold(self, ocp: OCP, engine: HyperplaneEngine, assigned: np.ndarray) -> None:
+        """The assigned obstacles' points and inflations, into the planes' parameters."""
+        points = self._obstacle_points(ocp, engine)
+        k = np.arange(assigned.shape[0])[:, None, None]
+        sets = k if len(points) > 1 else np.zeros_like(k)
+        ocp.nlp.set_parameter("pair_obstacle_vertices", points[sets, assigned].reshape(-1))
+        ocp.nlp.set_parameter("pair_obstacle_inflation", engine.obstacles.inflation[assigned].reshape(-1))
 
     @staticmethod
     def _obstacle_points(ocp: OCP, engine: HyperplaneEngine) -> np.ndarray:
@@ -190,11 +245,10 @@ class Coupled(Formulation):
             engine.stats.budget = budget.per_primitive  # a new scene resets the engine's statistics
             budget.reset()  # none of the last scene's assignment is held over
             budget.assign(vertices0)  # the first assignment: the obstacles of least slack at the guess
+            self._resolves = 0
             assigned = budget.assigned  # (K, Nr, B)
+            self._hold(ocp, engine, assigned)
             k, j = (a[..., None] for a in np.indices(assigned.shape[:2]))
-            sets = k if len(points) > 1 else np.zeros_like(k)
-            nlp.set_parameter("pair_obstacle_vertices", points[sets, assigned].reshape(-1))
-            nlp.set_parameter("pair_obstacle_inflation", obstacles.inflation[assigned].reshape(-1))
             w, offset = w[k, j, assigned], offset[k, j, assigned]
         n_pairs = offset.size
         nlp.set_initial("W", w.reshape(n_pairs, -1).T)
