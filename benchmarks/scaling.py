@@ -13,6 +13,7 @@ Sections (``--section``, default all):
   W = 10, 20, 40 (``--widths``).
 * ``counts`` — one 40 x 40 m map size and N = 120, m = 10, 40, 160 (``--counts``), budget 2: how the solve grows
   with m alone (one planner per scene, the build out of the timing, median of ``--repeats`` solves).
+  ``--set`` adds overrides to the maps and counts sections' cases (e.g. ``initial_guess.name="ompl"``).
 * ``huge`` — m = 2 000, 10 000, 20 000 rectangles (``--huge``) at the paper's density, N = 120, budget 2, one
   seed: build, solve, iterations, status and the process's peak memory, one process per map.
 
@@ -100,7 +101,7 @@ def maps(args) -> None:
         ):
             builds, solves, iters, ok = [], [], [], 0
             for seed in map_seeds(args):
-                result = sephyr.solve(map_config(m, float(width), n, seed, extra))
+                result = sephyr.solve(map_config(m, float(width), n, seed, [*extra, *args.extra]))
                 builds.append(result.build_time_s)
                 solves.append(result.wall_time_s)
                 iters.append(result.iterations)
@@ -137,7 +138,7 @@ def counts(args) -> None:
     for m in args.counts:
         solves, iters, ok = [], [], 0
         for seed in map_seeds(args):
-            planner = sephyr.Planner(map_config(m, 40.0, 120, seed, ["formulation.plane_budget=2"]))
+            planner = sephyr.Planner(map_config(m, 40.0, 120, seed, ["formulation.plane_budget=2", *args.extra]))
             runs = [planner.solve() for _ in range(args.repeats + 1)][1:]  # the first solve carries the build
             solves.append(median(r.wall_time_s for r in runs))
             iters.append(runs[0].iterations)
@@ -185,6 +186,9 @@ def main() -> None:
     parser.add_argument("--first-map-seed", type=int, default=10, help="the maps' seeds start here")
     parser.add_argument("--counts", type=int, nargs="+", default=[10, 40, 160])
     parser.add_argument("--huge", type=int, nargs="+", default=[2000, 10000, 20000])
+    parser.add_argument(
+        "--set", dest="extra", action="append", default=[], help="a config override for the maps and counts sections"
+    )
     parser.add_argument("--one-huge", type=int, help=argparse.SUPPRESS)  # the ``huge`` section's child process
     args = parser.parse_args()
     if args.one_huge:

@@ -298,13 +298,13 @@ def test_the_2d_segment_kernel_equals_the_general_one(obstacle, start, end, at_r
 @given(shapes_2d(), points2, points2, st.booleans(), st.floats(0.0, 1.5))
 def test_a_segments_clearance_is_decided_as_its_exact_distance_decides(obstacle, start, end, at_rest, need):
     """The planner's predicate (separating-axis proofs, exact distances between) answers what the general SAT
-    kernel's core distance answers; a pair that touches or overlaps is never clear of a positive need."""
+    kernel's core distance answers; a pair that touches or overlaps is never clear of a need of a nanometre."""
     p0 = np.array(start, float)
     p1 = p0 if at_rest else np.array(end, float)
     obstacles = Primitives.from_shapes([obstacle])
     exact = core_distance_2d(np.stack([p0, p1])[None, None], obstacles.vertices)[0, 0]
     clear = SegmentClearance(obstacles).clear(p0[None], p1[None], np.zeros(1, dtype=int), np.array([need]))[0]
-    if exact <= 0.0 and need > 0.0:
+    if exact <= 0.0 and need > 1e-9:  # (a need of 1e-313 is met by a gap of 1e-160 that squares to zero)
         assert not clear
     elif exact > 1e-9 and abs(exact - need) > 1e-9:
         assert clear == (exact >= need)
