@@ -2,7 +2,7 @@
 
 A search asks one state or one motion at a time, a few thousand times, and a
 numpy kernel pays its fixed cost of ~40 µs on every call; Coal answers the
-same question in ~5 µs.  The obstacles are registered once in a
+same question in 6 µs (a state) to 11 µs (a disc's motion).  The obstacles are registered once in a
 ``DynamicAABBTreeCollisionManager`` (its bounding-volume tree finds the few
 near the query); the robot's primitives are Coal geometries of its footprint
 at the zero configuration, placed by each query's pose.
@@ -14,9 +14,10 @@ the same margin, as the tree would otherwise skip pairs that are near but
 apart.  Inflations enter as in :mod:`sephyr.plugins.broad_phase.coal`: points
 and segments are spheres and capsules of their radius, a hull's inflation is
 added to the margin (the obstacles are grouped by it, one tree each).  2D
-polygons are prisms no taller than needed (``embedding``).  Coal's answers are
-exact for spheres, capsules and boxes, and GJK's to its tolerance elsewhere;
-tests hold them to sephyr's exact kernels at thousands of states and motions.
+polygons are prisms no taller than needed (``embedding``).  Coal decides each
+pair with its narrow phase, to that phase's tolerances; the tests hold its
+answers to sephyr's exact kernels at thousands of states and motions (the same
+answer wherever the distance is not within 1e-9 m of the margin).
 """
 
 from __future__ import annotations
