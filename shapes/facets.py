@@ -41,7 +41,7 @@ def halfspaces(primitives: Primitives) -> tuple[np.ndarray, np.ndarray]:
         across = np.array([-along[1], along[0]])
         facets = np.array([across, -across, along, -along])
         rows[int(l)] = (facets, (facets @ v.T).max(axis=1))
-    F = max([int(keep[polygon].sum(axis=1).max(initial=0))] + [4 for _ in rows])
+    F = max(int(keep[polygon].sum(axis=1).max(initial=0)), 4 if rows else 0)
     A, b = np.zeros((n, F, 2)), np.zeros((n, F))
     width = min(F, vertices.shape[1])
     A[polygon, :width], b[polygon, :width] = normals[polygon, :width], offsets[polygon, :width]
