@@ -1,14 +1,14 @@
-"""A global path from OMPL, checked against the scene with sephyr's exact geometry, as the initial guess.
+"""A global path from OMPL, checked against the scene by Coal or by sephyr's exact geometry, as the initial guess.
 
 The robot says what to search (``Robot.path_space``): a vehicle's pose along Reeds–Shepp curves (it can
 reverse) or Dubins curves (it cannot), of its tightest turning radius; the holonomic robot's position along
 straight segments; an arm's joints along straight segments in joint space, to the goal configuration of its
 own guess.  Every state OMPL checks is the robot posed there, kept at least ``clearance`` from every obstacle,
-a disc's straight motion checked exactly as the capsule it sweeps, the obstacles where they stand at the
-scene's time.  ``collision_checker`` decides who answers for a planar robot: Coal's broad-phase tree, one C++
-query each (:mod:`.coal_checks`, the default), or sephyr's numpy kernels (each answer proved: bounding boxes,
-separating axes, else exact distances); the two agree, so a seeded search finds the same path with either, and
-Coal's is 2-3x faster.  An arm's joints are checked by sephyr's kernels on its own kinematics.  The path found
+a disc's straight motion checked as the capsule it sweeps (the least distance along the motion), the obstacles
+where they stand at the scene's time.  ``collision_checker`` decides who answers for a planar robot: Coal's
+broad-phase tree, one C++ query each (:mod:`.coal_checks`, the default), or sephyr's numpy kernels (each answer
+proved: bounding boxes, separating axes, else exact distances); the two agree, so a seeded search finds the same
+path with either, and Coal's is 2-3x faster.  An arm's joints are checked by sephyr's kernels on its own kinematics.  The path found
 (shortened and smoothed when ``simplify``) is then resampled by its length at the transcription's samples; the
 robot's other states (a steering angle, a speed, joint velocities) keep its own guess.  OMPL's random numbers
 are seeded before every search, so a search that ends before its ``time_limit`` is the same every run; one that
@@ -260,8 +260,8 @@ class OMPLGuess(InitialGuesser):
 
 
 def _batched_motions(ob, space, valid, motion, dim: int):
-    """OMPL's motion check along a straight motion: exactly, where ``motion`` can (discs: each sweeps a capsule,
-    whose exact distance is the least along the motion), else OMPL's discrete check on the same states
+    """OMPL's motion check along a straight motion: as a whole, where ``motion`` can (discs: each sweeps a capsule,
+    whose distance is the least along the motion), else OMPL's discrete check on the same states
     (``validSegmentCount`` of them, the end included, as its ``DiscreteMotionValidator`` takes them) decided in
     one call instead of one Python callback each.  It is built on a space information of its own,
     which it never reads: on the search's, which holds it, the two would keep each other alive (nanobind reports
