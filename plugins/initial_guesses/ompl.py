@@ -1,19 +1,19 @@
 """A global path from OMPL, checked against the scene by Coal or by sephyr's exact geometry, as the initial guess.
 
-The robot says what to search (``Robot.path_space``): a vehicle's pose along Reeds–Shepp curves (it can
-reverse) or Dubins curves (it cannot), of its tightest turning radius; the holonomic robot's position along
-straight segments; an arm's joints along straight segments in joint space, to the goal configuration of its
-own guess.  Every state OMPL checks is the robot posed there, kept at least ``clearance`` from every obstacle,
-a disc's straight motion checked as the capsule it sweeps (the least distance along the motion), the obstacles
-where they stand at the scene's time.  ``collision_checker`` decides who answers for a planar robot: Coal's
-broad-phase tree, one C++ query each (:mod:`.coal_checks`, the default), or sephyr's numpy kernels (each answer
-proved: bounding boxes, separating axes, else exact distances); the two agree, so a seeded search finds the same
-path with either, and Coal's is 2-3x faster.  An arm's joints are checked by sephyr's kernels on its own kinematics.  The path found
+The robot says what to search (``Robot.path_space``): a vehicle's pose along Reeds–Shepp curves (it can reverse)
+or Dubins curves (it cannot), of its tightest turning radius; the holonomic robot's position along straight
+segments; an arm's joints along straight segments in joint space, to the goal configuration of its own guess.
+Every state OMPL checks is the robot posed there, kept at least ``clearance`` from every obstacle, a disc's
+straight motion checked as the capsule it sweeps (the least distance along the motion), the obstacles where they
+stand at the scene's time. ``collision_checker`` decides who answers for a planar robot: Coal's broad-phase tree,
+one C++ query each (:mod:`.coal_checks`, the default), or sephyr's numpy kernels (each answer proved: bounding
+boxes, separating axes, else exact distances); the two agree, so a seeded search finds the same path with either,
+and Coal's is 2-3x faster. An arm's joints are checked by sephyr's kernels on its own kinematics. The path found
 (shortened and smoothed when ``simplify``) is then resampled by its length at the transcription's samples; the
-robot's other states (a steering angle, a speed, joint velocities) keep its own guess.  OMPL's random numbers
-are seeded before every search, so a search that ends before its ``time_limit`` is the same every run; one that
-does not find a path in time falls back to the straight line (``fallback``) or makes the solve a
-``plugin_error``.  Either way ``solver_stats["initial_guess"]`` records what happened.
+robot's other states (a steering angle, a speed, joint velocities) keep its own guess. OMPL's random numbers are
+seeded before every search, so a search that ends before its ``time_limit`` is the same every run; one that does
+not find a path in time falls back to the straight line (``fallback``) or makes the solve a ``plugin_error``.
+Either way ``solver_stats["initial_guess"]`` records what happened.
 
 OMPL 2's Python bindings (the ``ompl`` wheel, nanobind) are used as they are: no OMPL object outlives a
 search, as nanobind reports the leaks of objects alive at exit.
