@@ -144,7 +144,8 @@ class Coupled(Formulation):
         budget = self._budget
         if budget is None or self._resolves >= self.budget_resolves:
             return False
-        distances = engine.distances(self._vertices_at(x))  # (K, Nr, No): exact within the filters' reach
+        vertices = self._vertices_at(x)
+        distances = engine.distances(vertices)  # (K, Nr, No): exact within the filters' reach
         reach = max(engine.filters.broad_phase_ls, engine.filters.broad_phase_qp)
         held = np.zeros(distances.shape, dtype=bool)
         np.put_along_axis(held, budget.assigned, True, axis=2)
@@ -158,23 +159,24 @@ class Coupled(Formulation):
         b_x = nlp.value(x, "B").reshape(shape)
         same = nearest[..., :, None] == budget.assigned[..., None, :]  # (K, Nr, B new, B old)
         kept, old = same.any(axis=-1), same.argmax(axis=-1)
-        engine.initialise(self._vertices_at(x), engine.collision_free)  # planes for the newcomers
-        k, j = (a[..., None] for a in np.indices(shape[:2]))
+        engine.initialise(vertices, engine.collision_free)  # planes for the newcomers
+        k, j = _slot_rows(shape)
         w = np.where(kept[..., None], w_x[k, j, old], engine.w[k, j, nearest])
         offset = np.where(kept, b_x[k, j, old], engine.offset[k, j, nearest])
         engine.stats.budget_reassigned += int((~kept).sum())
         budget.assigned = nearest
         self._resolves += 1
         nlp.set_initial_vector(x)
-        self._hold(ocp, engine, nearest)
+        self._hold(ocp, engine, nearest, self._obstacle_points(ocp, engine))
         nlp.set_initial("W", w.reshape(offset.size, -1).T)
         nlp.set_initial("B", offset.reshape(1, offset.size))
         return True
 
-    def _hold(self, ocp: OCP, engine: HyperplaneEngine, assigned: np.ndarray) -> None:
-        """The assigned obstacles' points and inflations, into the planes' parameters."""
-        points = self._obstacle_points(ocp, engine)
-        k = np.arange(assigned.shape[0])[:, None, None]
+    @staticmethod
+    def _hold(ocp: OCP, engine: HyperplaneEngine, assigned: np.ndarray, points: np.ndarray) -> None:
+        """The assigned obstacles' points (of :meth:`_obstacle_points`) and inflations, into the planes'
+        parameters."""
+        k, _ = _slot_rows(assigned.shape)
         sets = k if len(points) > 1 else np.zeros_like(k)
         ocp.nlp.set_parameter("pair_obstacle_vertices", points[sets, assigned].reshape(-1))
         ocp.nlp.set_parameter("pair_obstacle_inflation", engine.obstacles.inflation[assigned].reshape(-1))
@@ -194,9 +196,8 @@ class Coupled(Formulation):
             return ocp.nlp.value(x, "W").reshape(engine.w.shape)  # W is (d, pairs) column-major: pair-major rows
         normals = engine.w.copy()  # the pairs without a plane keep their initial ones
         assigned = self._budget.assigned
-        K, Nr, _ = assigned.shape
-        k, j = np.indices((K, Nr))
-        normals[k[..., None], j[..., None], assigned] = ocp.nlp.value(x, "W").reshape(assigned.shape + (-1,))
+        k, j = _slot_rows(assigned.shape)
+        normals[k, j, assigned] = ocp.nlp.value(x, "W").reshape(assigned.shape + (-1,))
         return normals
 
     def check_motion(self, ocp: OCP, engine: HyperplaneEngine, scene, sample_times: np.ndarray) -> None:
@@ -247,12 +248,18 @@ class Coupled(Formulation):
             budget.assign(vertices0)  # the first assignment: the obstacles of least slack at the guess
             self._resolves = 0
             assigned = budget.assigned  # (K, Nr, B)
-            self._hold(ocp, engine, assigned)
-            k, j = (a[..., None] for a in np.indices(assigned.shape[:2]))
+            self._hold(ocp, engine, assigned, points)
+            k, j = _slot_rows(assigned.shape)
             w, offset = w[k, j, assigned], offset[k, j, assigned]
         n_pairs = offset.size
         nlp.set_initial("W", w.reshape(n_pairs, -1).T)
         nlp.set_initial("B", offset.reshape(1, n_pairs))
+
+
+def _slot_rows(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Index grids (K, 1, 1) and (1, Nr, 1) that pick, with an assignment (K, Nr, B), each plane's pair."""
+    k, j = np.indices(shape[:2], sparse=True)
+    return k[..., None], j[..., None]
 
 
 @hookimpl
