@@ -167,9 +167,7 @@ def pairwise_of(
     a = robot.vertices[k, j]  # (P, va, d)
     if robot.dim == 2 and a.shape[-2] <= 2:
         if edges is None:  # the named obstacles' rows only: a new obstacle set costs what its pairs ask for
-            picked = PolygonEdges(
-                Primitives(obstacles.vertices[l], obstacles.mask[l], obstacles.inflation[l], _cores_of(obstacles, l))
-            )
+            picked = PolygonEdges(obstacles.take(l))
         else:
             picked = object.__new__(PolygonEdges)
             for name in PolygonEdges.__slots__:
@@ -196,12 +194,6 @@ def pairwise_of(
             core[sel] = _hull_distance(a[sel], obstacles.vertices[l[sel]])
     out[:] = core - robot.inflation[j] - obstacles.inflation[l]
     return out
-
-
-def _cores_of(primitives: Primitives, rows: np.ndarray) -> tuple[str, ...]:
-    if len(set(primitives.cores)) == 1:
-        return (primitives.cores[0],) * len(rows)
-    return tuple(primitives.cores[i] for i in rows.tolist())
 
 
 def point_distance_2d(p: np.ndarray, edges: PolygonEdges) -> np.ndarray:

@@ -57,6 +57,13 @@ class Primitives:
         """Same layout, new (posed) vertices, e.g. ``(K, n, v, d)`` along a trajectory."""
         return Primitives(vertices, self.mask, self.inflation, self.cores)
 
+    def take(self, rows) -> Primitives:
+        """The primitives at these indices (a list or an index array; repeats allowed), in that order."""
+        rows = np.asarray(rows, dtype=int)
+        cores = self.cores
+        picked = (cores[0],) * len(rows) if len(set(cores)) == 1 else tuple(cores[i] for i in rows.tolist())
+        return Primitives(self.vertices[rows], self.mask[rows], self.inflation[rows], picked)
+
     def pad_to(self, vmax: int) -> Primitives:
         v = self.vertices.shape[-2]
         if v >= vmax:

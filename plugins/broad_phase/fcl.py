@@ -88,13 +88,7 @@ class FclBroadPhase(BroadPhaseBackend):
         if closed_form:
             from sephyr.shapes.distance import pairwise
 
-            subset = Primitives(
-                obstacles.vertices[closed_form],
-                obstacles.mask[closed_form],
-                obstacles.inflation[closed_form],
-                tuple(obstacles.cores[l] for l in closed_form),
-            )
-            out[:, :, closed_form] = pairwise(robot.with_vertices(flat), subset)
+            out[:, :, closed_form] = pairwise(robot.with_vertices(flat), obstacles.take(closed_form))
         for l in range(obstacles.n):
             if l in closed_form:
                 continue
