@@ -19,7 +19,7 @@ question itself, vectorised over pairs:
 A segment of no length is a point.  Every answer equals ``distance ≥ need``
 for the exact distance (tested against the signed-distance kernels), but for
 pairs at the distance ``need`` itself, up to rounding; a pair that touches or
-overlaps is never clear of a positive ``need``.
+overlaps is never clear of a ``need`` above rounding (tested from a nanometre).
 """
 
 from __future__ import annotations
