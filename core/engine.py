@@ -371,7 +371,7 @@ class HyperplaneEngine:
         """
         if self.frozen:
             return False  # a frozen finish: the planes stay as the last solve left them
-        if self._last_vertices is not None and np.array_equal(sample_vertices, self._last_vertices):
+        if self._same_iterate(sample_vertices):
             return False  # same iterate (e.g. the callback at iteration 0): nothing can change
         t0 = time.perf_counter()
         robot_vertices = self.slots.vertices(sample_vertices)
@@ -386,7 +386,7 @@ class HyperplaneEngine:
         near = np.nonzero(eligible)
         if len(near[0]):
             w_new, ok = self._classify(backend, near, robot_vertices, penetrating=dist[near] < 0)
-            turned = np.degrees(np.arccos(np.clip((w_new * self.w[near]).sum(axis=1), -1.0, 1.0)))
+            turned = np.degrees(np.arccos(np.minimum(np.maximum((w_new * self.w[near]).sum(axis=1), -1.0), 1.0)))
             accept = ok & ((turned > self.filters.trust_region_deg) | self._cuts_a_fixed_sample(near, sample_vertices))
             self.stats.n_kept_trust_region += int(ok.sum() - accept.sum())
             self._store(tuple(a[accept] for a in near), w_new[accept])
@@ -395,6 +395,11 @@ class HyperplaneEngine:
         self.stats.n_updates_in_collision += int(in_collision)
         self.stats.t_update_s += time.perf_counter() - t0
         return in_collision
+
+    def _same_iterate(self, sample_vertices: np.ndarray) -> bool:
+        """Whether these vertices are the last update's, exactly (``np.array_equal``, at a third of its cost)."""
+        last = self._last_vertices
+        return last is not None and last.shape == sample_vertices.shape and bool((last == sample_vertices).all())
 
     def _cuts_a_fixed_sample(self, pairs: tuple, sample_vertices: np.ndarray) -> np.ndarray:
         """Per pair (k, j, l): whether its current plane leaves a fixed sample of slot k on the wrong side.

@@ -73,17 +73,63 @@ def _pick(sq: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> tuple[np.ndarray, n
     return pa.reshape(P, -1, d)[rows, i], pb.reshape(P, -1, d)[rows, i], sq[rows, i]
 
 
-def _vertices_segments(x: np.ndarray, s0: np.ndarray, s1: np.ndarray):
-    """Best (point of x, closest point on a segment) over vertices x (P, m, d) and segments (P, S, d)."""
-    e = s1 - s0
-    rel = x[:, :, None, :] - s0[:, None, :, :]  # (P, m, S, d)
-    t = _unit_interval(_dot(rel, e[:, None]) / np.maximum(_dot(e, e), _EPS)[:, None])
-    diff = rel - t[..., None] * e[:, None]  # vertex minus its foot on the segment
-    sq = _dot(diff, diff).reshape(len(x), -1)
+def _vertices_segments_both_ways(a: np.ndarray, b: np.ndarray, a_segments: tuple, b_segments: tuple, shared: bool):
+    """Best (point of a, point of b) over a's vertices against b's segments and, where a has two vertices or more,
+    b's vertices against a's segments.
+
+    Both families in one pass, the first family's candidates first (vertex-major): the first of the least is the
+    pick that a pass per family and a pick between the two would make, with the same arithmetic, so the same values,
+    in half the numpy calls (what the few pairs of a real-time re-plan pay for).  ``shared``: the segments are every
+    pair of vertices (:func:`segment_indices`), so the candidates' indices are cached.
+    """
+    va, vb = a.shape[1], b.shape[1]
+    point, start, end, first = (
+        _both_ways_indices(va, vb) if shared else _both_ways_index_arrays(va, vb, a_segments, b_segments)
+    )
+    x = np.concatenate([a, b], axis=1)  # a's vertices, then b's
+    q, s0 = _gather(x, point), _gather(x, start)
+    e = _gather(x, end) - s0
+    rel = q - s0
+    t = _unit_interval(_dot(rel, e) / np.maximum(_dot(e, e), _EPS))
+    diff = rel - t[..., None] * e  # vertex minus its foot on the segment
+    sq = _dot(diff, diff)
     i = sq.argmin(axis=1)
     rows = np.arange(len(x))
-    vertex = x[rows, i // s0.shape[1]]
-    return vertex, vertex - diff.reshape(len(x), -1, x.shape[-1])[rows, i], sq[rows, i]
+    vertex = q[rows, i]
+    foot = vertex - diff[rows, i]
+    of_a = (i < first)[:, None]  # the vertex is a's (first family) or b's
+    return np.where(of_a, vertex, foot), np.where(of_a, foot, vertex), sq[rows, i]
+
+
+@lru_cache(maxsize=64)
+def _both_ways_indices(va: int, vb: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    return _both_ways_index_arrays(va, vb, segment_indices(va), segment_indices(vb))
+
+
+def _both_ways_index_arrays(va: int, vb: int, a_segments: tuple, b_segments: tuple):
+    """Indices into a's vertices followed by b's: each candidate's vertex, segment start and end (shared (n,), or
+    per set (P, n) where a set's segments are), and how many candidates the first family has (a's vertices)."""
+    (sa0, sa1), (sb0, sb1) = a_segments, b_segments
+    nb = np.shape(sb0)[-1]
+    point = [np.repeat(np.arange(va), nb)]  # vertex-major: each vertex against every segment in turn
+    start, end = [_tiled(sb0, va) + va], [_tiled(sb1, va) + va]
+    if va > 1:
+        na = np.shape(sa0)[-1]
+        point.append(va + np.repeat(np.arange(vb), na))
+        start.append(_tiled(sa0, vb))
+        end.append(_tiled(sa1, vb))
+    per_set = max(np.ndim(i) for i in (*start, *end))
+    if per_set == 2:  # some segments per set: every index array per set
+        rows = next(len(i) for i in (*start, *end) if np.ndim(i) == 2)
+        point, start, end = (
+            [np.broadcast_to(i, (rows, np.shape(i)[-1])) for i in family] for family in (point, start, end)
+        )
+    return (*(np.concatenate(family, axis=-1) for family in (point, start, end)), va * nb)
+
+
+def _tiled(index: np.ndarray, times: int) -> np.ndarray:
+    """``index`` (n,) or (P, n) repeated ``times`` along its last axis."""
+    return np.tile(index, times) if np.ndim(index) == 1 else np.tile(index, (1, times))
 
 
 def _segments_segments(p0, p1, q0, q1):
@@ -343,12 +389,9 @@ def general_closest_points(
             for i in range(0, len(a), step)
         ]
         return tuple(np.concatenate([part[n] for part in parts]) for n in range(3))
-    a0, a1, b0, b1 = _gather(a, sa0), _gather(a, sa1), _gather(b, sb0), _gather(b, sb1)
-    found = [_vertices_segments(a, b0, b1)]
-    if va > 1:
-        pb, pa, sq = _vertices_segments(b, a0, a1)
-        found.append((pa, pb, sq))
+    found = [_vertices_segments_both_ways(a, b, (sa0, sa1), (sb0, sb1), a_segments is None and b_segments is None)]
     if d == 3:
+        a0, a1, b0, b1 = _gather(a, sa0), _gather(a, sa1), _gather(b, sb0), _gather(b, sb1)
         if va > 1 and vb > 1:
             found.append(_segments_segments(a0, a1, b0, b1))
         if vb > 2:
@@ -381,7 +424,7 @@ def separating_direction(
     Touching or overlapping hulls are not ok.
     """
     pa, pb, dist = closest_points(a, b)
-    scale = tolerance * max(1.0, float(np.abs(a).max(initial=0.0)), float(np.abs(b).max(initial=0.0)))
+    scale = tolerance * max(1.0, *(float(np.abs(x).max()) for x in (a, b) if x.size))
     gap = dist > scale
     w = (pa - pb) / np.where(gap, dist, 1.0)[:, None]
     ok = gap & (np.where(bm, _dot(b - pb[:, None], w[:, None]), -np.inf).max(axis=1) <= scale)

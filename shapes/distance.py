@@ -42,26 +42,31 @@ class PolygonEdges:
     """
 
     __slots__ = (
+        "axis_valid",
         "bx",
         "by",
-        "d_max",
-        "d_min",
         "ee_safe",
         "ex",
         "ey",
+        "hi",
         "length_safe",
-        "n_max",
-        "n_min",
-        "nx",
-        "ny",
+        "lo",
         "polygon",
+        "ux",
+        "uy",
         "valid",
     )
 
     def __init__(self, obstacles: Primitives):
+        # few numpy calls, not few flops: a real-time re-plan builds this for a handful of pairs, where each call's
+        # fixed cost is the price (slices instead of np.roll, one pass over both kinds of axis)
         b = obstacles.vertices
-        eb = np.roll(b, -1, axis=-2) - b
-        self.polygon = np.array([c in ("polygon", "box") for c in obstacles.cores])
+        eb = np.concatenate([b[..., 1:, :], b[..., :1, :]], axis=-2) - b  # each vertex to the next
+        kinds = set(obstacles.cores)
+        if len(kinds) == 1:
+            self.polygon = (np.ones if kinds <= {"polygon", "box"} else np.zeros)(len(obstacles.cores), dtype=bool)
+        else:
+            self.polygon = np.array([c in ("polygon", "box") for c in obstacles.cores])
         self.ex, self.ey = eb[..., 0], eb[..., 1]
         ee = self.ex * self.ex + self.ey * self.ey
         self.ee_safe = np.maximum(ee, _TINY)
@@ -69,12 +74,13 @@ class PolygonEdges:
         self.valid = length > 1e-12
         self.length_safe = np.where(self.valid, length, 1.0)
         self.bx, self.by = b[..., 0], b[..., 1]
-        # unit normal (ey, -ex) and direction (ex, ey) of every edge; the extent of the obstacle along each
-        self.nx, self.ny = self.ey / self.length_safe, -self.ex / self.length_safe
-        along_n = self.bx[..., None, :] * self.nx[..., :, None] + self.by[..., None, :] * self.ny[..., :, None]
-        along_d = self.bx[..., None, :] * -self.ny[..., :, None] + self.by[..., None, :] * self.nx[..., :, None]
-        self.n_max, self.n_min = along_n.max(axis=-1), along_n.min(axis=-1)
-        self.d_max, self.d_min = along_d.max(axis=-1), along_d.min(axis=-1)
+        # the obstacle's separating axes, (..., 2 v): every edge's unit normal (ey, -ex), then its direction
+        # (ex, ey) = (-ny, nx); hi and lo: the obstacle's extent along each
+        nx, ny = self.ey / self.length_safe, -self.ex / self.length_safe
+        self.ux, self.uy = np.concatenate([nx, -ny], axis=-1), np.concatenate([ny, nx], axis=-1)
+        self.axis_valid = np.concatenate([self.valid, self.valid], axis=-1)
+        along = self.bx[..., None, :] * self.ux[..., :, None] + self.by[..., None, :] * self.uy[..., :, None]
+        self.hi, self.lo = along.max(axis=-1), along.min(axis=-1)
 
 
 def pairwise(robot: Primitives, obstacles: Primitives, edges: PolygonEdges | None = None) -> np.ndarray:
@@ -229,39 +235,40 @@ def segment_distance_2d(p0: np.ndarray, p1: np.ndarray, edges: PolygonEdges) -> 
     ax, ay = p0[..., 0], p0[..., 1]  # (..., 1): [..., None] broadcasts them against the obstacles' (No, vb)
     bx_, by_ = p1[..., 0], p1[..., 1]
     sx, sy = bx_ - ax, by_ - ay
-    # separated: endpoints to the obstacle's edges, the obstacle's vertices to the segment
-    sq = []
-    for px, py in ((ax, ay), (bx_, by_)):
-        rx, ry = px[..., None] - e.bx, py[..., None] - e.by
-        t = np.minimum(np.maximum((rx * e.ex + ry * e.ey) / e.ee_safe, 0.0), 1.0)
-        dx, dy = rx - t * e.ex, ry - t * e.ey
-        sq.append(_amin(dx * dx + dy * dy))
+    # separated: endpoints to the obstacle's edges, the obstacle's vertices to the segment; both endpoints in one
+    # stacked pass (the same arithmetic, half the numpy calls: their fixed cost is the price on a few pairs)
+    rx, ry = _pair(ax, bx_)[..., None] - e.bx, _pair(ay, by_)[..., None] - e.by
+    t = np.minimum(np.maximum((rx * e.ex + ry * e.ey) / e.ee_safe, 0.0), 1.0)
+    dx, dy = rx - t * e.ex, ry - t * e.ey
+    ends = _amin(dx * dx + dy * dy)
     ss = sx * sx + sy * sy
     rx, ry = e.bx - ax[..., None], e.by - ay[..., None]
     t = np.minimum(np.maximum((rx * sx[..., None] + ry * sy[..., None]) / np.maximum(ss, _TINY)[..., None], 0.0), 1.0)
     dx, dy = rx - t * sx[..., None], ry - t * sy[..., None]
-    sq.append(_amin(dx * dx + dy * dy))
-    dist = np.sqrt(np.minimum(np.minimum(sq[0], sq[1]), sq[2]))
-    # overlap along the obstacle's axes (normals, then directions)
-    overlap = np.full(dist.shape, np.inf)
-    for ux, uy, hi, lo in ((e.nx, e.ny, e.n_max, e.n_min), (-e.ny, e.nx, e.d_max, e.d_min)):
-        a0 = ax[..., None] * ux + ay[..., None] * uy
-        a1 = bx_[..., None] * ux + by_[..., None] * uy
-        o = np.minimum(np.maximum(a0, a1) - lo, hi - np.minimum(a0, a1))
-        overlap = np.minimum(overlap, _amin(np.where(e.valid, o, np.inf)))
+    dist = np.sqrt(np.minimum(np.minimum(ends[0], ends[1]), _amin(dx * dx + dy * dy)))
+    # overlap along the obstacle's axes (normals and directions)
+    a0 = ax[..., None] * e.ux + ay[..., None] * e.uy
+    a1 = bx_[..., None] * e.ux + by_[..., None] * e.uy
+    o = np.minimum(np.maximum(a0, a1) - e.lo, e.hi - np.minimum(a0, a1))
+    overlap = _amin(np.where(e.axis_valid, o, np.inf))
     # ... and along the segment's normal and direction
     length = np.sqrt(ss)
     moving = length > 1e-12
     safe = np.where(moving, length, 1.0)
-    for ux, uy in ((-sy / safe, sx / safe), (sx / safe, sy / safe)):
-        proj = e.bx * ux[..., None] + e.by * uy[..., None]
-        a0 = ax * ux + ay * uy
-        a1 = bx_ * ux + by_ * uy
-        o = np.minimum(np.maximum(a0, a1) - _amin(proj), _amax(proj) - np.minimum(a0, a1))
-        overlap = np.minimum(overlap, np.where(moving, o, np.inf))
+    ux, uy = _pair(-sy / safe, sx / safe), _pair(sx / safe, sy / safe)  # (2, ...): both axes at once
+    proj = e.bx * ux[..., None] + e.by * uy[..., None]
+    a0 = ax * ux + ay * uy
+    a1 = bx_ * ux + by_ * uy
+    o = np.where(moving, np.minimum(np.maximum(a0, a1) - _amin(proj), _amax(proj) - np.minimum(a0, a1)), np.inf)
+    overlap = np.minimum(np.minimum(overlap, o[0]), o[1])
     no_axis = np.isinf(overlap)  # two points: separated or coincident
     separated = (overlap < 0) | (no_axis & (dist > 0))
     return np.where(separated, dist, -np.where(no_axis, 0.0, overlap))
+
+
+def _pair(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``np.stack([x, y])`` of two arrays of one shape, without np.stack's checks (which cost ten of these calls)."""
+    return np.concatenate([x[None], y[None]])
 
 
 def core_distance_2d(a: np.ndarray, b: np.ndarray) -> np.ndarray:

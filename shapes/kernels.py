@@ -1,7 +1,8 @@
 """Small vectorised kernels shared by the distance and closest-point modules (no sephyr imports).
 
 The short-axis reductions loop over a last axis of 2-8 entries, where numpy's
-own reductions cost ~65 ns per row, ten times the elementwise ufunc.
+own reductions cost ~42 ns per row, ten times the elementwise ufunc, unless
+the rows are so few that one call of numpy's beats a loop of calls.
 """
 
 from __future__ import annotations
@@ -9,7 +10,17 @@ from __future__ import annotations
 import numpy as np
 
 
+def _few_rows(x: np.ndarray) -> bool:
+    """Whether numpy's own reduction over the last axis is the cheaper: it costs ~1.4 µs and ~42 ns a row, the loop
+    ~0.7 µs a column (measured on this project's machine), so below 16 (k − 3) rows of k entries.  Either gives
+    the same values: a minimum, maximum or ``or`` does not depend on the order of its operands."""
+    k = x.shape[-1]
+    return x.size < 16 * (k - 3) * k
+
+
 def _amax(x: np.ndarray) -> np.ndarray:
+    if _few_rows(x):
+        return x.max(axis=-1)
     out = x[..., 0]
     for i in range(1, x.shape[-1]):
         out = np.maximum(out, x[..., i])
@@ -17,6 +28,8 @@ def _amax(x: np.ndarray) -> np.ndarray:
 
 
 def _amin(x: np.ndarray) -> np.ndarray:
+    if _few_rows(x):
+        return x.min(axis=-1)
     out = x[..., 0]
     for i in range(1, x.shape[-1]):
         out = np.minimum(out, x[..., i])
@@ -24,6 +37,8 @@ def _amin(x: np.ndarray) -> np.ndarray:
 
 
 def _any(x: np.ndarray) -> np.ndarray:
+    if _few_rows(x):
+        return x.any(axis=-1)
     out = x[..., 0]
     for i in range(1, x.shape[-1]):
         out = out | x[..., i]

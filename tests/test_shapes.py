@@ -401,3 +401,62 @@ def test_closest_points_in_chunks_of_pairs_equal_one_call(monkeypatch):
     monkeypatch.setattr(closest, "_MOST_CANDIDATES", 5000)
     for got, expected in zip(closest.general_closest_points(a, b), whole, strict=True):
         np.testing.assert_array_equal(got, expected)
+
+
+def _first_least_candidate(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """One pair of 2D sets, one candidate at a time: each vertex of a against every segment between two vertices
+    of b, then each vertex of b against a's (a of two vertices or more); the first of the least squared distances."""
+    from itertools import combinations
+
+    def segments(v):
+        return list(combinations(range(v), 2)) or [(0, 0)]
+
+    candidates = [(p, b[i], b[j], True) for p in a for i, j in segments(len(b))]
+    if len(a) > 1:
+        candidates += [(p, a[i], a[j], False) for p in b for i, j in segments(len(a))]
+    best = None
+    for p, s0, s1, of_a in candidates:
+        e, rel = s1 - s0, p - s0
+        t = min(max((rel[0] * e[0] + rel[1] * e[1]) / max(e[0] * e[0] + e[1] * e[1], 1e-300), 0.0), 1.0)
+        diff = rel - t * e
+        sq = diff[0] * diff[0] + diff[1] * diff[1]
+        if best is None or sq < best[0]:
+            best = (sq, (p, p - diff) if of_a else (p - diff, p))
+    return best[1][0], best[1][1], math.sqrt(best[0])
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.integers(1, 4),
+    st.integers(1, 6),
+    st.integers(0, 2**32 - 1),
+    st.booleans(),
+)
+def test_closest_points_2d_pick_the_first_least_candidate(va, vb, seed, coarse):
+    """The one pass over both families of candidates picks, with the same arithmetic, what a pass per candidate
+    picks: the same points bit for bit, ties (coarse grids, repeated vertices) included."""
+    from sephyr.shapes import closest
+
+    rng = np.random.default_rng(seed)
+    a, b = rng.normal(size=(5, va, 2)), rng.normal(size=(5, vb, 2)) + rng.normal(size=(5, 1, 2)) * 3.0
+    if coarse:
+        a, b = np.round(a, 0), np.round(b, 0)
+        b[:, -1] = b[:, 0]
+    pa, pb, dist = closest.closest_points(a, b)
+    for k in range(5):
+        expected = _first_least_candidate(a[k], b[k])
+        np.testing.assert_array_equal(pa[k], expected[0])
+        np.testing.assert_array_equal(pb[k], expected[1])
+        assert dist[k] == expected[2]
+
+
+@pytest.mark.parametrize("rows", [1, 3, 20, 200, 2000])
+@pytest.mark.parametrize("k", [1, 2, 4, 8, 16])
+def test_short_axis_reductions_equal_numpys_on_either_side_of_the_switch(rows, k):
+    from sephyr.shapes.kernels import _amax, _amin, _any
+
+    x = np.random.default_rng(rows * k).normal(size=(rows, k))
+    x[0, 0] = np.nan if rows > 1 else x[0, 0]  # NaN propagates through both
+    np.testing.assert_array_equal(_amin(x), x.min(axis=-1))
+    np.testing.assert_array_equal(_amax(x), x.max(axis=-1))
+    np.testing.assert_array_equal(_any(x > 1.0), (x > 1.0).any(axis=-1))

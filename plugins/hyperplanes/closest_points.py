@@ -40,10 +40,14 @@ class ClosestPoints(HyperplaneBackend):
         w, b, dist, ok = separating_direction(
             robot_vertices, robot_mask, obstacle_vertices, obstacle_mask, self.tolerance
         )
-        reasons = [
-            f"closest_points: the hulls touch or overlap (closest-feature distance {dist[i]:.2e})"
-            for i in np.nonzero(~ok)[0][:5]
-        ]
+        reasons = (
+            []
+            if ok.all()
+            else [
+                f"closest_points: the hulls touch or overlap (closest-feature distance {dist[i]:.2e})"
+                for i in np.nonzero(~ok)[0][:5]
+            ]
+        )
         return HyperplaneBatch(w, b, ok, reasons)
 
 
