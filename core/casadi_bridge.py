@@ -70,9 +70,17 @@ def live_values(nlp: NLP) -> Callable[[], np.ndarray]:
     contract of :meth:`sephyr.nlp.NLP.live_parameter`).
     """
     providers = [lp.value for lp in nlp.live]
-    if len(providers) == 1:  # the common case (one hyperplane vector): no joining at all
+    if len(providers) == 1:  # the common case (one hyperplane vector): no joining, and its own array as it is
         (provider,) = providers
-        return lambda: np.asarray(provider(), dtype=float).reshape(-1)
+        own: list = [None, np.zeros(0)]  # the provider's last array, and its flat float view
+
+        def only() -> np.ndarray:
+            raw = provider()
+            if raw is not own[0]:  # a new view only for a new array: the same array stays the same object
+                own[:] = [raw, np.asarray(raw, dtype=float).reshape(-1)]
+            return own[1]
+
+        return only
     last: list = [None] * len(providers)
     joined = np.zeros(0)
 
@@ -221,7 +229,7 @@ class BufferedSolve:
                 problem["g"].numel(),
                 problem["p"].numel(),
                 nlp.iteration_hooks,
-                self._write_live,
+                self._write_live_after_iteration,
                 self.view.nlp_x,
                 lambda: (self._in["lbg"], self._in["ubg"]),
             )
@@ -237,6 +245,8 @@ class BufferedSolve:
             self._buffer.set_res(i, memoryview(self._out[s.name_out(i)]))
         self._timers: dict[str, float] = {}
         self._live_written = self._live_at_start = None
+        #: whether the hooks of the solver's last iteration callback moved the live values (see live_moved)
+        self.moved_at_last_iteration = False
 
     def _interrupt(self) -> None:
         if self.iteration is not None:
@@ -248,10 +258,20 @@ class BufferedSolve:
             self._in["p"][self.n_static :] = values
             self._live_written = values  # providers hand back a new array only when the values change
 
-    def live_moved(self) -> bool:
-        """Whether the live values changed since the last solve started (hooks the caller ran included)."""
+    def _write_live_after_iteration(self) -> None:
+        before = self._live_written
         self._write_live()
-        return self._live_written is not self._live_at_start
+        now = self._live_written
+        self.moved_at_last_iteration = now is not before and not np.array_equal(now, before)
+
+    def live_moved(self) -> bool:
+        """Whether the live values changed since the last solve started (hooks the caller ran included).
+
+        A provider hands back a new array whenever its values change, and may hand back one that holds the same
+        values (the engine's after a store that kept every plane): a new array is compared by value."""
+        self._write_live()
+        now, start = self._live_written, self._live_at_start
+        return now is not start and not np.array_equal(now, start)
 
     def solve(self, duals: dict[str, np.ndarray] | None = None) -> tuple[dict[str, np.ndarray], dict, float]:
         """(outputs, statistics of this solve, wall time); evaluation errors raise RuntimeError.
@@ -274,6 +294,7 @@ class BufferedSolve:
         self._in["p"][: self.n_static] = nlp.parameter_values()
         self._write_live()
         self._live_at_start = self._live_written
+        self.moved_at_last_iteration = False
         if self.iteration is not None:
             self.iteration.error, self.iteration.interrupted = None, False
         t0 = time.perf_counter()
@@ -540,7 +561,10 @@ def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOu
     hyperplanes as they stand.  After it, the NLP's iteration hooks run at
     its solution (unless the solver already called them after its last
     iteration).  The rounds stop when a round left the hyperplanes where it
-    found them, or when its solution moved by at most ``round_tolerance``
+    found them (for a solver that calls back: where they were when it judged
+    its last iterate, i.e. its last callback did not move them; planes moved
+    earlier in the round are those it converged with), or when its solution
+    moved by at most ``round_tolerance``
     (relative, infinity norm) from the previous round's, so that planes which
     still flicker cannot change it; else after ``rounds`` rounds, status
     ``Maximum_Rounds_Exceeded``.  Iterations and wall time add up over the
@@ -565,7 +589,12 @@ def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOu
                 if failed is not None:
                     outputs[-1] = failed
                     break
-            moved = buffered.live_moved()
+                moved = buffered.live_moved()
+            else:
+                # the solver judged its last iterate before that iteration's hooks ran (sqpmethod checks
+                # convergence after its callback, on values computed before it): only hooks that moved the
+                # planes there leave the round's answer stale; planes moved earlier in the round it has seen
+                moved = buffered.moved_at_last_iteration
             t_hooks += time.perf_counter() - t0
             if not moved:
                 break

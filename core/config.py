@@ -172,6 +172,17 @@ MPC_OPTIONS: dict[str, Option] = {
         "with warm_start, start each re-plan from the previous plan's multipliers too, where the solver takes them "
         "(Ipopt: warm_start_init_point with mu_init 1e-6; sqpmethod: its first round's; Fatrop: none)",
     ),
+    "warm_planes": Option(
+        "auto",
+        "str",
+        "with warm_start, the hyperplanes a re-plan solved to convergence starts from: 'classified' (classified "
+        "afresh along the shifted plan, as a cold solve's are along its guess), 'shifted' (the previous plan's, "
+        "shifted by the time executed, their offsets at the obstacles' support now) or 'auto': the solver "
+        "plugin's choice (NLPSolver.warm_planes: Ipopt, whose warm start holds the previous rows' multipliers, "
+        "'shifted'; Fatrop and sqpmethod 'classified'); real-time iterations always start from the planes their "
+        "preparation left",
+        choices=("auto", "classified", "shifted"),
+    ),
     "real_time": Option(
         False,
         "bool",

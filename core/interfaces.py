@@ -347,6 +347,11 @@ class NLPSolver(Plugin):
     (initial guess, bounds, parameter values), as often as asked.
     """
 
+    #: the hyperplanes a warm-started re-plan solved to convergence starts from under ``mpc.warm_planes = "auto"``
+    #: (the default): ``"classified"`` afresh along the shifted plan, or the previous plan's, ``"shifted"``, for a
+    #: solver whose dual warm start holds the previous rows' multipliers, which fit those rows' planes only
+    warm_planes: str = "classified"
+
     @abstractmethod
     def build(self, nlp: NLP) -> BuiltSolver: ...
 

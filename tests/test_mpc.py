@@ -107,11 +107,13 @@ def test_a_receding_horizon_arrives_when_first_planned_and_every_plan_rests_at_t
 def test_following_an_earlier_plan_under_a_shrinking_horizon_keeps_that_plans_clock():
     """A failed re-plan keeps the last certified plan, whose time steps are its own horizon's, not the new one's.
 
-    Eight crossing rectangles (seed 23): 5 of Fatrop's re-plans fail (measured) and the robot follows the plan
-    before. Checked by Coal on the executed states at their times (this caught the executed
+    Eight crossing rectangles (seed 23), each re-plan from the last plan's shifted planes: 5 of Fatrop's re-plans
+    fail (measured; 1 with the planes classified along the shifted plan, the default) and the robot follows the
+    plan before. Checked by Coal on the executed states at their times (this caught the executed
     motion being replayed on the new horizon's clock: a 7 cm "penetration" of a motion that was clear).
     """
-    config = sephyr.load_config(MOVING, ["scenario.seed=23", "scenario.obstacles=8", 'solver.name="fatrop"'])
+    sets = ["scenario.seed=23", "scenario.obstacles=8", 'solver.name="fatrop"', 'mpc.warm_planes="shifted"']
+    config = sephyr.load_config(MOVING, sets)
     result = run_mpc(config)
     assert sum(s["followed"] == "previous plan" for s in result.steps) >= 3
     assert result.status == "goal_reached" and result.min_clearance >= 0.0
@@ -217,6 +219,27 @@ def test_ipopt_warm_started_from_the_previous_plans_multipliers_takes_at_most_ha
     assert median(loops["duals"]) <= 0.5 * median(loops["cold"])  # measured: 5 against 12 (primal alone: 10)
     assert median(loops["duals"]) < median(loops["primal"])
     assert executed_clearance(loops["duals"]) >= -1e-6
+
+
+def test_re_plans_start_from_the_planes_their_solver_prefers():
+    """``mpc.warm_planes = "auto"`` is the solver plugin's choice: Ipopt's dual warm start keeps the shifted planes
+    (their rows' multipliers come along), Fatrop classifies afresh along the shifted plan, which saves it
+    iterations (measured on this example: a median 7 against 14)."""
+    median = lambda r: statistics.median(s["iterations"] for s in r.steps[1:])  # noqa: E731
+    loops = {
+        (solver, planes): run_mpc(
+            sephyr.load_config(MOVING, [f'solver.name="{solver}"', f'mpc.warm_planes="{planes}"'])
+        )
+        for solver in ("fatrop", "ipopt")
+        for planes in ("auto", "classified", "shifted")
+    }
+    assert all(loop.success for loop in loops.values())
+    for solver, chosen in (("fatrop", "classified"), ("ipopt", "shifted")):
+        np.testing.assert_array_equal(loops[solver, "auto"].states, loops[solver, chosen].states)
+        other = "shifted" if chosen == "classified" else "classified"
+        assert not np.array_equal(loops[solver, "auto"].states, loops[solver, other].states)
+    assert median(loops["fatrop", "classified"]) < median(loops["fatrop", "shifted"])
+    assert median(loops["ipopt", "shifted"]) < median(loops["ipopt", "classified"])
 
 
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
@@ -379,10 +402,12 @@ def test_a_random_walk_the_planner_knows_exactly_is_never_touched_and_its_plans_
 
 
 def test_with_no_plan_it_can_trust_the_robot_holds_still_and_that_too_is_certified_against_the_true_obstacles():
-    """Noise and a walk the planner only extrapolates (m = 4, seed 3, measured): a re-plan fails, and the plan
-    left would meet an obstacle as predicted now, so the robot stands still for a period (zero controls, moved
-    by the noise only); what it executed is judged against the true obstacles as any motion, by Coal too."""
+    """Noise and a walk the planner only extrapolates (m = 4, seed 3, re-plans from the shifted planes; measured):
+    a re-plan fails, and the plan left would meet an obstacle as predicted now, so the robot stands still for a
+    period (zero controls, moved by the noise only); what it executed is judged against the true obstacles as any
+    motion, by Coal too."""
     sets = ["mpc.state_noise=0.02", 'mpc.prediction="constant_velocity"', "mpc.obstacle_walk=0.1"]
+    sets.append('mpc.warm_planes="shifted"')  # with the planes classified afresh that re-plan succeeds
     result = run_mpc(sephyr.load_config(MOVING, [*sets, "scenario.obstacles=4", "scenario.seed=3", "mpc.seed=3"]))
     holds = [s for s in result.steps if s["followed"] == "hold"]
     assert holds, [s["followed"] for s in result.steps]

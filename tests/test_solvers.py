@@ -88,6 +88,52 @@ def test_rounds_are_reported_for_solvers_that_update_between_solves():
     assert stats["round_statuses"][-1] == "Solve_Succeeded"
 
 
+@pytest.mark.parametrize("solver", ['"fatrop"', '"sqpmethod"', '"sqpmethod"\nsolver.qpsol="daqp"'])
+def test_another_round_follows_only_hooks_that_moved_the_planes_last(monkeypatch, solver):
+    """A round is solved again only when the hooks that ran last in it (Fatrop's: after it; sqpmethod's: its last
+    iteration callback, after which it judged convergence) moved the hyperplanes; the last round's left them.  On
+    every plan of the moving example's warm-started closed loop, where re-plans start near their answer."""
+    from sephyr import casadi_bridge
+    from sephyr.engine import HyperplaneEngine
+    from sephyr.mpc import run_mpc
+
+    events: list[str] = []
+    solve_once, solve_in_rounds, update = (
+        casadi_bridge.NlpsolSolver.solve_once,
+        casadi_bridge.solve_in_rounds,
+        HyperplaneEngine.update,
+    )
+
+    def logged_solve(*args, **kwargs):
+        events.append("|")
+        return solve_in_rounds(*args, **kwargs)
+
+    def logged_round(self, *args, **kwargs):
+        events.append("round")
+        return solve_once(self, *args, **kwargs)
+
+    def logged_update(self, sample_vertices):
+        w, offset = self.w.copy(), self.offset.copy()
+        result = update(self, sample_vertices)
+        events.append("kept" if np.array_equal(w, self.w) and np.array_equal(offset, self.offset) else "moved")
+        return result
+
+    monkeypatch.setattr(casadi_bridge, "solve_in_rounds", logged_solve)
+    monkeypatch.setattr(casadi_bridge.NlpsolSolver, "solve_once", logged_round)
+    monkeypatch.setattr(HyperplaneEngine, "update", logged_update)
+    sets = [f"solver.name={name}" if i == 0 else name for i, name in enumerate(solver.split("\n"))]
+    loop = run_mpc(sephyr.load_config(ROOT / "examples" / "moving.toml", [*sets, "mpc.steps=8"]))
+    assert loop.steps and all(step["success"] for step in loop.steps)
+    solves = " ".join(events).split("|")[1:]
+    assert len(solves) == len(loop.steps)
+    for plan, step in zip(solves, loop.steps, strict=True):
+        rounds = plan.split("round")[1:]
+        assert len(rounds) == step["rounds"]
+        for k, updates in enumerate(rounds):
+            last = updates.split()[-1] if updates.split() else "kept"
+            assert last == ("moved" if k < len(rounds) - 1 else "kept"), (step["index"], k, rounds)
+
+
 def test_a_single_round_leaves_the_decoupled_planes_of_the_straight_line():
     """With rounds = 1 Fatrop never sees the planes move: the answer is the fixed-plane optimum, not the method's."""
     one = solve(HOLONOMIC, "fatrop", "solver.rounds=1")

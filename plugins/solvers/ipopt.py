@@ -38,6 +38,9 @@ class Ipopt(NLPSolver):
         "options": Option({}, "table", "Ipopt options passed through (e.g. max_iter, tol, linear_solver)"),
         "print_level": Option(0, "int", "Ipopt print_level (0 silent .. 12)", in_range(0, 12)),
     }
+    #: its warm start (WARM_START: the previous multipliers, a small barrier) fits the previous rows: measured on
+    #: examples/moving.toml, 5 iterations a re-plan with the shifted planes, 7 with planes classified afresh
+    warm_planes = "shifted"
 
     def __init__(self, **config):
         super().__init__(**config)
