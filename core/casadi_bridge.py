@@ -560,14 +560,17 @@ def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOu
     A round solves the NLP from the last round's solution with the
     hyperplanes as they stand.  After it, the NLP's iteration hooks run at
     its solution (unless the solver already called them after its last
-    iteration).  The rounds stop when a round left the hyperplanes where it
-    found them (for a solver that calls back: where they were when it judged
-    its last iterate, i.e. its last callback did not move them; planes moved
-    earlier in the round are those it converged with), or when its solution
-    moved by at most ``round_tolerance``
+    iteration).  The rounds stop when a round converged and left the
+    hyperplanes where it found them (for a solver that calls back: where they
+    were when it judged its last iterate, i.e. its last callback did not move
+    them; planes moved earlier in the round are those it converged with), or
+    converged with a solution that moved by at most ``round_tolerance``
     (relative, infinity norm) from the previous round's, so that planes which
-    still flicker cannot change it; else after ``rounds`` rounds, status
-    ``Maximum_Rounds_Exceeded``.  Iterations and wall time add up over the
+    still flicker cannot change it.  A round that failed is solved again from
+    where it ended (with its multipliers, under ``warm_duals``; measured:
+    sqpmethod's ``Search_Direction_Becomes_Too_Small`` two to six rounds in a
+    row on the moving example's re-plans, then converged).  Else, after
+    ``rounds`` rounds, status ``Maximum_Rounds_Exceeded``.  Iterations and wall time add up over the
     rounds; ``stats["rounds"]`` counts them.  ``duals``: the first round's
     multipliers (default zero); the solver's ``last_duals`` are the last
     round's.
@@ -596,7 +599,7 @@ def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOu
                 # planes there leave the round's answer stale; planes moved earlier in the round it has seen
                 moved = buffered.moved_at_last_iteration
             t_hooks += time.perf_counter() - t0
-            if not moved:
+            if not moved and out.success:
                 break
             if len(outputs) > 1 and out.success:
                 step = np.abs(out.x - outputs[-2].x).max(initial=0.0)

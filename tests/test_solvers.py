@@ -90,9 +90,10 @@ def test_rounds_are_reported_for_solvers_that_update_between_solves():
 
 @pytest.mark.parametrize("solver", ['"fatrop"', '"sqpmethod"', '"sqpmethod"\nsolver.qpsol="daqp"'])
 def test_another_round_follows_only_hooks_that_moved_the_planes_last(monkeypatch, solver):
-    """A round is solved again only when the hooks that ran last in it (Fatrop's: after it; sqpmethod's: its last
-    iteration callback, after which it judged convergence) moved the hyperplanes; the last round's left them.  On
-    every plan of the moving example's warm-started closed loop, where re-plans start near their answer."""
+    """A converged round is solved again only when the hooks that ran last in it (Fatrop's: after it; sqpmethod's:
+    its last iteration callback, after which it judged convergence) moved the hyperplanes (a failed one always
+    is); the last round's left them.  On every plan of the moving example's warm-started closed loop, where
+    re-plans start near their answer."""
     from sephyr import casadi_bridge
     from sephyr.engine import HyperplaneEngine
     from sephyr.mpc import run_mpc
@@ -110,7 +111,9 @@ def test_another_round_follows_only_hooks_that_moved_the_planes_last(monkeypatch
 
     def logged_round(self, *args, **kwargs):
         events.append("round")
-        return solve_once(self, *args, **kwargs)
+        out = solve_once(self, *args, **kwargs)
+        events.append("converged" if out[0].success else "failed")
+        return out
 
     def logged_update(self, sample_vertices):
         w, offset = self.w.copy(), self.offset.copy()
@@ -127,11 +130,16 @@ def test_another_round_follows_only_hooks_that_moved_the_planes_last(monkeypatch
     solves = " ".join(events).split("|")[1:]
     assert len(solves) == len(loop.steps)
     for plan, step in zip(solves, loop.steps, strict=True):
-        rounds = plan.split("round")[1:]
+        rounds = [r.split() for r in plan.split("round")[1:]]  # the updates in a round, its outcome, those after
         assert len(rounds) == step["rounds"]
-        for k, updates in enumerate(rounds):
-            last = updates.split()[-1] if updates.split() else "kept"
-            assert last == ("moved" if k < len(rounds) - 1 else "kept"), (step["index"], k, rounds)
+        for k, events_of_round in enumerate(rounds):
+            converged = "converged" in events_of_round
+            updates = [e for e in events_of_round if e in ("kept", "moved")]
+            last = updates[-1] if updates else "kept"
+            if k < len(rounds) - 1:
+                assert last == "moved" or not converged, (step["index"], k, rounds)
+            else:
+                assert last == "kept" and converged, (step["index"], k, rounds)
 
 
 def test_a_single_round_leaves_the_decoupled_planes_of_the_straight_line():
