@@ -2,14 +2,16 @@
 
 ``examples/moving.toml`` (four rectangles crossing the path; the robot must
 dodge) run to the goal with every solver plugin, each loop ``--repeats``
-times, interleaved.  Per row: the re-solves' solver time (median and 99th
-percentile over all re-solves of all repeats; the first, cold solve of a loop
-is left out; for real-time iterations also the preparation of the next
-re-plan, their hyperplane update after the QP, and the two together), their
-median iterations, the median whole step (loading, solve,
-certification of the plan and of the executed motion), plans that failed,
-the executed motion's exact clearance, whether the goal was reached, the
-plans per loop and the median arrival time (the first plan's: 10 s).
+times, interleaved; warm-started re-plans also with each solver's other choice
+of starting planes (``mpc.warm_planes``: the default is the solver's own).
+Per row: the re-solves' solver time (median and 99th percentile over all
+re-solves of all repeats; the first, cold solve of a loop is left out; for
+real-time iterations also the preparation of the next re-plan, their
+hyperplane update after the QP, and the two together), their median
+iterations, the median whole step (loading, solve, certification of the plan
+and of the executed motion), plans that failed, the executed motion's exact
+clearance, whether the goal was reached, the plans per loop and the median
+arrival time (the first plan's: 10 s).
 
 ``--disturbed K`` runs K crossing scenes (half m = 4, half m = 8) as planned, with
 execution noise, with obstacles on a random walk the planner knows exactly (paths
@@ -43,7 +45,17 @@ VARIANTS = {
     "fatrop": ['solver.name="fatrop"'],
     "sqpmethod (hpipm)": ['solver.name="sqpmethod"', 'solver.qpsol="hpipm"'],
     "sqpmethod (qpoases)": ['solver.name="sqpmethod"', 'solver.qpsol="qpoases"'],
+    "sqpmethod (daqp)": ['solver.name="sqpmethod"', 'solver.qpsol="daqp"'],
     "ipopt": ['solver.name="ipopt"'],
+    # each solver's other choice of the planes a warm re-plan starts from (mpc.warm_planes; warm only)
+    "fatrop, shifted planes": ['solver.name="fatrop"', 'mpc.warm_planes="shifted"'],
+    "sqpmethod (hpipm), shifted planes": [
+        'solver.name="sqpmethod"',
+        'solver.qpsol="hpipm"',
+        'mpc.warm_planes="shifted"',
+    ],
+    "sqpmethod (daqp), shifted planes": ['solver.name="sqpmethod"', 'solver.qpsol="daqp"', 'mpc.warm_planes="shifted"'],
+    "ipopt, classified planes": ['solver.name="ipopt"', 'mpc.warm_planes="classified"'],
     # real-time iterations: one QP a re-plan from the shifted plan (warm only: a cold one is refused)
     "sqpmethod (hpipm) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="hpipm"', "mpc.real_time=true"],
     "sqpmethod (qpoases) RTI": ['solver.name="sqpmethod"', 'solver.qpsol="qpoases"', "mpc.real_time=true"],
@@ -135,7 +147,7 @@ def main(argv=None) -> int:
         (name, warm): []
         for name in VARIANTS
         for warm in (True, False)
-        if warm or "mpc.real_time=true" not in VARIANTS[name]
+        if warm or not any(s.startswith(("mpc.real_time", "mpc.warm_planes")) for s in VARIANTS[name])
     }
     t0 = time.perf_counter()
     for _ in range(args.repeats):
@@ -147,7 +159,7 @@ def main(argv=None) -> int:
         wall = np.array([s["solve_time_s"] for s in resolves]) * 1e3
         preparation = np.array([s["preparation_time_s"] for s in resolves]) * 1e3
         print(
-            f"  {name:20s} {'warm' if warm else 'cold'}  {np.median(wall):6.2f} / {np.percentile(wall, 99):6.2f} ms  "
+            f"  {name:34s} {'warm' if warm else 'cold'}  {np.median(wall):6.2f} / {np.percentile(wall, 99):6.2f} ms  "
             + preparation_text(wall, preparation)
             + f"it {statistics.median(s['iterations'] for s in resolves):4.1f}  "
             f"step {1e3 * statistics.median(s['step_time_s'] for s in resolves):6.2f} ms  "
