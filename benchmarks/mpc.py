@@ -13,6 +13,10 @@ and of the executed motion), plans that failed, the executed motion's exact
 clearance, whether the goal was reached, the plans per loop and the median
 arrival time (the first plan's: 10 s).
 
+``--warm-planes SCENES`` loops over the same crossing scenes with Fatrop,
+sqpmethod (hpipm, daqp) and Ipopt, once with each choice of ``mpc.warm_planes``:
+goals, failed re-plans, iterations and re-solve times side by side.
+
 ``--disturbed K`` runs K crossing scenes (half m = 4, half m = 8) as planned, with
 execution noise, with obstacles on a random walk the planner knows exactly (paths
 that bend inside the plans' intervals), and with noise and a walk the planner only
@@ -131,6 +135,13 @@ def main(argv=None) -> int:
         "--only", nargs="+", default=None, metavar="WORD", help="--disturbed: only the rows whose name has a WORD"
     )
     parser.add_argument(
+        "--warm-planes",
+        type=int,
+        default=0,
+        metavar="SCENES",
+        help="also loop over this many seeds of m = 4 and 8 with each solver and either mpc.warm_planes",
+    )
+    parser.add_argument(
         "--horizon",
         choices=("shrinking", "receding"),
         default="shrinking",
@@ -196,6 +207,31 @@ def main(argv=None) -> int:
                 f"re-solves {np.median(wall):.2f} / {np.percentile(wall, 99):.2f} ms, "
                 + preparation_text(wall, preparation)
                 + f"arrival late by at most {latest - 10:.2f} s",
+                flush=True,
+            )
+    for name in ("fatrop", "sqpmethod (hpipm)", "sqpmethod (daqp)", "ipopt") if args.warm_planes else ():
+        for planes in ("classified", "shifted"):
+            runs = [
+                run_mpc(
+                    sephyr.load_config(
+                        MOVING,
+                        [*VARIANTS[name], *horizon, f'mpc.warm_planes="{planes}"']
+                        + [f"scenario.obstacles={m}", f"scenario.seed={s}"],
+                    )
+                )
+                for m in (4, 8)
+                for s in range(args.warm_planes)
+            ]
+            resolves = [st for r in runs for st in r.steps[1:]]
+            wall = np.array([st["solve_time_s"] for st in resolves]) * 1e3
+            iterations = [st["iterations"] for st in resolves]
+            print(
+                f"  {name:20s} {planes:10s} planes: goal {sum(r.success for r in runs)}/{len(runs)} "
+                f"(no first plan: {sum(r.status == 'no_safe_plan' and len(r.steps) == 1 for r in runs)}), "
+                f"re-plans failed {sum(not st['success'] for st in resolves)}/{len(resolves)}, "
+                f"iterations median {statistics.median(iterations):g} mean {statistics.mean(iterations):.1f}, "
+                f"re-solves {np.median(wall):.2f} / {np.percentile(wall, 99):.1f} ms, "
+                f"min clearance {min(r.min_clearance for r in runs):.3f} m",
                 flush=True,
             )
     for name, sets in DISTURBANCES.items() if args.disturbed else ():

@@ -570,10 +570,10 @@ def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOu
     where it ended (with its multipliers, under ``warm_duals``; measured:
     sqpmethod's ``Search_Direction_Becomes_Too_Small`` two to six rounds in a
     row on the moving example's re-plans, then converged).  Else, after
-    ``rounds`` rounds, status ``Maximum_Rounds_Exceeded``.  Iterations and wall time add up over the
-    rounds; ``stats["rounds"]`` counts them.  ``duals``: the first round's
-    multipliers (default zero); the solver's ``last_duals`` are the last
-    round's.
+    ``rounds`` rounds, status ``Maximum_Rounds_Exceeded``.  Iterations and
+    wall time add up over the rounds; ``stats["rounds"]`` counts them.
+    ``duals``: the first round's multipliers (default zero); the solver's
+    ``last_duals`` are the last round's.
     """
     nlp, buffered = solver.nlp, solver.buffered
     guess = nlp.bounds()["x0"]

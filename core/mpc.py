@@ -5,8 +5,9 @@
 start, the scene's clock, the warm start).  A step:
 
 1. solve the scene as it stands at time t (moving obstacles where their
-   motion puts them), warm-started from the previous plan and its
-   hyperplanes shifted by the time executed (``mpc.warm_start``);
+   motion puts them), warm-started from the previous plan shifted by the
+   time executed (``mpc.warm_start``), with its hyperplanes or with planes
+   classified afresh along it (``mpc.warm_planes``);
 2. if the plan is a success (certified collision-free by exact geometry),
    follow it; if not, keep following the last successful plan, which was
    certified against the obstacle motion as predicted then (the true one,
