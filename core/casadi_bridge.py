@@ -63,36 +63,43 @@ def casadi_problem(nlp: NLP) -> dict:
     return {"x": nlp.x, "p": ca.vertcat(nlp.p, *live), "f": nlp.objective, "g": nlp.g}
 
 
-def live_values(nlp: NLP) -> Callable[[], np.ndarray]:
-    """One flat vector of every live parameter's current value, joined again only when one changes.
+class LiveValues:
+    """One flat vector of every live parameter's current value (call it), joined again only when one changes.
 
     Providers hand back the very same array until its values change (the
-    contract of :meth:`sephyr.nlp.NLP.live_parameter`).
+    contract of :meth:`sephyr.nlp.NLP.live_parameter`).  :meth:`moved` says
+    whether values a round solved with no longer serve, parameter by
+    parameter (each one's ``settled``, by default equality).
     """
-    providers = [lp.value for lp in nlp.live]
-    if len(providers) == 1:  # the common case (one hyperplane vector): no joining, and its own array as it is
-        (provider,) = providers
-        own: list = [None, np.zeros(0)]  # the provider's last array, and its flat float view
 
-        def only() -> np.ndarray:
-            raw = provider()
-            if raw is not own[0]:  # a new view only for a new array: the same array stays the same object
-                own[:] = [raw, np.asarray(raw, dtype=float).reshape(-1)]
-            return own[1]
+    def __init__(self, nlp: NLP):
+        self._providers = [lp.value for lp in nlp.live]
+        self._settled = [lp.settled for lp in nlp.live]
+        sizes = [lp.symbol.numel() for lp in nlp.live]
+        self._slices = [slice(a, b) for a, b in zip(np.cumsum([0, *sizes[:-1]]), np.cumsum(sizes), strict=True)]
+        self._last: list = [None] * len(self._providers)
+        self._joined = np.zeros(0)
 
-        return only
-    last: list = [None] * len(providers)
-    joined = np.zeros(0)
+    def __call__(self) -> np.ndarray:
+        parts = [p() for p in self._providers]
+        if any(a is not b for a, b in zip(parts, self._last, strict=True)):
+            # one part: its own array (a flat view of it), so that the same values stay the same object
+            joined = [np.asarray(p, dtype=float).reshape(-1) for p in parts]
+            self._joined = joined[0] if len(joined) == 1 else np.concatenate(joined)
+            self._last[:] = parts
+        return self._joined
 
-    def value() -> np.ndarray:
-        nonlocal joined
-        parts = [p() for p in providers]
-        if any(a is not b for a, b in zip(parts, last, strict=True)):
-            joined = np.concatenate([np.asarray(p, dtype=float).reshape(-1) for p in parts])
-            last[:] = parts
-        return joined
-
-    return value
+    def moved(self, used: np.ndarray | None, now: np.ndarray) -> bool:
+        """Whether ``now`` asks for another round after one solved with ``used`` (None: no round yet)."""
+        if now is used:
+            return False
+        if used is None:
+            return True
+        for part, settled in zip(self._slices, self._settled, strict=True):
+            old, new = used[part], now[part]
+            if not (settled(old, new) if settled is not None else np.array_equal(old, new)):
+                return True
+        return False
 
 
 class ProblemView:
@@ -212,7 +219,7 @@ class BufferedSolve:
     ):
         self.nlp = nlp
         self.view = view or ProblemView(nlp)
-        self.live = live_values(nlp) if nlp.live else None
+        self.live = LiveValues(nlp) if nlp.live else None
         self.n_static = nlp.n_parameters
         self.iteration = None
         opts = dict(options)
@@ -261,17 +268,16 @@ class BufferedSolve:
     def _write_live_after_iteration(self) -> None:
         before = self._live_written
         self._write_live()
-        now = self._live_written
-        self.moved_at_last_iteration = now is not before and not np.array_equal(now, before)
+        self.moved_at_last_iteration = self.live.moved(before, self._live_written)
 
     def live_moved(self) -> bool:
-        """Whether the live values changed since the last solve started (hooks the caller ran included).
+        """Whether the live values moved since the last solve started (hooks the caller ran included) so that
+        the solve's answer no longer serves (:meth:`LiveValues.moved`).
 
         A provider hands back a new array whenever its values change, and may hand back one that holds the same
         values (the engine's after a store that kept every plane): a new array is compared by value."""
         self._write_live()
-        now, start = self._live_written, self._live_at_start
-        return now is not start and not np.array_equal(now, start)
+        return self.live.moved(self._live_at_start, self._live_written)
 
     def solve(self, duals: dict[str, np.ndarray] | None = None) -> tuple[dict[str, np.ndarray], dict, float]:
         """(outputs, statistics of this solve, wall time); evaluation errors raise RuntimeError.

@@ -33,6 +33,9 @@ class LiveParameter:
     name: str
     symbol: ca.SX
     value: Callable[[], np.ndarray]
+    #: ``(used, now) -> bool``: whether a round solved with the values ``used`` needs no other round for this
+    #: parameter's sake, now that its hooks give ``now``; None: only when they are equal
+    settled: Callable[[np.ndarray, np.ndarray], bool] | None = None
 
 
 @dataclass
@@ -147,7 +150,13 @@ class NLP:
         self._lbg[i] = np.broadcast_to(np.asarray(lb, float).reshape(-1), (n,)).copy()
         self._ubg[i] = np.broadcast_to(np.asarray(ub, float).reshape(-1), (n,)).copy()
 
-    def live_parameter(self, name: str, size: int, value: Callable[[], np.ndarray]) -> ca.SX:
+    def live_parameter(
+        self,
+        name: str,
+        size: int,
+        value: Callable[[], np.ndarray],
+        settled: Callable[[np.ndarray, np.ndarray], bool] | None = None,
+    ) -> ca.SX:
         """A parameter vector that changes *during* a solve.
 
         ``value()`` is read at the start of a solve and after every iteration's hooks.
@@ -155,10 +164,13 @@ class NLP:
         To the solver it is a parameter, so its derivative is zero (the
         zero-order Taylor approximation of Eq. 7).  ``value()`` must return a
         *new* array object whenever the values change: several live
-        parameters are joined again only when one of them does.
+        parameters are joined again only when one of them does.  ``settled``
+        (default: equal values) tells a solver that runs in rounds whether the
+        values a round used still serve once its hooks have moved them (see
+        :func:`sephyr.casadi_bridge.solve_in_rounds`).
         """
         sym = ca.SX.sym(name, size)
-        self.live.append(LiveParameter(name, sym, value))
+        self.live.append(LiveParameter(name, sym, value, settled))
         return sym
 
     def on_iteration(self, hook: Callable[[np.ndarray], None]) -> None:

@@ -411,7 +411,9 @@ class ChordMargins:
         self.ocp, self.cover, self.cap = ocp, cover, cap
         self.n = ocp.robot.primitive_layout().n
         self._values = np.zeros(ocp.N * self.n)
-        self.symbol = ocp.nlp.live_parameter("chord_margins", ocp.N * self.n, lambda: self._values)
+        self.symbol = ocp.nlp.live_parameter(
+            "chord_margins", ocp.N * self.n, lambda: self._values, self.cover_their_plan
+        )
         ocp.nlp.on_iteration(self.refresh)
         ocp.on_load(lambda scene: self.refresh(ocp.nlp.bounds()["x0"]))
 
@@ -421,6 +423,18 @@ class ChordMargins:
         values = np.minimum(self.cover * np.asarray(bound, dtype=float).reshape(-1), self.cap)
         if not np.array_equal(values, self._values):
             self._values = values  # a new array object: the NLP's live values are joined again
+
+    #: metres a plan's margin may exceed the one its round was solved with and still count as covered: the
+    #: rounds' own noise (measured: margins that still grow by 1e-9 to 1e-6 m after five converged rounds)
+    settle_tolerance = 1e-6
+
+    @classmethod
+    def cover_their_plan(cls, used: np.ndarray, now: np.ndarray) -> bool:
+        """A round solved with margins ``used`` needs no other for them when its plan's own (``now``) are nowhere
+        larger (to :attr:`settle_tolerance`): its rows kept the clearance its motion between samples asks for.
+        Another round would only shrink them, contracting slowly (measured: by about 0.92 a round for a bicycle
+        among ten boxes, which then ran out of rounds); the certificate judges the plan either way."""
+        return bool(np.all(now <= used + cls.settle_tolerance))
 
     def margin(self, slot: int, j: int):
         """The SX margin of slot ``slot``, robot primitive ``j``."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -285,3 +287,37 @@ def test_each_solver_keeps_its_options_in_a_table_of_its_own():
     assert info.value.key.startswith("solver.options")
     chosen = sephyr.load_config(HOLONOMIC, ['solver.name="sqpmethod"', 'solver.sqpmethod.qpsol="osqp"'])
     assert chosen["solver"]["qpsol"] == "osqp"
+
+
+def test_rounds_of_a_turning_body_end_once_the_chord_margins_cover_their_plan():
+    """A bicycle among ten boxes (seed 10, pair 3), coupled, with Fatrop: every round converged, but each moved
+    the chord margins (a live parameter) down by about 8 %, so all rounds ran out (Maximum_Rounds_Exceeded, 566
+    iterations in 5 rounds). A round whose plan needs no larger margins than it was solved with is the last: its
+    rows kept the clearance its motion between samples asks for, which the certificate confirms."""
+    from sephyr.casadi_bridge import NlpsolSolver
+    from sephyr.slots import ChordMargins
+
+    sets = ['robot.name="bicycle"', "scenario.obstacles=10", "scenario.seed=10", "scenario.pair=3"]
+    sets += ['formulation.name="coupled"', "solver.fatrop.rounds=5"]
+    used: list[np.ndarray] = []
+    swept: list = []
+    solve_once = NlpsolSolver.solve_once
+
+    def logged(self, *args, **kwargs):
+        if self.buffered.live is not None:  # the swept solve (samples first: no margins)
+            used.append(self.buffered.live().copy())  # the margins this round is about to solve with
+            swept[:] = [self.buffered]
+        return solve_once(self, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(NlpsolSolver, "solve_once", logged)
+        planner = sephyr.Planner(
+            sephyr.load_config(ROOT / "examples" / "unicycle.toml", ['solver.name="fatrop"', *sets])
+        )
+        result = planner.solve()
+    assert result.success, result.summary()  # certified by exact geometry, between samples too
+    assert result.solver_stats["rounds"] == len(used) < 5
+    final = swept[0].live()  # the margins the last plan asks for
+    assert ChordMargins.cover_their_plan(used[-1], final) and not np.array_equal(used[-1], final)
+    for before, after in itertools.pairwise(used):  # every earlier round's plan asked for more
+        assert not ChordMargins.cover_their_plan(before, after)
