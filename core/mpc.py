@@ -55,7 +55,7 @@ import numpy as np
 
 from .certify import checked_distances
 from .config import CERTIFY_OPTIONS, MPC_OPTIONS, Config, load_config
-from .errors import ConfigError
+from .errors import ConfigError, PluginError
 from .files import write_text_atomically
 from .manager import PluginManager
 from .motion import Motion
@@ -237,6 +237,7 @@ class RecedingHorizon:
         #: zero controls hold the robot where it is: with no safe plan to follow, it can stand still for a period
         self.can_hold = self._holds_still(robot, scene)
         self.safety = self._safety()
+        self.keeps_planes = self._keeps_planes()
         if self.options["real_time"]:
             if not self.options["warm_start"]:
                 raise ConfigError(
@@ -693,6 +694,20 @@ class RecedingHorizon:
             "clearance": clearance,
         }
 
+    def _keeps_planes(self) -> bool:
+        """Whether a warm re-plan solved to convergence starts from the previous plan's hyperplanes:
+        ``mpc.warm_planes``, under "auto" the solver plugin's ``NLPSolver.warm_planes`` (checked here, once)."""
+        choice = self.options["warm_planes"]
+        if choice == "auto":
+            solver = self.planner.pipeline.solver
+            choice = solver.warm_planes
+            if choice not in ("classified", "shifted"):
+                raise PluginError(
+                    f"solver plugin {solver.name!r}: NLPSolver.warm_planes is {choice!r}; "
+                    "it must be 'classified' or 'shifted'"
+                )
+        return choice == "shifted"
+
     def _shifted(self, plan: _Plan, horizon: float, real_time: bool) -> InitialGuess:
         """The plan from where the robot is on it, on the new plan's grid (``horizon``), and its hyperplanes,
         shifted by the time elapsed; past the plan's end the robot rests at its goal. The controls are the
@@ -709,10 +724,7 @@ class RecedingHorizon:
         grid = plan.elapsed + np.linspace(0.0, horizon, N + 1)
         ocp.horizon = plan.horizon
         states = ocp.states_at(plan.x, grid)
-        warm_planes = self.options["warm_planes"]
-        if warm_planes == "auto":
-            warm_planes = self.planner.pipeline.solver.warm_planes
-        normals = plan.normals if real_time or warm_planes == "shifted" else None
+        normals = plan.normals if real_time or self.keeps_planes else None
         if normals is not None:
             slot = np.floor(grid[: normals.shape[0]] / (plan.horizon / N) + 1e-9).astype(int)
             normals = normals[np.minimum(slot, normals.shape[0] - 1)]

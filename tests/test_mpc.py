@@ -242,6 +242,16 @@ def test_re_plans_start_from_the_planes_their_solver_prefers():
     assert median(loops["ipopt", "shifted"]) < median(loops["ipopt", "classified"])
 
 
+def test_a_solver_plugin_with_a_warm_planes_it_cannot_mean_is_refused_when_the_loop_starts(monkeypatch):
+    from sephyr.errors import PluginError
+    from sephyr.plugins.solvers.fatrop import Fatrop
+
+    monkeypatch.setattr(Fatrop, "warm_planes", "previous")
+    with pytest.raises(PluginError, match="warm_planes is 'previous'"):
+        sephyr.RecedingHorizon(sephyr.load_config(MOVING, ['solver.name="fatrop"']))
+    sephyr.RecedingHorizon(sephyr.load_config(MOVING, ['solver.name="fatrop"', 'mpc.warm_planes="shifted"']))
+
+
 @pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
 def test_a_solve_from_an_optimum_and_its_multipliers_stays_there(solver):
     planner = sephyr.Planner(sephyr.load_config(MOVING, [f'solver.name="{solver}"']))
