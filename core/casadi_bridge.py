@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import math
 import os
 import re
@@ -53,6 +54,7 @@ import numpy as np
 from .errors import ConfigError, PluginFailure, SolverError
 from .interfaces import BuiltSolver
 from .nlp import NLP, SolverOutput
+from .options import Option, non_negative, positive
 
 
 def casadi_problem(nlp: NLP) -> dict:
@@ -323,6 +325,19 @@ class BufferedSolve:
 #: the signals a solve defers: Ctrl-C, and SIGTERM (which ``sephyr`` handles as Ctrl-C)
 DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
+#: the options of a solver plugin that runs in rounds (:func:`solve_in_rounds`), declared once for all of them
+ROUND_TOLERANCE = Option(
+    1e-6, "float", "rounds also stop when the solution moved by at most this (relative, ∞-norm)", positive
+)
+ACCEPTABLE_ROUND_TOLERANCE = Option(
+    1e-4,
+    "float",
+    "when the rounds run out, the last one converged and its last three steps shrink, the solution still within "
+    "this (relative, ∞-norm) of where the steps lead is Rounds_To_Acceptable_Level, a success (the certificate "
+    "judges it as any plan); 0: Maximum_Rounds_Exceeded, a failure",
+    non_negative,
+)
+
 
 @contextlib.contextmanager
 def deferred_signals(on_signal: Callable[[], None]):
@@ -459,6 +474,7 @@ class NlpsolSolver(BuiltSolver):
         callback: bool = True,
         rounds: int = 1,
         round_tolerance: float = 1e-9,
+        acceptable_round_tolerance: float = 0.0,
         warm_duals: bool = False,
         option_tables: Mapping[str, Mapping] | None = None,
         setup_key: tuple[str, str] = ("solver", "a solver that can take this NLP"),
@@ -469,6 +485,7 @@ class NlpsolSolver(BuiltSolver):
         structure is no option of the user's)."""
         self.nlp = nlp
         self.rounds, self.round_tolerance, self.warm_duals = rounds, round_tolerance, warm_duals
+        self.acceptable_round_tolerance = acceptable_round_tolerance
         self.callback = callback
         try:
             with quiet_stdout():  # a plugin library may print a banner as it loads (qpOASES does)
@@ -576,7 +593,11 @@ def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOu
     where it ended (with its multipliers, under ``warm_duals``; measured:
     sqpmethod's ``Search_Direction_Becomes_Too_Small`` two to six rounds in a
     row on the moving example's re-plans, then converged).  Else, after
-    ``rounds`` rounds, status ``Maximum_Rounds_Exceeded``.  Iterations and
+    ``rounds`` rounds, status ``Maximum_Rounds_Exceeded``, unless the rounds are
+    settling: the last four converged and the solution is within
+    ``acceptable_round_tolerance`` (relative) of where its shrinking steps lead
+    (:func:`settling_distance`), status ``Rounds_To_Acceptable_Level``, a
+    success as Ipopt's ``Solved_To_Acceptable_Level`` is.  Iterations and
     wall time add up over the rounds; ``stats["rounds"]`` counts them.
     ``duals``: the first round's multipliers (default zero); the solver's
     ``last_duals`` are the last round's.
@@ -615,12 +636,21 @@ def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOu
             duals = raw if solver.warm_duals else None
         else:
             last = outputs[-1]
-            outputs[-1] = dataclasses.replace(
-                last,
-                success=False,
-                status="Maximum_Rounds_Exceeded",
-                reason=f"the hyperplanes still moved after {solver.rounds} rounds (last round: {last.status})",
-            )
+            left = settling_distance(outputs)
+            if left <= solver.acceptable_round_tolerance * (1.0 + np.abs(last.x).max(initial=0.0)):
+                outputs[-1] = dataclasses.replace(
+                    last,
+                    status="Rounds_To_Acceptable_Level",
+                    reason=f"the hyperplanes still moved after {solver.rounds} rounds, the solution within about "
+                    f"{left:.2g} of where its shrinking steps lead",
+                )
+            else:
+                outputs[-1] = dataclasses.replace(
+                    last,
+                    success=False,
+                    status="Maximum_Rounds_Exceeded",
+                    reason=f"the hyperplanes still moved after {solver.rounds} rounds (last round: {last.status})",
+                )
     finally:
         nlp.set_initial_vector(guess)  # the NLP's initial guess stays the caller's
     last = outputs[-1]
@@ -634,3 +664,24 @@ def solve_in_rounds(solver: NlpsolSolver, duals: dict | None = None) -> SolverOu
         wall_time_s=sum(o.wall_time_s for o in outputs) + t_hooks,
         stats=stats,
     )
+
+
+def settling_distance(outputs: list[SolverOutput]) -> float:
+    """How far the last round's solution may still be from where the rounds lead, or ``inf``.
+
+    From the last four rounds, all converged: steps ``s1, s2, s3`` (∞-norm of
+    consecutive solutions) that shrink, by ratios at most ``q < 1``.  Were the
+    rounds to go on contracting by ``q``, the steps left would add up to
+    ``s3 (q + q² + …) = s3 q / (1 − q)``.  An estimate of optimality, not of
+    safety: a plan is judged by the certificate whatever its status.  Measured
+    (nose-first parallel parking with Fatrop, seed 3): rounds contracting by
+    about 0.55 each, 2e-4 m from their end when the 20 rounds ran out.
+    """
+    last = outputs[-4:]
+    if len(last) < 4 or not all(o.success for o in last):
+        return math.inf
+    steps = [float(np.abs(b.x - a.x).max(initial=0.0)) for a, b in itertools.pairwise(last)]
+    if steps[0] <= 0.0 or steps[1] <= 0.0:  # a zero step ends the rounds before (round_tolerance)
+        return math.inf
+    q = max(steps[1] / steps[0], steps[2] / steps[1])
+    return steps[2] * q / (1.0 - q) if q < 1.0 else math.inf

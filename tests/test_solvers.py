@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import casadi as ca
 import numpy as np
 import pytest
 import sephyr
 from conftest import ROOT
-from sephyr.casadi_bridge import casadi_problem
+from sephyr.casadi_bridge import casadi_problem, settling_distance
 from sephyr.errors import ConfigError, SolverError
 from sephyr.manager import default_manager
-from sephyr.nlp import NLP, StageLayout
+from sephyr.nlp import NLP, SolverOutput, StageLayout
 from sephyr.stages import StagewiseView
 
 HOLONOMIC = ROOT / "examples" / "holonomic.toml"
@@ -321,3 +322,44 @@ def test_rounds_of_a_turning_body_end_once_the_chord_margins_cover_their_plan():
     assert ChordMargins.cover_their_plan(used[-1], final) and not np.array_equal(used[-1], final)
     for before, after in itertools.pairwise(used):  # every earlier round's plan asked for more
         assert not ChordMargins.cover_their_plan(before, after)
+
+
+def _output(x: np.ndarray, success: bool = True) -> SolverOutput:
+    return SolverOutput(x, 0.0, np.zeros(0), success, "Solve_Succeeded" if success else "failed", 1, 0.0)
+
+
+def test_the_settling_distance_sums_the_steps_left_of_rounds_that_contract():
+    """Steps of 8, 4 and 2 mm (ratio 1/2): the steps left add up to 2 mm; steps that do not shrink, or a failed
+    round among the last four, give no estimate."""
+    along = np.array([1.0, 0.0])
+    contracting = [_output(along * x) for x in (0.0, 0.008, 0.012, 0.014)]
+    assert settling_distance(contracting) == pytest.approx(0.002)
+    assert settling_distance(contracting[1:]) == math.inf  # three rounds: two steps
+    uneven = [_output(along * x) for x in (0.0, 0.008, 0.009, 0.0099)]  # ratios 1/8 then 9/10: the worse counts
+    assert settling_distance(uneven) == pytest.approx(0.0009 * 0.9 / 0.1)
+    growing = [_output(along * x) for x in (0.0, 0.002, 0.006, 0.014)]
+    assert settling_distance(growing) == math.inf
+    failed = [*contracting[:3], _output(contracting[3].x, success=False)]
+    assert settling_distance(failed) == math.inf
+
+
+def test_rounds_that_run_out_while_settling_are_acceptable():
+    """A car among ten boxes with Fatrop and four rounds (seed 20, pair 4; found by running seeds 20-21 with
+    rounds capped): the sample-wise plan cuts between samples; the swept solve from it converges in rounds that
+    shrink, but run out. Acceptable, its plan is judged by the certificate (and proved clear between samples);
+    without the acceptable level it is a failure, and the swept solve from the start that follows costs more
+    iterations."""
+    sets = ['solver.name="fatrop"', "solver.fatrop.rounds=4", 'robot.name="bicycle"', "scenario.obstacles=10"]
+    sets += ["scenario.seed=20", "scenario.pair=4"]
+    acceptable = sephyr.solve(sephyr.load_config(ROOT / "examples" / "unicycle.toml", sets))
+    strict = sephyr.solve(
+        sephyr.load_config(ROOT / "examples" / "unicycle.toml", [*sets, "solver.fatrop.acceptable_round_tolerance=0"])
+    )
+    assert acceptable.status == "Rounds_To_Acceptable_Level", acceptable.summary()
+    assert acceptable.success and acceptable.collision_free
+    assert acceptable.finish["then"] == "swept" and "warm_status" not in acceptable.finish  # the warm swept plan
+    assert acceptable.proven_clearance >= 0.0  # clear at every instant, by a motion bound
+    assert "shrinking steps" in acceptable.reason
+    assert acceptable.solver_stats["round_statuses"] == ["Solve_Succeeded"] * 3 + ["Rounds_To_Acceptable_Level"]
+    assert strict.finish["warm_status"] == "Maximum_Rounds_Exceeded"  # then swept again, from the start
+    assert strict.iterations > acceptable.iterations

@@ -18,12 +18,12 @@ moving.  The coupled formulation needs no updates and solves in one round.
 from __future__ import annotations
 
 import casadi as ca
-from sephyr.casadi_bridge import NlpsolSolver, first_line, pass_through
+from sephyr.casadi_bridge import ACCEPTABLE_ROUND_TOLERANCE, ROUND_TOLERANCE, NlpsolSolver, first_line, pass_through
 from sephyr.errors import ConfigError, SolverError
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import NLPSolver
 from sephyr.nlp import NLP
-from sephyr.options import Option, in_range, positive
+from sephyr.options import Option, in_range
 from sephyr.stages import StagewiseView
 
 
@@ -70,9 +70,8 @@ class Fatrop(NLPSolver):
             "call back between iterations)",
             in_range(1, 1000),
         ),
-        "round_tolerance": Option(
-            1e-6, "float", "rounds also stop when the solution moved by at most this (relative, ∞-norm)", positive
-        ),
+        "round_tolerance": ROUND_TOLERANCE,
+        "acceptable_round_tolerance": ACCEPTABLE_ROUND_TOLERANCE,
     }
 
     def __init__(self, **config):
@@ -129,6 +128,7 @@ class FatropSolver(NlpsolSolver):
             callback=False,
             rounds=plugin.rounds,
             round_tolerance=plugin.round_tolerance,
+            acceptable_round_tolerance=plugin.acceptable_round_tolerance,
         )
 
     def status_of(self, stats: dict) -> tuple[str, bool, int]:

@@ -22,12 +22,12 @@ robot is a QP, which one SQP iteration solves.
 from __future__ import annotations
 
 import casadi as ca
-from sephyr.casadi_bridge import NlpsolSolver, pass_through, quiet_stdout
+from sephyr.casadi_bridge import ACCEPTABLE_ROUND_TOLERANCE, ROUND_TOLERANCE, NlpsolSolver, pass_through, quiet_stdout
 from sephyr.errors import ConfigError, closest
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import NLPSolver
 from sephyr.nlp import NLP
-from sephyr.options import Option, in_range, positive
+from sephyr.options import Option, in_range
 
 #: CasADi conic plugins that solve convex QPs with inequality constraints, as sqpmethod needs
 QP_SOLVERS = ("qrqp", "osqp", "proxqp", "qpoases", "hpipm", "daqp")
@@ -89,9 +89,8 @@ class Sqpmethod(NLPSolver):
             "from its solution (1: a single sqpmethod run)",
             in_range(1, 1000),
         ),
-        "round_tolerance": Option(
-            1e-6, "float", "rounds also stop when the solution moved by at most this (relative, ∞-norm)", positive
-        ),
+        "round_tolerance": ROUND_TOLERANCE,
+        "acceptable_round_tolerance": ACCEPTABLE_ROUND_TOLERANCE,
         "warm_duals": Option(
             True, "bool", "start every round after the first from the previous round's multipliers (saves iterations)"
         ),
@@ -161,6 +160,7 @@ class SqpSolver(NlpsolSolver):
             callback=plugin.calls_back,
             rounds=plugin.rounds,
             round_tolerance=plugin.round_tolerance,
+            acceptable_round_tolerance=plugin.acceptable_round_tolerance,
             warm_duals=plugin.warm_duals,
             option_tables={"solver.options": plugin.config["options"], "solver.qpsol_options": plugin.qp_options},
             setup_key=(
