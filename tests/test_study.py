@@ -497,3 +497,10 @@ def test_a_variant_with_when_runs_only_where_it_applies():
     spec["variants"][1]["when"] = {"hyperplanes.collision_free.solver": "x"}  # a key the variant sets itself
     with pytest.raises(ConfigError, match="is also set by the variant"):
         load_study(spec)
+
+
+def test_a_report_without_a_coupled_case_says_it_has_nothing_to_pair_with(tmp_path):
+    study = load_study(tiny_study(**{"scenario.pair": [0, 1], "formulation.name": ["decoupled"]}))
+    run_study(study, tmp_path, progress=False)
+    text = make_report(tmp_path).read_text()
+    assert "Opt.: no coupled case in this study to pair with" in text and "paired None" not in text

@@ -256,10 +256,14 @@ def _markdown(study: dict, env: dict, numbers: dict, figures: list[str], n_rows:
     base = numbers["baseline"]
     lines.append("## Summary (the paper's Table I layout)")
     lines.append("")
-    lines.append(
-        f"Opt. = objective / objective of the paired {_md(base)} case − 1 (the same study definition and grid "
+    opt = (
+        "Opt.: no coupled case in this study to pair with (`sephyr report --baseline` names another formulation). "
+        if base is None
+        else f"Opt. = objective / objective of the paired {_md(base)} case − 1 (the same study definition and grid "
         "values, and the same variant where it has such a case; both successful). "
-        "#LS and #QP are pair solves per trajectory during the iterations (for a formulation without "
+    )
+    lines.append(
+        opt + "#LS and #QP are pair solves per trajectory during the iterations (for a formulation without "
         "updates, its initialisation). "
         "Success = converged and certified by exact distances: clear at the samples, and between them unless "
         "`certify.between_samples = 'warn'`; inter-sample collisions counts the converged cases (and their "
