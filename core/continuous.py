@@ -23,16 +23,23 @@ separation); pairs whose bounding spheres are farther than ``screen`` keep
 the spheres' bound.  A hull that touches or overlaps an obstacle proves
 nothing (bound −inf) at that level.
 
-The motion between the states is the one the transcription integrates; the
-robot's bound is about its ODE with the control held.  Both agree exactly for
-the double integrator (arms) and the holonomic robot under RK4; for other
-dynamics the integrator's own error is outside the bound, as it is at the
-samples (the unicycle under RK4, measured against its exact arc at up to
-3 m/s and 4 rad/s: 1e-8 m over a 0.033 s sub-step, 9e-4 m over a whole
-0.33 s interval of one step; the car's corners on the plans of
-examples/parking.toml and examples/narrow_passage.toml, one RK4 step against
-1 000: 2e-6 m and 2e-5 m per interval, but 3.8 cm for a small car turning
-1.5 rad in one 0.83 s interval; ``transcription.steps`` shrinks it).
+The motion proved is the robot's own ODE from each sample with its control
+held (the robot's bound is about it).  The chords, though, join the states
+the transcription integrates, and its integrator errs where the dynamics are
+not ones RK4 integrates exactly (the holonomic robot and the arms' double
+integrator are): the unicycle under RK4 against its exact arc at up to 3 m/s
+and 4 rad/s, 1e-8 m over a 0.033 s sub-step but 9e-4 m over a whole 0.33 s
+interval in one step, and 3.8 cm for a small car turning 1.5 rad in one
+0.83 s interval.  So where the transcription gives the ODE's own states
+(:attr:`sephyr.ocp.OCP.ode_states`), every sub-step's bound is grown by the
+integration error at its two ends, the largest vertex displacement between
+the integrated state and the ODE's: the ODE's path stays within δ of its own
+chord, whose ends are that far from the integrated chord's, at every fraction
+of time.  The ODE's states are RK4 in many small steps (``ODE_STEPS`` an
+interval, at least two a sub-step), their own error estimated by step
+doubling (the distance from the same motion in half as many steps, a bound
+while RK4's error shrinks at its order; RK4 with halved steps errs a sixteenth
+as much) and added.
 """
 
 from __future__ import annotations
@@ -47,6 +54,9 @@ from .shapes.closest import separating_direction
 
 #: sub-step levels beyond the certificate's ``refine``: refine × these
 DEEPER = (4, 16)
+
+#: RK4 steps an interval of the ODE's reference states (at least two a sub-step), and twice as many to check them
+ODE_STEPS = 16
 
 
 @dataclass
@@ -68,6 +78,9 @@ class BetweenSamples:
     witnessed_clearance: float = math.inf
     #: where it was witnessed: interval, time, robot_primitive, obstacle, distance
     witness: dict = field(default_factory=dict)
+    #: the largest integration error the bound was grown by (m): the transcription's states against the robot's
+    #: ODE (0 where the transcription integrates it exactly, or gives no reference: ``OCP.ode_states``)
+    integration_error: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -104,6 +117,7 @@ def prove_clearance(
     levels = sorted({1, refine, *(refine * d for d in DEEPER)})
     used = 1
     witnessed, witness = math.inf, {}
+    integration_error = 0.0
     o_centre = obstacles.vertices.mean(axis=1)
     o_radius = np.sqrt(((obstacles.vertices - o_centre[:, None]) ** 2).sum(axis=-1)).max(axis=1)
     for r in levels:
@@ -124,6 +138,10 @@ def prove_clearance(
                 f"(or negative/NaN values); expected ({N * r}, {Nr}) non-negative values",
             )
         vertices = ocp.sample_vertices(states)  # (N r + 1, Nr, v, d)
+        if ocp.ode_states is not None:
+            drift = integration_errors(ocp, z, vertices, r, layout.mask)
+            integration_error = max(integration_error, float(drift.max(initial=0.0)))
+            deviation = deviation + drift
         k, j, l = np.nonzero(open_)
         s = (k[:, None] * r + np.arange(r)[None, :]).reshape(-1)  # every sub-step of every open interval
         jj, ll = np.repeat(j, r), np.repeat(l, r)
@@ -164,7 +182,29 @@ def prove_clearance(
         {"interval": int(k), "robot_primitive": int(j), "obstacle": int(l), "bound": proven},
         witnessed_clearance=witnessed,
         witness=witness,
+        integration_error=integration_error,
     )
+
+
+def integration_errors(ocp, z: np.ndarray, vertices: np.ndarray, refine: int, mask: np.ndarray) -> np.ndarray:
+    """(N refine, Nr): for every sub-step and robot primitive, how far a vertex of the ODE's own motion from the
+    interval's first sample (its control held) may be from the integrated one, at either end of the sub-step.
+
+    ``vertices``: the robot's vertices at the interpolated states (N refine + 1, Nr, v, d).  An interval's first
+    sample is its own start (no error there); a sub-step's end is compared with the ODE's state in ``steps``
+    RK4 steps and in twice as many, the larger one's distance from it plus the two references' own.
+    """
+    steps = max(2, -(-ODE_STEPS // refine))
+    coarse = ocp.sample_vertices(ocp.ode_states(z, refine, steps))  # (N refine, Nr, v, d): each sub-step's end
+    fine = ocp.sample_vertices(ocp.ode_states(z, refine, 2 * steps))
+
+    def apart(a, b):
+        return np.sqrt(np.where(mask, ((a - b) ** 2).sum(axis=-1), 0.0).max(axis=-1))
+
+    end = apart(fine, vertices[1:]) + apart(fine, coarse)
+    start = np.concatenate([np.zeros_like(end[:1]), end[:-1]])
+    start[::refine] = 0.0  # every interval starts at its own sample
+    return np.maximum(start, end)
 
 
 def _hull_bounds(vertices, deviation, times, s, j, l, scene, layout, obstacle_spheres, screen) -> np.ndarray:

@@ -62,6 +62,12 @@ class OCP:
     #: samples as the transcription defines it, sample k exactly at column
     #: k * refine (certification reads the samples from it); set by the transcription.
     interpolator: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]] | None = None
+    #: (z, refine, steps) -> states (nx, N*refine): where the robot's own ODE, its control held, takes each
+    #: interval's first sample by the end of every one of its ``refine`` sub-steps (RK4 in ``steps`` steps a
+    #: sub-step: a reference for the integration error of :attr:`interpolator`'s states, which the proof between
+    #: samples adds to its bound); None where the interpolated states are the ODE's own (RK4 on dynamics it
+    #: integrates exactly) or the transcription does not say.  Set by the transcription.
+    ode_states: Callable[[np.ndarray, int, int], np.ndarray] | None = None
     #: (z, times) -> states (nx, len(times)): the trajectory at any times in [0, T] as the transcription defines it
     #: (a sample exactly at its own time); set by the transcription (None: piecewise linear between samples).
     state_evaluator: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None

@@ -143,8 +143,7 @@ def _random_motion(kind: str, rng) -> tuple[np.ndarray, np.ndarray, float]:
         x0 = np.clip(np.concatenate([rng.uniform(1, 9, 2), rng.uniform(-3, 3, robot.nx - 2)]), *robot.state_bounds())
         U = np.clip(rng.uniform(-1.5, 1.5, (robot.nu, N)), *(bound[:, None] for bound in robot.control_bounds()))
     # the samples integrated finely: the proof and the dense check then see one motion (the transcription's
-    # own RK4 error between a sample and the next is apart, stated in sephyr.continuous: at 0.83 s intervals a
-    # car turning 1.5 rad in one takes RK4 3.8 cm off its arc, which no bound on the arc can cover)
+    # own one-step RK4 error, which the proof adds, is test_the_proven_clearance_covers_the_integrators_own_error's)
     step = integrator_step(robot, "rk4", 50)
     X = [x0]
     for k in range(N):
@@ -189,6 +188,63 @@ def test_the_proven_clearance_among_obstacles_whose_paths_bend_between_samples_i
     scene = sephyr.Planner(scene_config(obstacles, start=(0.0, 0.0), goal=(10.0, 0.0))).scene
     proof, dense = _proof_and_dense_minimum(ocp, X, U, T, scene)
     assert proof.proven_clearance <= dense + 1e-9
+
+
+def _ode_motion(kind: str, robot, X: np.ndarray, U: np.ndarray, h: float) -> np.ndarray:
+    """States (nx, N (DENSE + 1)) of the robot's own ODE from each sample, its control held, interval by interval:
+    the unicycle's exact arcs, the car's motion in 2 000 RK4 steps an interval (not the proof's step counts)."""
+    t = np.linspace(0.0, h, DENSE + 1)
+    out = []
+    for k in range(U.shape[1]):
+        if kind == "unicycle":
+            x0, (v, w) = X[:, k], U[:, k]
+            theta = x0[2] + w * t
+            if abs(w) < 1e-12:
+                xy = x0[:2, None] + v * t * np.array([[np.cos(x0[2])], [np.sin(x0[2])]])
+            else:
+                xy = x0[:2, None] + v / w * np.array([np.sin(theta) - np.sin(x0[2]), np.cos(x0[2]) - np.cos(theta)])
+            out.append(np.vstack([xy, theta]))
+        else:
+            step = integrator_step(robot, "rk4", 10)
+            states = [X[:, k]]
+            for _ in range(DENSE):
+                states.append(np.asarray(step(states[-1], U[:, k], h / DENSE)).ravel())
+            out.append(np.array(states).T)
+    return np.hstack(out)
+
+
+@pytest.mark.parametrize("kind", ["unicycle", "bicycle"])
+@settings(max_examples=25, deadline=None)
+@given(seed=SEEDS)
+def test_the_proven_clearance_covers_the_integrators_own_error(kind, seed):
+    """Samples as the transcription makes them, one RK4 step per 0.83 s interval (a turning body's states then sit
+    millimetres to centimetres off its own motion), and a small disc just beyond where the robot's own motion
+    takes a corner by the last sample, on the side away from the integrated state: the proof, grown by the
+    integration error, stays below exact distances of the robot's ODE motion from every sample (the unicycle's
+    exact arcs; the car's in 2 000 RK4 steps)."""
+    rng = np.random.default_rng(seed)
+    ocp = _planner(kind).ocp
+    robot, N = ocp.robot, ocp.N
+    X, U, T = _random_motion(kind, rng)
+    step = integrator_step(robot, "rk4", 1)  # the transcription's own (transcription.steps = 1)
+    for k in range(N):
+        X[:, k + 1] = np.asarray(step(X[:, k], U[:, k], T / N)).ravel()
+    motion = _ode_motion(kind, robot, X, U, T / N)
+    own = ocp.sample_vertices(motion[:, -1:])[0].reshape(-1, 2)  # the corners where the ODE ends
+    integrated = ocp.sample_vertices(X[:, -1:])[0].reshape(-1, 2)  # and where the samples put them
+    gap = np.linalg.norm(integrated - own, axis=1)
+    c = int(np.argmax(gap))
+    away = (own[c] - integrated[c]) / max(gap[c], 1e-12)
+    radius = 0.02
+    disc = {"shape": "circle", "radius": radius, "center": (own[c] + away * (gap[c] / 2 + radius)).tolist()}
+    scene = sephyr.Planner(scene_config([disc], start=(-50.0, -50.0), goal=(50.0, 50.0))).scene
+    proof, _ = _proof_and_dense_minimum(ocp, X, U, T, scene)
+    own_scene, ocp.scene = ocp.scene, scene
+    try:
+        dense = float(distances(ocp, motion, AnalyticBroadPhase()).min())
+    finally:
+        ocp.scene = own_scene
+    assert proof.proven_clearance <= dense + 1e-9, (proof.proven_clearance, dense, gap[c], proof.integration_error)
 
 
 def _proof_and_dense_minimum(ocp, X, U, T, scene):

@@ -34,6 +34,25 @@ def integrator_step(robot: Robot, method: str, steps: int) -> ca.Function:
     return ca.Function("F", [x, u, dt], [xk])
 
 
+def integrates_exactly(robot: Robot) -> bool:
+    """Whether RK4 is the robot's exact motion under a held control: ẋ = A x + B u with A⁵ = 0 and A⁴ B = 0.
+
+    RK4 reproduces ``exp(A h) x + ∫ exp(A s) B u ds`` through the fourth powers of ``A h``, so nothing is left
+    where the higher ones vanish (the holonomic robot, the arms' double integrator).  Anything else (a
+    unicycle's cos θ) has an integration error, which the proof between samples estimates and adds.
+    """
+    x = ca.SX.sym("x", robot.nx)
+    u = ca.SX.sym("u", robot.nu)
+    f = robot.dynamics(x, u)
+    xu = ca.vertcat(x, u)
+    if not ca.is_linear(f, xu):
+        return False
+    A = np.asarray(ca.evalf(ca.jacobian(f, x)), dtype=float)
+    B = np.asarray(ca.evalf(ca.jacobian(f, u)), dtype=float)
+    A4 = np.linalg.matrix_power(A, 4)
+    return bool(np.all(A4 @ A == 0.0) and np.all(A4 @ B == 0.0))
+
+
 class MultipleShooting(Transcription):
     name = "multiple_shooting"
     summary = "multiple shooting: states and controls at N intervals, RK4 (or Euler) continuity constraints"
@@ -111,6 +130,8 @@ class MultipleShooting(Transcription):
         )
         nlp.stages = self._stages(nlp, robot)
         ocp.interpolator = self._interpolator(ocp, robot)
+        if not (self.integrator == "rk4" and integrates_exactly(robot)):
+            ocp.ode_states = self._ode_states(ocp, robot)
         ocp.state_evaluator = self._state_evaluator(ocp, robot)
         ocp.scene_loader = self._loader(ocp, robot)
         return ocp
@@ -203,6 +224,27 @@ class MultipleShooting(Transcription):
             return fine, np.linspace(0.0, T, self.N * refine + 1)
 
         return interpolate
+
+    def _ode_states(self, ocp: OCP, robot: Robot):
+        """The robot's ODE from each sample with its control held, at the ends of each interval's sub-steps."""
+        cache: dict[tuple[int, int], ca.Function] = {}
+
+        def ode_states(z: np.ndarray, refine: int, steps: int) -> np.ndarray:
+            if (refine, steps) not in cache:
+                step = integrator_step(robot, "rk4", steps)
+                x = ca.SX.sym("x", robot.nx)
+                u = ca.SX.sym("u", robot.nu)
+                dt = ca.SX.sym("dt")
+                points, xj = [], x
+                for _ in range(refine):
+                    xj = step(xj, u, dt / refine)
+                    points.append(xj)
+                cache[refine, steps] = ca.Function("ode_substeps", [x, u, dt], [ca.horzcat(*points)]).map(self.N)
+            X, U = ocp.state_values(z), ocp.control_values(z)
+            ends = np.asarray(cache[refine, steps](X[:, :-1], U, ocp.final_time(z) / self.N))
+            return ends.reshape(robot.nx, self.N * refine)  # interval-major, as the interpolator's columns 1..
+
+        return ode_states
 
     def _state_evaluator(self, ocp: OCP, robot: Robot):
         """At any time: the integrator run from the interval's first sample with its control for the time since.
