@@ -36,10 +36,10 @@ integration error at its two ends, the largest vertex displacement between
 the integrated state and the ODE's: the ODE's path stays within δ of its own
 chord, whose ends are that far from the integrated chord's, at every fraction
 of time.  The ODE's states are RK4 in many small steps (``ODE_STEPS`` an
-interval, at least two a sub-step), their own error estimated by step
-doubling (the distance from the same motion in half as many steps, a bound
-while RK4's error shrinks at its order; RK4 with halved steps errs a sixteenth
-as much) and added.
+interval, at least two a sub-step), and their own error is estimated by step
+doubling and added: the distance from the same motion in half as many steps,
+about sixteen times RK4's error with the finer steps.  That estimate is the
+one part of the bound that is not proved.
 """
 
 from __future__ import annotations
