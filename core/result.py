@@ -205,7 +205,11 @@ class Result:
         if self.between_samples == "bound" and math.isinf(self.proven_clearance) and self.proven_clearance < 0:
             return f"{sampled}, nothing proved at every instant (a motion's hull meets an obstacle)"
         if self.between_samples == "bound":
-            return f"{sampled}, >= {self.proven_clearance:.4g} m at every instant (proved by a motion bound)"
+            drift = self.certificate.get("between_samples", {}).get("integration_error", 0.0)
+            how = "proved by a motion bound"
+            if drift > 0.0:  # its reference's own error is a step-doubling estimate (sephyr.continuous)
+                how += f", the integrator's error of up to {drift:.2g} m included"
+            return f"{sampled}, >= {self.proven_clearance:.4g} m at every instant ({how})"
         if self.between_samples == "sampled":
             return f"{sampled} (sampled only: the robot gives no motion bound)"
         return sampled

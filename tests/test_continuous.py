@@ -466,3 +466,12 @@ def test_the_closed_loop_follows_only_proved_plans_and_reports_their_bound():
     warned["certify"], warned["mpc"] = {"between_samples": "warn"}, {"steps": 2}
     accepted = run_mpc(sephyr.load_config(warned))  # follows plans it could not prove, and says so
     assert accepted.controls and "NOT proved clear at every instant" in accepted.summary()
+
+
+def test_a_summary_names_the_integrators_error_where_the_proof_included_it():
+    turning = sephyr.solve(sephyr.load_config(ROOT / "examples" / "unicycle.toml"))
+    drift = turning.certificate["between_samples"]["integration_error"]
+    assert 0.0 < drift < 1e-6 and "the integrator's error of up to" in turning.summary()
+    straight = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml"))  # RK4 is its exact motion
+    assert straight.certificate["between_samples"]["integration_error"] == 0.0
+    assert "(proved by a motion bound)" in straight.summary()
