@@ -34,6 +34,18 @@ def integrator_step(robot: Robot, method: str, steps: int) -> ca.Function:
     return ca.Function("F", [x, u, dt], [xk])
 
 
+def substep_ends(robot: Robot, step: ca.Function, refine: int, count: int) -> ca.Function:
+    """(x, u, dt) -> the states after each of the first ``count`` of ``refine`` equal sub-steps of ``step``."""
+    x = ca.SX.sym("x", robot.nx)
+    u = ca.SX.sym("u", robot.nu)
+    dt = ca.SX.sym("dt")
+    points, xj = [], x
+    for _ in range(count):
+        xj = step(xj, u, dt / refine)
+        points.append(xj)
+    return ca.Function("substeps", [x, u, dt], [ca.horzcat(*points)])
+
+
 def integrates_exactly(robot: Robot) -> bool:
     """Whether RK4 is the robot's exact motion under a held control: ẋ = A x + B u with A⁵ = 0 and A⁴ B = 0.
 
@@ -207,14 +219,7 @@ class MultipleShooting(Transcription):
 
         def interpolate(z: np.ndarray, refine: int) -> tuple[np.ndarray, np.ndarray]:
             if refine not in cache:
-                x = ca.SX.sym("x", robot.nx)
-                u = ca.SX.sym("u", robot.nu)
-                dt = ca.SX.sym("dt")
-                points, xj = [], x
-                for _ in range(refine - 1):
-                    xj = step(xj, u, dt / refine)
-                    points.append(xj)
-                cache[refine] = ca.Function("substeps", [x, u, dt], [ca.horzcat(*points)]).map(self.N)
+                cache[refine] = substep_ends(robot, step, refine, refine - 1).map(self.N)
             X, U = ocp.state_values(z), ocp.control_values(z)
             T = ocp.final_time(z)
             inner = np.asarray(cache[refine](X[:, :-1], U, T / self.N))  # (nx, N * (refine - 1)), interval-major
@@ -232,14 +237,7 @@ class MultipleShooting(Transcription):
         def ode_states(z: np.ndarray, refine: int, steps: int) -> np.ndarray:
             if (refine, steps) not in cache:
                 step = integrator_step(robot, "rk4", steps)
-                x = ca.SX.sym("x", robot.nx)
-                u = ca.SX.sym("u", robot.nu)
-                dt = ca.SX.sym("dt")
-                points, xj = [], x
-                for _ in range(refine):
-                    xj = step(xj, u, dt / refine)
-                    points.append(xj)
-                cache[refine, steps] = ca.Function("ode_substeps", [x, u, dt], [ca.horzcat(*points)]).map(self.N)
+                cache[refine, steps] = substep_ends(robot, step, refine, refine).map(self.N)
             X, U = ocp.state_values(z), ocp.control_values(z)
             ends = np.asarray(cache[refine, steps](X[:, :-1], U, ocp.final_time(z) / self.N))
             return ends.reshape(robot.nx, self.N * refine)  # interval-major, as the interpolator's columns 1..
