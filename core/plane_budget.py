@@ -57,12 +57,14 @@ class PlaneBudget:
         self._values: np.ndarray | None = None
         self._assigned_once = False
         self._slot, self._primitive = np.indices((K, Nr))
+        self._assigned_at: tuple[np.ndarray, int] | None = None  # the vertices and plane writes of the last assign
 
     def reset(self) -> None:
         """Forget the last scene's rows: the next :meth:`assign` hands them out afresh, so a planner reused for a
         new scene (a study's cache, a closed loop) solves it as a planner built for it does."""
         self.assigned = np.broadcast_to(np.arange(self.per_primitive), self.assigned.shape).copy()
         self._assigned_once = False
+        self._assigned_at = None
         self._values = None
 
     def values(self) -> np.ndarray:
@@ -84,21 +86,31 @@ class PlaneBudget:
         (its slack variable and multiplier) stays with its obstacle while
         nothing nearer needs it (handing rows around among far obstacles
         doubled Ipopt's iterations on the UR5).
+
+        At the last assignment's vertices, with no plane stored since, the
+        rows stay as they are (the rule would hand none over) and nothing is
+        counted again.
         """
         engine = self.engine
+        last = self._assigned_at
+        if last is not None and last[1] == engine.plane_writes and bool((last[0] == sample_vertices).all()):
+            return
+        self._assigned_at = (sample_vertices.copy(), engine.plane_writes)
         B = self.per_primitive
         vertices = engine.slots.vertices(sample_vertices)
         slack = engine.slack(vertices)  # (K, Nr, No): exact wherever it may be within reach
-        held = (self._slot[:, :, None], self._primitive[:, :, None], self.assigned)
-        held = tuple(np.broadcast_to(a, self.assigned.shape).reshape(-1) for a in held)
-        slack[held] = engine.slack_of(held, vertices)  # the rows' own exactly: a row leaves the one of most slack
+        if not engine.slack_is_exact:  # the rows' own exactly: a row leaves the one of most slack
+            held = (self._slot[:, :, None], self._primitive[:, :, None], self.assigned)
+            held = tuple(np.broadcast_to(a, self.assigned.shape).reshape(-1) for a in held)
+            slack[held] = engine.slack_of(held, vertices)
         reach = max(engine.filters.broad_phase_ls, engine.filters.broad_phase_qp)
+        cells = (self._slot[:, :, None], self._primitive[:, :, None])  # fancy indices: put_along_axis costs 5x
         holds = np.zeros(slack.shape, dtype=bool)
-        np.put_along_axis(holds, self.assigned, True, axis=2)
+        holds[(*cells, self.assigned)] = True
         if not self._assigned_once:
             self.assigned = np.argpartition(slack, B - 1, axis=2)[:, :, :B]
             self._assigned_once = True
-            engine.stats.budget_reassigned += int((~np.take_along_axis(holds, self.assigned, axis=2)).sum())
+            engine.stats.budget_reassigned += int((~holds[(*cells, self.assigned)]).sum())
         else:
             waiting = (slack <= reach) & ~holds
             for k, j in zip(*np.nonzero(waiting.any(axis=2)), strict=True):
@@ -111,6 +123,6 @@ class PlaneBudget:
                     engine.stats.budget_reassigned += 1
         engine.stats.budget_overflows += int(((slack <= reach).sum(axis=2) > B).any())
         left_out = np.ones(slack.shape, dtype=bool)
-        np.put_along_axis(left_out, self.assigned, False, axis=2)
+        left_out[(*cells, self.assigned)] = False
         engine.stats.budget_unassigned_slack = float(slack[left_out].min())
         self._values = None

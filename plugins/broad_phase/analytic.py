@@ -9,6 +9,8 @@ from sephyr.shapes import Primitives
 from sephyr.shapes.closest import HULL, hull_pairs
 from sephyr.shapes.distance import PolygonEdges, pairwise, pairwise_of
 
+_KEPT_SETS = 4  # obstacle sets whose polygon edges are kept
+
 
 class AnalyticBroadPhase(BroadPhaseBackend):
     name = "analytic"
@@ -21,8 +23,10 @@ class AnalyticBroadPhase(BroadPhaseBackend):
 
     def __init__(self):
         super().__init__()
-        self._obstacles: Primitives | None = None
-        self._edges: PolygonEdges | None = None
+        # the edges of the last few obstacle sets, most recent first: a solve meets its slots' set every iteration
+        # and the certificate's between solves, and rebuilding one set's edges for a few pairs cost 90 us a call
+        self._edges: list[tuple[Primitives, PolygonEdges]] = []
+        self._met_once: Primitives | None = None
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
         if HULL in robot.cores:
@@ -32,16 +36,36 @@ class AnalyticBroadPhase(BroadPhaseBackend):
     def distances_of(self, robot: Primitives, obstacles: Primitives, pairs) -> np.ndarray:
         if HULL in robot.cores:
             return hull_pairs(robot, obstacles, pairs)
-        if obstacles is not self._obstacles and len(pairs[0]) < obstacles.n:
-            return pairwise_of(robot, obstacles, pairs)  # a set met once (a re-plan's): its pairs' edges only
-        return pairwise_of(robot, obstacles, pairs, self._polygon_edges(robot, obstacles))
+        return pairwise_of(robot, obstacles, pairs, self._edges_for(robot, obstacles, pairs))
+
+    def closest_points_of(self, robot: Primitives, obstacles: Primitives, pairs):
+        # the 2D point and segment kernels find the closest points on their way to the distance
+        if HULL in robot.cores or robot.dim != 2 or robot.vertices.shape[-2] > 2:
+            return None
+        return pairwise_of(robot, obstacles, pairs, self._edges_for(robot, obstacles, pairs), separation=True)
+
+    def _edges_for(self, robot: Primitives, obstacles: Primitives, pairs) -> PolygonEdges | None:
+        """The set's edges, or None for the kernels to take only the pairs' own (a set met once, for few pairs)."""
+        if robot.dim == 2 and self._kept(obstacles) is None and len(pairs[0]) < obstacles.n:
+            if obstacles is not self._met_once:  # a set met once (a re-plan's): its pairs' edges only
+                self._met_once = obstacles
+                return None
+        return self._polygon_edges(robot, obstacles)
+
+    def _kept(self, obstacles: Primitives) -> PolygonEdges | None:
+        for known, edges in self._edges:  # identity, never id(): a set kept here cannot be collected and reused
+            if known is obstacles:
+                return edges
+        return None
 
     def _polygon_edges(self, robot: Primitives, obstacles: Primitives) -> PolygonEdges | None:
-        if (
-            robot.dim == 2 and obstacles.n and obstacles is not self._obstacles
-        ):  # a new obstacle set (identity, never id())
-            self._obstacles, self._edges = obstacles, PolygonEdges(obstacles)
-        return self._edges if obstacles is self._obstacles else None
+        if robot.dim != 2 or not obstacles.n:
+            return None
+        edges = self._kept(obstacles)
+        if edges is None:
+            edges = PolygonEdges(obstacles)
+        self._edges = [(obstacles, edges), *((o, e) for o, e in self._edges if o is not obstacles)][:_KEPT_SETS]
+        return edges
 
 
 @hookimpl
