@@ -292,13 +292,17 @@ class HyperplaneEngine:
     def _exact(self, robot: Primitives, pairs: tuple, closest: list | None = None) -> np.ndarray:
         """The broad phase's distances of ``pairs`` (k, j, l); swept relatively, one robot set per pair.
 
-        With a ``closest`` list, also the closest points where the broad phase gives them: (pairs, differences).
+        With a ``closest`` list, also the closest points where the broad phase gives them: (pairs, differences)
+        of the pairs within the filters' reach, whichever pairs were asked, so that a full pass and the
+        neighbour lists hand the classifier the same ones (a pair eligible by its plane's slack alone is solved
+        by the backend either way).
         """
         if self._sweeps is None:
             if closest is not None:
                 found = self.broad_phase.closest_points_of(robot, self.slot_primitives, self._indexed(pairs))
                 if found is not None:
-                    closest.append((pairs, found[1]))
+                    near = found[0] <= max(self.filters.broad_phase_ls, self.filters.broad_phase_qp)
+                    closest.append((tuple(a[near] for a in pairs), found[1][near]))
                     return found[0]
             return self.broad_phase.distances_of(robot, self.slot_primitives, self._indexed(pairs))
         rv = self._relative_vertices(pairs, robot.vertices[pairs[0], pairs[1]])

@@ -87,9 +87,9 @@ class HyperplaneBackend(Plugin):
     ) -> HyperplaneBatch:
         """:meth:`solve`'s answer for pairs whose closest points are known (only if :attr:`plane_from_closest_points`).
 
-        ``separation`` is right where the hulls are apart; elsewhere it is
-        arbitrary, and the answer must be ``ok = False`` there (the engine then
-        asks the in-collision backend, as for any failed pair).
+        ``separation`` is NaN where the hulls touch or overlap; the answer must
+        be ``ok = False`` there (the engine then asks the in-collision backend,
+        as for any failed pair).
         """
         raise NotImplementedError(f"{self.name}: plane_from_closest_points is set but from_closest_points is not")
 
@@ -138,8 +138,8 @@ class BroadPhaseBackend(Plugin):
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """:meth:`distances_of` and, per pair, the robot's closest point minus the obstacle's (P, d), or None.
 
-        The difference is that of the primitives' cores (before inflation); it
-        need only be right where the cores are apart.  The default (None): the
+        The difference is that of the primitives' cores (before inflation), NaN
+        where the cores touch or overlap.  The default (None): the
         backend gives distances only, and the engine asks the hyperplane
         backend for every plane.  A backend whose kernel finds the closest
         points anyway returns them, so a plane that is their bisector

@@ -168,7 +168,7 @@ def pairwise_of(
     The same kernels as :func:`pairwise`, on one row per pair instead of the
     full (K, Nr, No) grid: what a caller pays for is the pairs it asks for.
     With ``separation``, also each pair's robot closest point minus the
-    obstacle's (P, d), right where the cores are apart: the 2D point and
+    obstacle's (P, d), NaN where the cores touch or overlap: the 2D point and
     segment kernels find it anyway; other robots get None.
     """
     k, j, l = pairs
@@ -190,6 +190,7 @@ def pairwise_of(
             core = segment_distance_2d(a[:, 0, :], a[:, 1, :], picked, separation=separation)
         if separation:
             core, between = core
+            between[core <= 0.0] = np.nan  # touching or overlapping cores have no closest points to give
     elif robot.dim == 2:
         core = core_distance_2d(a, obstacles.vertices[l])
     else:

@@ -299,7 +299,8 @@ def test_the_2d_segment_kernel_equals_the_general_one(obstacle, start, end, at_r
 @given(st.lists(shapes_2d(), min_size=1, max_size=3), points2, points2, st.booleans())
 def test_the_2d_kernels_closest_points_are_the_general_kernels(obstacles, start, end, at_rest):
     """With ``separation``, the point and segment kernels give the same distances bit for bit, and where the cores
-    are apart the robot's closest point minus the obstacle's: that of :func:`closest_points` on the vertices."""
+    are apart the robot's closest point minus the obstacle's: that of :func:`closest_points` on the vertices (NaN
+    where they touch or overlap)."""
     p0 = np.array(start, float)
     p1 = p0 if at_rest else np.array(end, float)
     prims = Primitives.from_shapes(obstacles)
@@ -314,6 +315,7 @@ def test_the_2d_kernels_closest_points_are_the_general_kernels(obstacles, start,
             a = np.broadcast_to(vertices, (prims.n,) + vertices.shape)
             pa, pb, core = closest_points(a, prims.vertices)  # exact where the hulls are disjoint
             apart = dist + robot.inflation[0] + prims.inflation > 1e-9
+            assert np.isnan(between[dist + robot.inflation[0] + prims.inflation < -1e-9]).all()
             np.testing.assert_allclose(between[apart], (pa - pb)[apart], rtol=0, atol=1e-9)
             length = np.sqrt((between[apart] ** 2).sum(axis=1))
             assert (np.abs(length - core[apart]) <= 1e-12 * (1 + core[apart])).all()

@@ -52,11 +52,12 @@ class ClosestPoints(HyperplaneBackend):
         """
         dist = np.sqrt((separation * separation).sum(axis=1))
         scale = self.tolerance * max(1.0, float(np.abs(robot_vertices).max()), float(np.abs(obstacle_vertices).max()))
-        ok = dist > scale
-        w = separation / np.where(ok, dist, 1.0)[:, None]
+        ok = dist > scale  # False where NaN: the cores touch or overlap
+        gap = np.where(ok, dist, 1.0)
+        w = np.where(ok[:, None], separation, 0.0) / gap[:, None]
         # the bisector: halfway between the obstacle's support along w (its closest point's) and the robot's
         support = np.where(obstacle_mask, (obstacle_vertices * w[:, None, :]).sum(axis=-1), -np.inf).max(axis=1)
-        return HyperplaneBatch(w, -(support + 0.5 * dist), ok, _reasons(dist, ok))
+        return HyperplaneBatch(w, -(support + 0.5 * np.where(ok, dist, 0.0)), ok, _reasons(dist, ok))
 
 
 def _reasons(dist: np.ndarray, ok: np.ndarray) -> list[str]:
