@@ -231,16 +231,14 @@ class HyperplaneEngine:
         """
         return self._distances(self.slots.vertices(sample_vertices))
 
-    def _distances(self, robot_vertices: np.ndarray, closest: list | None = None) -> np.ndarray:
-        """The signed distances of :meth:`distances`; into ``closest``, where the broad phase gives them, the pairs
-        it computed exactly and their closest points' differences (:meth:`BroadPhaseBackend.closest_points_of`)."""
+    def _distances(self, robot_vertices: np.ndarray) -> np.ndarray:
         robot = self.layout.with_vertices(robot_vertices)
         whole_grid = not self.cull or (self.layout.dim == 2 and robot_vertices.shape[-2] == 1 and not self._listed)
-        if self.obstacles.n == 0 or (whole_grid and not self.moving and closest is None):
+        if self.obstacles.n == 0 or (whole_grid and not self.moving):
             return self.broad_phase.distances(robot, self.obstacles)
         if whole_grid:
             every = np.nonzero(np.ones(self.shape, dtype=bool))
-            return self._exact(robot, every, closest).reshape(self.shape)
+            return self._exact(robot, every).reshape(self.shape)
         reach = max(self.filters.broad_phase_ls, self.filters.broad_phase_qp)
         moved = self._near.moved(robot_vertices) if self._near is not None else None
         if moved is None:
@@ -256,7 +254,7 @@ class HyperplaneEngine:
             close = bound <= reach
             candidates = (k[close], j[close], l[close])
         if len(candidates[0]):
-            lower[candidates] = self._exact(robot, candidates, closest)
+            lower[candidates] = self._exact(robot, candidates)
         return lower
 
     def _lower_bounds(self, robot: Primitives, robot_vertices: np.ndarray) -> np.ndarray:
@@ -289,21 +287,9 @@ class HyperplaneEngine:
         moved = np.sqrt(np.where(self.sample_robot.mask, (step * step).sum(axis=-1), 0.0).max(axis=-1))
         return np.minimum(ends[:-1], ends[1:]) - moved[:, :, None] / 2
 
-    def _exact(self, robot: Primitives, pairs: tuple, closest: list | None = None) -> np.ndarray:
-        """The broad phase's distances of ``pairs`` (k, j, l); swept relatively, one robot set per pair.
-
-        With a ``closest`` list, also the closest points where the broad phase gives them: (pairs, differences)
-        of the pairs within the filters' reach, whichever pairs were asked, so that a full pass and the
-        neighbour lists hand the classifier the same ones (a pair eligible by its plane's slack alone is solved
-        by the backend either way).
-        """
+    def _exact(self, robot: Primitives, pairs: tuple) -> np.ndarray:
+        """The broad phase's distances of ``pairs`` (k, j, l); swept relatively, one robot set per pair."""
         if self._sweeps is None:
-            if closest is not None:
-                found = self.broad_phase.closest_points_of(robot, self.slot_primitives, self._indexed(pairs))
-                if found is not None:
-                    near = found[0] <= max(self.filters.broad_phase_ls, self.filters.broad_phase_qp)
-                    closest.append((tuple(a[near] for a in pairs), found[1][near]))
-                    return found[0]
             return self.broad_phase.distances_of(robot, self.slot_primitives, self._indexed(pairs))
         rv = self._relative_vertices(pairs, robot.vertices[pairs[0], pairs[1]])
         n = len(rv)
@@ -391,8 +377,7 @@ class HyperplaneEngine:
             return False  # same iterate (e.g. the callback at iteration 0): nothing can change
         t0 = time.perf_counter()
         robot_vertices = self.slots.vertices(sample_vertices)
-        closest = [] if self.collision_free.plane_from_closest_points else None
-        dist = self._distances(robot_vertices, closest)
+        dist = self._distances(robot_vertices)
         in_collision = bool((dist < -self.filters.collision_tolerance).any())
         backend = self.in_collision if in_collision else self.collision_free
         threshold = self.filters.broad_phase_ls if in_collision else self.filters.broad_phase_qp
@@ -402,9 +387,7 @@ class HyperplaneEngine:
             eligible |= self.slack(robot_vertices) <= threshold
         near = np.nonzero(eligible)
         if len(near[0]):
-            w_new, ok = self._classify(
-                backend, near, robot_vertices, penetrating=dist[near] < 0, closest=None if in_collision else closest
-            )
+            w_new, ok = self._classify(backend, near, robot_vertices, penetrating=dist[near] < 0)
             turned = np.degrees(np.arccos(np.minimum(np.maximum((w_new * self.w[near]).sum(axis=1), -1.0), 1.0)))
             accept = ok & ((turned > self.filters.trust_region_deg) | self._cuts_a_fixed_sample(near, sample_vertices))
             self.stats.n_kept_trust_region += int(ok.sum() - accept.sum())
@@ -511,15 +494,12 @@ class HyperplaneEngine:
         *,
         initial: bool = False,
         penetrating: np.ndarray | None = None,
-        closest: list | None = None,
     ):
         """Unit normals for the pairs; ok=False where none could be found.
 
         ``penetrating`` marks the pairs that overlap; where a slot's primitive
         is a hull (swept), penetration-capable classifiers see
         :meth:`~sephyr.slots.SweptSlots.penetration_vertices` for them.
-        ``closest``: the closest points :meth:`_distances` found, for a backend
-        whose planes they give (:meth:`HyperplaneBackend.from_closest_points`).
         """
         own, rm, ov, om = self._pair_data(pairs, robot_vertices)
         rv = own
@@ -528,9 +508,7 @@ class HyperplaneEngine:
         rv, rm = self._in_obstacle_frame(pairs, rv, rm)
         n = len(rv)
         t0 = time.perf_counter()
-        batch = self._from_closest_points(backend, pairs, closest, rv, rm, ov, om) if closest else None
-        if batch is None:
-            batch = self._solve(backend, rv, rm, ov, om)
+        batch = self._solve(backend, rv, rm, ov, om)
         elapsed = time.perf_counter() - t0
         penetration = backend.allows_penetration
         self._count(penetration, n, elapsed, initial)
@@ -553,49 +531,17 @@ class HyperplaneEngine:
         w = batch.w / np.where(ok, norm, 1.0)[:, None]
         return w, ok
 
-    def _from_closest_points(self, backend: HyperplaneBackend, pairs: tuple, closest: list, rv, rm, ov, om):
-        """The pairs' planes from the closest points the distances found, the others' from ``backend.solve``.
-
-        None where no pair has its closest points (the caller solves them all).
-        """
-        ((found, between),) = closest
-        rows, has = _rows_of(pairs, found, self.shape)
-        if not has.any():
-            return None
-        who = self._who(backend)
-        try:
-            batch = backend.from_closest_points(between[rows[has]], rv[has], rm[has], ov[has], om[has])
-        except Exception as exc:  # a third-party backend may raise anything
-            raise PluginFailure(f"{who} raised {type(exc).__name__} in from_closest_points: {exc}") from exc
-        batch = self._checked(batch, backend, rv[has])
-        if has.all():
-            return batch
-        rest = ~has
-        others = self._solve(backend, rv[rest], rm[rest], ov[rest], om[rest])
-        w = np.empty((len(has), rv.shape[-1]))
-        b, ok = np.empty(len(has)), np.empty(len(has), dtype=bool)
-        for part, at in ((batch, has), (others, rest)):
-            w[at], b[at], ok[at] = part.w, part.b, part.ok
-        return HyperplaneBatch(w, b, ok, [*batch.reasons, *others.reasons])
-
-    def _who(self, backend: HyperplaneBackend) -> str:
-        slot = "in_collision" if backend is self.in_collision else "collision_free"
-        return f"hyperplane backend {backend.name!r} (hyperplanes.{slot})"
-
     def _solve(self, backend: HyperplaneBackend, rv, rm, ov, om) -> HyperplaneBatch:
         """``backend.solve``, held to its contract: a raise or a malformed answer is a PluginFailure naming it.
 
         A non-finite normal or offset is a failed pair (``ok = False``, with a reason), never a plane.
         """
-        who = self._who(backend)
+        slot = "in_collision" if backend is self.in_collision else "collision_free"
+        who = f"hyperplane backend {backend.name!r} (hyperplanes.{slot})"
         try:
             batch = backend.solve(rv, rm, ov, om)
         except Exception as exc:  # a third-party backend may raise anything
             raise PluginFailure(f"{who} raised {type(exc).__name__}: {exc}") from exc
-        return self._checked(batch, backend, rv)
-
-    def _checked(self, batch, backend: HyperplaneBackend, rv: np.ndarray) -> HyperplaneBatch:
-        who = self._who(backend)
         n, _, d = rv.shape
         shapes = [getattr(getattr(batch, a, None), "shape", None) for a in ("w", "b", "ok")]
         if not isinstance(batch, HyperplaneBatch) or shapes != [(n, d), (n,), (n,)]:
@@ -647,17 +593,6 @@ class HyperplaneEngine:
         return np.where((norm > 1e-12)[:, None], direction / np.where(norm > 1e-12, norm, 1.0)[:, None], unit)
 
     # -- diagnostics ------------------------------------------------------------------
-
-
-def _rows_of(pairs: tuple, found: tuple, shape: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """For each of ``pairs``, its row among ``found`` (index arrays in C order, as ``np.nonzero`` gives) and whether
-    it is there."""
-    at = np.ravel_multi_index(found, shape)
-    if len(at) == 0:
-        return np.zeros(len(pairs[0]), dtype=int), np.zeros(len(pairs[0]), dtype=bool)
-    want = np.ravel_multi_index(pairs, shape)
-    rows = np.minimum(np.searchsorted(at, want), len(at) - 1)
-    return rows, at[rows] == want
 
 
 def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: float) -> list[dict]:

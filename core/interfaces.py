@@ -62,10 +62,6 @@ class HyperplaneBackend(Plugin):
 
     #: True when the classifier still returns a hyperplane for overlapping sets (LS-SVM).
     allows_penetration: ClassVar[bool] = False
-    #: True when the backend's plane of two disjoint hulls is fixed by their closest points (the hard-margin SVM's,
-    #: Eq. 5: the bisector of the closest-point segment): the engine then hands it the closest points the broad
-    #: phase found anyway (:meth:`BroadPhaseBackend.closest_points_of`), through :meth:`from_closest_points`
-    plane_from_closest_points: ClassVar[bool] = False
 
     @abstractmethod
     def solve(
@@ -76,22 +72,6 @@ class HyperplaneBackend(Plugin):
         obstacle_mask: np.ndarray,  # (P, no)
     ) -> HyperplaneBatch:
         """Return one (unnormalised) hyperplane per pair and whether it is trustworthy."""
-
-    def from_closest_points(
-        self,
-        separation: np.ndarray,  # (P, d): the robot's closest point minus the obstacle's (cores, no inflation)
-        robot_vertices: np.ndarray,
-        robot_mask: np.ndarray,
-        obstacle_vertices: np.ndarray,
-        obstacle_mask: np.ndarray,
-    ) -> HyperplaneBatch:
-        """:meth:`solve`'s answer for pairs whose closest points are known (only if :attr:`plane_from_closest_points`).
-
-        ``separation`` is NaN where the hulls touch or overlap; the answer must
-        be ``ok = False`` there (the engine then asks the in-collision backend,
-        as for any failed pair).
-        """
-        raise NotImplementedError(f"{self.name}: plane_from_closest_points is set but from_closest_points is not")
 
 
 class HyperplaneBatch:
@@ -132,21 +112,6 @@ class BroadPhaseBackend(Plugin):
         pair (a Python loop over a geometry library) computes just these.
         """
         return self.distances(robot, obstacles)[pairs]
-
-    def closest_points_of(
-        self, robot: Primitives, obstacles: Primitives, pairs: tuple[np.ndarray, np.ndarray, np.ndarray]
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """:meth:`distances_of` and, per pair, the robot's closest point minus the obstacle's (P, d), or None.
-
-        The difference is that of the primitives' cores (before inflation), NaN
-        where the cores touch or overlap.  The default (None): the
-        backend gives distances only, and the engine asks the hyperplane
-        backend for every plane.  A backend whose kernel finds the closest
-        points anyway returns them, so a plane that is their bisector
-        (:attr:`HyperplaneBackend.normal_from_closest_points`) costs nothing
-        more; its distances must be those of :meth:`distances_of`.
-        """
-        return None
 
     def distances_of_every_pair(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
         """:meth:`distances` through :meth:`distances_of` on every pair, for a backend whose kernel is per pair."""

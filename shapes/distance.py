@@ -158,24 +158,18 @@ def pairwise_of(
     obstacles: Primitives,
     pairs: tuple[np.ndarray, np.ndarray, np.ndarray],
     edges: PolygonEdges | None = None,
-    *,
-    separation: bool = False,
-):
+) -> np.ndarray:
     """Signed distances of the listed pairs only.
 
     ``pairs`` are index arrays (k, j, l) into ``robot.vertices`` (K, Nr, v, d) and the obstacles.
 
     The same kernels as :func:`pairwise`, on one row per pair instead of the
     full (K, Nr, No) grid: what a caller pays for is the pairs it asks for.
-    With ``separation``, also each pair's robot closest point minus the
-    obstacle's (P, d), NaN where the cores touch or overlap: the 2D point and
-    segment kernels find it anyway; other robots get None.
     """
     k, j, l = pairs
     out = np.empty(len(k))
     if len(k) == 0:
-        return (out, np.empty((0, robot.dim))) if separation else out
-    between = None
+        return out
     a = robot.vertices[k, j]  # (P, va, d)
     if robot.dim == 2 and a.shape[-2] <= 2:
         if edges is None:  # the named obstacles' rows only: a new obstacle set costs what its pairs ask for
@@ -185,12 +179,9 @@ def pairwise_of(
             for name in PolygonEdges.__slots__:
                 setattr(picked, name, getattr(edges, name)[l])
         if a.shape[-2] == 1:
-            core = point_distance_2d(a[:, 0, :], picked, separation=separation)
+            core = point_distance_2d(a[:, 0, :], picked)
         else:
-            core = segment_distance_2d(a[:, 0, :], a[:, 1, :], picked, separation=separation)
-        if separation:
-            core, between = core
-            between[core <= 0.0] = np.nan  # touching or overlapping cores have no closest points to give
+            core = segment_distance_2d(a[:, 0, :], a[:, 1, :], picked)
     elif robot.dim == 2:
         core = core_distance_2d(a, obstacles.vertices[l])
     else:
@@ -208,38 +199,28 @@ def pairwise_of(
             sel = j == body
             core[sel] = _hull_distance(a[sel], obstacles.vertices[l[sel]])
     out[:] = core - robot.inflation[j] - obstacles.inflation[l]
-    return (out, between) if separation else out
+    return out
 
 
-def point_distance_2d(p: np.ndarray, edges: PolygonEdges, *, separation: bool = False):
+def point_distance_2d(p: np.ndarray, edges: PolygonEdges) -> np.ndarray:
     """Signed distance from points ``(..., 2)`` to the convex hulls (CCW, padded) behind ``edges``.
 
     Outside: the nearest edge distance.  Inside a polygon (``polygon`` True):
     minus the distance to the nearest edge line, the exact penetration depth.
-    With ``separation`` (points of one axis, (P, 2)), also each point minus
-    its closest point of the hull (P, 2), right where the point is outside.
     """
     e = edges
     rx, ry = p[..., 0, None] - e.bx, p[..., 1, None] - e.by
     t = np.minimum(np.maximum((rx * e.ex + ry * e.ey) / e.ee_safe, 0.0), 1.0)
-    dx, dy = rx - t * e.ex, ry - t * e.ey  # the point minus its foot on each edge
-    sq = dx * dx + dy * dy
-    dist = np.sqrt(_amin(sq))
+    dx, dy = rx - t * e.ex, ry - t * e.ey
+    dist = np.sqrt(_amin(dx * dx + dy * dy))
     # outward normal of a CCW edge is (ey, -ex)
     side = np.where(e.valid, (rx * e.ey - ry * e.ex) / e.length_safe, -np.inf)
     inside_depth = _amax(side)
     inside = e.polygon & (inside_depth <= 0)
-    signed = np.where(inside, inside_depth, dist)
-    return (signed, _nearest(sq, dx, dy)) if separation else signed
+    return np.where(inside, inside_depth, dist)
 
 
-def _nearest(sq: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
-    """The (dx, dy) of each row's least ``sq`` (the same candidates as its min), as (P, 2): rows of one axis only."""
-    rows, at = np.arange(len(sq)), sq.argmin(axis=-1)  # fancy indices: take_along_axis costs ten times more
-    return np.stack([dx[rows, at], dy[rows, at]], axis=-1)
-
-
-def segment_distance_2d(p0: np.ndarray, p1: np.ndarray, edges: PolygonEdges, *, separation: bool = False):
+def segment_distance_2d(p0: np.ndarray, p1: np.ndarray, edges: PolygonEdges) -> np.ndarray:
     """Signed distance from segments ``p0 → p1`` (..., 2) to the convex hulls behind ``edges``.
 
     The same answer as :func:`core_distance_2d` for two-vertex robot cores
@@ -248,9 +229,7 @@ def segment_distance_2d(p0: np.ndarray, p1: np.ndarray, edges: PolygonEdges, *, 
     separating-axis candidates (the obstacle's edge normals and directions,
     the segment's normal and direction).  Written out for two vertices with
     the obstacles' axes precomputed: about ten times faster than the general
-    kernel on a swept trajectory.  With ``separation`` (segments of one axis,
-    (P, 2)), also each segment's closest point minus the hull's (P, 2), right
-    where they are apart.
+    kernel on a swept trajectory.
     """
     e = edges
     ax, ay = p0[..., 0], p0[..., 1]  # (..., 1): [..., None] broadcasts them against the obstacles' (No, vb)
@@ -260,15 +239,13 @@ def segment_distance_2d(p0: np.ndarray, p1: np.ndarray, edges: PolygonEdges, *, 
     # stacked pass (the same arithmetic, half the numpy calls: their fixed cost is the price on a few pairs)
     rx, ry = _pair(ax, bx_)[..., None] - e.bx, _pair(ay, by_)[..., None] - e.by
     t = np.minimum(np.maximum((rx * e.ex + ry * e.ey) / e.ee_safe, 0.0), 1.0)
-    dx, dy = rx - t * e.ex, ry - t * e.ey  # (2, ..., vb): each endpoint minus its foot on each edge
-    sq_ends = dx * dx + dy * dy
-    ends = _amin(sq_ends)
+    dx, dy = rx - t * e.ex, ry - t * e.ey
+    ends = _amin(dx * dx + dy * dy)
     ss = sx * sx + sy * sy
     rx, ry = e.bx - ax[..., None], e.by - ay[..., None]
     t = np.minimum(np.maximum((rx * sx[..., None] + ry * sy[..., None]) / np.maximum(ss, _TINY)[..., None], 0.0), 1.0)
-    vx, vy = rx - t * sx[..., None], ry - t * sy[..., None]  # each vertex minus its foot on the segment
-    sq_vertices = vx * vx + vy * vy
-    dist = np.sqrt(np.minimum(np.minimum(ends[0], ends[1]), _amin(sq_vertices)))
+    dx, dy = rx - t * sx[..., None], ry - t * sy[..., None]
+    dist = np.sqrt(np.minimum(np.minimum(ends[0], ends[1]), _amin(dx * dx + dy * dy)))
     # overlap along the obstacle's axes (normals and directions)
     a0 = ax[..., None] * e.ux + ay[..., None] * e.uy
     a1 = bx_[..., None] * e.ux + by_[..., None] * e.uy
@@ -286,13 +263,7 @@ def segment_distance_2d(p0: np.ndarray, p1: np.ndarray, edges: PolygonEdges, *, 
     overlap = np.minimum(np.minimum(overlap, o[0]), o[1])
     no_axis = np.isinf(overlap)  # two points: separated or coincident
     separated = (overlap < 0) | (no_axis & (dist > 0))
-    signed = np.where(separated, dist, -np.where(no_axis, 0.0, overlap))
-    if not separation:
-        return signed
-    sq = np.concatenate([sq_ends[0], sq_ends[1], sq_vertices], axis=-1)
-    return signed, _nearest(
-        sq, np.concatenate([dx[0], dx[1], -vx], axis=-1), np.concatenate([dy[0], dy[1], -vy], axis=-1)
-    )
+    return np.where(separated, dist, -np.where(no_axis, 0.0, overlap))
 
 
 def _pair(x: np.ndarray, y: np.ndarray) -> np.ndarray:

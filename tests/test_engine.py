@@ -11,7 +11,6 @@ from hypothesis import strategies as st
 from sephyr.engine import Filters, HyperplaneEngine
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
-from sephyr.plugins.hyperplanes.closest_points import ClosestPoints
 from sephyr.plugins.hyperplanes.lssvm import LSSVM
 from sephyr.plugins.hyperplanes.qp import QPSVM, installed_qp_backends
 from sephyr.shapes import Box, Circle, Primitives
@@ -252,55 +251,23 @@ def test_the_trust_region_never_keeps_a_plane_that_cuts_the_start(gap):
     assert result.success and result.min_clearance == pytest.approx(gap, abs=1e-6)
 
 
-class _DistancesOnly(AnalyticBroadPhase):
-    def closest_points_of(self, robot, obstacles, pairs):
-        return None  # as a broad phase that gives distances only: every plane from the backend's solve
-
-
-class _CountedClosestPoints(ClosestPoints):
-    given = 0
-
-    def from_closest_points(self, separation, *rest):
-        self.given += len(separation)
-        return super().from_closest_points(separation, *rest)
-
-
-@pytest.mark.parametrize("swept", [False, True])
-def test_planes_from_the_broad_phases_closest_points_are_the_backends_own(swept):
-    """The closest_points backend's planes taken from the closest points the distances found equal those of its own
-    solve, to rounding, at every update of a random walk among boxes (a point robot sample-wise, a segment swept)."""
-    from sephyr.slots import SampleSlots, SweptSlots
-
-    rng = np.random.default_rng(5)
-    sizes = rng.uniform(0.2, 0.6, (12, 2))
-    centres = np.column_stack([rng.uniform(-5, 5, 12), rng.choice([-1.0, 1.0], 12) * (0.75 + sizes[:, 1] / 2)])
-    boxes = Primitives.from_shapes([Box(c, h) for c, h in zip(centres, sizes, strict=True)])  # beside a corridor
-    robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
-    engines = [
-        HyperplaneEngine(
-            robot,
-            boxes,
-            21,
-            LSSVM(tau=1000.0),
-            backend,
-            broad_phase,
-            Filters.default(broad_phase_ls=0.5, broad_phase_qp=0.5, trust_region_deg=0.0),
-            SweptSlots() if swept else SampleSlots(),
-        )
-        for backend, broad_phase in (
-            (_CountedClosestPoints(), AnalyticBroadPhase()),
-            (ClosestPoints(), _DistancesOnly()),
-        )
+def test_the_analytic_broad_phase_keeps_each_obstacle_sets_own_edges():
+    """Two obstacle sets met in turn (a solve's slots and the certificate's), few pairs or all: each call gets the
+    distances of its own set, exactly those of a new broad phase."""
+    rng = np.random.default_rng(2)
+    sets = [
+        Primitives.from_shapes([Box(rng.uniform(-3, 3, 2), rng.uniform(0.2, 1.0, 2)) for _ in range(8)])
+        for _ in range(6)
     ]
-    points = np.column_stack([np.linspace(-5, 5, 21), rng.uniform(-0.2, 0.2, 21)]).reshape(21, 1, 1, 2)
-    for engine in engines:
-        engine.initialise(points, engine.collision_free)
-    for _ in range(12):
-        points = points + rng.normal(0, 0.1, points.shape)
-        for engine in engines:
-            engine.update(points)
-        given, solved = engines
-        np.testing.assert_allclose(given.w, solved.w, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(given.offset, solved.offset, rtol=0, atol=1e-12)
-        assert (given.stats.n_qp, given.stats.n_ls) == (solved.stats.n_qp, solved.stats.n_ls)
-    assert engines[0].collision_free.given > 20 and engines[0].stats.n_updates_in_collision < 6
+    robot = Primitives.from_shapes([Circle([0, 0], 0.2)])
+    kept = AnalyticBroadPhase()
+    for turn in range(30):
+        obstacles = sets[turn % len(sets)] if turn < 12 else sets[turn % 2]
+        points = robot.with_vertices(rng.uniform(-3, 3, (5, 1, 1, 2)))
+        few = (np.arange(3), np.zeros(3, int), rng.integers(0, 8, 3))
+        np.testing.assert_array_equal(
+            kept.distances_of(points, obstacles, few), AnalyticBroadPhase().distances_of(points, obstacles, few)
+        )
+        np.testing.assert_array_equal(
+            kept.distances(points, obstacles), AnalyticBroadPhase().distances(points, obstacles)
+        )

@@ -370,32 +370,3 @@ def test_the_first_order_term_of_a_max_margin_plane_vanishes(robot_vertices):
         [(binding_constraint(p0 + h * e)[0] - binding_constraint(p0 - h * e)[0]) / (2 * h) for e in np.eye(2)]
     )
     np.testing.assert_allclose(gradient, w0, atol=1e-6)
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.booleans())
-def test_closest_points_planes_from_the_kernels_closest_points_are_its_own(seed, segments):
-    """``from_closest_points`` on the analytic kernels' closest points gives ``solve``'s planes: the same ok (apart
-    against touching or overlapping, a zero-radius robot crossing boxes included) and normals and offsets to 1e-9."""
-    from sephyr.shapes.distance import PolygonEdges, pairwise_of
-
-    rng = np.random.default_rng(seed)
-    boxes = Primitives.from_shapes([Box(rng.uniform(-2, 2, 2), rng.uniform(0.2, 1.5, 2)) for _ in range(6)])
-    P = 40
-    p0 = rng.uniform(-3, 3, (P, 2))
-    ends = np.stack([p0, p0 + rng.normal(0, 1.0, (P, 2))], axis=1) if segments else p0[:, None]
-    robot = Primitives(
-        ends[:, None], np.ones((1, ends.shape[1]), bool), np.zeros(1), ("segment" if segments else "point",)
-    )
-    pairs = (np.arange(P), np.zeros(P, int), rng.integers(0, boxes.n, P))
-    dist, between = pairwise_of(robot, boxes, pairs, PolygonEdges(boxes), separation=True)
-    rv, rm = ends, np.ones(ends.shape[:2], bool)
-    ov, om = boxes.vertices[pairs[2]], boxes.mask[pairs[2]]
-    backend = ClosestPoints()
-    given, solved = backend.from_closest_points(between, rv, rm, ov, om), backend.solve(rv, rm, ov, om)
-    np.testing.assert_array_equal(given.ok, solved.ok)
-    assert (~given.ok).any() or dist.min() > 0  # some pairs overlap, most draws
-    ok = solved.ok
-    np.testing.assert_allclose(given.w[ok], solved.w[ok], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(given.b[ok], solved.b[ok], rtol=0, atol=1e-9)
-    assert np.isfinite(given.w).all() and np.isfinite(given.b).all()

@@ -302,3 +302,16 @@ def test_a_coupled_budget_solves_again_when_the_plan_comes_near_an_obstacle_with
     assert again.success and again.between_samples == "bound", again.summary()
     assert again.solver_stats["reassigned_solves"] == 1 and again.hyperplanes["budget_reassigned"] > 0
     assert again.solver_stats["initial_guess"]["status"] == "found"  # the cold start's record stays
+
+
+def test_an_assignment_at_an_unchanged_iterate_is_skipped_and_a_stored_plane_redoes_it():
+    engine = engine_among_boxes(samples=1)
+    x = at([2.5, 0.3])  # two obstacles within reach of one row: each assignment counts an overflow
+    engine.initialise(x, engine.collision_free)
+    budget = PlaneBudget(engine, 1)
+    budget.assign(x)
+    budget.assign(x.copy())  # the same vertices, no plane stored since: the same rows, nothing counted again
+    assert engine.stats.budget_overflows == 1
+    engine.update(x + 1e-3)  # moves and stores planes
+    budget.assign(x + 1e-3)
+    assert engine.stats.budget_overflows == 2

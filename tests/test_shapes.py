@@ -22,7 +22,6 @@ from sephyr.shapes import (
     shape_from_config,
 )
 from sephyr.shapes.clearance import SegmentClearance
-from sephyr.shapes.closest import closest_points
 from sephyr.shapes.distance import PolygonEdges, core_distance_2d, pairwise, pairwise_of, segment_distance_2d
 
 coal_reference = pytest.importorskip("coal_reference")
@@ -293,32 +292,6 @@ def test_the_2d_segment_kernel_equals_the_general_one(obstacle, start, end, at_r
     fast = segment_distance_2d(p0[None, None], p1[None, None], PolygonEdges(obstacles))
     general = core_distance_2d(np.stack([p0, p1])[None, None], obstacles.vertices)
     assert fast[0, 0] == pytest.approx(general[0, 0], abs=1e-9)
-
-
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
-@given(st.lists(shapes_2d(), min_size=1, max_size=3), points2, points2, st.booleans())
-def test_the_2d_kernels_closest_points_are_the_general_kernels(obstacles, start, end, at_rest):
-    """With ``separation``, the point and segment kernels give the same distances bit for bit, and where the cores
-    are apart the robot's closest point minus the obstacle's: that of :func:`closest_points` on the vertices (NaN
-    where they touch or overlap)."""
-    p0 = np.array(start, float)
-    p1 = p0 if at_rest else np.array(end, float)
-    prims = Primitives.from_shapes(obstacles)
-    for robot in (Primitives.from_shapes([Circle(start, 0.1)]), Primitives.from_shapes([Capsule(start, end, 0.1)])):
-        vertices = np.stack([p0, p1])[: robot.vertices.shape[-2]]
-        robot = robot.with_vertices(np.broadcast_to(vertices, (1, 1) + vertices.shape))
-        pairs = (np.zeros(prims.n, int), np.zeros(prims.n, int), np.arange(prims.n))
-        for edges in (None, PolygonEdges(prims)):
-            plain = pairwise_of(robot, prims, pairs, edges)
-            dist, between = pairwise_of(robot, prims, pairs, edges, separation=True)
-            np.testing.assert_array_equal(dist, plain)
-            a = np.broadcast_to(vertices, (prims.n,) + vertices.shape)
-            pa, pb, core = closest_points(a, prims.vertices)  # exact where the hulls are disjoint
-            apart = dist + robot.inflation[0] + prims.inflation > 1e-9
-            assert np.isnan(between[dist + robot.inflation[0] + prims.inflation < -1e-9]).all()
-            np.testing.assert_allclose(between[apart], (pa - pb)[apart], rtol=0, atol=1e-9)
-            length = np.sqrt((between[apart] ** 2).sum(axis=1))
-            assert (np.abs(length - core[apart]) <= 1e-12 * (1 + core[apart])).all()
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])

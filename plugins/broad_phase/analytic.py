@@ -36,21 +36,11 @@ class AnalyticBroadPhase(BroadPhaseBackend):
     def distances_of(self, robot: Primitives, obstacles: Primitives, pairs) -> np.ndarray:
         if HULL in robot.cores:
             return hull_pairs(robot, obstacles, pairs)
-        return pairwise_of(robot, obstacles, pairs, self._edges_for(robot, obstacles, pairs))
-
-    def closest_points_of(self, robot: Primitives, obstacles: Primitives, pairs):
-        # the 2D point and segment kernels find the closest points on their way to the distance
-        if HULL in robot.cores or robot.dim != 2 or robot.vertices.shape[-2] > 2:
-            return None
-        return pairwise_of(robot, obstacles, pairs, self._edges_for(robot, obstacles, pairs), separation=True)
-
-    def _edges_for(self, robot: Primitives, obstacles: Primitives, pairs) -> PolygonEdges | None:
-        """The set's edges, or None for the kernels to take only the pairs' own (a set met once, for few pairs)."""
         if robot.dim == 2 and self._kept(obstacles) is None and len(pairs[0]) < obstacles.n:
             if obstacles is not self._met_once:  # a set met once (a re-plan's): its pairs' edges only
                 self._met_once = obstacles
-                return None
-        return self._polygon_edges(robot, obstacles)
+                return pairwise_of(robot, obstacles, pairs)
+        return pairwise_of(robot, obstacles, pairs, self._polygon_edges(robot, obstacles))
 
     def _kept(self, obstacles: Primitives) -> PolygonEdges | None:
         for known, edges in self._edges:  # identity, never id(): a set kept here cannot be collected and reused

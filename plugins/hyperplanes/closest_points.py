@@ -23,7 +23,6 @@ class ClosestPoints(HyperplaneBackend):
     name = "closest_points"
     summary = "exact hard-margin hyperplanes from the closest points of the two hulls, vectorised (no QP)"
     allows_penetration = False
-    plane_from_closest_points = True
     options = {
         "tolerance": Option(
             1e-9,
@@ -41,32 +40,15 @@ class ClosestPoints(HyperplaneBackend):
         w, b, dist, ok = separating_direction(
             robot_vertices, robot_mask, obstacle_vertices, obstacle_mask, self.tolerance
         )
-        return HyperplaneBatch(w, b, ok, _reasons(dist, ok))
-
-    def from_closest_points(self, separation, robot_vertices, robot_mask, obstacle_vertices, obstacle_mask):
-        """The same planes from closest points found elsewhere (the broad phase's exact kernels).
-
-        The same touching threshold as :meth:`solve`.  No separation check:
-        the bisector of two disjoint convex sets' closest points separates
-        them, and the kernels that give the points are exact.
-        """
-        dist = np.sqrt((separation * separation).sum(axis=1))
-        scale = self.tolerance * max(1.0, float(np.abs(robot_vertices).max()), float(np.abs(obstacle_vertices).max()))
-        ok = dist > scale  # False where NaN: the cores touch or overlap
-        gap = np.where(ok, dist, 1.0)
-        w = np.where(ok[:, None], separation, 0.0) / gap[:, None]
-        # the bisector: halfway between the obstacle's support along w (its closest point's) and the robot's
-        support = np.where(obstacle_mask, (obstacle_vertices * w[:, None, :]).sum(axis=-1), -np.inf).max(axis=1)
-        return HyperplaneBatch(w, -(support + 0.5 * np.where(ok, dist, 0.0)), ok, _reasons(dist, ok))
-
-
-def _reasons(dist: np.ndarray, ok: np.ndarray) -> list[str]:
-    if ok.all():
-        return []
-    return [
-        f"closest_points: the hulls touch or overlap (closest-feature distance {dist[i]:.2e})"
-        for i in np.nonzero(~ok)[0][:5]
-    ]
+        reasons = (
+            []
+            if ok.all()
+            else [
+                f"closest_points: the hulls touch or overlap (closest-feature distance {dist[i]:.2e})"
+                for i in np.nonzero(~ok)[0][:5]
+            ]
+        )
+        return HyperplaneBatch(w, b, ok, reasons)
 
 
 @hookimpl
