@@ -93,7 +93,12 @@ class PlaneBudget:
         """
         engine = self.engine
         last = self._assigned_at
-        if last is not None and last[1] == engine.plane_writes and bool((last[0] == sample_vertices).all()):
+        if (
+            last is not None
+            and last[1] == engine.plane_writes
+            and last[0].shape == sample_vertices.shape
+            and bool((last[0] == sample_vertices).all())
+        ):
             return
         self._assigned_at = (sample_vertices.copy(), engine.plane_writes)
         B = self.per_primitive

@@ -312,6 +312,8 @@ def test_an_assignment_at_an_unchanged_iterate_is_skipped_and_a_stored_plane_red
     budget.assign(x)
     budget.assign(x.copy())  # the same vertices, no plane stored since: the same rows, nothing counted again
     assert engine.stats.budget_overflows == 1
-    engine.update(x + 1e-3)  # moves and stores planes
-    budget.assign(x + 1e-3)
+    engine.seed(x, engine.w.copy())  # the same vertices, planes stored again: the assignment runs
+    budget.assign(x)
     assert engine.stats.budget_overflows == 2
+    budget.assign(x + 1e-3)  # other vertices: it runs
+    assert engine.stats.budget_overflows == 3
