@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import nnls
 from sephyr.engine import HyperplaneEngine
 from sephyr.errors import ConfigError
 from sephyr.hookspecs import hookimpl
@@ -108,6 +107,10 @@ class OBCA(Formulation):
             engine.seed(ocp.initial_vertices(), ocp.guess.normals)
         else:
             engine.initialise(ocp.initial_vertices(), engine.in_collision)
+        # imported here: registering the plugins imports this module, and scipy.optimize took 0.7 s of every
+        # sephyr command's start (a third of a study's overhead beyond its solves)
+        from scipy.optimize import nnls
+
         K, Nr, No, _ = engine.w.shape
         lam = np.zeros((K, Nr, No, A.shape[1]))
         for k, j, l in np.ndindex(K, Nr, No):
