@@ -252,8 +252,8 @@ def test_the_trust_region_never_keeps_a_plane_that_cuts_the_start(gap):
 
 
 def test_the_analytic_broad_phase_keeps_each_obstacle_sets_own_edges():
-    """Two obstacle sets met in turn (a solve's slots and the certificate's), few pairs or all: each call gets the
-    distances of its own set, exactly those of a new broad phase."""
+    """Obstacle sets met in turn, for few pairs or all: each call gets the distances of its own set, exactly those
+    of a new broad phase."""
     rng = np.random.default_rng(2)
     sets = [
         Primitives.from_shapes([Box(rng.uniform(-3, 3, 2), rng.uniform(0.2, 1.0, 2)) for _ in range(8)])

@@ -23,8 +23,9 @@ class AnalyticBroadPhase(BroadPhaseBackend):
 
     def __init__(self):
         super().__init__()
-        # the edges of the last few obstacle sets, most recent first: a solve meets its slots' set every iteration
-        # and the certificate's between solves, and rebuilding one set's edges for a few pairs cost 90 us a call
+        # the edges of the last few obstacle sets, most recent first; a set first met for fewer pairs than it has
+        # obstacles is kept when met again (before, it never was: the swept update's few candidate pairs rebuilt
+        # their edges at every iteration, 90 us a call)
         self._edges: list[tuple[Primitives, PolygonEdges]] = []
         self._met_once: Primitives | None = None
 
