@@ -101,6 +101,14 @@ def at_least(bound: float) -> Callable[[Any], str | None]:
     return check
 
 
+def positive_at_most(bound: float, why: str = "") -> Callable[[Any], str | None]:
+    @_accepts(f"a number > 0 and <= {bound:g}{why}")
+    def check(value: float) -> str | None:
+        return None if 0 < value <= bound else check.accepted
+
+    return check
+
+
 def in_range(lo: float, hi: float) -> Callable[[Any], str | None]:
     @_accepts(f"a number in [{lo}, {hi}]")
     def check(value: float) -> str | None:

@@ -370,3 +370,15 @@ def test_the_first_order_term_of_a_max_margin_plane_vanishes(robot_vertices):
         [(binding_constraint(p0 + h * e)[0] - binding_constraint(p0 - h * e)[0]) / (2 * h) for e in np.eye(2)]
     )
     np.testing.assert_allclose(gradient, w0, atol=1e-6)
+
+
+@pytest.mark.parametrize("tau", ["0.0", "1e13", "1e300"])
+def test_a_tau_out_of_range_names_its_key(tau):
+    """Beyond 1e12 the LS-SVM planes no longer change (3e-12 from 1e12 to 1e300, 50 random pairs) and the fuzzer's τ
+    overflowed the solve: a config error naming the key, not a run of non-finite planes."""
+    import sephyr
+    from conftest import ROOT
+    from sephyr.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"hyperplanes\.in_collision\.tau.*accepted: a number > 0 and <= 1e\+12"):
+        sephyr.load_config(ROOT / "examples" / "holonomic.toml", [f"hyperplanes.in_collision.tau={tau}"])

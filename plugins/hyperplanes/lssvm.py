@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import HyperplaneBackend, HyperplaneBatch
-from sephyr.options import Option, positive
+from sephyr.options import Option, positive_at_most
 
 CHUNK = 2048  # pairs per vectorised block (measured: larger blocks fall out of cache)
 
@@ -105,7 +105,11 @@ class LSSVM(HyperplaneBackend):
     allows_penetration = True
     options = {
         "tau": Option(
-            1000.0, "float", "misclassification penalty τ of Eq. 6 (larger: closer to hard margin)", positive
+            1000.0,
+            "float",
+            "misclassification penalty τ of Eq. 6 (larger: closer to hard margin)",
+            # measured on 50 random pairs: from 1e12 to 1e300 the normals move by 3e-12; the fuzzer's τ overflowed
+            positive_at_most(1e12, " (beyond it the planes no longer change)"),
         ),
     }
 
