@@ -399,9 +399,8 @@ class HyperplaneEngine:
         return in_collision
 
     def _same_iterate(self, sample_vertices: np.ndarray) -> bool:
-        """Whether these vertices are the last update's, exactly (``np.array_equal``, at a third of its cost)."""
-        last = self._last_vertices
-        return last is not None and last.shape == sample_vertices.shape and bool((last == sample_vertices).all())
+        """Whether these vertices are the last update's, exactly."""
+        return same_vertices(self._last_vertices, sample_vertices)
 
     def _cuts_a_fixed_sample(self, pairs: tuple, sample_vertices: np.ndarray) -> np.ndarray:
         """Per pair (k, j, l): whether its current plane leaves a fixed sample of slot k on the wrong side.
@@ -593,6 +592,11 @@ class HyperplaneEngine:
         return np.where((norm > 1e-12)[:, None], direction / np.where(norm > 1e-12, norm, 1.0)[:, None], unit)
 
     # -- diagnostics ------------------------------------------------------------------
+
+
+def same_vertices(last: np.ndarray | None, now: np.ndarray) -> bool:
+    """Whether ``now`` equals ``last`` (None: never), exactly (``np.array_equal``, at a third of its cost)."""
+    return last is not None and last.shape == now.shape and bool((last == now).all())
 
 
 def active_hyperplanes(engine: HyperplaneEngine, dist: np.ndarray, threshold: float) -> list[dict]:

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .engine import HyperplaneEngine
+from .engine import HyperplaneEngine, same_vertices
 
 
 def plane_budget_value(value) -> str | None:
@@ -56,7 +56,8 @@ class PlaneBudget:
         self.assigned = np.broadcast_to(np.arange(per_primitive), (K, Nr, per_primitive)).copy()
         self._values: np.ndarray | None = None
         self._assigned_once = False
-        self._slot, self._primitive = np.indices((K, Nr))
+        slot, primitive = np.indices((K, Nr))
+        self._cells = (slot[:, :, None], primitive[:, :, None])  # with ``assigned``: fancy indices of the rows
         self._assigned_at: tuple[np.ndarray, int] | None = None  # the vertices and plane writes of the last assign
 
     def reset(self) -> None:
@@ -70,7 +71,7 @@ class PlaneBudget:
     def values(self) -> np.ndarray:
         """Live-parameter vector of the rows' planes: every normal (row-major), then every offset."""
         if self._values is None:
-            k, j = self._slot[:, :, None], self._primitive[:, :, None]
+            k, j = self._cells
             w = self.engine.w[k, j, self.assigned]
             offset = self.engine.offset[k, j, self.assigned]
             self._values = np.concatenate([w.reshape(-1), offset.reshape(-1)])
@@ -93,23 +94,17 @@ class PlaneBudget:
         """
         engine = self.engine
         last = self._assigned_at
-        if (
-            last is not None
-            and last[1] == engine.plane_writes
-            and last[0].shape == sample_vertices.shape
-            and bool((last[0] == sample_vertices).all())
-        ):
+        if last is not None and last[1] == engine.plane_writes and same_vertices(last[0], sample_vertices):
             return
         self._assigned_at = (sample_vertices.copy(), engine.plane_writes)
         B = self.per_primitive
         vertices = engine.slots.vertices(sample_vertices)
         slack = engine.slack(vertices)  # (K, Nr, No): exact wherever it may be within reach
+        cells = self._cells  # fancy indices: put_along_axis costs 5x
         if not engine.slack_is_exact:  # the rows' own exactly: a row leaves the one of most slack
-            held = (self._slot[:, :, None], self._primitive[:, :, None], self.assigned)
-            held = tuple(np.broadcast_to(a, self.assigned.shape).reshape(-1) for a in held)
+            held = tuple(np.broadcast_to(a, self.assigned.shape).reshape(-1) for a in (*cells, self.assigned))
             slack[held] = engine.slack_of(held, vertices)
         reach = max(engine.filters.broad_phase_ls, engine.filters.broad_phase_qp)
-        cells = (self._slot[:, :, None], self._primitive[:, :, None])  # fancy indices: put_along_axis costs 5x
         holds = np.zeros(slack.shape, dtype=bool)
         holds[(*cells, self.assigned)] = True
         if not self._assigned_once:
