@@ -58,9 +58,11 @@ def geometry(vertices: np.ndarray, inflation: float, core: str):
         pts = np.vstack([np.hstack([v, np.full((len(v), 1), z)]) for z in (-PRISM_HALF_HEIGHT, PRISM_HALF_HEIGHT)])
     else:
         pts = v
-    from sephyr.plugins.broad_phase.coal import convex  # scipy's qhull: coal's own segfaults on thin prisms
+    from sephyr.plugins.broad_phase.coal import convex
+    from sephyr.plugins.broad_phase.embedding import hull_triangles  # scipy's qhull: coal's segfaults on thin prisms
 
-    return convex(coal, pts), _transform()
+    # qhull, not the broad phase's own prisms (embedding.prism_triangles): the reference stays independent of them
+    return convex(coal, *hull_triangles(pts)), _transform()
 
 
 def signed_distance(a_vertices, a_inflation, a_core, b_vertices, b_inflation, b_core) -> float:

@@ -9,16 +9,19 @@ import numpy as np
 import pytest
 import sephyr
 from conftest import ROOT, scene_config
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from sephyr import hookimpl
 from sephyr.certify import certify
 from sephyr.interfaces import BroadPhaseBackend, Formulation
 from sephyr.manager import PluginManager
 from sephyr.plugins.broad_phase.analytic import AnalyticBroadPhase
+from sephyr.plugins.broad_phase.embedding import hull_mesh, hull_points, hull_triangles
 from sephyr.shapes import Box, Capsule, Circle, Polygon, Primitives, Sphere, shape_from_config
 from sephyr.shapes.distance import pairwise
 
 pytest.importorskip("coal")
-from sephyr.plugins.broad_phase.coal import CoalBroadPhase
+from sephyr.plugins.broad_phase.coal import CoalBroadPhase, convex
 
 
 class Ignore(Formulation):
@@ -127,6 +130,46 @@ def test_coal_broad_phase_matches_analytic_in_batches():
         CoalBroadPhase().distances(robot3.with_vertices(v3), obs3),
         atol=1e-6,
     )
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(-4, 4), st.integers(-4, 4)), min_size=3, max_size=12),
+    st.sampled_from([1.0, 0.37, 1e-3, 1e3]),
+    st.floats(-10.0, 10.0),
+)
+def test_a_polygons_prism_mesh_is_closed_outward_and_qhulls_hull(grid, scale, offset):
+    """The prisms the Coal and FCL backends build without qhull (``embedding.hull_mesh``): every edge met once
+    each way (closed, consistently oriented), every point behind every face (convex, outward), the corners
+    qhull finds, and the same Coal distances as qhull's mesh.  Grid points: duplicates and collinear runs."""
+    import coal
+    from scipy.spatial import ConvexHull, QhullError
+
+    points = np.array(grid, float) * scale + offset
+    try:
+        expected = ConvexHull(points)
+    except QhullError:  # flat: the mesh is qhull's own (joggled)
+        assert len(hull_mesh(points)[1]) >= 4
+        return
+    vertices, triangles = hull_mesh(points)
+    n = len(vertices) // 2
+    assert {tuple(p) for p in vertices[:n, :2]} == {tuple(p) for p in points[expected.vertices]}
+    edges = [(int(t[i]), int(t[(i + 1) % 3])) for t in triangles for i in range(3)]
+    assert len(set(edges)) == len(edges) and set(edges) == {(b, a) for a, b in edges}
+    a, b, c = (vertices[triangles[:, i]] for i in range(3))
+    normal = np.cross(b - a, c - a)
+    size = np.ptp(vertices, axis=0).max()
+    assert (np.einsum("td,tpd->tp", normal, vertices[None] - a[:, None]) <= 1e-12 * size**3).all()
+    assert np.einsum("td,td->t", normal, a - vertices.mean(axis=0)).min() > 0
+    direct, reference = convex(coal, vertices, triangles), convex(coal, *hull_triangles(hull_points(points)))
+    request, probe = coal.DistanceRequest(), coal.Sphere(0.1 * scale)
+    for centre in np.array([[1.0, 2.0], [-7.0, 0.5], [0.2, -0.1], [9.0, 9.0]]) * scale * 3 + offset:
+        at = coal.Transform3s(np.eye(3), np.append(centre, 0.0))
+        got, want = (
+            coal.distance(mesh, coal.Transform3s(), probe, at, request, coal.DistanceResult())
+            for mesh in (direct, reference)
+        )
+        assert got == pytest.approx(want, abs=1e-9 * max(scale, 1.0) * 10)
 
 
 @pytest.mark.parametrize("name", ["coal", "fcl"])

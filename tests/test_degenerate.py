@@ -133,7 +133,8 @@ def test_nan_in_evaluation_is_a_result():
 
 
 def test_a_box_thinner_than_qhull_resolves_is_certified():
-    """A 1e-14 m wide box: qhull has no 3D hull of its prism for Coal; the joggled hull stands in.
+    """A 1e-14 m wide box: qhull has no 3D hull of its prism (the Coal backend now builds the prism's mesh from the
+    box's corners, without qhull; a flat set still gets qhull's joggled hull).
 
     Found by the config fuzzer.
     """

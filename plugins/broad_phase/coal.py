@@ -14,7 +14,7 @@ from sephyr.interfaces import BroadPhaseBackend
 from sephyr.options import Option, non_negative
 from sephyr.shapes import Primitives
 
-from .embedding import hull_points, hull_triangles, lift, rotation_z_to, unmodelled_inflation
+from .embedding import hull_mesh, lift, rotation_z_to, unmodelled_inflation
 
 
 class CoalBroadPhase(BroadPhaseBackend):
@@ -78,7 +78,7 @@ class CoalBroadPhase(BroadPhaseBackend):
             if length < 1e-12:
                 return coal.Sphere(max(inflation, 1e-12)), np.eye(3), a
             return coal.Capsule(max(inflation, 1e-12), length), rotation_z_to(b - a), (a + b) / 2
-        return convex(coal, hull_points(vertices, self.prism_half_height)), np.eye(3), np.zeros(3)
+        return convex(coal, *hull_mesh(vertices, self.prism_half_height)), np.eye(3), np.zeros(3)
 
     def distances(self, robot: Primitives, obstacles: Primitives) -> np.ndarray:
         return self.distances_of_every_pair(robot, obstacles)
@@ -206,9 +206,8 @@ def _as_3d(rotation: np.ndarray) -> np.ndarray:
     return out
 
 
-def convex(coal, points: np.ndarray):
-    """A Coal ``Convex`` from points, triangulated by scipy (``embedding.hull_triangles``)."""
-    vertices, triangles = hull_triangles(points)
+def convex(coal, vertices: np.ndarray, triangles: np.ndarray):
+    """A Coal ``Convex`` from a hull's vertices and outward triangles (``embedding.hull_mesh``)."""
     vec = coal.StdVec_Vec3s()
     for p in vertices:
         vec.append(np.asarray(p, float))

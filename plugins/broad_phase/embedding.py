@@ -24,8 +24,74 @@ def hull_points(vertices: np.ndarray, half_height: float = 0.0) -> np.ndarray:
     if vertices.shape[-1] == 3:
         return vertices
     v = lift(vertices)
-    h = half_height or 2.0 * float(np.ptp(v, axis=0).max()) + 1.0
+    h = half_height or _default_half_height(vertices)
     return np.vstack([v + [0, 0, -h], v + [0, 0, h]])
+
+
+def _default_half_height(vertices: np.ndarray) -> float:
+    """Twice the polygon's extent plus one metre (see the module docstring)."""
+    return 2.0 * float(np.ptp(vertices, axis=0).max()) + 1.0
+
+
+def hull_mesh(vertices: np.ndarray, half_height: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The primitive's hull (the prism of :func:`hull_points` for 2D vertices): its vertices and outward,
+    counter-clockwise triangles.
+
+    A prism is built directly from its polygon's corners (:func:`prism_mesh`):
+    qhull gave the same hull, but importing scipy.spatial cost 0.25-0.45 s of
+    every command that certifies, and each hull 0.5 ms.  3D vertices, and 2D
+    ones with fewer than three corners (a flat set), go to qhull
+    (:func:`hull_triangles`).
+    """
+    vertices = np.asarray(vertices, float)
+    if vertices.shape[-1] == 2:
+        corners = polygon_corners(vertices)
+        if len(corners) >= 3:
+            points = hull_points(corners, half_height or _default_half_height(vertices))
+            return points, prism_triangles(len(corners))
+    return hull_triangles(hull_points(vertices, half_height))
+
+
+def polygon_corners(points: np.ndarray) -> np.ndarray:
+    """The corners of the convex hull of 2D ``points``, counter-clockwise (Andrew's monotone chain).
+
+    A point is dropped only where its computed turn is not strictly convex:
+    exactly collinear points, which leave the hull as it is, and points whose
+    turn rounding makes non-positive, which move it by about 1e-16 of its size.
+    """
+    ordered = sorted({(float(x), float(y)) for x, y in points})
+    if len(ordered) < 3:
+        return np.array(ordered, float).reshape(-1, 2)
+
+    def chain(sequence: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        kept: list[tuple[float, float]] = []
+        for x, y in sequence:
+            while len(kept) >= 2:
+                (ax, ay), (bx, by) = kept[-2], kept[-1]
+                if (bx - ax) * (y - ay) - (by - ay) * (x - ax) > 0:
+                    break
+                kept.pop()
+            kept.append((x, y))
+        return kept
+
+    lower, upper = chain(ordered), chain(ordered[::-1])
+    return np.array(lower[:-1] + upper[:-1], float)
+
+
+def prism_triangles(n: int) -> np.ndarray:
+    """Outward, counter-clockwise triangles of a prism over a convex polygon of ``n`` counter-clockwise corners,
+    its points as :func:`hull_points` stacks them: the bottom corners 0..n-1, then the top ones n..2n-1."""
+    i = np.arange(n)
+    j = (i + 1) % n
+    fan = np.arange(1, n - 1)
+    return np.concatenate(
+        [
+            np.column_stack([np.zeros(n - 2, np.int64), fan + 1, fan]),  # bottom, facing -z
+            np.column_stack([np.full(n - 2, n), n + fan, n + fan + 1]),  # top, facing +z
+            np.column_stack([i, j, n + j]),  # the side over edge i -> i+1, facing out of the polygon
+            np.column_stack([i, n + j, n + i]),
+        ]
+    ).astype(np.int64)
 
 
 def hull_triangles(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ from sephyr.hookspecs import hookimpl
 from sephyr.interfaces import BroadPhaseBackend
 from sephyr.shapes import Primitives
 
-from .embedding import hull_points, hull_triangles, lift, rotation_z_to, unmodelled_inflation
+from .embedding import hull_mesh, lift, rotation_z_to, unmodelled_inflation
 
 
 class FclBroadPhase(BroadPhaseBackend):
@@ -69,7 +69,7 @@ class FclBroadPhase(BroadPhaseBackend):
             return fcl.Sphere(max(key[1], 1e-12))
         if key[0] == "capsule":
             return fcl.Capsule(max(key[1], 1e-12), key[2])
-        points, triangles = hull_triangles(hull_points(vertices))
+        points, triangles = hull_mesh(vertices)
         faces = np.hstack([np.full((len(triangles), 1), 3), triangles]).ravel()
         return fcl.Convex(points, len(triangles), faces.astype(np.int64))
 
