@@ -120,9 +120,14 @@ def test_no_obstacles_gives_the_straight_line():
 
 
 def test_random_rectangles_are_deterministic_and_clear_of_endpoints():
-    from sephyr.plugins.scenarios.random_rectangles import RandomRectangles, start_goal
+    from sephyr.plugins.scenarios.random_rectangles import RandomRectangles, placed_rectangles, start_goal
 
     a = RandomRectangles(obstacles=10, seed=3).rectangles(0.2)
+    shared = RandomRectangles(obstacles=10, seed=3, pair=7).rectangles(0.2)
+    assert all(x is y for x, y in zip(a, shared, strict=True))  # placed once a process, for every pair
+    with pytest.raises(ValueError, match="read-only"):
+        shared[0].vertices[0, 0] = 5.0  # a scene cannot move the other scenes' rectangles
+    placed_rectangles.cache_clear()
     b = RandomRectangles(obstacles=10, seed=3, pair=7).rectangles(0.2)
     assert [x.to_config() for x in a] == [x.to_config() for x in b]
     assert [x.to_config() for x in a] != [x.to_config() for x in RandomRectangles(obstacles=10, seed=4).rectangles(0.2)]

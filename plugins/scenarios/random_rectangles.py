@@ -12,6 +12,7 @@ its end points.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
 
 import numpy as np
 from sephyr.errors import ConfigError
@@ -51,6 +52,33 @@ def start_goal(pair: int, size: float) -> tuple[np.ndarray, np.ndarray]:
     return start, np.array([size, size]) - start
 
 
+@lru_cache(maxsize=16)
+def placed_rectangles(
+    obstacles: int,
+    seed: int,
+    size_min: float,
+    size_max: float,
+    workspace: float,
+    margin: float,
+    max_tries: int,
+    clearance: float,
+) -> tuple[Box, ...]:
+    """The environment's rectangles, placed once per process: the ten pairs of a seed share them, so a study of
+    seeds x pairs samples each seed once (3 ms a paper scene)."""
+    rng = np.random.default_rng(seed)
+    points = np.array([p for i in range(N_PAIRS) for p in start_goal(i, workspace)])
+    keep_out = Primitives.from_shapes([Circle(p, clearance + margin) for p in points])
+
+    def propose(_placed: int) -> Box:
+        side = rng.uniform(size_min, size_max, size=2)
+        return Box(rng.uniform(side / 2, workspace - side / 2), side)
+
+    boxes = tuple(place_clear(obstacles, propose, keep_out, max_tries, "the start/goal points"))
+    for box in boxes:  # shared by every scene of the seed: a write to one would move them all
+        box.vertices.flags.writeable = False
+    return boxes
+
+
 class RandomRectangles(Scenario):
     name = "random_rectangles"
     summary = "the paper's random 2D environments: m rectangles, 10 start/goal pairs, seeded"
@@ -79,15 +107,8 @@ class RandomRectangles(Scenario):
             )
 
     def rectangles(self, clearance: float) -> list[Box]:
-        rng = np.random.default_rng(self.seed)
-        points = np.array([p for i in range(N_PAIRS) for p in start_goal(i, self.workspace)])
-        keep_out = Primitives.from_shapes([Circle(p, clearance + self.margin) for p in points])
-
-        def propose(_placed: int) -> Box:
-            side = rng.uniform(self.size_min, self.size_max, size=2)
-            return Box(rng.uniform(side / 2, self.workspace - side / 2), side)
-
-        return place_clear(self.obstacles, propose, keep_out, self.max_tries, "the start/goal points")
+        settings = (self.size_min, self.size_max, self.workspace, self.margin, self.max_tries)
+        return list(placed_rectangles(self.obstacles, self.seed, *settings, float(clearance)))
 
     def build(self, robot: Robot) -> Scene:
         start, goal = start_goal(self.pair, self.workspace)
