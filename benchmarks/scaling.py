@@ -16,6 +16,8 @@ Sections (``--section``, default all):
   ``--set`` adds overrides to the maps and counts sections' cases (e.g. ``initial_guess.name="ompl"``).
 * ``huge`` — m = 2 000, 10 000, 20 000 rectangles (``--huge``) at the paper's density, N = 120, budget 2, one
   seed: build, solve, iterations, status and the process's peak memory, one process per map.
+* ``throughput`` — ``sephyr study studies/throughput.toml`` (80 paper cases) as a user runs it, ``--repeats``
+  times: the whole command's wall, process start included, against the sum of the solve times its results record.
 
 Prints medians, ratios against the baseline of the same run, and the objective's gap to all rows (only cases
 both solve). The machine is described on the first line; compare ratios within one run only.
@@ -166,6 +168,36 @@ def huge(args) -> None:
         print(f"  {m:>6}{width:>6.0f}  {build:>9.2f}{solve:>9.2f}{iterations:>6}  {status:<26}{peak:>9.0f}")
 
 
+def throughput(args) -> None:
+    import shutil
+    import subprocess
+    import tempfile
+    import time
+
+    from sephyr.studies.folder import read_results
+
+    command = shutil.which("sephyr", path=str(Path(sys.executable).parent)) or shutil.which("sephyr")
+    if command is None:
+        sys.exit("the `sephyr` command is not installed beside this Python: pip install -e . (see the README)")
+    print("\n## `sephyr study studies/throughput.toml` (80 paper cases): the whole command against its solves")
+    print(f"  {'run':>3}  {'whole s':>8}{'solves s':>10}{'ratio':>7}{'success':>9}")
+    ratios = []
+    for run in range(1, args.repeats + 1):
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            subprocess.run(
+                [command, "study", str(ROOT / "studies" / "throughput.toml"), "--out", out, "--no-progress"],
+                check=True,
+                capture_output=True,
+            )
+            whole = time.perf_counter() - start
+            rows = read_results(out).to_pydict()
+        solves, ok = sum(rows["wall_time_s"]), rows["success"]
+        ratios.append(whole / solves)
+        print(f"  {run:>3}  {whole:>8.2f}{solves:>10.2f}{ratios[-1]:>7.2f}{sum(ok):>6}/{len(ok)}")
+    print(f"  median ratio {median(ratios):.2f}")
+
+
 def one_huge(m: int) -> None:
     """One huge map in this process (``huge`` runs each in its own, so that the peak memory is its own)."""
     import resource
@@ -178,7 +210,7 @@ def one_huge(m: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--section", choices=("paper", "maps", "counts", "huge", "all"), default="all")
+    parser.add_argument("--section", choices=("paper", "maps", "counts", "huge", "throughput", "all"), default="all")
     parser.add_argument("--seeds", type=int, default=2, help="held-out environment seeds of the paper section")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--widths", type=int, nargs="+", default=[10, 20, 40])
@@ -203,6 +235,8 @@ def main() -> None:
         counts(args)
     if args.section in ("huge", "all"):
         huge(args)
+    if args.section in ("throughput", "all"):
+        throughput(args)
 
 
 if __name__ == "__main__":
