@@ -8,7 +8,7 @@ import pytest
 import sephyr
 from conftest import ROOT, scene_config
 from sephyr.motion import MOTION_KEYS, motion_from_config
-from sephyr.shapes import shape_from_config
+from sephyr.shapes import Box, Circle, Primitives, shape_from_config
 from sephyr.solve import build
 
 coal_reference = pytest.importorskip("coal_reference")
@@ -117,6 +117,40 @@ def test_no_obstacles_gives_the_straight_line():
     traj = np.array(result.trajectory)
     np.testing.assert_allclose(traj, np.linspace([0.5, 0.5], [9.5, 9.5], 31), atol=1e-6)
     assert result.objective == pytest.approx(30 * 2 * (0.9**2), rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("obstacles", "seed", "workspace", "max_tries"),
+    [(10, 3, 10.0, 100000), (100, 5, 10.0, 100000), (160, 13, 40.0, 100000), (30, 3, 10.0, 31), (30, 3, 10.0, 29)],
+)
+def test_random_rectangles_batched_placement_is_place_clears_one_by_one(obstacles, seed, workspace, max_tries):
+    """The batched rejection sampling against :func:`place_clear`'s proposal by proposal, from the same seed: the
+    same rectangles to the bit (m = 100 in 10 x 10 m rejects many), or the same error when the tries run out."""
+    from sephyr.plugins.scenarios.random_rectangles import N_PAIRS, place_clear, placed_rectangles, start_goal
+
+    size_min, size_max, margin, clearance = 0.3, 0.8, 0.05, 0.25
+    rng = np.random.default_rng(seed)
+    points = [p for i in range(N_PAIRS) for p in start_goal(i, workspace)]
+    keep_out = Primitives.from_shapes([Circle(p, clearance + margin) for p in points])
+
+    def propose(_placed):
+        side = rng.uniform(size_min, size_max, size=2)
+        return Box(rng.uniform(side / 2, workspace - side / 2), side)
+
+    def placed(place):
+        try:
+            return [box.vertices.tolist() for box in place()]
+        except sephyr.ConfigError as exc:
+            return str(exc)
+
+    one_by_one = placed(lambda: place_clear(obstacles, propose, keep_out, max_tries, "the start/goal points"))
+    batched = placed(
+        lambda: placed_rectangles.__wrapped__(
+            obstacles, seed, size_min, size_max, workspace, margin, max_tries, clearance
+        )
+    )
+    assert batched == one_by_one
+    assert isinstance(batched, str) == (max_tries < obstacles)
 
 
 def test_random_rectangles_are_deterministic_and_clear_of_endpoints():

@@ -37,7 +37,7 @@ def hull_mesh(vertices: np.ndarray, half_height: float = 0.0) -> tuple[np.ndarra
     """The primitive's hull (the prism of :func:`hull_points` for 2D vertices): its vertices and outward,
     counter-clockwise triangles.
 
-    A prism is built directly from its polygon's corners (:func:`prism_mesh`):
+    A prism is built directly from its polygon's corners (:func:`prism_triangles`):
     qhull gave the same hull, but importing scipy.spatial cost 0.25-0.45 s of
     every command that certifies, and each hull 0.5 ms.  3D vertices, and 2D
     ones with fewer than three corners (a flat set), go to qhull
@@ -56,8 +56,9 @@ def polygon_corners(points: np.ndarray) -> np.ndarray:
     """The corners of the convex hull of 2D ``points``, counter-clockwise (Andrew's monotone chain).
 
     A point is dropped only where its computed turn is not strictly convex:
-    exactly collinear points, which leave the hull as it is, and points whose
-    turn rounding makes non-positive, which move it by about 1e-16 of its size.
+    exactly collinear points, which leave the hull as it is, and points within
+    a few rounding errors (of the polygon's size) of the line through their
+    neighbours, whose turn rounds to zero or below.
     """
     ordered = sorted({(float(x), float(y)) for x, y in points})
     if len(ordered) < 3:

@@ -38,12 +38,16 @@ def place_clear(
         if pairwise(keep_out, Primitives.from_shapes([box])).min() > 0:
             boxes.append(box)
     if len(boxes) < count:
-        raise ConfigError(
-            "scenario.obstacles",
-            f"could not place {count} rectangles clear of {clear_of} in {max_tries} tries",
-            accepted="fewer or smaller obstacles",
-        )
+        raise not_placed(count, clear_of, max_tries)
     return boxes
+
+
+def not_placed(count: int, clear_of: str, max_tries: int) -> ConfigError:
+    return ConfigError(
+        "scenario.obstacles",
+        f"could not place {count} rectangles clear of {clear_of} in {max_tries} tries",
+        accepted="fewer or smaller obstacles",
+    )
 
 
 def start_goal(pair: int, size: float) -> tuple[np.ndarray, np.ndarray]:
@@ -64,19 +68,40 @@ def placed_rectangles(
     clearance: float,
 ) -> tuple[Box, ...]:
     """The environment's rectangles, placed once per process: the ten pairs of a seed share them, so a study of
-    seeds x pairs samples each seed once (3 ms a paper scene)."""
+    seeds x pairs samples each seed once.
+
+    Rejection sampling as :func:`place_clear` does it, proposal by proposal
+    (sides, then centre, from one generator), but drawn and checked in
+    batches: the same random numbers (``uniform`` is ``low + (high - low) *
+    random()``), the same corners and the same distance kernel, so the same
+    rectangles (tested against :func:`place_clear`); 2 000 rectangles took
+    0.7 s one by one.
+    """
     rng = np.random.default_rng(seed)
     points = np.array([p for i in range(N_PAIRS) for p in start_goal(i, workspace)])
     keep_out = Primitives.from_shapes([Circle(p, clearance + margin) for p in points])
-
-    def propose(_placed: int) -> Box:
-        side = rng.uniform(size_min, size_max, size=2)
-        return Box(rng.uniform(side / 2, workspace - side / 2), side)
-
-    boxes = tuple(place_clear(obstacles, propose, keep_out, max_tries, "the start/goal points"))
+    boxes: list[Box] = []
+    tries = 0
+    while len(boxes) < obstacles and tries < max_tries:
+        batch = min(max_tries - tries, 2 * (obstacles - len(boxes)) + 8)
+        tries += batch
+        u = rng.random((batch, 4))  # per proposal: the two sides, then the centre
+        side = size_min + (size_max - size_min) * u[:, :2]
+        low, high = side / 2, workspace - side / 2
+        centre = low + (high - low) * u[:, 2:]
+        corners = (_BOX_SIGNS * (side / 2)[:, None, :]) @ np.eye(2) + centre[:, None, :]  # as Box builds them
+        proposed = Primitives(corners, np.ones((batch, 4), bool), np.zeros(batch), ("box",) * batch)
+        clear = pairwise(keep_out, proposed).min(axis=0) > 0
+        boxes += [Box(centre[i], side[i]) for i in np.flatnonzero(clear)[: obstacles - len(boxes)]]
+    if len(boxes) < obstacles:
+        raise not_placed(obstacles, "the start/goal points", max_tries)
     for box in boxes:  # shared by every scene of the seed: a write to one would move them all
         box.vertices.flags.writeable = False
-    return boxes
+    return tuple(boxes)
+
+
+#: a 2D box's corners about its centre, in half sides, in :class:`Box`'s counter-clockwise order
+_BOX_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
 class RandomRectangles(Scenario):
