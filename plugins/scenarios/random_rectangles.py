@@ -56,7 +56,7 @@ def start_goal(pair: int, size: float) -> tuple[np.ndarray, np.ndarray]:
     return start, np.array([size, size]) - start
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=8)  # 8 environments: 20 MB each at m = 10 000
 def placed_rectangles(
     obstacles: int,
     seed: int,
