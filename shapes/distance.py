@@ -29,6 +29,8 @@ from .primitives import Primitives
 from .shapes import box_frame
 
 _TINY = 1e-300
+#: how far (m) an inside point's nearest-edge distance may exceed its nearest edge line's by rounding
+_SIDE_AGREEMENT = 1e-9
 
 
 class PolygonEdges:
@@ -216,7 +218,10 @@ def point_distance_2d(p: np.ndarray, edges: PolygonEdges) -> np.ndarray:
     # outward normal of a CCW edge is (ey, -ex)
     side = np.where(e.valid, (rx * e.ey - ry * e.ex) / e.length_safe, -np.inf)
     inside_depth = _amax(side)
-    inside = e.polygon & (inside_depth <= 0)
+    # inside a convex polygon the nearest edge is as near as the nearest edge line; an edge too short for a
+    # normal (``valid``) has no side above, so without this a sliver (a box 1e-14 m wide) would call the whole
+    # strip between its long edges, far beyond its ends, inside
+    inside = e.polygon & (inside_depth <= 0) & (dist <= _SIDE_AGREEMENT - inside_depth)
     return np.where(inside, inside_depth, dist)
 
 

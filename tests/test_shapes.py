@@ -282,6 +282,28 @@ def test_the_geometry_layer_imports_nothing_of_the_rest_of_sephyr():
                 assert not any(a.name.startswith("sephyr") for a in node.names), path.name
 
 
+@settings(max_examples=200, deadline=None)
+@given(
+    st.sampled_from([1e-14, 1e-13, 1e-12, 3e-12, 1e-9]),
+    st.floats(0.2, 2.0),
+    angle,
+    st.floats(-3.0, 3.0),
+    st.floats(-0.5, 0.5),
+)
+def test_a_points_distance_to_a_sliver_is_exact(width, length, rotation, along, across):
+    """A box narrower than the kernels' shortest edge (1e-12 m) has no normal on its short sides: points on its long
+    axis beyond its ends were inside for the point kernel (0 instead of up to 2 m; a box of the config fuzzer)."""
+    box = Box([1.0, -2.0], [width, length], rotation)
+    turn = math.radians(rotation)
+    axis, normal = np.array([-math.sin(turn), math.cos(turn)]), np.array([math.cos(turn), math.sin(turn)])
+    for off_axis in (0.0, across):  # on the long axis (where it failed), and off it
+        point = np.array([1.0, -2.0]) + along * axis + off_axis * normal
+        beyond = max(abs(along) - length / 2, 0.0)
+        exact = math.hypot(beyond, max(abs(off_axis) - width / 2, 0.0))
+        got = sd(Circle(point, 0.0), box)
+        assert got == pytest.approx(exact, abs=1e-9), (width, length, rotation, along, off_axis)
+
+
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(shapes_2d(), points2, points2, st.booleans())
 def test_the_2d_segment_kernel_equals_the_general_one(obstacle, start, end, at_rest):
