@@ -139,9 +139,8 @@ def test_coal_broad_phase_matches_analytic_in_batches():
     st.sampled_from([1.0, 0.37, 1e-3, 1e3]),
     st.floats(-10.0, 10.0),
 )
-@hypothesis_example(
-    [(0, 0), (0, -1), (1, -2), (-1, 0)], 0.37, 1.0
-)  # a collinear run that rounding bends: qhull merges it
+# a collinear run that rounding bends, found by a full run: qhull merges its middle point away
+@hypothesis_example([(0, 0), (0, -1), (1, -2), (-1, 0)], 0.37, 1.0)
 def test_a_polygons_prism_mesh_is_closed_outward_and_qhulls_hull(grid, scale, offset):
     """The prisms the Coal and FCL backends build without qhull (``embedding.hull_mesh``): every edge met once
     each way (closed, consistently oriented), every point behind every face (convex, outward), the corners
@@ -158,18 +157,18 @@ def test_a_polygons_prism_mesh_is_closed_outward_and_qhulls_hull(grid, scale, of
         return
     vertices, triangles = hull_mesh(points)
     n = len(vertices) // 2
-    size = np.ptp(points, axis=0).max()
+    extent = np.ptp(points, axis=0).max()
     corners, qhulls = {tuple(p) for p in vertices[:n, :2]}, {tuple(p) for p in points[expected.vertices]}
     assert qhulls <= corners  # and a corner qhull merged away lies on its hull, to rounding (a collinear grid run)
     on_hull = (
         expected.equations[:, :2] @ np.array(sorted(corners - qhulls)).reshape(-1, 2).T + expected.equations[:, 2:]
     )
-    assert (np.abs(on_hull.max(axis=0, initial=-np.inf)) <= 1e-12 * size).all()
+    assert (np.abs(on_hull.max(axis=0, initial=-np.inf)) <= 1e-12 * extent).all()
     edges = [(int(t[i]), int(t[(i + 1) % 3])) for t in triangles for i in range(3)]
     assert len(set(edges)) == len(edges) and set(edges) == {(b, a) for a, b in edges}
     a, b, c = (vertices[triangles[:, i]] for i in range(3))
     normal = np.cross(b - a, c - a)
-    size = np.ptp(vertices, axis=0).max()  # the prism's, its height included
+    size = np.ptp(vertices, axis=0).max()  # the prism's extent, its height included
     assert (np.einsum("td,tpd->tp", normal, vertices[None] - a[:, None]) <= 1e-12 * size**3).all()
     assert np.einsum("td,td->t", normal, a - vertices.mean(axis=0)).min() > 0
     direct, reference = convex(coal, vertices, triangles), convex(coal, *hull_triangles(hull_points(points)))

@@ -292,7 +292,7 @@ def test_the_geometry_layer_imports_nothing_of_the_rest_of_sephyr():
 )
 def test_a_points_distance_to_a_sliver_is_exact(width, length, rotation, along, across):
     """A box narrower than the kernels' shortest edge (1e-12 m) has no normal on its short sides: points on its long
-    axis beyond its ends were inside for the point kernel (0 instead of up to 2 m; a box of the config fuzzer)."""
+    axis beyond its ends were inside for the point kernel (0 m instead of up to 2.9 m; a box of the config fuzzer)."""
     box = Box([1.0, -2.0], [width, length], rotation)
     turn = math.radians(rotation)
     axis, normal = np.array([-math.sin(turn), math.cos(turn)]), np.array([math.cos(turn), math.sin(turn)])
