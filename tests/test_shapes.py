@@ -302,6 +302,11 @@ def test_a_points_distance_to_a_sliver_is_exact(width, length, rotation, along, 
         exact = math.hypot(beyond, max(abs(off_axis) - width / 2, 0.0))
         got = sd(Circle(point, 0.0), box)
         assert got == pytest.approx(exact, abs=1e-9), (width, length, rotation, along, off_axis)
+        # the segment and general kernels, on a segment of length 0, use the edges' directions too: they were right
+        obstacles = Primitives.from_shapes([box])
+        segment = segment_distance_2d(point[None, None], point[None, None], PolygonEdges(obstacles))[0, 0]
+        general = core_distance_2d(np.stack([point, point])[None, None], obstacles.vertices)[0, 0]
+        assert segment == pytest.approx(exact, abs=1e-9) and general == pytest.approx(exact, abs=1e-9)
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
