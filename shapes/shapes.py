@@ -48,7 +48,7 @@ def _vector(value, dim: int | None, key: str, what: str) -> np.ndarray:
     if arr.ndim != 1 or (dim is not None and arr.shape[0] != dim) or arr.shape[0] not in (2, 3):
         want = f"{dim} numbers" if dim else "2 or 3 numbers"
         raise GeometryError(key, f"{what} has shape {arr.shape}, got {value!r}", accepted=want)
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise GeometryError(key, f"{what} is not finite: {value!r}", accepted="finite numbers")
     _bounded(arr, key, what)
     return arr
@@ -204,7 +204,7 @@ class Box(Shape):
     def __init__(self, center, size, rotation=None, *, key: str = "box"):
         c = _vector(center, None, f"{key}.center", "center")
         s = _vector(size, c.shape[0], f"{key}.size", "size")
-        if np.any(s <= 0):
+        if (s <= 0).any():
             raise GeometryError(
                 f"{key}.size",
                 f"got {size!r}, a box needs every side > 0",
@@ -212,12 +212,9 @@ class Box(Shape):
             )
         R = rotation_matrix(rotation, c.shape[0], f"{key}.rotation")
         d = c.shape[0]
-        signs = np.array([[1.0 if (i >> j) & 1 else -1.0 for j in range(d)] for i in range(2**d)])
-        if d == 2:
-            signs = signs[[0, 1, 3, 2]]  # counter-clockwise
-        corners = (signs * (s / 2)) @ R.T + c
+        corners = (CORNER_SIGNS[d] * (s / 2)) @ R.T + c
         edges = corners[[1, 3]] - corners[0] if d == 2 else corners[[1, 2, 4]] - corners[0]
-        if np.any(np.linalg.norm(edges, axis=1) == 0):  # e.g. a side of 3e-71 m at x = 5 m: the corners coincide
+        if ((edges * edges).sum(axis=1) == 0).any():  # e.g. a side of 3e-71 m at x = 5 m: the corners coincide
             raise GeometryError(
                 f"{key}.size",
                 f"got {size!r}: a side this small vanishes at center {c.tolist()} (floating-point resolution)",
@@ -235,6 +232,14 @@ class Box(Shape):
         R = axes.T  # columns are the box axes
         rotation = math.degrees(math.atan2(R[1, 0], R[0, 0])) if self.dim == 2 else R.tolist()
         return {"shape": "box", "center": center.tolist(), "size": (2 * half).tolist(), "rotation": rotation}
+
+
+#: a box's corners about its centre in half sides, per dimension: corner i has coordinate j at +1 when bit j of i is
+#: set, in 2D reordered counter-clockwise (built once: Box() is called once per obstacle of a map of 10 000)
+CORNER_SIGNS = {
+    d: np.array([[1.0 if (i >> j) & 1 else -1.0 for j in range(d)] for i in range(2**d)])[order]
+    for d, order in ((2, [0, 1, 3, 2]), (3, list(range(8))))
+}
 
 
 def box_frame(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

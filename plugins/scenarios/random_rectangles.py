@@ -22,6 +22,7 @@ from sephyr.options import Option, in_range, non_negative, positive
 from sephyr.scene import MAX_OBSTACLES, Scene
 from sephyr.shapes import Box, Circle, Primitives
 from sephyr.shapes.distance import pairwise
+from sephyr.shapes.shapes import CORNER_SIGNS
 
 N_PAIRS = 10
 
@@ -89,7 +90,7 @@ def placed_rectangles(
         side = size_min + (size_max - size_min) * u[:, :2]
         low, high = side / 2, workspace - side / 2
         centre = low + (high - low) * u[:, 2:]
-        corners = (_BOX_SIGNS * (side / 2)[:, None, :]) @ np.eye(2) + centre[:, None, :]  # as Box builds them
+        corners = (CORNER_SIGNS[2] * (side / 2)[:, None, :]) @ np.eye(2) + centre[:, None, :]  # as Box builds them
         proposed = Primitives(corners, np.ones((batch, 4), bool), np.zeros(batch), ("box",) * batch)
         clear = pairwise(keep_out, proposed).min(axis=0) > 0
         boxes += [Box(centre[i], side[i]) for i in np.flatnonzero(clear)[: obstacles - len(boxes)]]
@@ -98,10 +99,6 @@ def placed_rectangles(
     for box in boxes:  # shared by every scene of the seed: a write to one would move them all
         box.vertices.flags.writeable = False
     return tuple(boxes)
-
-
-#: a 2D box's corners about its centre, in half sides, in :class:`Box`'s counter-clockwise order
-_BOX_SIGNS = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 
 
 class RandomRectangles(Scenario):
