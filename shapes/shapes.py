@@ -234,12 +234,17 @@ class Box(Shape):
         return {"shape": "box", "center": center.tolist(), "size": (2 * half).tolist(), "rotation": rotation}
 
 
-#: a box's corners about its centre in half sides, per dimension: corner i has coordinate j at +1 when bit j of i is
-#: set, in 2D reordered counter-clockwise (built once: Box() is called once per obstacle of a map of 10 000)
-CORNER_SIGNS = {
-    d: np.array([[1.0 if (i >> j) & 1 else -1.0 for j in range(d)] for i in range(2**d)])[order]
-    for d, order in ((2, [0, 1, 3, 2]), (3, list(range(8))))
-}
+def _corner_signs(d: int, order: list[int]) -> np.ndarray:
+    """Corner i has coordinate j at +1 when bit j of i is set, the corners in ``order``; read-only: every box
+    shares it."""
+    signs = np.array([[1.0 if (i >> j) & 1 else -1.0 for j in range(d)] for i in range(2**d)])[order]
+    signs.flags.writeable = False
+    return signs
+
+
+#: a box's corners about its centre in half sides, per dimension, in 2D counter-clockwise (built once: Box() is
+#: called once per obstacle of a map of 10 000)
+CORNER_SIGNS = {2: _corner_signs(2, [0, 1, 3, 2]), 3: _corner_signs(3, list(range(8)))}
 
 
 def box_frame(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
