@@ -141,6 +141,8 @@ def test_coal_broad_phase_matches_analytic_in_batches():
 )
 # a collinear run that rounding bends, found by a full run: qhull merges its middle point away
 @hypothesis_example([(0, 0), (0, -1), (1, -2), (-1, 0)], 0.37, 1.0)
+# ... and one it keeps: a fan from its neighbour held a triangle of no area (no normal)
+@hypothesis_example([(0, 0), (0, 3), (1, 4), (-4, -1)], 1.0, 1e-05)
 def test_a_polygons_prism_mesh_is_closed_outward_and_qhulls_hull(grid, scale, offset):
     """The prisms the Coal and FCL backends build without qhull (``embedding.hull_mesh``): every edge met once
     each way (closed, consistently oriented), every point behind every face (convex, outward), the corners

@@ -48,7 +48,7 @@ def hull_mesh(vertices: np.ndarray, half_height: float = 0.0) -> tuple[np.ndarra
         corners = polygon_corners(vertices)
         if len(corners) >= 3:
             points = hull_points(corners, half_height or _default_half_height(vertices))
-            return points, prism_triangles(len(corners))
+            return points, prism_triangles(corners)
     return hull_triangles(hull_points(vertices, half_height))
 
 
@@ -79,16 +79,29 @@ def polygon_corners(points: np.ndarray) -> np.ndarray:
     return np.array(lower[:-1] + upper[:-1], float)
 
 
-def prism_triangles(n: int) -> np.ndarray:
-    """Outward, counter-clockwise triangles of a prism over a convex polygon of ``n`` counter-clockwise corners,
-    its points as :func:`hull_points` stacks them: the bottom corners 0..n-1, then the top ones n..2n-1."""
+def prism_triangles(corners: np.ndarray) -> np.ndarray:
+    """Outward, counter-clockwise triangles of a prism over a convex polygon's ``corners`` (n, 2),
+    counter-clockwise, its points as :func:`hull_points` stacks them: the bottom corners 0..n-1, then the top
+    ones n..2n-1.
+
+    Each cap is a fan from corner 0, unless its smallest triangle is less than half the best apex's smallest:
+    then from that best one.  A corner kept because rounding bends a collinear run by a hair
+    (:func:`polygon_corners`) makes a fan from either of its neighbours hold a triangle of no area, and so of
+    no normal (a hypothesis test found one).
+    """
+    n = len(corners)
     i = np.arange(n)
     j = (i + 1) % n
-    fan = np.arange(1, n - 1)
+    k = np.arange(1, n - 1)
+    fans = (i[:, None] + k) % n, (i[:, None] + k + 1) % n  # (apex, fan triangle): its second and third corner
+    r1, r2 = corners[fans[0]] - corners[:, None], corners[fans[1]] - corners[:, None]
+    smallest = (r1[..., 0] * r2[..., 1] - r1[..., 1] * r2[..., 0]).min(axis=1)  # twice the least area, per apex
+    apex = 0 if smallest[0] >= 0.5 * smallest.max() else int(np.argmax(smallest))  # 0: every box's as before
+    near, far = fans[0][apex], fans[1][apex]
     return np.concatenate(
         [
-            np.column_stack([np.zeros(n - 2, np.int64), fan + 1, fan]),  # bottom, facing -z
-            np.column_stack([np.full(n - 2, n), n + fan, n + fan + 1]),  # top, facing +z
+            np.column_stack([np.full(n - 2, apex), far, near]),  # bottom, facing -z
+            np.column_stack([np.full(n - 2, n + apex), n + near, n + far]),  # top, facing +z
             np.column_stack([i, j, n + j]),  # the side over edge i -> i+1, facing out of the polygon
             np.column_stack([i, n + j, n + i]),
         ]
