@@ -24,7 +24,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from .certify import certify, check_endpoints, judge, planned_layout
+from .certify import EXACT_REACH, certify, check_endpoints, judge, planned_layout
 from .config import Config, load_config
 from .engine import HyperplaneEngine, active_hyperplanes
 from .errors import INPUT_ERRORS, ConfigError, PluginFailure, as_config_error
@@ -461,6 +461,7 @@ class Planner:
             screen=cert_options["screen"],
         )
         success, status, reason = judge(out, cert, cert_options["between_samples"])
+        threshold = max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp)  # the pairs whose planes matter
         s = engine.stats
         n_ls, n_qp = s.n_ls, s.n_qp
         if pipe.formulation.counts_initialisation:
@@ -500,9 +501,9 @@ class Planner:
             active_hyperplanes=active_hyperplanes(
                 engine,
                 sample_distances
-                if not engine.slots.swept
-                else engine.distances(ocp.sample_vertices(ocp.state_values(out.x))),
-                max(pipe.filters.broad_phase_ls, pipe.filters.broad_phase_qp),
+                if not engine.slots.swept and threshold <= max(EXACT_REACH, cert_options["screen"])
+                else engine.distances(ocp.sample_vertices(ocp.state_values(out.x))),  # exact within the threshold
+                threshold,
             ),
         )
 

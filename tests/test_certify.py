@@ -427,6 +427,41 @@ def test_a_certificate_of_a_large_grid_is_exact_near_the_obstacles_and_a_lower_b
     assert (near != exact).mean() > 0.9  # most of the grid was never computed exactly
 
 
+def test_a_large_maps_active_hyperplanes_are_the_pairs_within_the_threshold_by_exact_distance():
+    """Sample-only on a map whose refined grid is culled, with filters wider than the certificate's exact reach:
+    ``active_hyperplanes`` lists exactly the pairs within the filters' threshold, by exact distance (the
+    certificate's far values are only lower bounds there, so the result takes the engine's distances)."""
+    from sephyr.certify import EXACT_REACH
+    from sephyr.shapes.distance import CULL_PAIRS
+
+    threshold = 3.0
+    config = sephyr.load_config(
+        ROOT / "examples" / "holonomic.toml",
+        [
+            "scenario.obstacles=1000",
+            "scenario.workspace=100.0",
+            "scenario.seed=3",
+            "transcription.N=20",
+            "transcription.horizon=100.0",
+            'formulation.between_samples="samples"',
+            'certify.between_samples="warn"',
+            f"filters.broad_phase_ls={threshold}",
+            f"filters.broad_phase_qp={threshold}",
+            "solver.ipopt.options.max_iter=3",
+        ],
+    )
+    planner = sephyr.Planner(config)
+    result = planner.solve()
+    fine_pairs = (20 * config["certify"]["refine"] + 1) * len(planner.scene.obstacles)
+    assert threshold > EXACT_REACH and fine_pairs > CULL_PAIRS
+    ocp = planner.ocp
+    robot = ocp.robot.primitive_layout().with_vertices(ocp.sample_vertices(np.array(result.trajectory).T))
+    exact = pairwise(robot, planner.scene.obstacle_primitives)
+    listed = {(p["sample"], p["robot_primitive"], p["obstacle"]) for p in result.active_hyperplanes}
+    assert listed == set(zip(*(a.tolist() for a in np.nonzero(exact <= threshold)), strict=True))
+    assert 0 < len(listed) < exact.size / 10
+
+
 @pytest.mark.parametrize("formulation", ["decoupled", "coupled"])
 def test_the_margin_the_certificate_demands_is_planned(formulation):
     """``certify.margin`` grows the robot's primitives in the hyperplane rows: the plan keeps the clearance its
