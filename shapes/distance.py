@@ -125,15 +125,16 @@ CULL_PAIRS = 200_000
 
 
 def pairwise_near(robot: Primitives, obstacles: Primitives, reach: float) -> np.ndarray:
-    """:func:`pairwise` where it matters, bounding spheres elsewhere: signed distances (K, Nr, No).
+    """:func:`pairwise` where it matters, lower bounds elsewhere: signed distances (K, Nr, No).
 
     Exact for every pair whose bounding spheres come within ``reach``, and
     for every pair whose spheres come nearer than the least exact distance
     found (so the least distance of the grid, and every verdict within
-    ``reach``, are exact); every other pair holds its spheres' lower bound,
-    which exceeds both.  Grids of at most :data:`CULL_PAIRS` pairs are computed
-    whole.  A map of 2 000 obstacles certified at 1 201 sub-steps: 2.4 million
-    pairs, of which a few thousand come near.
+    ``reach``, are exact); every other pair holds a lower bound that exceeds
+    both: its spheres' where they are near along one axis, else just above
+    ``reach`` (:func:`_window_pairs`).  Grids of at most :data:`CULL_PAIRS`
+    pairs are computed whole.  A map of 2 000 obstacles certified at 1 201
+    sub-steps: 2.4 million pairs, of which a few thousand come near.
     """
     K, Nr = robot.vertices.shape[:2]
     if K * Nr * obstacles.n <= CULL_PAIRS:
@@ -141,6 +142,19 @@ def pairwise_near(robot: Primitives, obstacles: Primitives, reach: float) -> np.
     r_centre, o_centre = centroids(robot), centroids(obstacles)
     r_radius = vertex_radii(robot.vertices, robot.mask, r_centre) + robot.inflation
     o_radius = vertex_radii(obstacles.vertices, obstacles.mask, o_centre) + obstacles.inflation
+    windowed = _window_pairs(r_centre, r_radius, o_centre, o_radius, reach)
+    if windowed is not None:
+        pairs, lower = windowed
+        near = lower <= reach
+        if near.any():
+            close = tuple(a[near] for a in pairs)
+            exact = pairwise_of(robot, obstacles, close)
+            if exact.min() <= reach:  # so no pair beyond ``reach`` can come nearer than the least found
+                dist = np.full((K, Nr, obstacles.n), np.nextafter(reach, np.inf))
+                dist[pairs] = lower
+                dist[close] = exact
+                return dist
+    # the whole grid of spheres: the window leaves most pairs in, or no pair comes within ``reach``
     gap = r_centre[:, :, None, :] - o_centre[None, None, :, :]
     lower = np.sqrt((gap * gap).sum(axis=-1)) - r_radius[:, :, None] - o_radius[None, None, :]
     dist, done = lower.copy(), np.zeros(lower.shape, dtype=bool)
@@ -153,6 +167,45 @@ def pairwise_near(robot: Primitives, obstacles: Primitives, reach: float) -> np.
         done |= todo
         todo = lower <= dist[done].min()  # a pair whose spheres come nearer could be nearer still
     return dist
+
+
+#: :func:`_window_pairs` gives up (the caller takes the whole grid) when its window holds more of the grid than this
+WINDOW_SHARE = 0.25
+
+
+def _window_pairs(r_centre, r_radius, o_centre, o_radius, reach: float):
+    """The pairs (k, j, l) whose bounding spheres may come within ``reach``, and their spheres' lower bounds.
+
+    A sort and sweep along the axis over which the obstacles spread most: a
+    robot sphere of centre c and radius r can come within ``reach`` only of
+    obstacles whose centre lies within ``r + reach + max obstacle radius`` of
+    c along that axis; every other pair is farther apart along the axis
+    alone, so its distance exceeds ``reach`` (the window is widened by a
+    relative 1e-9 against rounding).  The bounds are the spheres' own, by the
+    same arithmetic as the whole grid's.  None when the window holds more than
+    :data:`WINDOW_SHARE` of the grid (the whole grid is then as cheap).
+    """
+    K, Nr, d = r_centre.shape
+    No = len(o_centre)
+    axis = int(np.argmax(np.ptp(o_centre, axis=0)))
+    order = np.argsort(o_centre[:, axis], kind="stable")
+    along = o_centre[order, axis]
+    centre = r_centre.reshape(-1, d)
+    half = r_radius.reshape(-1) + reach + o_radius.max()
+    half = half + 1e-9 * (1.0 + np.abs(centre[:, axis]) + half)
+    lo = np.searchsorted(along, centre[:, axis] - half, side="left")
+    hi = np.searchsorted(along, centre[:, axis] + half, side="right")
+    counts = hi - lo
+    total = int(counts.sum())
+    if total > WINDOW_SHARE * K * Nr * No:
+        return None
+    robot_index = np.repeat(np.arange(K * Nr), counts)
+    start = np.repeat(lo - np.cumsum(counts) + counts, counts)  # each pair's offset into ``order``
+    l = order[start + np.arange(total)]
+    k, j = np.divmod(robot_index, Nr)
+    gap = r_centre[k, j] - o_centre[l]
+    lower = np.sqrt((gap * gap).sum(axis=-1)) - r_radius[k, j] - o_radius[l]
+    return (k, j, l), lower
 
 
 def pairwise_of(

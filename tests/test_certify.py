@@ -427,6 +427,64 @@ def test_a_certificate_of_a_large_grid_is_exact_near_the_obstacles_and_a_lower_b
     assert (near != exact).mean() > 0.9  # most of the grid was never computed exactly
 
 
+@settings(max_examples=12, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    dim=st.sampled_from([2, 3]),
+    reach=st.sampled_from([0.0, 0.4, 1.0, 2.5]),
+    away=st.booleans(),
+)
+def test_the_culled_grids_window_leaves_out_only_pairs_beyond_reach(seed, dim, reach, away):
+    """The sort-and-sweep window of a large grid, against the whole exact grid: every pair it leaves out is
+    farther than ``reach``, and what the certificate reads (the verdicts within reach, the least distance) is the
+    whole grid's, for circles and capsules in 2D, spheres and capsules in 3D, mixed obstacles, and a robot that
+    passes away from every obstacle (the whole grid of spheres then decides)."""
+    from sephyr.shapes.distance import CULL_PAIRS, _window_pairs, centroids, pairwise_near, vertex_radii
+
+    rng = np.random.default_rng(seed)
+    n, width = 900, 40.0
+    if dim == 2:
+        shapes = [
+            Box(c, rng.uniform(0.2, 2.0, 2), float(rng.uniform(0.0, 90.0))) if i % 4 else Circle(c, 0.5)
+            for i, c in enumerate(rng.uniform(0.0, width, (n, 2)))
+        ]
+    else:
+        shapes = [
+            Box(c, rng.uniform(0.2, 2.0, 3)) if i % 3 else Sphere(c, 0.4)
+            for i, c in enumerate(rng.uniform(0.0, width, (n, 3)))
+        ]
+    obstacles = Primitives.from_shapes(shapes)
+    zero = [0.0] * dim
+    robot = Primitives.from_shapes(
+        [Circle(zero, 0.3) if dim == 2 else Sphere(zero, 0.3), Capsule(zero, [0.6, *zero[1:]], 0.1)]
+    )
+    offset = 3 * width if away else 0.0
+    path = np.linspace(rng.uniform(0.0, width, dim) + offset, rng.uniform(0.0, width, dim) + offset, 130)
+    robot = robot.with_vertices(robot.vertices[None] + path[:, None, None, :])
+    assert len(path) * robot.n * obstacles.n > CULL_PAIRS
+    exact = pairwise(robot, obstacles)
+    r_centre, o_centre = centroids(robot), centroids(obstacles)
+    windowed = _window_pairs(
+        r_centre,
+        vertex_radii(robot.vertices, robot.mask, r_centre) + robot.inflation,
+        o_centre,
+        vertex_radii(obstacles.vertices, obstacles.mask, o_centre) + obstacles.inflation,
+        reach,
+    )
+    if windowed is not None:
+        (k, j, l), lower = windowed
+        left_out = np.ones(exact.shape, dtype=bool)
+        left_out[k, j, l] = False
+        assert np.all(exact[left_out] > reach)
+        assert np.all(lower <= exact[k, j, l] + 1e-12)  # the spheres' bounds
+    near = pairwise_near(robot, obstacles, reach)
+    within = exact <= reach
+    np.testing.assert_array_equal(near <= reach, within)
+    np.testing.assert_array_equal(near[within], exact[within])
+    assert near.min() == exact.min()
+    assert np.all(near <= exact + 1e-12)
+
+
 def test_a_large_maps_active_hyperplanes_are_the_pairs_within_the_threshold_by_exact_distance():
     """Sample-only on a map whose refined grid is culled, with filters wider than the certificate's exact reach:
     ``active_hyperplanes`` lists exactly the pairs within the filters' threshold, by exact distance (the
