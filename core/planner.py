@@ -342,6 +342,7 @@ class Planner:
             check_endpoints(ocp, pipe.certifier, tolerance, cert_options["screen"])
         build_time = time.perf_counter() - t0 + self._build_time
         self._build_time = 0.0
+        scene_record = scene.to_dict()  # the result's and, for a given scene, its config's (~0.1 ms per 1 000 boxes)
         if config is not None:
             resolved = self._recorded(config.to_dict())
         else:  # every result owns its config: the planner's stays as built
@@ -349,7 +350,7 @@ class Planner:
             if not own:
                 resolved["scenario"] = {
                     "name": "explicit",
-                    **{k: v for k, v in scene.to_dict().items() if k in ("start", "goal", "obstacles")},
+                    **{k: copy.deepcopy(v) for k, v in scene_record.items() if k in ("start", "goal", "obstacles")},
                     "time": float(scene.time),
                 }
         if horizon is not None:
@@ -377,7 +378,7 @@ class Planner:
         self.final_x = out.x
         self.final_normals = pipe.formulation.final_normals(ocp, engine, out.x)
         self.final_duals = solver.last_duals if failure is None and not finish else None
-        return self._result(scene, out, build_time, resolved, finish)
+        return self._result(scene_record, out, build_time, resolved, finish)
 
     def _check_rest(self, rest_from: float) -> float:
         ocp = self.ocp
@@ -448,7 +449,7 @@ class Planner:
         )
         return out, {"first_status": first.status, "first_iterations": first.iterations}  # the second: solver_status
 
-    def _result(self, scene: Scene, out, build_time: float, resolved: dict, finish: dict) -> Result:
+    def _result(self, scene_record: dict, out, build_time: float, resolved: dict, finish: dict) -> Result:
         pipe, ocp, engine = self.pipeline, self.ocp, self.engine
         cert_options = self.config["certify"]
         cert, sample_distances = certify(
@@ -489,7 +490,7 @@ class Planner:
             controls=ocp.control_values(out.x).T.tolist(),
             times=ocp.sample_times(out.x).tolist(),
             final_time_s=ocp.final_time(out.x) if ocp.time_block else None,
-            scene=scene.to_dict(),
+            scene=scene_record,
             config=resolved,
             hyperplanes=s.summary(),
             solver_stats=out.stats,
