@@ -58,6 +58,7 @@ class PlaneBudget:
         self._assigned_once = False
         slot, primitive = np.indices((K, Nr))
         self._cells = (slot[:, :, None], primitive[:, :, None])  # with ``assigned``: fancy indices of the rows
+        self._row_cells = tuple(np.repeat(a.reshape(-1), per_primitive) for a in (slot, primitive))  # flat, row-major
         self._assigned_at: tuple[np.ndarray, int] | None = None  # the vertices and plane writes of the last assign
 
     def reset(self) -> None:
@@ -102,7 +103,7 @@ class PlaneBudget:
         slack = engine.slack(vertices)  # (K, Nr, No): exact wherever it may be within reach
         cells = self._cells  # fancy indices: put_along_axis costs 5x
         if not engine.slack_is_exact:  # the rows' own exactly: a row leaves the one of most slack
-            held = tuple(np.broadcast_to(a, self.assigned.shape).reshape(-1) for a in (*cells, self.assigned))
+            held = (*self._row_cells, self.assigned.reshape(-1))
             slack[held] = engine.slack_of(held, vertices)
         reach = max(engine.filters.broad_phase_ls, engine.filters.broad_phase_qp)
         holds = np.zeros(slack.shape, dtype=bool)
