@@ -342,7 +342,8 @@ class Planner:
             check_endpoints(ocp, pipe.certifier, tolerance, cert_options["screen"])
         build_time = time.perf_counter() - t0 + self._build_time
         self._build_time = 0.0
-        scene_record = scene.to_dict()  # the result's and, for a given scene, its config's (~0.1 ms per 1 000 boxes)
+        # the result's and, for a given scene, its config's (11 ms per 1 000 boxes; a copy of them, 3)
+        scene_record = scene.to_dict()
         if config is not None:
             resolved = self._recorded(config.to_dict())
         else:  # every result owns its config: the planner's stays as built
