@@ -72,6 +72,7 @@ class HyperplaneStats:
     budget: int | None = None
     budget_reassigned: int = 0  # rows handed to another obstacle
     budget_overflows: int = 0  # assignments with more obstacles within the filters' reach than rows
+    budget_most_within_reach: int = 0  # the most obstacles of one (slot, robot primitive) within reach at once
     budget_unassigned_slack: float = math.nan  # least slack of a pair without a row, at the last assignment
 
     def summary(self) -> dict:
@@ -91,6 +92,7 @@ class HyperplaneStats:
             "budget",
             "budget_reassigned",
             "budget_overflows",
+            "budget_most_within_reach",
             "budget_unassigned_slack",
         )
         out = {k: getattr(self, k) for k in keys}

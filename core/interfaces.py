@@ -319,6 +319,12 @@ class Formulation(Plugin):
         The planner asks again after each such solve, until the answer is no. Default: never."""
         return False
 
+    def retry_options(self, engine: HyperplaneEngine) -> dict | None:
+        """After a solve that failed: this formulation's options for one more solve of the same problem, from the
+        same start, on a second planner built with them (on first use), or None for none (the default).  The
+        decoupled plane budget asks for as many rows as obstacles came within reach when it had too few."""
+        return None
+
     def final_normals(self, ocp: OCP, engine: HyperplaneEngine, x: np.ndarray) -> np.ndarray:
         """The hyperplane normals (slots, Nr, No, d) a solve ended with, for a warm start of the next.
 

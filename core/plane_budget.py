@@ -22,7 +22,9 @@ What it keeps:
   out is within the lists' reach).
 * When more than ``B`` obstacles of a (slot, primitive) lie within the
   filters' reach (``broad_phase_ls``, ``broad_phase_qp``) at an update, the
-  farther ones wait for a row: counted in ``budget_overflows``.
+  farther ones wait for a row: counted in ``budget_overflows``, the most at
+  once in ``budget_most_within_reach``; the decoupled formulation solves a
+  failed solve once more with that many rows (``budget_overflow = "grow"``).
 * Success is decided as always by exact distances to every obstacle
   (:mod:`sephyr.certify`), never by the rows.
 """
@@ -122,7 +124,9 @@ class PlaneBudget:
                         break
                     rows[worst] = newcomer
                     engine.stats.budget_reassigned += 1
-        engine.stats.budget_overflows += int(((slack <= reach).sum(axis=2) > B).any())
+        most = int((slack <= reach).sum(axis=2).max())
+        engine.stats.budget_overflows += int(most > B)
+        engine.stats.budget_most_within_reach = max(engine.stats.budget_most_within_reach, most)
         left_out = np.ones(slack.shape, dtype=bool)
         left_out[(*cells, self.assigned)] = False
         engine.stats.budget_unassigned_slack = float(slack[left_out].min())

@@ -90,6 +90,7 @@ class Planner:
         self._real_time_solver = None  # built on first use (``real_time_solver``)
         self._warm_solver = None  # built on first use (``warm_solver``)
         self._swept: Planner | None = None  # built on first use (``_then_swept``)
+        self._retry: tuple[dict, Planner] | None = None  # the last retry's options and planner (``_retried``)
         self.signature = scene_signature(self.scene)
         #: the primal vector, the normals (slots, Nr, No, d) and the solver's multipliers (None: not kept) the last
         #: solve ended with: a re-plan's warm start (sephyr.mpc)
@@ -178,6 +179,11 @@ class Planner:
                 result = self._solve(scene, start, goal, obstacles, guess, config, horizon, rest_from, solver, duals)
             finally:
                 solver.watch = None
+            retry = None if real_time or result.success else self.pipeline.formulation.retry_options(self.engine)
+            if retry is not None:  # its planner goes on to swept hyperplanes itself where this one would
+                return self._retried(
+                    result, retry, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress
+                )
             if self.engine.slots.then_swept and not real_time and not result.success:
                 result = self._then_swept(
                     result, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress
@@ -196,12 +202,8 @@ class Planner:
         solve lost, the cold one proved.
         """
         if self._swept is None:
-            data = self.config.to_dict()
-            data["formulation"]["between_samples"] = "swept"
-            self._swept = Planner(data, plugins=self.plugins)
-            # one initial guesser for both: the same robot and scenes, so a global path is searched once
-            self._swept.pipeline.initial_guess = self.pipeline.initial_guess
-        own_start = None if guess is None else dataclasses.replace(guess, normals=None, duals=None)  # another NLP's
+            self._swept = self._sibling({"between_samples": "swept"})
+        own_start = _own_start(guess)
 
         def swept(warm):
             return self._swept.solve(
@@ -227,6 +229,54 @@ class Planner:
         last = solves[-1]
         if last.finish:
             finish["swept_finish"] = last.finish
+        reason = last.reason and f"with sample-wise hyperplanes {first.status}; then with swept ones: {last.reason}"
+        return self._combined(solves, finish, reason)
+
+    def _retried(
+        self, first: Result, retry: dict, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress
+    ):
+        """``first`` failed, and the formulation asks for one more solve with ``retry``, its options on a second
+        planner (the last such one is kept): the same problem from the same start (:meth:`Formulation.retry_options`:
+        a decoupled plane budget that had too few rows).  The result is the second solve's with both solves'
+        counts and times and this planner's config; ``finish`` records the first's status and iterations and the
+        options (``then = "retry"``, ``retry``).
+
+        Measured (docs/scaling.md): the huge maps of seed 11 from OMPL's path, whose budget of 2 rows overflowed,
+        failed at m = 2 000, 10 000 and 20 000 with it and solve with the grown budget.
+        """
+        if self._retry is None or self._retry[0] != retry:
+            self._retry = (retry, self._sibling(retry))
+        second = self._retry[1].solve(
+            scene,
+            start=start,
+            goal=goal,
+            obstacles=obstacles,
+            warm_start=_own_start(guess),
+            config=config,
+            horizon=horizon,
+            rest_from=rest_from,
+            progress=progress,
+        )
+        finish = {"first_status": first.status, "first_iterations": first.iterations, "then": "retry", "retry": retry}
+        if second.finish:
+            finish["retry_finish"] = second.finish
+        options = ", ".join(f"{key} = {value!r}" for key, value in retry.items())
+        reason = second.reason and f"{first.status}; then with formulation {options}: {second.reason}"
+        return self._combined([first, second], finish, reason)
+
+    def _sibling(self, formulation: dict) -> Planner:
+        """A second planner of this config with these formulation options, sharing this one's initial guesser (the
+        same robot and scenes, so a global path is searched once)."""
+        data = self.config.to_dict()
+        data["formulation"].update(formulation)
+        sibling = Planner(data, plugins=self.plugins)
+        sibling.pipeline.initial_guess = self.pipeline.initial_guess
+        return sibling
+
+    def _combined(self, solves: list[Result], finish: dict, reason: str) -> Result:
+        """The last of ``solves`` (each from the same problem), with all their iterations, times and counts, the
+        first's config and initial guess, and ``finish``."""
+        first, last = solves[0], solves[-1]
         self.final_x = self.final_normals = self.final_duals = None  # another NLP's: no warm start for this one
         iterations, wall = sum(r.iterations for r in solves), sum(r.wall_time_s for r in solves)
         stats = dict(last.solver_stats)
@@ -234,7 +284,7 @@ class Planner:
             stats.setdefault("initial_guess", first.solver_stats["initial_guess"])
         return dataclasses.replace(
             last,
-            reason=last.reason and f"with sample-wise hyperplanes {first.status}; then with swept ones: {last.reason}",
+            reason=reason,
             iterations=iterations,
             wall_time_s=wall,
             wall_per_iter_s=wall / max(iterations, 1),
@@ -588,3 +638,8 @@ class PlannerCache:
         while len(self._planners) > self.size:
             self._planners.popitem(last=False)
         return planner, None
+
+
+def _own_start(guess: InitialGuess | None) -> InitialGuess | None:
+    """This solve's own start for another NLP: its states and controls, not this NLP's normals or multipliers."""
+    return None if guess is None else dataclasses.replace(guess, normals=None, duals=None)

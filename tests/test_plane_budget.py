@@ -71,6 +71,32 @@ def test_more_obstacles_within_reach_than_rows_is_counted():
     budget = PlaneBudget(engine, 1)
     budget.assign(x)
     assert engine.stats.budget_overflows == 1
+    assert engine.stats.budget_most_within_reach == 2
+
+
+def test_a_solve_that_fails_after_its_budget_overflowed_is_solved_once_more_with_the_rows_it_needed():
+    """Sample-only, a budget of 1 on a held-out paper scene: the first solve ends in Error_In_Step_Computation
+    with two obstacles within reach of one row; the second, on a planner with 2 rows, is the solve a budget of 2
+    gives from the start, bit for bit, and the result records both; ``report`` keeps the failure."""
+    scene = ["scenario.obstacles=10", "scenario.seed=17", "scenario.pair=5"]
+    mode = [*scene, 'formulation.between_samples="samples"', 'certify.between_samples="warn"']
+    load = lambda *extra: sephyr.load_config(ROOT / "examples" / "holonomic.toml", [*mode, *extra])  # noqa: E731
+    reported = sephyr.solve(load("formulation.plane_budget=1", 'formulation.budget_overflow="report"'))
+    assert not reported.success and reported.status == "Error_In_Step_Computation", reported.summary()
+    assert reported.hyperplanes["budget_overflows"] > 0 and reported.hyperplanes["budget_most_within_reach"] == 2
+    assert reported.finish == {}
+    grown = sephyr.solve(load("formulation.plane_budget=1"))
+    two = sephyr.solve(load("formulation.plane_budget=2"))
+    assert grown.success and two.success
+    assert grown.finish == {
+        "first_status": "Error_In_Step_Computation",
+        "first_iterations": reported.iterations,
+        "then": "retry",
+        "retry": {"plane_budget": 2, "budget_overflow": "report"},
+    }
+    assert grown.trajectory == two.trajectory and grown.objective == two.objective
+    assert grown.iterations == reported.iterations + two.iterations
+    assert grown.hyperplanes["budget"] == 2 and grown.config["formulation"]["plane_budget"] == 1
 
 
 def holonomic(*extra):

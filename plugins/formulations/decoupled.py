@@ -48,6 +48,15 @@ class Decoupled(Formulation):
             "(sephyr.plane_budget; B at least the obstacle count means all)",
             plane_budget_value,
         ),
+        "budget_overflow": Option(
+            "grow",
+            "str",
+            "when a solve with a plane_budget fails after more obstacles of one (slot, robot primitive) came within "
+            "the filters' reach than it has rows: 'grow' solves it once more from the same start with as many rows "
+            "as came within reach at once (a second planner, built on first use; the result's finish says so), "
+            "'report' only counts them (hyperplanes.budget_overflows)",
+            choices=("grow", "report"),
+        ),
         "zonotope_smoothing": Option(
             3e-3,
             "float",
@@ -75,6 +84,14 @@ class Decoupled(Formulation):
 
     def wants_frozen_finish(self, out, engine: HyperplaneEngine) -> bool:
         return self.frozen_finish and self.update and engine.stats.n_updates > 0 and out.status in self.FINISH_AFTER
+
+    def retry_options(self, engine: HyperplaneEngine) -> dict | None:
+        stats = engine.stats
+        if self.budget_overflow != "grow" or stats.budget is None or stats.budget_overflows == 0:
+            return None
+        rows = stats.budget_most_within_reach  # more than the budget: it overflowed
+        # once: the second solve only reports its own overflows
+        return {"plane_budget": rows if rows < engine.shape[2] else "all", "budget_overflow": "report"}
 
     def slots(self, robot, scene):
         return slots_for(self.between_samples, robot, scene)
