@@ -13,9 +13,10 @@ Sections (``--section``, default all):
   W = 10, 20, 40 (``--widths``).
 * ``counts`` — one 40 x 40 m map size and N = 120, m = 10, 40, 160 (``--counts``), budget 2: how the solve grows
   with m alone (one planner per scene, the build out of the timing, median of ``--repeats`` solves).
-  ``--set`` adds overrides to the maps and counts sections' cases (e.g. ``initial_guess.name="ompl"``).
-* ``huge`` — m = 2 000, 10 000, 20 000 rectangles (``--huge``) at the paper's density, N = 120, budget 2, one
-  seed: build, solve, iterations, status and the process's peak memory, one process per map.
+* ``huge`` — m = 2 000, 10 000, 20 000 rectangles (``--huge``) at the paper's density, N = 120, budget 2, the
+  ``--map-seeds`` seeds: build, solve, iterations, status and the process's peak memory, one process per map.
+
+``--set`` adds overrides to the maps, counts and huge sections' cases (e.g. ``initial_guess.name="ompl"``).
 * ``throughput`` — ``sephyr study studies/throughput.toml`` (80 paper cases) as a user runs it, ``--repeats``
   times: the whole command's wall, process start included, against the sum of the solve times its results record.
 
@@ -155,17 +156,26 @@ def counts(args) -> None:
 def huge(args) -> None:
     import subprocess
 
-    print("\n## Huge maps at the paper's density, N = 120, budget 2, seed 10 (one process each)")
-    print(f"  {'m':>6}{'W':>6}  {'build s':>9}{'solve s':>9}{'iter':>6}  {'status':<26}{'peak MB':>9}")
+    seeds = list(map_seeds(args))
+    overrides = f", {' '.join(args.extra)}" if args.extra else ""
+    print(f"\n## Huge maps at the paper's density, N = 120, budget 2{overrides}, seeds {seeds} (one process each)")
+    print(f"  {'m':>6}{'W':>6}{'seed':>6}  {'build s':>9}{'solve s':>9}{'iter':>6}  {'status':<26}{'peak MB':>9}")
+    sets = [a for extra in args.extra for a in ("--set", extra)]
     for m in args.huge:
-        out = subprocess.run(
-            [sys.executable, __file__, "--one-huge", str(m)], capture_output=True, text=True, check=False
-        )
-        if out.returncode != 0:
-            print(f"  {m:>6}  failed: {out.stderr.strip().splitlines()[-1:]}")
-            continue
-        width, build, solve, iterations, status, peak = json.loads(out.stdout.strip().splitlines()[-1])
-        print(f"  {m:>6}{width:>6.0f}  {build:>9.2f}{solve:>9.2f}{iterations:>6}  {status:<26}{peak:>9.0f}")
+        for seed in seeds:
+            out = subprocess.run(
+                [sys.executable, __file__, "--one-huge", str(m), "--first-map-seed", str(seed), *sets],
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+            if out.returncode != 0:
+                print(f"  {m:>6}{'':>6}{seed:>6}  failed: {out.stderr.strip().splitlines()[-1:]}")
+                continue
+            width, build, solve, iterations, status, peak = json.loads(out.stdout.strip().splitlines()[-1])
+            print(
+                f"  {m:>6}{width:>6.0f}{seed:>6}  {build:>9.2f}{solve:>9.2f}{iterations:>6}  {status:<26}{peak:>9.0f}"
+            )
 
 
 def throughput(args) -> None:
@@ -198,12 +208,12 @@ def throughput(args) -> None:
     print(f"  median ratio {median(ratios):.2f}")
 
 
-def one_huge(m: int) -> None:
+def one_huge(m: int, seed: int, extra: list[str]) -> None:
     """One huge map in this process (``huge`` runs each in its own, so that the peak memory is its own)."""
     import resource
 
     width = round((10 * m) ** 0.5, 1)
-    r = sephyr.solve(map_config(m, width, 120, 10, ["formulation.plane_budget=2"]))
+    r = sephyr.solve(map_config(m, width, 120, seed, ["formulation.plane_budget=2", *extra]))
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps([width, r.build_time_s, r.wall_time_s, r.iterations, r.status, peak_mb]))
 
@@ -219,12 +229,16 @@ def main() -> None:
     parser.add_argument("--counts", type=int, nargs="+", default=[10, 40, 160])
     parser.add_argument("--huge", type=int, nargs="+", default=[2000, 10000, 20000])
     parser.add_argument(
-        "--set", dest="extra", action="append", default=[], help="a config override for the maps and counts sections"
+        "--set",
+        dest="extra",
+        action="append",
+        default=[],
+        help="a config override for the maps, counts and huge sections",
     )
     parser.add_argument("--one-huge", type=int, help=argparse.SUPPRESS)  # the ``huge`` section's child process
     args = parser.parse_args()
     if args.one_huge:
-        one_huge(args.one_huge)
+        one_huge(args.one_huge, args.first_map_seed, args.extra)
         return
     print(describe_line())
     if args.section in ("paper", "all"):
