@@ -162,7 +162,10 @@ class Planner:
         use), from the plan when it converged clear at the samples, and from the
         start where that fails; the result is the last solve's, with every solve's
         iterations and times, and its ``finish`` says so (``first_status``,
-        ``then = "swept"``).
+        ``then = "swept"``). A failed solve for which the formulation asks for
+        another try (:meth:`Formulation.retry_options`: a decoupled plane budget
+        that overflowed) is solved once more on a planner with those options, from
+        the same start (``then = "retry"``).
         """
         with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
             guess = _initial_guess(warm_start)

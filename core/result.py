@@ -60,8 +60,9 @@ class Result:
 
     @property
     def first_solver_status(self) -> str | None:
-        """The status of the solve before a frozen finish or a swept re-solve (``finish["then"] == "swept"``:
-        ``formulation.between_samples = "samples_then_swept"``), or None when there was none."""
+        """The status of the solve before a frozen finish, a swept re-solve (``finish["then"] == "swept"``:
+        ``formulation.between_samples = "samples_then_swept"``) or a retry (``"retry"``: a plane budget that
+        overflowed), or None when there was none."""
         return self.finish.get("first_status")
 
     def __repr__(self) -> str:  # the dataclass repr would print the whole trajectory

@@ -72,7 +72,7 @@ ROW_FIELDS = (
     "between_samples",
     "solver_status",
     "final_time_s",
-    "first_solver_status",  # before a frozen finish or a swept re-solve, else None
+    "first_solver_status",  # before a frozen finish, a swept re-solve or a retry, else None
 )
 
 _NULL = type(None)
