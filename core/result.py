@@ -50,8 +50,8 @@ class Result:
     worst_pair: dict = field(default_factory=dict)
     certificate: dict = field(default_factory=dict)
     active_hyperplanes: list = field(default_factory=list)  # final planes of pairs within the broad-phase threshold
-    #: a frozen finish (the formulation's ``wants_frozen_finish``) or a swept re-solve (``"then": "swept"``): the
-    #: first solve's status and iterations
+    #: a frozen finish (the formulation's ``wants_frozen_finish``), a swept re-solve (``"then": "swept"``) or a retry
+    #: (``"then": "retry"``, ``Formulation.retry_options``): the first solve's status and iterations
     finish: dict = field(default_factory=dict)
     #: a lower bound on the clearance at every instant (sephyr.continuous); NaN where it was only sampled
     proven_clearance: float = math.nan
@@ -180,6 +180,7 @@ class Result:
             f"{verdict}: status {self.status}" + (f" ({self.reason})" if self.reason else ""),
             f"  iterations {self.iterations}, wall {self.wall_time_s * 1e3:.2f} ms ({self.wall_per_iter_s * 1e3:.3f} "
             f"ms/iter), build {self.build_time_s * 1e3:.0f} ms",
+            *self._second_solve(),
             f"  objective {self.objective:.6g}",
             f"  hyperplanes: {self.n_ls} in collision ({self._backend('in_collision')}, {self.t_ls_s * 1e3:.3f} ms), "
             f"{self.n_qp} collision-free ({self._backend('collision_free')}, {self.t_qp_s * 1e3:.3f} ms), "
@@ -200,6 +201,20 @@ class Result:
             ),
         ]
         return "\n".join(lines)
+
+    def _second_solve(self) -> list[str]:
+        """A line saying what followed a first solve that did not succeed (none when there was one solve)."""
+        if "first_status" not in self.finish:
+            return []
+        then = self.finish.get("then")
+        if then == "swept":
+            what = "then solved again with swept hyperplanes"
+        elif then == "retry":
+            what = "then solved again with " + ", ".join(f"{k} = {v!r}" for k, v in self.finish["retry"].items())
+        else:
+            what = "then finished with the hyperplanes frozen"
+        first = f"{self.finish['first_status']} after {self.finish['first_iterations']} iterations"
+        return [f"  the first solve ended in {first}; {what} (counts and times above: every solve's)"]
 
     def _between_samples(self) -> str:
         sampled = f"{self.min_clearance_continuous:.4g} m at sub-steps between them"

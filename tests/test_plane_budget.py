@@ -97,6 +97,8 @@ def test_a_solve_that_fails_after_its_budget_overflowed_is_solved_once_more_with
     assert grown.trajectory == two.trajectory and grown.objective == two.objective
     assert grown.iterations == reported.iterations + two.iterations
     assert grown.hyperplanes["budget"] == 2 and grown.config["formulation"]["plane_budget"] == 1
+    assert "ended in Error_In_Step_Computation after" in grown.summary()
+    assert "then solved again with plane_budget = 2" in grown.summary() and "first solve" not in two.summary()
 
 
 def holonomic(*extra):
