@@ -408,6 +408,8 @@ def test_auto_plans_a_turning_body_sample_wise_then_swept_where_that_plan_is_not
     result = planner.solve()
     assert result.success and result.between_samples == "bound" and result.proven_clearance >= -1e-6
     assert result.finish["then"] == "swept" and result.first_solver_status == "inter_sample_collision"
+    assert "the first solve ended in inter_sample_collision after" in result.summary()
+    assert "then solved again with swept hyperplanes" in result.summary()
     first = sephyr.solve(
         sephyr.load_config({**raw, "formulation": {**raw["formulation"], "between_samples": "samples"}})
     )

@@ -256,6 +256,9 @@ def test_a_failed_decoupled_solve_gets_one_frozen_finish_and_reports_both_status
     finish = ["solver.ipopt.options.max_iter=3", "formulation.frozen_finish=true"]
     result = sephyr.solve(sephyr.load_config(ROOT / "examples" / "holonomic.toml", finish))
     assert result.finish["first_status"] == "Maximum_Iterations_Exceeded" and result.finish["first_iterations"] == 3
+    assert "ended in Maximum_Iterations_Exceeded after 3 iterations; then finished with the hyperplanes frozen" in (
+        result.summary()
+    )
     assert result.iterations > 3  # both solves counted
     assert result.first_solver_status == "Maximum_Iterations_Exceeded"
     if not result.success:
