@@ -15,10 +15,14 @@ Sections (``--section``, default all):
   with m alone (one planner per scene, the build out of the timing, median of ``--repeats`` solves).
 * ``huge`` — m = 2 000, 10 000, 20 000 rectangles (``--huge``) at the paper's density, N = 120, budget 2, the
   ``--map-seeds`` seeds: build, solve, iterations, status and the process's peak memory, one process per map.
-
-``--set`` adds overrides to the maps, counts and huge sections' cases (e.g. ``initial_guess.name="ompl"``).
+* ``certify`` — the certificate of a huge map's plan (the ``--huge`` sizes, seed ``--first-map-seed``, from
+  OMPL's path unless ``--set`` says otherwise): its culled grid by the sort-and-sweep window against the whole grid
+  of bounding spheres (``shapes.distance.WINDOW_SHARE`` set below 0), interleaved, ``--repeats`` of each, and
+  whether the two certificates agree field for field.
 * ``throughput`` — ``sephyr study studies/throughput.toml`` (80 paper cases) as a user runs it, ``--repeats``
   times: the whole command's wall, process start included, against the sum of the solve times its results record.
+
+``--set`` adds overrides to the maps, counts, huge and certify sections' cases (e.g. ``initial_guess.name="ompl"``).
 
 Prints medians, ratios against the baseline of the same run, and the objective's gap to all rows (only cases
 both solve). The machine is described on the first line; compare ratios within one run only.
@@ -178,6 +182,44 @@ def huge(args) -> None:
             )
 
 
+def certify_section(args) -> None:
+    import time
+
+    from sephyr import certify
+    from sephyr.shapes import distance
+
+    extra = args.extra or ['initial_guess.name="ompl"']
+    seed = args.first_map_seed
+    print(f"\n## The certificate of a huge map's plan: window against the whole grid ({' '.join(extra)}, seed {seed})")
+    print(f"  {'m':>6}  {'status':<24}{'window s':>10}{'whole s':>9}{'ratio':>7}  same certificate")
+    share = distance.WINDOW_SHARE
+    for m in args.huge:
+        width = round((10 * m) ** 0.5, 1)
+        planner = sephyr.Planner(map_config(m, width, 120, seed, ["formulation.plane_budget=2", *extra]))
+        result = planner.solve()
+        if planner.final_x is None:  # a retry's plan is another planner's NLP vector
+            print(f"  {m:>6}  {result.status:<24}  (solved by a retry: not timed)")
+            continue
+        options = planner.config["certify"]
+        keys = ("refine", "margin", "tolerance", "screen")
+        times, certificates = {"window": [], "whole": []}, {}
+        try:
+            for _ in range(args.repeats):
+                for name, value in (("window", share), ("whole", -1.0)):
+                    distance.WINDOW_SHARE = value  # below 0: the window always gives up
+                    t0 = time.perf_counter()
+                    found, _ = certify.certify(
+                        planner.ocp, planner.final_x, planner.pipeline.certifier, **{k: options[k] for k in keys}
+                    )
+                    times[name].append(time.perf_counter() - t0)
+                    certificates[name] = json.dumps(found.to_dict(), sort_keys=True)
+        finally:
+            distance.WINDOW_SHARE = share
+        window, whole = median(times["window"]), median(times["whole"])
+        same = certificates["window"] == certificates["whole"]
+        print(f"  {m:>6}  {result.status:<24}{window:>10.3f}{whole:>9.3f}{window / whole:>7.2f}  {same}")
+
+
 def throughput(args) -> None:
     import shutil
     import subprocess
@@ -220,7 +262,9 @@ def one_huge(m: int, seed: int, extra: list[str]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--section", choices=("paper", "maps", "counts", "huge", "throughput", "all"), default="all")
+    parser.add_argument(
+        "--section", choices=("paper", "maps", "counts", "huge", "certify", "throughput", "all"), default="all"
+    )
     parser.add_argument("--seeds", type=int, default=2, help="held-out environment seeds of the paper section")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--widths", type=int, nargs="+", default=[10, 20, 40])
@@ -233,7 +277,7 @@ def main() -> None:
         dest="extra",
         action="append",
         default=[],
-        help="a config override for the maps, counts and huge sections",
+        help="a config override for the maps, counts, huge and certify sections",
     )
     parser.add_argument("--one-huge", type=int, help=argparse.SUPPRESS)  # the ``huge`` section's child process
     args = parser.parse_args()
@@ -249,6 +293,8 @@ def main() -> None:
         counts(args)
     if args.section in ("huge", "all"):
         huge(args)
+    if args.section in ("certify", "all"):
+        certify_section(args)
     if args.section in ("throughput", "all"):
         throughput(args)
 
