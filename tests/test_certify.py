@@ -471,12 +471,13 @@ def test_the_culled_grids_window_leaves_out_only_pairs_beyond_reach(seed, dim, r
         vertex_radii(obstacles.vertices, obstacles.mask, o_centre) + obstacles.inflation,
         reach,
     )
-    if windowed is not None:
-        (k, j, l), lower = windowed
-        left_out = np.ones(exact.shape, dtype=bool)
-        left_out[k, j, l] = False
-        assert np.all(exact[left_out] > reach)
-        assert np.all(lower <= exact[k, j, l] + 1e-12)  # the spheres' bounds
+    assert windowed is not None  # these maps are sparse enough for the window (away: an empty one)
+    (k, j, l), lower = windowed
+    assert len(k) < exact.size / 4 and (len(k) == 0) == away
+    left_out = np.ones(exact.shape, dtype=bool)
+    left_out[k, j, l] = False
+    assert np.all(exact[left_out] > reach)
+    assert np.all(lower <= exact[k, j, l] + 1e-12)  # the spheres' bounds
     near = pairwise_near(robot, obstacles, reach)
     within = exact <= reach
     np.testing.assert_array_equal(near <= reach, within)
