@@ -330,8 +330,7 @@ class HyperplaneEngine:
         every = np.nonzero(np.ones(self.shape, dtype=bool))
         penetrating = (self._distances(robot_vertices) < 0)[every] if self.slots.swept else None
         w, ok = self._classify(backend, every, robot_vertices, initial=True, penetrating=penetrating)
-        w = np.where(ok[:, None], w, self._fallback_direction(every, robot_vertices))
-        self._store(every, w)
+        self._store(every, self._fall_back(w, ok, every, robot_vertices))
         self._last_vertices = sample_vertices.copy()
         self.stats.t_init_s += time.perf_counter() - t0
 
@@ -358,9 +357,7 @@ class HyperplaneEngine:
         norm = np.sqrt((w * w).sum(axis=1))
         ok = np.isfinite(norm) & (norm > 1e-12)
         w = np.where(ok[:, None], w / np.where(ok, norm, 1.0)[:, None], 0.0)
-        if not ok.all():
-            w = np.where(ok[:, None], w, self._fallback_direction(every, self.slots.vertices(sample_vertices)))
-        self._store(every, w)
+        self._store(every, self._fall_back(w, ok, every, self.slots.vertices(sample_vertices)))
         self._last_vertices = sample_vertices.copy()
         self.stats.t_init_s += time.perf_counter() - t0
 
@@ -582,6 +579,14 @@ class HyperplaneEngine:
         self._changed[pairs] = True
         self._values = None
         self.plane_writes += 1
+
+    def _fall_back(self, w: np.ndarray, ok: np.ndarray, pairs: tuple, robot_vertices: np.ndarray) -> np.ndarray:
+        """``w`` (its own array) with :meth:`_fallback_direction` where not ``ok``, computed for those pairs only
+        (at m = 10 000 the directions of all 1.2 million pairs, which the initial planes computed, cost 0.1 s)."""
+        if not ok.all():
+            bad = ~ok
+            w[bad] = self._fallback_direction(tuple(a[bad] for a in pairs), robot_vertices)
+        return w
 
     def _fallback_direction(self, pairs: tuple, robot_vertices: np.ndarray) -> np.ndarray:
         """Obstacle-to-robot centroid direction: used only where a classifier gave no normal."""
