@@ -101,6 +101,22 @@ def test_a_solve_that_fails_after_its_budget_overflowed_is_solved_once_more_with
     assert "then solved again with plane_budget = 2" in grown.summary() and "first solve" not in two.summary()
 
 
+def test_a_reused_planner_retries_as_a_fresh_one_does():
+    """Two scenes whose budget of 1 overflows and fails, alternated on one cached planner (and its kept retry
+    planner): every result is the fresh build's, bit for bit."""
+    mode = ['formulation.between_samples="samples"', 'certify.between_samples="warn"', "formulation.plane_budget=1"]
+
+    def load(seed, pair):
+        scene = ["scenario.obstacles=10", f"scenario.seed={seed}", f"scenario.pair={pair}"]
+        return sephyr.load_config(ROOT / "examples" / "holonomic.toml", [*scene, *mode])
+
+    cache = sephyr.PlannerCache(size=2)
+    for seed, pair in ((17, 5), (19, 1), (17, 5)):
+        reused, fresh = cache.solve(load(seed, pair)), sephyr.solve(load(seed, pair))
+        assert reused.finish["then"] == "retry" and reused.success
+        assert reused.trajectory == fresh.trajectory and reused.iterations == fresh.iterations
+
+
 def holonomic(*extra):
     return sephyr.load_config(ROOT / "examples" / "holonomic.toml", [*SCENE_OF_TEN, *extra])
 
