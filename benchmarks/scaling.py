@@ -188,7 +188,7 @@ def certify_section(args) -> None:
     from sephyr import certify
     from sephyr.shapes import distance
 
-    extra = args.extra or ['initial_guess.name="ompl"']
+    extra = ['initial_guess.name="ompl"', *args.extra]  # a --set of the guess comes later, so it wins
     seed = args.first_map_seed
     print(f"\n## The certificate of a huge map's plan: window against the whole grid ({' '.join(extra)}, seed {seed})")
     print(f"  {'m':>6}  {'status':<24}{'window s':>10}{'whole s':>9}{'ratio':>7}  same certificate")
