@@ -17,8 +17,8 @@ Sections (``--section``, default all):
   ``--map-seeds`` seeds: build, solve, iterations, status and the process's peak memory, one process per map.
 * ``certify`` — the certificate of a huge map's plan (the ``--huge`` sizes, seed ``--first-map-seed``, from
   OMPL's path unless ``--set`` says otherwise): its culled grid by the sort-and-sweep window against the whole grid
-  of bounding spheres (``shapes.distance.WINDOW_SHARE`` set below 0), interleaved, ``--repeats`` of each, and
-  whether the two certificates agree field for field.
+  of bounding spheres (``shapes.distance.WINDOW_SHARE`` set below 0), interleaved and each first in turn,
+  ``--repeats`` of each, and whether the two certificates agree field for field.
 * ``throughput`` — ``sephyr study studies/throughput.toml`` (80 paper cases) as a user runs it, ``--repeats``
   times: the whole command's wall, process start included, against the sum of the solve times its results record.
 
@@ -204,8 +204,9 @@ def certify_section(args) -> None:
         keys = ("refine", "margin", "tolerance", "screen")
         times, certificates = {"window": [], "whole": []}, {}
         try:
-            for _ in range(args.repeats):
-                for name, value in (("window", share), ("whole", -1.0)):
+            variants = [("window", share), ("whole", -1.0)]
+            for repeat in range(args.repeats):  # each first in turn: in one process the first of a round was slower
+                for name, value in variants[repeat % 2 :] + variants[: repeat % 2]:
                     distance.WINDOW_SHARE = value  # below 0: the window always gives up
                     t0 = time.perf_counter()
                     found, _ = certify.certify(
