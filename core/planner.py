@@ -32,7 +32,7 @@ from .manager import PluginManager, default_manager
 from .nlp import SolverOutput
 from .ocp import InitialGuess
 from .pipeline import build, instantiate
-from .result import Result
+from .result import Result, options_text
 from .scene import Scene, check_obstacles, check_scene_limits, endpoint, scene_signature
 from .shapes import Shape
 
@@ -263,8 +263,7 @@ class Planner:
         finish = {"first_status": first.status, "first_iterations": first.iterations, "then": "retry", "retry": retry}
         if second.finish:
             finish["retry_finish"] = second.finish
-        options = ", ".join(f"{key} = {value!r}" for key, value in retry.items())
-        reason = second.reason and f"{first.status}; then with formulation {options}: {second.reason}"
+        reason = second.reason and f"{first.status}; then with formulation {options_text(retry)}: {second.reason}"
         return self._combined([first, second], finish, reason)
 
     def _sibling(self, formulation: dict) -> Planner:

@@ -210,7 +210,7 @@ class Result:
         if then == "swept":
             what = "then solved again with swept hyperplanes"
         elif then == "retry":
-            what = "then solved again with " + ", ".join(f"{k} = {v!r}" for k, v in self.finish["retry"].items())
+            what = "then solved again with " + options_text(self.finish["retry"])
         else:
             what = "then finished with the hyperplanes frozen"
         first = f"{self.finish['first_status']} after {self.finish['first_iterations']} iterations"
@@ -283,3 +283,8 @@ def json_safe(value):
     if isinstance(value, np.bool_):
         return bool(value)
     return value
+
+
+def options_text(options: dict) -> str:
+    """Config options as a reader writes them: ``key = value, ...`` (a retry's, in its reason and summary)."""
+    return ", ".join(f"{key} = {value!r}" for key, value in options.items())
