@@ -325,6 +325,13 @@ class Formulation(Plugin):
         decoupled plane budget asks for as many rows as obstacles came within reach when it had too few."""
         return None
 
+    def fallback_options(self, engine: HyperplaneEngine) -> dict | None:
+        """After a solve that failed and every other try of its planner (:meth:`retry_options`, swept hyperplanes)
+        failed too: this formulation's options for a last solve of the same problem, from the same start, on a
+        second planner, or None for none (the default). Asked once, by the planner the user called, not by its
+        second planners. The decoupled plane budget asks for every row when ``budget_fallback`` is set."""
+        return None
+
     def final_normals(self, ocp: OCP, engine: HyperplaneEngine, x: np.ndarray) -> np.ndarray:
         """The hyperplane normals (slots, Nr, No, d) a solve ended with, for a warm start of the next.
 

@@ -90,7 +90,10 @@ class Planner:
         self._real_time_solver = None  # built on first use (``real_time_solver``)
         self._warm_solver = None  # built on first use (``warm_solver``)
         self._swept: Planner | None = None  # built on first use (``_then_swept``)
-        self._retry: tuple[dict, Planner] | None = None  # the last retry's options and planner (``_retried``)
+        self._retries: dict[str, Planner] = {}  # a planner per retry's options, built on first use (``_retried``)
+        #: whether a failed solve asks the formulation for a last one (:meth:`Formulation.fallback_options`); off
+        #: on a second planner (``_sibling``): the planner that made it falls back once, after all its own tries
+        self.falls_back = True
         self.signature = scene_signature(self.scene)
         #: the primal vector, the normals (slots, Nr, No, d) and the solver's multipliers (None: not kept) the last
         #: solve ended with: a re-plan's warm start (sephyr.mpc)
@@ -165,7 +168,10 @@ class Planner:
         ``then = "swept"``). A failed solve for which the formulation asks for
         another try (:meth:`Formulation.retry_options`: a decoupled plane budget
         that overflowed) is solved once more on a planner with those options, from
-        the same start (``then = "retry"``).
+        the same start (``then = "retry"``). One that still failed after all that,
+        for which the formulation asks for a last try
+        (:meth:`Formulation.fallback_options`: ``formulation.budget_fallback``), is
+        solved once more in the same way with those options.
         """
         with self._lock:  # CasADi's buffers and the engine's state are shared: two threads at once crashed
             guess = _initial_guess(warm_start)
@@ -182,14 +188,24 @@ class Planner:
                 result = self._solve(scene, start, goal, obstacles, guess, config, horizon, rest_from, solver, duals)
             finally:
                 solver.watch = None
-            retry = None if real_time or result.success else self.pipeline.formulation.retry_options(self.engine)
+            formulation = self.pipeline.formulation
+            retry = None if real_time or result.success else formulation.retry_options(self.engine)
             if retry is not None:  # its planner goes on to swept hyperplanes itself where this one would
-                return self._retried(
+                result = self._retried(
                     result, retry, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress
                 )
-            if self.engine.slots.then_swept and not real_time and not result.success:
+            elif self.engine.slots.then_swept and not real_time and not result.success:
                 result = self._then_swept(
                     result, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress
+                )
+            last = (
+                None
+                if real_time or result.success or not self.falls_back
+                else formulation.fallback_options(self.engine)
+            )
+            if last is not None:
+                result = self._retried(
+                    result, last, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress
                 )
             return result
 
@@ -239,17 +255,22 @@ class Planner:
         self, first: Result, retry: dict, scene, start, goal, obstacles, guess, config, horizon, rest_from, progress
     ):
         """``first`` failed, and the formulation asks for one more solve with ``retry``, its options on a second
-        planner (the last such one is kept): the same problem from the same start (:meth:`Formulation.retry_options`:
-        a decoupled plane budget that had too few rows).  The result is the second solve's with both solves'
-        counts and times and this planner's config; ``finish`` records the first's status and iterations and the
-        options (``then = "retry"``, ``retry``).
+        planner (the last two such ones are kept): the same problem from the same start
+        (:meth:`Formulation.retry_options`: a decoupled plane budget that had too few rows;
+        :meth:`Formulation.fallback_options`: one with every row, after all else failed).  The result is the
+        second solve's with both solves' counts and times and this planner's config; ``finish`` records the
+        first's status, iterations and own ``finish`` (``first_finish``) and the options (``then = "retry"``,
+        ``retry``).
 
         Measured (docs/scaling.md): the huge maps of seed 11 from OMPL's path, whose budget of 2 rows overflowed,
         failed at m = 2 000, 10 000 and 20 000 with it and solve with the grown budget.
         """
-        if self._retry is None or self._retry[0] != retry:
-            self._retry = (retry, self._sibling(retry))
-        second = self._retry[1].solve(
+        key = options_text(retry)
+        if key not in self._retries:
+            while len(self._retries) >= 2:  # a grown budget's and the fallback's: a map's NLP can be large
+                del self._retries[next(iter(self._retries))]
+            self._retries[key] = self._sibling(retry)
+        second = self._retries[key].solve(
             scene,
             start=start,
             goal=goal,
@@ -261,6 +282,8 @@ class Planner:
             progress=progress,
         )
         finish = {"first_status": first.status, "first_iterations": first.iterations, "then": "retry", "retry": retry}
+        if first.finish:  # the first was itself more than one solve (swept hyperplanes, a grown budget)
+            finish["first_finish"] = first.finish
         if second.finish:
             finish["retry_finish"] = second.finish
         reason = second.reason and f"{first.status}; then with formulation {options_text(retry)}: {second.reason}"
@@ -273,6 +296,7 @@ class Planner:
         data["formulation"].update(formulation)
         sibling = Planner(data, plugins=self.plugins)
         sibling.pipeline.initial_guess = self.pipeline.initial_guess
+        sibling.falls_back = False
         return sibling
 
     def _combined(self, solves: list[Result], finish: dict, reason: str) -> Result:

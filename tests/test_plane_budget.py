@@ -117,6 +117,40 @@ def test_a_reused_planner_retries_as_a_fresh_one_does():
         assert reused.trajectory == fresh.trajectory and reused.iterations == fresh.iterations
 
 
+def test_a_budget_solve_that_fails_falls_back_to_every_row_when_asked():
+    """The car backing into a parallel slot (seed 7, from the line): with a budget of 2 it fails, sample-wise and
+    then swept, without an overflow; with ``budget_fallback`` the result is then the every-row solve, bit for bit,
+    whose own swept re-solve follows, and the second planners (swept, every row) fall back to nothing themselves.
+    A budget solve that succeeds is not repeated."""
+    scene = [
+        'scenario.slot="parallel"',
+        'scenario.entry="reverse"',
+        "scenario.seed=7",
+        'initial_guess.name="straight_line"',
+    ]
+    load = lambda *extra: sephyr.load_config(ROOT / "examples" / "parking.toml", [*scene, *extra])  # noqa: E731
+    every = sephyr.solve(load())
+    budget = sephyr.solve(load("formulation.plane_budget=2"))
+    assert every.success and not budget.success, (every.summary(), budget.summary())
+    assert budget.hyperplanes["budget_overflows"] == 0 and budget.finish["then"] == "swept"
+    fallen = sephyr.solve(load("formulation.plane_budget=2", "formulation.budget_fallback=true"))
+    assert fallen.success and fallen.trajectory == every.trajectory and fallen.objective == every.objective
+    assert fallen.finish == {
+        "first_status": budget.status,
+        "first_iterations": budget.iterations,
+        "then": "retry",
+        "retry": {"plane_budget": "all"},
+        "first_finish": budget.finish,
+        "retry_finish": every.finish,
+    }
+    assert fallen.iterations == budget.iterations + every.iterations
+    assert fallen.config["formulation"]["plane_budget"] == 2
+    assert "then solved again with plane_budget = 'all'" in fallen.summary()
+    solved = sephyr.solve(holonomic("formulation.plane_budget=2", "formulation.budget_fallback=true"))
+    assert solved.success and "retry" not in solved.finish
+    assert solved.trajectory == sephyr.solve(holonomic("formulation.plane_budget=2")).trajectory
+
+
 def holonomic(*extra):
     return sephyr.load_config(ROOT / "examples" / "holonomic.toml", [*SCENE_OF_TEN, *extra])
 

@@ -57,6 +57,14 @@ class Decoupled(Formulation):
             "'report' only counts them (hyperplanes.budget_overflows)",
             choices=("grow", "report"),
         ),
+        "budget_fallback": Option(
+            False,
+            "bool",
+            "when a solve with a plane_budget fails, for whatever reason, and after budget_overflow's retry and "
+            "swept hyperplanes where those apply: solve it once more from the same start with every row, the "
+            "every-row solve itself; the budget then never solves fewer scenes than every row does, at the price "
+            "of one more solve after each failure",
+        ),
         "zonotope_smoothing": Option(
             3e-3,
             "float",
@@ -92,6 +100,11 @@ class Decoupled(Formulation):
         rows = stats.budget_most_within_reach  # more than the budget: it overflowed
         # once: the second solve only reports its own overflows
         return {"plane_budget": rows if rows < engine.shape[2] else "all", "budget_overflow": "report"}
+
+    def fallback_options(self, engine: HyperplaneEngine) -> dict | None:
+        if not self.budget_fallback or engine.stats.budget is None:
+            return None
+        return {"plane_budget": "all"}  # the NLP without a budget, whose planner has nothing to fall back to
 
     def slots(self, robot, scene):
         return slots_for(self.between_samples, robot, scene)
