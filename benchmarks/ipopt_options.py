@@ -17,6 +17,7 @@ import statistics
 from pathlib import Path
 
 import sephyr
+from sephyr.errors import ConfigError
 from sephyr.studies.provenance import describe_line
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,8 +65,11 @@ def main() -> None:
         for name, table in tables.items()
     }
     planners = {key: sephyr.PlannerCache(size=4) for key in variants}
-    for key, extra in variants.items():  # build and warm up outside the timings
-        planners[key].solve(sephyr.load_config(HOLONOMIC, [*scenes[0], *extra]))
+    try:
+        for key, extra in variants.items():  # build and warm up outside the timings
+            planners[key].solve(sephyr.load_config(HOLONOMIC, [*scenes[0], *extra]))
+    except ConfigError as exc:  # an option Ipopt or the config refuses: its key, what is accepted
+        parser.error(str(exc))
     runs = {key: [[] for _ in scenes] for key in variants}
     for _ in range(args.repeats):
         for i, scene in enumerate(scenes):
@@ -79,16 +83,16 @@ def main() -> None:
         f"\n  {'mode':<13}{'formulation':<22}{'options':<30}{'wall ms':>9}{'/coupled':>10}{'iter':>6}{'success':>9}"
         f"{'as the first':>14}"
     )
-    for (mode, formulation, table), per in runs.items():
+    for (mode, formulation, name), per in runs.items():
         first = [reps[0] for reps in per]
         reference = [reps[0] for reps in runs[mode, formulation, next(iter(tables))]]
         same = sum(
             r.iterations == f.iterations and abs(r.objective - f.objective) <= 1e-6 * abs(f.objective)
             for r, f in zip(first, reference, strict=True)
         )
-        wall = walls[mode, formulation, table]
+        wall = walls[mode, formulation, name]
         print(
-            f"  {mode:<13}{formulation:<22}{table:<30}{wall:>9.2f}{wall / walls[mode, 'coupled', table]:>10.3f}"
+            f"  {mode:<13}{formulation:<22}{name:<30}{wall:>9.2f}{wall / walls[mode, 'coupled', name]:>10.3f}"
             f"{statistics.median(r.iterations for r in first):>6.1f}{sum(r.success for r in first):>6}/{len(first):<3}"
             f"{same:>11}/{len(first)}"
         )
